@@ -1,0 +1,38 @@
+# auv_planner_ros — every target sets itself up: `make setup` creates .venv (Python 3.11)
+# and installs what requirements.txt lists plus the package itself (editable).
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+STAMP := $(VENV)/.stamp-setup
+PYTEST_ARGS ?=
+
+.PHONY: setup test demo bench contract colcon clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@touch $(VENV)/COLCON_IGNORE
+	$(PY) -m pip install -q --upgrade pip
+	# torch first and alone: the pinned CPU wheel lies on this disk
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -r requirements.txt
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	@touch $@
+
+test: setup
+	$(PY) -m pytest test $(PYTEST_ARGS)
+
+demo: setup
+	$(VENV)/bin/demo
+
+bench: setup
+	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 \
+	    --out bench_out --docs docs
+
+contract: setup
+	$(PY) ../shared/checks/contract.py
+
+clean:
+	rm -rf build install log bench_out .pytest_cache *.egg-info

@@ -1,0 +1,1 @@
+"""ROS-free core: nothing under this package imports rclpy or message types."""

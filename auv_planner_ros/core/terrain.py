@@ -1,0 +1,231 @@
+"""The elevation grid every planner works on.
+
+Coordinates (the package contract): a grid point is ``(x, y)`` in cell units, x = column,
+y = row; cell ``(row, col)`` has its centre at ``x = col, y = row``; the nearest cell of a point
+is ``(floor(y + 0.5), floor(x + 0.5))``. Arrays are indexed ``elevation[row, col]``, row 0 first,
+like ``nav_msgs/OccupancyGrid.data``. World metres: ``world = origin + resolution * (x, y)``.
+"""
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Sequence
+
+import numpy as np
+from scipy import ndimage
+
+from .errors import TerrainError
+
+__all__ = ['Terrain']
+
+
+class Terrain:
+    """Normalised seabed elevation ``Z`` in [0, 1]; cells with ``Z > tau`` are unsafe.
+
+    Derived fields (gradient, clearance, the unsafe mask as bytes) are computed once, lazily,
+    and cached: the grid is immutable after construction.
+    """
+
+    def __init__(self, elevation: np.ndarray, tau: float = 0.6, resolution: float = 1.0,
+                 origin: Sequence[float] = (0.0, 0.0), *, name: str = '') -> None:
+        z = np.asarray(elevation, dtype=np.float64)
+        if z.ndim != 2:
+            raise TerrainError(f'elevation must be a 2-D (H, W) array, got shape {z.shape}')
+        if z.shape[0] < 2 or z.shape[1] < 2:
+            raise TerrainError(f'elevation must be at least 2 x 2, got {z.shape}')
+        if not np.all(np.isfinite(z)):
+            bad = int(np.count_nonzero(~np.isfinite(z)))
+            raise TerrainError(f'elevation has {bad} non-finite (NaN or inf) cells')
+        if z.min() < 0.0 or z.max() > 1.0:
+            raise TerrainError(
+                f'elevation must lie in [0, 1], got [{z.min():.6g}, {z.max():.6g}]')
+        tau = float(tau)
+        if not (0.0 < tau < 1.0) or not np.isfinite(tau):
+            raise TerrainError(f'tau must lie in (0, 1), got {tau}')
+        resolution = float(resolution)
+        if not np.isfinite(resolution) or resolution <= 0.0:
+            raise TerrainError(f'resolution must be a positive number of metres, got {resolution}')
+        ox, oy = (float(v) for v in origin)
+        if not (np.isfinite(ox) and np.isfinite(oy)):
+            raise TerrainError(f'origin must be finite, got {origin}')
+        z = np.ascontiguousarray(z)
+        z.setflags(write=False)
+        self.elevation = z
+        self.tau = tau
+        self.resolution = resolution
+        self.origin = (ox, oy)
+        self.name = name
+
+    # ----------------------------------------------------------------- constructors
+    @classmethod
+    def from_occupancy(cls, blocked: np.ndarray, *, resolution: float = 1.0,
+                       origin: Sequence[float] = (0.0, 0.0), name: str = '') -> 'Terrain':
+        """A binary map: 1.0 where ``blocked``, 0.0 elsewhere, ``tau = 0.5``."""
+        b = np.asarray(blocked)
+        if b.ndim != 2:
+            raise TerrainError(f'occupancy must be a 2-D array, got shape {b.shape}')
+        return cls(b.astype(bool).astype(np.float64), tau=0.5, resolution=resolution,
+                   origin=origin, name=name)
+
+    @classmethod
+    def from_bathymetry(cls, seabed_m: np.ndarray, *, operating_depth: float, margin: float = 0.0,
+                        resolution: float = 1.0, origin: Sequence[float] = (0.0, 0.0),
+                        name: str = '') -> 'Terrain':
+        """Metric bathymetry (metres, up positive, sea level 0) for a vehicle at a depth.
+
+        A vehicle holding ``operating_depth`` metres below the surface must keep ``margin``
+        metres above the seabed, so a cell is unsafe where the seabed rises above
+        ``-(operating_depth - margin)``. Elevation is normalised linearly over the tile's range
+        and ``tau`` placed at that level, so ``unsafe`` is exactly that set.
+        """
+        z = np.asarray(seabed_m, dtype=np.float64)
+        if z.ndim != 2:
+            raise TerrainError(f'bathymetry must be a 2-D array, got shape {z.shape}')
+        if not np.all(np.isfinite(z)):
+            raise TerrainError('bathymetry has non-finite cells (fill values not masked?)')
+        if operating_depth <= 0 or margin < 0 or margin >= operating_depth:
+            raise TerrainError('need operating_depth > margin >= 0 '
+                               f'(got depth {operating_depth}, margin {margin})')
+        level = -(float(operating_depth) - float(margin))
+        lo, hi = float(z.min()), float(z.max())
+        if not lo < level < hi:
+            raise TerrainError(
+                f'safety level {level:.1f} m lies outside the seabed range [{lo:.1f}, {hi:.1f}] m: '
+                'the tile would be all safe or all unsafe at this depth')
+        elev = (z - lo) / (hi - lo)
+        tau = (level - lo) / (hi - lo)
+        # Cells exactly at the level are safe (the rule is "rises above"): keep them <= tau.
+        return cls(elev, tau=tau, resolution=resolution, origin=origin, name=name)
+
+    # ----------------------------------------------------------------- basic fields
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.elevation.shape  # type: ignore[return-value]
+
+    @property
+    def height(self) -> int:
+        return self.elevation.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.elevation.shape[1]
+
+    @cached_property
+    def unsafe(self) -> np.ndarray:
+        """bool (H, W): elevation > tau."""
+        m = self.elevation > self.tau
+        m.setflags(write=False)
+        return m
+
+    @cached_property
+    def unsafe_u8(self) -> np.ndarray:
+        """The unsafe mask as contiguous uint8, the form compiled kernels take."""
+        m = np.ascontiguousarray(self.unsafe, dtype=np.uint8)
+        m.setflags(write=False)
+        return m
+
+    @cached_property
+    def gradient(self) -> tuple[np.ndarray, np.ndarray]:
+        """(dZ/dx, dZ/dy) per cell, central differences (x = column, y = row)."""
+        gy, gx = np.gradient(self.elevation)
+        gx = np.ascontiguousarray(gx)
+        gy = np.ascontiguousarray(gy)
+        gx.setflags(write=False)
+        gy.setflags(write=False)
+        return gx, gy
+
+    @cached_property
+    def clearance(self) -> np.ndarray:
+        """Euclidean distance (cells) from each cell centre to the nearest unsafe cell centre.
+
+        0 on unsafe cells; ``inf`` everywhere when nothing is unsafe.
+        """
+        if not self.unsafe.any():
+            d = np.full(self.shape, np.inf)
+        else:
+            d = ndimage.distance_transform_edt(~self.unsafe)
+        d = np.ascontiguousarray(d, dtype=np.float64)
+        d.setflags(write=False)
+        return d
+
+    # ----------------------------------------------------------------- lookups
+    def in_bounds(self, point: Sequence[float]) -> bool:
+        """True when the point's nearest cell is inside the grid."""
+        r, c = self.nearest_cell(point)
+        return 0 <= r < self.height and 0 <= c < self.width
+
+    @staticmethod
+    def nearest_cell(point: Sequence[float]) -> tuple[int, int]:
+        """(row, col) of the cell whose centre is nearest to ``(x, y)``."""
+        x, y = float(point[0]), float(point[1])
+        return int(np.floor(y + 0.5)), int(np.floor(x + 0.5))
+
+    def nearest_cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised nearest cells of (..., 2) points, clipped into the grid: (rows, cols)."""
+        p = np.asarray(points, dtype=np.float64)
+        rows = np.floor(p[..., 1] + 0.5).astype(np.intp)
+        cols = np.floor(p[..., 0] + 0.5).astype(np.intp)
+        np.clip(rows, 0, self.height - 1, out=rows)
+        np.clip(cols, 0, self.width - 1, out=cols)
+        return rows, cols
+
+    def points_in_bounds(self, points: np.ndarray) -> np.ndarray:
+        """bool mask of (..., 2) points whose nearest cell lies inside the grid."""
+        p = np.asarray(points, dtype=np.float64)
+        rows = np.floor(p[..., 1] + 0.5)
+        cols = np.floor(p[..., 0] + 0.5)
+        return (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
+
+    def is_unsafe_at(self, points: np.ndarray) -> np.ndarray:
+        """bool per (..., 2) point: its nearest cell is unsafe, or it lies off the grid."""
+        rows, cols = self.nearest_cells(points)
+        return self.unsafe[rows, cols] | ~self.points_in_bounds(points)
+
+    def is_safe_point(self, point: Sequence[float]) -> bool:
+        """The point lies on the grid and its nearest cell is safe."""
+        r, c = self.nearest_cell(point)
+        return 0 <= r < self.height and 0 <= c < self.width and not self.unsafe[r, c]
+
+    def _bilinear(self, field: np.ndarray, points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, dtype=np.float64)
+        x = np.clip(p[..., 0], 0.0, self.width - 1.0)
+        y = np.clip(p[..., 1], 0.0, self.height - 1.0)
+        c0 = np.minimum(np.floor(x).astype(np.intp), self.width - 2)
+        r0 = np.minimum(np.floor(y).astype(np.intp), self.height - 2)
+        fx = x - c0
+        fy = y - r0
+        f00 = field[r0, c0]
+        f01 = field[r0, c0 + 1]
+        f10 = field[r0 + 1, c0]
+        f11 = field[r0 + 1, c0 + 1]
+        return (f00 * (1 - fx) * (1 - fy) + f01 * fx * (1 - fy)
+                + f10 * (1 - fx) * fy + f11 * fx * fy)
+
+    def elevation_at(self, points: np.ndarray) -> np.ndarray:
+        """Bilinear elevation at (..., 2) points (clamped to the grid edge)."""
+        return self._bilinear(self.elevation, points)
+
+    def gradient_at(self, points: np.ndarray) -> np.ndarray:
+        """Bilinear ∇Z at (..., 2) points: (..., 2) array of (dZ/dx, dZ/dy)."""
+        gx, gy = self.gradient
+        return np.stack([self._bilinear(gx, points), self._bilinear(gy, points)], axis=-1)
+
+    # ----------------------------------------------------------------- frames
+    def to_world(self, points: np.ndarray) -> np.ndarray:
+        """Grid (x, y) cell units to world metres in the map frame."""
+        p = np.asarray(points, dtype=np.float64)
+        return np.asarray(self.origin) + self.resolution * p
+
+    def to_grid(self, points: np.ndarray) -> np.ndarray:
+        """World metres in the map frame to grid (x, y) cell units."""
+        p = np.asarray(points, dtype=np.float64)
+        return (p - np.asarray(self.origin)) / self.resolution
+
+    def with_tau(self, tau: float) -> 'Terrain':
+        """The same elevation with another unsafe threshold."""
+        return Terrain(self.elevation, tau=tau, resolution=self.resolution, origin=self.origin,
+                       name=self.name)
+
+    def __repr__(self) -> str:
+        name = f' {self.name!r}' if self.name else ''
+        return (f'Terrain{name}({self.height}x{self.width}, tau={self.tau:.3f}, '
+                f'resolution={self.resolution:g}, unsafe={self.unsafe.mean():.1%})')
