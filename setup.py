@@ -37,7 +37,7 @@ setup(
     description='AUV path planning over seabed elevation grids: 13 planners, the hybrid '
                 'APF + ST-Transformer as a fixed-rate ROS 2 node, MCAP recording and replay.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest', 'rosbags']},
     entry_points={
         'console_scripts': [
             'auv-planner = auv_planner_ros.cli:main',
