@@ -1,0 +1,369 @@
+"""Artificial potential field (APF): the paper's reactive control law, as a stepper.
+
+Reference: the paper's §3.1 (seed text, "Artificial Potential Field") and §3.4 ("Long-Scenario
+Adaptation"); the method itself goes back to O. Khatib, "Real-time obstacle avoidance for
+manipulators and mobile robots", IJRR 5(1), 1986.
+
+The law, exactly as the paper writes it (cell units, ``p = (x, y)``)::
+
+    F_att = g - p                                 (scaled by att_gain_far while |g - p| > d_th)
+    F_rep = grad Z(p)                             (scaled by rep_gain_above_tau where Z > tau)
+    F_APF = lambda_att F_att - lambda_rep F_rep
+    v    <- beta v + (1 - beta) F_APF / |F_APF|
+    p    <- p + eta v
+
+plus §3.4's stagnation detection: when the variance of the last ``stagnation_window``
+positions falls below ``stagnation_var``, the position gets a random kick of ``perturbation``
+cells (seeded, reproducible); after ``max_perturbations`` kicks the stepper reports STUCK.
+
+Why plain APF collides (kept on purpose, this is the honest baseline): F_att grows linearly
+with the distance to the goal (hundreds of cells here) while the seabed gradient is ~1e-2 per
+cell, and F_APF is normalised before it drives the motion. Far from the goal the attraction
+therefore dominates the direction completely and the vehicle runs nearly straight through
+high terrain; repulsion only matters within roughly ``lambda_rep * |grad Z| / lambda_att``
+cells of the goal. Raising ``lambda_rep`` moves that radius but not the mechanism. The guided
+planners (``guided_apf``) attract to a look-ahead point a few cells ahead on a global path
+instead, which keeps the two terms comparable.
+
+The force terms are small pure functions (``attraction``, ``repulsion``, ``apf_force``,
+``momentum_update``, ``StagnationDetector``) that other control laws (the hybrid APF +
+ST-Transformer) import; their names and signatures are stable. They take a ``cfg`` that is an
+:class:`APFConfig` or any object with the attributes they read (listed per function).
+
+Internally the stepper keeps its state as Python floats and calls scalar kernels (the same
+ones the public functions wrap), so a step allocates only its outputs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..params import param
+from ..terrain import Terrain
+from .base import StepOutcome, StepperPlanner, StepStatus
+
+__all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
+           'StagnationDetector', 'RepulsionField', 'APFStepper', 'APFPlanner']
+
+
+@dataclass(frozen=True)
+class APFConfig:
+    """Parameters of the paper's APF (§3.1, §3.4). The paper gives no values; these defaults
+    are ours, chosen for the normalised 992 x 992 seabed (|grad Z| ~ 0.015 per cell)."""
+
+    lambda_att: float = param(1.0, 'lambda_att: weight of the attraction F_att = g - p',
+                              low=0.0)
+    lambda_rep: float = param(
+        500.0, 'lambda_rep: weight of the repulsion F_rep = grad Z (Z per cell, ~1e-2 on a '
+        'seabed, hence the large weight)', low=0.0)
+    rep_gain_above_tau: float = param(
+        4.0, 'amplification of F_rep where the nearest cell is unsafe (Z > tau)', low=1.0)
+    beta: float = param(0.9, 'beta: momentum coefficient of v <- beta v + (1 - beta) F_hat',
+                        low=0.0, high=0.999)
+    eta: float = param(1.0, 'eta: step size in cells (p <- p + eta v)', low=1e-3, high=50.0)
+    d_th: float = param(300.0, 'd_th: goal distance (cells) beyond which the attraction is '
+                        'scaled by att_gain_far (long-scenario adaptation)', low=0.0)
+    att_gain_far: float = param(2.0, 'attraction gain while |g - p| > d_th', low=1.0)
+    stagnation_window: int = param(30, 'number of recent positions whose variance detects '
+                                   'stagnation', low=2, high=10000)
+    stagnation_var: float = param(1.0, 'stagnation when the positional variance (trace of the '
+                                  'covariance, cells^2) of the window falls below this', low=0.0)
+    perturbation: float = param(2.0, 'size (cells) of the random kick applied on stagnation',
+                                low=0.0)
+    max_perturbations: int = param(10, 'kicks allowed per episode; the next stagnation '
+                                   'reports STUCK', low=0)
+    goal_reach: float = param(1.0, 'distance (cells) to the goal at which the stepper reports '
+                              'REACHED', low=1e-3)
+    max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
+
+
+# --------------------------------------------------------------------------- scalar kernels
+def _attraction_xy(px: float, py: float, gx: float, gy: float, d_th: float,
+                   gain_far: float) -> tuple[float, float]:
+    ax = gx - px
+    ay = gy - py
+    if math.hypot(ax, ay) > d_th:
+        return gain_far * ax, gain_far * ay
+    return ax, ay
+
+
+class RepulsionField:
+    """grad Z of a terrain, bilinear at any point, amplified where the nearest cell is unsafe.
+
+    Holds references to the terrain's cached arrays and the grid limits, so building one costs
+    nothing and a lookup is a handful of scalar operations. ``at(x, y)`` equals
+    ``Terrain.gradient_at`` (same clamping at the grid edge), times ``gain`` on unsafe cells.
+    """
+
+    __slots__ = ('gx', 'gy', 'unsafe', 'gain', 'xmax', 'ymax', 'cmax', 'rmax')
+
+    def __init__(self, terrain: Terrain, gain: float) -> None:
+        self.gx, self.gy = terrain.gradient
+        self.unsafe = terrain.unsafe_u8
+        self.gain = float(gain)
+        self.xmax = terrain.width - 1.0
+        self.ymax = terrain.height - 1.0
+        self.cmax = terrain.width - 2
+        self.rmax = terrain.height - 2
+
+    def at(self, px: float, py: float) -> tuple[float, float]:
+        x = 0.0 if px < 0.0 else (self.xmax if px > self.xmax else px)
+        y = 0.0 if py < 0.0 else (self.ymax if py > self.ymax else py)
+        c0 = int(x)
+        r0 = int(y)
+        if c0 > self.cmax:
+            c0 = self.cmax
+        if r0 > self.rmax:
+            r0 = self.rmax
+        fx = x - c0
+        fy = y - r0
+        w00 = (1.0 - fx) * (1.0 - fy)
+        w01 = fx * (1.0 - fy)
+        w10 = (1.0 - fx) * fy
+        w11 = fx * fy
+        gx = self.gx
+        gy = self.gy
+        rx = float(gx[r0, c0] * w00 + gx[r0, c0 + 1] * w01
+                   + gx[r0 + 1, c0] * w10 + gx[r0 + 1, c0 + 1] * w11)
+        ry = float(gy[r0, c0] * w00 + gy[r0, c0 + 1] * w01
+                   + gy[r0 + 1, c0] * w10 + gy[r0 + 1, c0 + 1] * w11)
+        # Z > tau is judged on the nearest cell, like the unsafe mask and collision_rate.
+        rn = int(math.floor(y + 0.5))
+        cn = int(math.floor(x + 0.5))
+        if self.unsafe[rn, cn]:
+            return self.gain * rx, self.gain * ry
+        return rx, ry
+
+
+# --------------------------------------------------------------------------- public force terms
+def attraction(p: Sequence[float], goal: Sequence[float], cfg: Any) -> np.ndarray:
+    """F_att = g - p, scaled by ``cfg.att_gain_far`` while ``|g - p| > cfg.d_th`` (§3.4).
+
+    Reads ``cfg.d_th`` and ``cfg.att_gain_far``. Not yet weighted by lambda_att.
+    """
+    ax, ay = _attraction_xy(float(p[0]), float(p[1]), float(goal[0]), float(goal[1]),
+                            cfg.d_th, cfg.att_gain_far)
+    return np.array((ax, ay))
+
+
+def repulsion(terrain: Terrain, p: Sequence[float], cfg: Any) -> np.ndarray:
+    """F_rep = grad Z at p (bilinear), times ``cfg.rep_gain_above_tau`` where Z > tau.
+
+    Z > tau means the nearest cell of p is unsafe. Reads ``cfg.rep_gain_above_tau``. Not yet
+    weighted by lambda_rep; it points uphill, the law subtracts it.
+    """
+    rx, ry = RepulsionField(terrain, cfg.rep_gain_above_tau).at(float(p[0]), float(p[1]))
+    return np.array((rx, ry))
+
+
+def apf_force(terrain: Terrain, p: Sequence[float], goal: Sequence[float],
+              cfg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F_att, F_rep, F_APF) with F_APF = lambda_att F_att - lambda_rep F_rep.
+
+    Reads ``cfg.lambda_att``, ``cfg.lambda_rep`` and what :func:`attraction` and
+    :func:`repulsion` read.
+    """
+    f_att = attraction(p, goal, cfg)
+    f_rep = repulsion(terrain, p, cfg)
+    return f_att, f_rep, cfg.lambda_att * f_att - cfg.lambda_rep * f_rep
+
+
+def momentum_update(v: Sequence[float], direction: Sequence[float], beta: float) -> np.ndarray:
+    """v <- beta v + (1 - beta) d_hat, with d_hat = direction / |direction| (0 when it is 0)."""
+    dx, dy = float(direction[0]), float(direction[1])
+    n = math.hypot(dx, dy)
+    if n > 0.0:
+        dx /= n
+        dy /= n
+    else:
+        dx = dy = 0.0
+    return np.array((beta * float(v[0]) + (1.0 - beta) * dx,
+                     beta * float(v[1]) + (1.0 - beta) * dy))
+
+
+class StagnationDetector:
+    """Fires when the variance of the last ``window`` positions drops below ``var_threshold``.
+
+    The variance is the trace of the positions' covariance (mean squared distance to their
+    centroid), in cells^2, kept as running sums so a push is O(1). Coordinates are taken
+    relative to the first position after a reset, which keeps the sums small and exact enough.
+    After firing it clears itself, so it fires again only after a fresh full window.
+    """
+
+    __slots__ = ('window', 'var_threshold', '_bx', '_by', '_i', '_n', '_ox', '_oy',
+                 '_sx', '_sy', '_sq')
+
+    def __init__(self, window: int, var_threshold: float) -> None:
+        if window < 2:
+            raise ValueError(f'stagnation window must be at least 2, got {window}')
+        self.window = int(window)
+        self.var_threshold = float(var_threshold)
+        self._bx = [0.0] * self.window
+        self._by = [0.0] * self.window
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every position."""
+        self._i = 0
+        self._n = 0
+        self._ox = self._oy = 0.0
+        self._sx = self._sy = self._sq = 0.0
+
+    @property
+    def variance(self) -> float:
+        """Current variance of the buffered positions (cells^2); inf until the window is full."""
+        if self._n < self.window:
+            return math.inf
+        n = self._n
+        mx = self._sx / n
+        my = self._sy / n
+        return max(self._sq / n - mx * mx - my * my, 0.0)
+
+    def push(self, p: Sequence[float]) -> bool:
+        """Add a position; True when the full window's variance is below the threshold."""
+        return self.push_xy(float(p[0]), float(p[1]))
+
+    def push_xy(self, x: float, y: float) -> bool:
+        if self._n == 0:
+            self._ox, self._oy = x, y
+        dx = x - self._ox
+        dy = y - self._oy
+        i = self._i
+        if self._n == self.window:
+            ox, oy = self._bx[i], self._by[i]
+            self._sx -= ox
+            self._sy -= oy
+            self._sq -= ox * ox + oy * oy
+        else:
+            self._n += 1
+        self._bx[i] = dx
+        self._by[i] = dy
+        self._sx += dx
+        self._sy += dy
+        self._sq += dx * dx + dy * dy
+        self._i = i + 1 if i + 1 < self.window else 0
+        if self._n == self.window and self.variance < self.var_threshold:
+            self.reset()
+            return True
+        return False
+
+
+# --------------------------------------------------------------------------- stepper
+class APFStepper:
+    """The paper's APF law advanced one step at a time (the :class:`Stepper` protocol).
+
+    State: position p (cells) and velocity ``eta * v`` (cells/step, the displacement of the
+    last step; kept in this form so that feeding a step's outputs back in is exact). Positions
+    are clamped to the grid. Status: REACHED once within ``goal_reach`` of the goal, STUCK when
+    stagnation recurs after ``max_perturbations`` kicks.
+    """
+
+    def __init__(self, config: APFConfig | None = None) -> None:
+        self.config = config if config is not None else APFConfig()
+        self.step_size = float(self.config.eta)
+        self._field: RepulsionField | None = None
+        self._stag = StagnationDetector(self.config.stagnation_window,
+                                        self.config.stagnation_var)
+        self._status = StepStatus.RUNNING
+        self._x = self._y = self._wx = self._wy = 0.0
+        self._gx = self._gy = 0.0
+        self._forces: dict[str, np.ndarray] = {}
+        self._steps = self._kicks = self._stagnations = 0
+
+    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
+              seed: int = 0) -> None:
+        cfg = self.config
+        self._field = RepulsionField(terrain, cfg.rep_gain_above_tau)
+        self._xmax = terrain.width - 1.0
+        self._ymax = terrain.height - 1.0
+        self._x, self._y = float(start[0]), float(start[1])
+        self._gx, self._gy = float(goal[0]), float(goal[1])
+        self._wx = self._wy = 0.0
+        self._rng = np.random.default_rng(seed)
+        self._stag.reset()
+        self._steps = self._kicks = self._stagnations = 0
+        self._forces = {}
+        self._status = (StepStatus.REACHED if math.hypot(self._gx - self._x, self._gy - self._y)
+                        <= cfg.goal_reach else StepStatus.RUNNING)
+
+    def step(self, position: Sequence[float] | None = None,
+             velocity: Sequence[float] | None = None) -> StepOutcome:
+        if self._field is None:
+            raise RuntimeError('APFStepper.step() called before reset()')
+        if position is not None:
+            self._x, self._y = float(position[0]), float(position[1])
+        if velocity is not None:
+            self._wx, self._wy = float(velocity[0]), float(velocity[1])
+        if self._status is not StepStatus.RUNNING:
+            return StepOutcome(self.position, self.velocity, self._status, self._forces)
+        cfg = self.config
+        x, y = self._x, self._y
+        ax, ay = _attraction_xy(x, y, self._gx, self._gy, cfg.d_th, cfg.att_gain_far)
+        rx, ry = self._field.at(x, y)
+        fx = cfg.lambda_att * ax - cfg.lambda_rep * rx
+        fy = cfg.lambda_att * ay - cfg.lambda_rep * ry
+        n = math.hypot(fx, fy)
+        # v <- beta v + (1 - beta) F_hat, carried as w = eta v so that p <- p + w.
+        k = (1.0 - cfg.beta) * cfg.eta / n if n > 0.0 else 0.0
+        wx = cfg.beta * self._wx + k * fx
+        wy = cfg.beta * self._wy + k * fy
+        x = min(max(x + wx, 0.0), self._xmax)
+        y = min(max(y + wy, 0.0), self._ymax)
+        self._steps += 1
+        status = StepStatus.RUNNING
+        if math.hypot(self._gx - x, self._gy - y) <= cfg.goal_reach:
+            status = StepStatus.REACHED
+        elif self._stag.push_xy(x, y):
+            self._stagnations += 1
+            if self._kicks >= cfg.max_perturbations:
+                status = StepStatus.STUCK
+            else:
+                # §3.4: a small random perturbation to leave the local minimum.
+                self._kicks += 1
+                a = self._rng.uniform(0.0, 2.0 * math.pi)
+                x = min(max(x + cfg.perturbation * math.cos(a), 0.0), self._xmax)
+                y = min(max(y + cfg.perturbation * math.sin(a), 0.0), self._ymax)
+        self._x, self._y, self._wx, self._wy = x, y, wx, wy
+        self._status = status
+        forces = np.array(((ax, ay), (rx, ry), (fx, fy)))
+        self._forces = {'f_att': forces[0], 'f_rep': forces[1], 'f_apf': forces[2]}
+        return StepOutcome(np.array((x, y)), np.array((wx, wy)), status, self._forces)
+
+    @property
+    def status(self) -> StepStatus:
+        return self._status
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array((self._x, self._y))
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """eta * v: the last step's displacement, cells/step."""
+        return np.array((self._wx, self._wy))
+
+    @property
+    def last_forces(self) -> dict[str, np.ndarray]:
+        """``f_att``, ``f_rep``, ``f_apf`` of the last step (empty before the first)."""
+        return self._forces
+
+    def stats(self) -> dict[str, Any]:
+        return {'perturbations': self._kicks, 'stagnations': self._stagnations,
+                'apf_steps': self._steps}
+
+
+class APFPlanner(StepperPlanner):
+    """``apf``: the paper's standalone APF, a rollout of :class:`APFStepper`.
+
+    The honest baseline: it does not check collisions (it may cross unsafe terrain) and it
+    reports failure when trapped (STUCK) or out of steps.
+    """
+
+    name = 'apf'
+    Config = APFConfig
+
+    def make_stepper(self) -> APFStepper:
+        return APFStepper(self.config)
