@@ -108,7 +108,7 @@ def _relief(rng: np.random.Generator, size: int) -> np.ndarray:
 
     # Abyssal plain with large-scale swell, and small-scale roughness.
     z = 1.0 * _spectral_noise(rng, shape, beta=3.2, f_low=1.0)
-    z += 0.12 * _spectral_noise(rng, shape, beta=1.6, f_low=30.0)
+    z += 0.15 * _spectral_noise(rng, shape, beta=2.8, f_low=25.0)
 
     # Spreading ridges: Gaussian cross profile around a line, height varying along strike.
     along = _spectral_noise(rng, shape, beta=3.0, f_high=12.0)
