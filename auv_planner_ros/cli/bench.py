@@ -1,0 +1,132 @@
+"""`auv-planner bench`: the paper's Tables 1 and 2 re-measured, with figures.
+
+Thin front of :func:`core.bench.run_benchmark`, :mod:`core.report` and :mod:`core.figures`;
+``make bench`` runs ``auv-planner bench --planners all --scenarios all --seeds 3 --out bench_out
+--docs docs``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import shlex
+import shutil
+import sys
+import time
+
+__all__ = ['register', 'run', 'DEFAULT_WORKERS']
+
+# Two processes on this two-core class of machine; each worker is single-threaded for fair
+# timings (see core.bench), so more workers than cores would only time the scheduler.
+DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        'bench', help='benchmark planners x scenarios x seeds; tables and figures vs the paper',
+        description='Run planners x scenarios x seeds on one terrain and write results.csv, '
+                    'results.json, paths.npz, report.md (the paper\'s Tables 1 and 2 with its '
+                    'values beside ours) and figures/ into --out.')
+    p.add_argument('--planners', default='all',
+                   help='"all" (the 13, default) or a comma list of registry names')
+    p.add_argument('--scenarios', default='all',
+                   help='"all" (the five, default) or a comma list: diagonal,cross,medium,'
+                        'reverse,long')
+    p.add_argument('--seeds', type=int, default=3,
+                   help='runs per planner x scenario: seeds 0..N-1 (timing repeats for '
+                        'deterministic planners); default 3')
+    p.add_argument('--workers', type=int, default=DEFAULT_WORKERS,
+                   help=f'worker processes (0 = in this process); default {DEFAULT_WORKERS}')
+    p.add_argument('--terrain', default='seabed',
+                   help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
+                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.yaml/.map)')
+    p.add_argument('--out', type=Path, default=Path('bench_out'),
+                   help='results directory (default bench_out)')
+    p.add_argument('--docs', type=Path, default=None,
+                   help='also write DIR/benchmarks.md and DIR/figures/*.png (the repo: docs)')
+    p.add_argument('--reference', action='store_true',
+                   help='also compile and run the C++ A*/Dijkstra yardstick on the same grid '
+                        'and queries; prints our time / reference time per query')
+    p.add_argument('--reference-repeats', type=int, default=3,
+                   help='repeats of the C++ yardstick per query (its fastest is used)')
+    p.add_argument('--goal-tolerance', type=float, default=2.0,
+                   help='success radius around the goal, cells (default 2)')
+    p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.set_defaults(func=run)
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The canonical command line that reproduces this run."""
+    parts = ['auv-planner', 'bench', '--planners', args.planners, '--scenarios', args.scenarios,
+             '--seeds', str(args.seeds), '--workers', str(args.workers), '--terrain',
+             args.terrain, '--out', str(args.out)]
+    if args.docs is not None:
+        parts += ['--docs', str(args.docs)]
+    if args.reference:
+        parts += ['--reference', '--reference-repeats', str(args.reference_repeats)]
+    if args.goal_tolerance != 2.0:
+        parts += ['--goal-tolerance', f'{args.goal_tolerance:g}']
+    return ' '.join(shlex.quote(p) for p in parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.bench import build_terrain, run_benchmark
+    from ..core.report import render_report, write_report, write_results
+
+    if args.seeds < 1:
+        raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
+    if args.workers < 0:
+        raise ValueError(f'--workers must be >= 0, got {args.workers}')
+    t0 = time.perf_counter()
+    terrain_spec = args.terrain
+    if not terrain_spec.startswith(('seabed', 'etopo')):
+        build_terrain(terrain_spec)  # a bad map file fails here, before any worker starts
+    results = run_benchmark(terrain_spec, planners=args.planners, scenarios=args.scenarios,
+                            seeds=args.seeds, workers=args.workers,
+                            goal_tolerance=args.goal_tolerance,
+                            progress=not args.no_progress, cpp_reference=args.reference,
+                            cpp_repeats=args.reference_repeats, command=_command(args))
+    figures: list[Path] = []
+    if not args.no_figures and results.terrain is not None:
+        from ..core.figures import write_figures
+        figures = write_figures(results, results.terrain, args.out / 'figures')
+    results.meta['wall_s'] = time.perf_counter() - t0
+    write_results(results, args.out)
+    report = write_report(results, args.out, figures=[f.name for f in figures])
+    if args.docs is not None:
+        args.docs.mkdir(parents=True, exist_ok=True)
+        (args.docs / 'benchmarks.md').write_text(report.read_text())
+        if figures:
+            fig_dir = args.docs / 'figures'
+            fig_dir.mkdir(parents=True, exist_ok=True)
+            for f in figures:
+                shutil.copyfile(f, fig_dir / f.name)
+    text = render_report(results, figures=[])
+    _print_headline(text, results)
+    print(f'\nwrote {args.out}/ (results.csv, results.json, paths.npz, report.md'
+          f'{", figures/" if figures else ""})'
+          + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
+          + f' in {results.meta["wall_s"]:.0f} s')
+    return 0
+
+
+def _print_headline(text: str, results) -> None:
+    """Table 1 (and the C++ comparison when run) from the report, on stdout."""
+    lines = text.splitlines()
+
+    def section(title: str) -> list[str]:
+        try:
+            i = lines.index(title)
+        except ValueError:
+            return []
+        j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith('## ')),
+                 len(lines))
+        return lines[i:j]
+
+    out = section('## Table 1: average over the scenarios')
+    if results.cpp_reference:
+        out += section('## Against the C++ yardstick')
+    if results.missing:
+        out += section('## Missing planners')
+    sys.stdout.write('\n'.join(out).rstrip() + '\n')

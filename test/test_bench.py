@@ -1,0 +1,209 @@
+"""The benchmark harness, its report and its files, on tiny runs (no timing asserted)."""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_planner_ros.cli import main as cli_main
+from auv_planner_ros.core import bench
+from auv_planner_ros.core.bench import BenchRow, run_benchmark
+from auv_planner_ros.core.errors import PlannerNotAvailable
+from auv_planner_ros.core.planners import available_planners, DISPLAY_NAMES
+from auv_planner_ros.core.report import (load_results, paper_bound_flags, paper_results,
+                                         render_report, TABLE2_PLANNERS, write_results)
+from auv_planner_ros.core.scenarios import SCENARIOS
+from auv_planner_ros.core.terrain import Terrain
+
+
+def small_terrain() -> Terrain:
+    """64 x 64, free but for a wall across the middle with a gap: one detour, known bounds."""
+    blocked = np.zeros((64, 64), dtype=bool)
+    blocked[30:34, 0:44] = True
+    return Terrain.from_occupancy(blocked, name='wall64')
+
+
+def two_planners() -> list[str]:
+    # prefer one Table 2 row (apf) and one grid planner, else whatever is built
+    avail = available_planners()
+    pick = [p for p in ('apf', 'astar') if p in avail]
+    pick += [p for p in avail if p not in pick]
+    if len(pick) < 2:
+        pytest.skip(f'fewer than two planners are built yet: {avail}')
+    return pick[:2]
+
+
+@pytest.fixture(scope='module')
+def tiny():
+    names = two_planners()
+    res = run_benchmark(small_terrain(), planners=names, scenarios='diagonal', seeds=2,
+                        workers=0, progress=False, command='test tiny run')
+    return names, res
+
+
+def test_tiny_run_rows_and_metrics(tiny):
+    names, res = tiny
+    assert res.planners == [p for p in res.planners if p in names]
+    assert len(res.rows) == len(names) * 2
+    sc = res.scenarios[0]
+    assert sc.name == 'diagonal'
+    for r in res.rows:
+        assert r.euclid == pytest.approx(math.dist(sc.start, sc.goal))
+        assert math.isfinite(r.time_s) and r.time_s >= 0
+        if r.success:
+            assert r.length >= r.euclid - 2.0
+    assert set(res.warmup) == set(names)
+    ref = res.references['diagonal']
+    if 'astar' in available_planners():
+        assert ref.euclid <= ref.octile
+        for r in res.rows_for('astar'):
+            assert r.success and r.collision_rate == 0.0
+            assert r.optimality == pytest.approx(1.0)
+
+
+def test_report_has_both_tables_with_paper_values(tiny):
+    names, res = tiny
+    paper = paper_results()
+    md = render_report(res)
+    t1 = paper['table1_average_over_5_scenarios']
+    assert '## Table 1' in md and '## Table 2' in md
+    table1 = md.split('## Table 1: average over the scenarios')[1].split('###')[0]
+    for p in names:
+        line = next(ln for ln in table1.splitlines() if ln.startswith(f'| {DISPLAY_NAMES[p]} |'))
+        cells = [c.strip() for c in line.strip('|').split('|')]
+        assert cells[1].split(' / ')[1].startswith(f'{t1[p]["length"]:.2f}')
+        assert cells[3].split(' / ')[1] == f'{t1[p]["collision_rate"]:.3f}'
+        assert cells[4].split(' / ')[1] == f'{t1[p]["time_s"]:.3f}'
+    table2 = md.split('## Table 2')[1].split('## Lower bounds')[0]
+    t2 = paper['table2_per_scenario']
+    i = t2['scenarios'].index('diagonal')
+    for p in TABLE2_PLANNERS:
+        line = next(ln for ln in table2.splitlines() if ln.startswith(f'| {DISPLAY_NAMES[p]} |'))
+        assert f'{t2[p]["length"][i]:.2f}' in line
+        assert f'{t2[p]["time_s"][i]:.3f}' in line
+    # the machine, the date and the command are part of the report
+    assert 'CPU:' in md and 'Date:' in md and '`test tiny run`' in md
+
+
+def test_lower_bound_flags_mark_the_papers_hybrid_rows():
+    flags = paper_bound_flags()
+    hybrid = {(f.table, f.scenario) for f in flags if f.planner == 'hybrid_apf_st'}
+    assert ('Table 1', 'average') in hybrid
+    assert {s for t, s in hybrid if t == 'Table 2'} == set(SCENARIOS)
+    for f in flags:
+        assert f.length < f.bound and f.deficit > 0
+    # straight-line rows equal the bound up to the paper's rounding: not flagged
+    assert not [f for f in flags if f.planner in ('st_transformer', 'theta_star')]
+    long = next(f for f in flags if f.planner == 'hybrid_apf_st' and f.scenario == 'long')
+    assert long.length == pytest.approx(1193.68)
+    assert long.bound == pytest.approx(SCENARIOS['long'].euclid)
+
+
+def test_report_shows_the_flag_on_hybrid_cells(tiny):
+    _, res = tiny
+    md = render_report(res)
+    table2 = md.split('## Table 2')[1].split('## Lower bounds')[0]
+    hyb = [ln for ln in table2.splitlines() if ln.startswith('| Hybrid APF + ST-Transformer |')]
+    assert hyb and all('⚠' in ln for ln in hyb)
+    st = [ln for ln in table2.splitlines() if ln.startswith('| ST-Transformer |')]
+    assert st and not any('⚠' in ln for ln in st)
+
+
+def _same(a: BenchRow, b: BenchRow) -> bool:
+    for k, v in a.__dict__.items():
+        w = getattr(b, k)
+        if isinstance(v, float) and math.isnan(v):
+            if not math.isnan(w):
+                return False
+        elif v != w:
+            return False
+    return True
+
+
+def test_results_files_round_trip(tiny, tmp_path):
+    _, res = tiny
+    write_results(res, tmp_path, terrain=res.terrain)
+    back = load_results(tmp_path)
+    assert len(back.rows) == len(res.rows)
+    assert all(_same(a, b) for a, b in zip(res.rows, back.rows))
+    assert back.scenarios == res.scenarios
+    assert back.warmup == pytest.approx(res.warmup)
+    assert back.missing == res.missing
+    for k, ref in res.references.items():
+        b = back.references[k]
+        assert b.euclid == ref.euclid
+        assert (math.isnan(ref.octile) and math.isnan(b.octile)) or b.octile == ref.octile
+    assert set(back.paths) == set(res.paths)
+    for k, p in res.paths.items():
+        np.testing.assert_array_equal(back.paths[k], p)
+    with open(tmp_path / 'results.csv', newline='') as fh:
+        csv_rows = [BenchRow.from_dict(d) for d in csv.DictReader(fh)]
+    assert all(_same(a, b) for a, b in zip(res.rows, csv_rows))
+    assert render_report(back) == render_report(res)
+
+
+def test_missing_planner_is_reported_not_fatal(monkeypatch):
+    real_class, real_make = bench.planner_class, bench.make_planner
+    names = two_planners()
+
+    def no_import(name):  # the module of names[0] "does not exist"
+        if name == names[0]:
+            raise PlannerNotAvailable(f'planner {name!r} is not available: no module')
+        return real_class(name)
+
+    def broken_make(name, **kw):  # names[1] imports but cannot be built (e.g. no weights)
+        if name == names[1]:
+            raise PlannerNotAvailable(f'planner {name!r}: weights missing')
+        return real_make(name, **kw)
+
+    monkeypatch.setattr(bench, 'planner_class', no_import)
+    monkeypatch.setattr(bench, 'make_planner', broken_make)
+    res = run_benchmark(small_terrain(), planners=names, scenarios='diagonal', seeds=1,
+                        workers=0, progress=False)
+    assert set(res.missing) == set(names)
+    assert 'no module' in res.missing[names[0]] and 'weights' in res.missing[names[1]]
+    assert res.rows == []
+    md = render_report(res)
+    assert '## Missing planners' in md and 'weights missing' in md
+
+
+def test_worker_processes_give_the_same_paths(tiny):
+    names, res = tiny
+    p = names[0]
+    par = run_benchmark(small_terrain(), planners=[p], scenarios='diagonal', seeds=1,
+                        workers=1, progress=False)
+    assert not par.missing
+    key = bench.path_key(p, 'diagonal', 0)
+    np.testing.assert_allclose(par.paths[key], res.paths[key])
+
+
+def test_cli_help_exits_zero(capsys):
+    for cmd in ('bench', 'figure'):
+        with pytest.raises(SystemExit) as e:
+            cli_main([cmd, '--help'])
+        assert e.value.code == 0
+        assert '--out' in capsys.readouterr().out
+
+
+def test_cli_tiny_run_and_figure_rerender(tmp_path: Path, capsys):
+    names = two_planners()
+    grid = tmp_path / 'wall64.npy'
+    np.save(grid, small_terrain().elevation)
+    out = tmp_path / 'out'
+    docs = tmp_path / 'docs'
+    code = cli_main(['bench', '--planners', ','.join(names), '--scenarios', 'diagonal',
+                     '--seeds', '1', '--workers', '0', '--terrain', str(grid), '--out', str(out),
+                     '--docs', str(docs), '--no-progress'])
+    assert code == 0
+    assert '## Table 1' in capsys.readouterr().out
+    for f in ('results.csv', 'results.json', 'paths.npz', 'report.md'):
+        assert (out / f).is_file()
+    pngs = sorted(p.name for p in (out / 'figures').glob('*.png'))
+    assert 'fig1_apf_st_hybrid.png' in pngs and 'paths_diagonal.png' in pngs
+    assert (docs / 'benchmarks.md').read_text() == (out / 'report.md').read_text()
+    assert sorted(p.name for p in (docs / 'figures').glob('*.png')) == pngs
+    assert cli_main(['figure', str(out), '--out', str(tmp_path / 'again')]) == 0
+    assert sorted(p.name for p in (tmp_path / 'again').glob('*.png')) == pngs
