@@ -40,6 +40,7 @@ import math
 from typing import Any, Sequence
 
 import numpy as np
+from numba import njit
 
 from ..params import param
 from ..terrain import Terrain
@@ -98,44 +99,40 @@ class RepulsionField:
     ``Terrain.gradient_at`` (same clamping at the grid edge), times ``gain`` on unsafe cells.
     """
 
-    __slots__ = ('gx', 'gy', 'unsafe', 'gain', 'xmax', 'ymax', 'cmax', 'rmax')
+    __slots__ = ('gx', 'gy', 'unsafe', 'gain')
 
     def __init__(self, terrain: Terrain, gain: float) -> None:
         self.gx, self.gy = terrain.gradient
         self.unsafe = terrain.unsafe_u8
         self.gain = float(gain)
-        self.xmax = terrain.width - 1.0
-        self.ymax = terrain.height - 1.0
-        self.cmax = terrain.width - 2
-        self.rmax = terrain.height - 2
 
     def at(self, px: float, py: float) -> tuple[float, float]:
-        x = 0.0 if px < 0.0 else (self.xmax if px > self.xmax else px)
-        y = 0.0 if py < 0.0 else (self.ymax if py > self.ymax else py)
-        c0 = int(x)
-        r0 = int(y)
-        if c0 > self.cmax:
-            c0 = self.cmax
-        if r0 > self.rmax:
-            r0 = self.rmax
-        fx = x - c0
-        fy = y - r0
-        w00 = (1.0 - fx) * (1.0 - fy)
-        w01 = fx * (1.0 - fy)
-        w10 = (1.0 - fx) * fy
-        w11 = fx * fy
-        gx = self.gx
-        gy = self.gy
-        rx = float(gx[r0, c0] * w00 + gx[r0, c0 + 1] * w01
-                   + gx[r0 + 1, c0] * w10 + gx[r0 + 1, c0 + 1] * w11)
-        ry = float(gy[r0, c0] * w00 + gy[r0, c0 + 1] * w01
-                   + gy[r0 + 1, c0] * w10 + gy[r0 + 1, c0 + 1] * w11)
-        # Z > tau is judged on the nearest cell, like the unsafe mask and collision_rate.
-        rn = int(math.floor(y + 0.5))
-        cn = int(math.floor(x + 0.5))
-        if self.unsafe[rn, cn]:
-            return self.gain * rx, self.gain * ry
-        return rx, ry
+        return _gradient_at(self.gx, self.gy, self.unsafe, self.gain, px, py)
+
+
+@njit(cache=True, nogil=True)
+def _gradient_at(gx, gy, unsafe, gain, px, py):
+    """Bilinear (gx, gy) at (px, py), clamped like ``Terrain.gradient_at``; times ``gain``
+    where the nearest cell is unsafe. Compiled: it is most of an APF step's arithmetic."""
+    h, w = gx.shape
+    x = min(max(px, 0.0), w - 1.0)
+    y = min(max(py, 0.0), h - 1.0)
+    c0 = min(int(x), w - 2)
+    r0 = min(int(y), h - 2)
+    fx = x - c0
+    fy = y - r0
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w01 = fx * (1.0 - fy)
+    w10 = (1.0 - fx) * fy
+    w11 = fx * fy
+    rx = (gx[r0, c0] * w00 + gx[r0, c0 + 1] * w01
+          + gx[r0 + 1, c0] * w10 + gx[r0 + 1, c0 + 1] * w11)
+    ry = (gy[r0, c0] * w00 + gy[r0, c0 + 1] * w01
+          + gy[r0 + 1, c0] * w10 + gy[r0 + 1, c0 + 1] * w11)
+    # Z > tau is judged on the nearest cell, like the unsafe mask and collision_rate.
+    if unsafe[int(math.floor(y + 0.5)), int(math.floor(x + 0.5))]:
+        return gain * rx, gain * ry
+    return rx, ry
 
 
 # --------------------------------------------------------------------------- public force terms
@@ -328,9 +325,10 @@ class APFStepper:
                 y = min(max(y + cfg.perturbation * math.sin(a), 0.0), self._ymax)
         self._x, self._y, self._wx, self._wy = x, y, wx, wy
         self._status = status
-        forces = np.array(((ax, ay), (rx, ry), (fx, fy)))
-        self._forces = {'f_att': forces[0], 'f_rep': forces[1], 'f_apf': forces[2]}
-        return StepOutcome(np.array((x, y)), np.array((wx, wy)), status, self._forces)
+        # One fresh buffer per step, handed out as views: the caller may keep them.
+        b = np.array((x, y, wx, wy, ax, ay, rx, ry, fx, fy))
+        self._forces = {'f_att': b[4:6], 'f_rep': b[6:8], 'f_apf': b[8:10]}
+        return StepOutcome(b[0:2], b[2:4], status, self._forces)
 
     @property
     def status(self) -> StepStatus:
