@@ -227,8 +227,8 @@ def adapt_offer_to_recorded(profiles: Sequence[Mapping[str, Any]], depth: int = 
     """The publisher QoS replay offers for a topic recorded with ``profiles``.
 
     When all recorded publishers agree on the policies that matter for matching, offer that
-    profile (so a recorded latched ``map`` is latched again, with its own depth); otherwise the
-    rclcpp default. Volatile topics get ``depth`` so bursts of messages sharing one timestamp
+    profile (so a recorded latched ``map`` is latched again, with its own depth, or depth 1 when
+    the recorder only learnt the policies from discovery); otherwise the rclcpp default. Volatile topics get ``depth`` so bursts of messages sharing one timestamp
     are not overwritten before a reliable subscriber acknowledges them.
     """
     if not profiles:
@@ -238,6 +238,9 @@ def adapt_offer_to_recorded(profiles: Sequence[Mapping[str, Any]], depth: int = 
     if any(any(p[k] != norm[0][k] for k in keys) for p in norm[1:]):
         return profile_from_dict(default_profile(depth))
     p = norm[0]
-    if p['durability'] == 'transient_local' and p['history'] == 'keep_last' and p['depth'] > 0:
-        return profile_from_dict(p)
+    if p['durability'] == 'transient_local':
+        # latched: keep what the publisher kept; discovery reports no depth, then keep the
+        # last message only, as map_server does
+        keep = p['depth'] if p['history'] == 'keep_last' and p['depth'] > 0 else 1
+        return profile_from_dict(p, depth=keep)
     return profile_from_dict(p, depth=max(depth, p['depth']))
