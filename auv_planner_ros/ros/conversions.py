@@ -1,0 +1,226 @@
+"""Message <-> core conversions at the node boundary: maps, poses, paths, yaw quaternions.
+
+``nav_msgs/OccupancyGrid`` -> :class:`~auv_planner_ros.core.terrain.Terrain`:
+
+- cell values 0..100 are elevation x 100 (Nav2's trinary/scale maps are the special case
+  0 = free, 100 = occupied), so ``elevation = value / 100``;
+- ``-1`` (unknown) becomes elevation 1.0, i.e. unsafe at every ``tau``: a vehicle must not plan
+  through seabed nobody has surveyed;
+- any other value (-128..-2, 101..127) is a malformed map and is refused;
+- ``info.origin`` is read as the world position of cell (0, 0) itself, the package's contract
+  (``world = origin + resolution * (x, y)``, cell (0, 0) at x = y = 0), the same reading
+  ``core.maps`` gives a map_server YAML origin. Nav2's costmaps take the origin as that cell's
+  outer corner, so positions agree with theirs to within half a cell. Rotated map origins are
+  refused (the planners work on axis-aligned grids).
+
+The value mapping itself is ``core.maps.occupancy_terrain`` / ``core.maps.terrain_occupancy``
+(the latter keeps the unsafe mask exact at the terrain's tau); this module adds the message
+checks around them.
+
+Every refusal raises :class:`~auv_planner_ros.core.errors.MapFormatError` with a sentence a
+user can act on; the nodes put it on ``diagnostics`` and keep running.
+
+Path messages of thousands of poses are slow to build and serialise through rclpy's generic
+converter (~20 us per pose), so :func:`path_cdr` writes a ``nav_msgs/Path`` directly as CDR
+bytes with numpy (publishers accept serialised bytes); :func:`path_msg` builds the message
+object for callers that need one. Both produce the same message.
+"""
+from __future__ import annotations
+
+import array
+import math
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, Quaternion
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+import numpy as np
+
+from ..core.errors import MapFormatError
+from ..core.maps import occupancy_terrain, terrain_occupancy
+from ..core.terrain import Terrain
+
+__all__ = ['terrain_from_occupancy_grid', 'occupancy_grid_from_terrain', 'yaw_to_quaternion',
+           'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'path_msg', 'path_cdr']
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6) -> Terrain:
+    """The Terrain an OccupancyGrid describes (see the module docstring for the mapping)."""
+    info = msg.info
+    w, h = int(info.width), int(info.height)
+    if w == 0 or h == 0:
+        raise MapFormatError(f'empty map: width x height is {w} x {h}')
+    n = len(msg.data)
+    if n != w * h:
+        raise MapFormatError(f'map data has {n} cells but width x height is {w} x {h} = '
+                             f'{w * h}')
+    res = float(info.resolution)
+    if not math.isfinite(res) or res <= 0.0:
+        raise MapFormatError(f'map resolution must be a positive number of metres, got {res}')
+    o = info.origin
+    ox, oy = float(o.position.x), float(o.position.y)
+    if not _finite(ox, oy):
+        raise MapFormatError(f'map origin must be finite, got ({ox}, {oy})')
+    q = o.orientation
+    if not _finite(q.x, q.y, q.z, q.w):
+        raise MapFormatError('map origin orientation is not finite')
+    if abs(quaternion_to_yaw(q)) > 1e-6 or abs(q.x) > 1e-6 or abs(q.y) > 1e-6:
+        raise MapFormatError('rotated map origins are not supported: the map must be axis '
+                             'aligned with its frame')
+    if h < 2 or w < 2:
+        raise MapFormatError(f'map must be at least 2 x 2 cells, got {w} x {h}')
+    try:  # array.array / bytes: zero-copy
+        data = np.frombuffer(msg.data, dtype=np.int8)
+    except TypeError:  # a plain list
+        data = np.asarray(msg.data, dtype=np.int8)
+    bad = (data < -1) | (data > 100)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MapFormatError(f'map cell values must be -1 (unknown) or 0..100, found '
+                             f'{int(data[i])} at index {i} ({int(bad.sum())} such cells)')
+    return occupancy_terrain(data.reshape(h, w), tau=tau, resolution=res, origin=(ox, oy),
+                             unknown='unsafe')
+
+
+def occupancy_grid_from_terrain(terrain: Terrain, *, frame_id: str = 'map',
+                                stamp: Time | None = None) -> OccupancyGrid:
+    """The OccupancyGrid of a Terrain: elevation x 100 rounded to 0..100, unsafe mask exact."""
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+        msg.info.map_load_time = stamp
+    h, w = terrain.shape
+    res = float(terrain.resolution)
+    msg.info.resolution = res
+    msg.info.width = w
+    msg.info.height = h
+    msg.info.origin.position.x = float(terrain.origin[0])
+    msg.info.origin.position.y = float(terrain.origin[1])
+    msg.info.origin.orientation.w = 1.0
+    msg.data = array.array('b', terrain_occupancy(terrain).ravel().tobytes())
+    return msg
+
+
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """The rotation about +z by ``yaw`` radians."""
+    q = Quaternion()
+    q.z = math.sin(0.5 * yaw)
+    q.w = math.cos(0.5 * yaw)
+    return q
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Yaw (rotation about +z) of a quaternion, radians in (-pi, pi]."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def pose_to_grid(terrain: Terrain, pose) -> tuple[np.ndarray, float]:
+    """A geometry_msgs/Pose (map frame, metres) as a grid point (cells) and yaw (rad)."""
+    x, y = float(pose.position.x), float(pose.position.y)
+    if not _finite(x, y):
+        raise ValueError(f'pose position is not finite: ({x}, {y})')
+    return terrain.to_grid(np.array([x, y])), quaternion_to_yaw(pose.orientation)
+
+
+def odometry_to_grid(terrain: Terrain, odom: Odometry) -> tuple[np.ndarray, float, float, float]:
+    """Odometry as (grid point, yaw, surge m/s, yaw rate rad/s)."""
+    p, yaw = pose_to_grid(terrain, odom.pose.pose)
+    tw = odom.twist.twist
+    return p, yaw, float(tw.linear.x), float(tw.angular.z)
+
+
+def _yaws(points: np.ndarray) -> np.ndarray:
+    """Heading of each pose along a polyline (the last keeps the previous one)."""
+    n = len(points)
+    yaw = np.zeros(n)
+    if n > 1:
+        d = np.diff(points, axis=0)
+        yaw[:-1] = np.arctan2(d[:, 1], d[:, 0])
+        yaw[-1] = yaw[-2]
+    return yaw
+
+
+def path_msg(terrain: Terrain, points: np.ndarray, *, frame_id: str = 'map',
+             stamp: Time | None = None) -> Path:
+    """A nav_msgs/Path (world metres, headings along the path) from grid points."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    world = terrain.to_world(pts)
+    yaws = _yaws(world)
+    msg = Path()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    poses = []
+    for (x, y), yaw in zip(world, yaws):
+        ps = PoseStamped()
+        ps.header = msg.header
+        ps.pose.position.x = float(x)
+        ps.pose.position.y = float(y)
+        ps.pose.orientation = yaw_to_quaternion(float(yaw))
+        poses.append(ps)
+    msg.poses = poses
+    return msg
+
+
+def _cdr_string(s: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string (uint32 length with NUL, bytes, NUL) at ``offset``, 4-aligned."""
+    raw = s.encode() + b'\0'
+    pad = (-offset) % 4
+    out = b'\0' * pad + np.uint32(len(raw)).tobytes() + raw
+    return out, offset + len(out)
+
+
+def path_cdr(terrain: Terrain, points: np.ndarray, *, frame_id: str = 'map',
+             stamp: Time | None = None) -> bytes:
+    """The serialised (CDR, little endian) nav_msgs/Path of :func:`path_msg`, built with numpy.
+
+    Layout: encapsulation header, Path.header (stamp sec/nanosec, frame_id), uint32 pose
+    count, then each PoseStamped (header, 3 + 4 float64 aligned to 8). Alignment is relative to
+    the byte after the 4-byte encapsulation header; every pose after the first starts 8-aligned,
+    so all of them share one layout and are written as a numpy structured array.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    world = terrain.to_world(pts)
+    yaws = _yaws(world)
+    sec = int(stamp.sec) if stamp is not None else 0
+    nsec = int(stamp.nanosec) if stamp is not None else 0
+    head = np.array([sec], dtype='<i4').tobytes() + np.array([nsec], dtype='<u4').tobytes()
+
+    def header_bytes(offset: int) -> tuple[bytes, int]:
+        pad = (-offset) % 4
+        out = b'\0' * pad + head
+        fid, end = _cdr_string(frame_id, offset + len(out))
+        return out + fid, end
+
+    body, off = header_bytes(0)
+    pad = (-off) % 4
+    body += b'\0' * pad + np.uint32(len(pts)).tobytes()
+    off += pad + 4
+    parts = [body]
+    n = len(pts)
+    if n:
+        quat = np.zeros((n, 4))
+        quat[:, 2] = np.sin(0.5 * yaws)
+        quat[:, 3] = np.cos(0.5 * yaws)
+        vals = np.zeros((n, 7))
+        vals[:, 0:2] = world
+        vals[:, 3:7] = quat
+        # first pose: its own alignment
+        hb, off = header_bytes(off)
+        pad = (-off) % 8
+        parts.append(hb + b'\0' * pad + vals[0].astype('<f8').tobytes())
+        off += pad + 56
+        if n > 1:
+            hb2, off2 = header_bytes(off)  # off is 8-aligned now: the common layout
+            pad2 = (-off2) % 8
+            rec = len(hb2) + pad2 + 56
+            arr = np.zeros((n - 1, rec), dtype=np.uint8)
+            arr[:, :len(hb2)] = np.frombuffer(hb2, dtype=np.uint8)
+            arr[:, len(hb2) + pad2:] = vals[1:].astype('<f8').view(np.uint8).reshape(n - 1, 56)
+            parts.append(arr.tobytes())
+    return b'\x00\x01\x00\x00' + b''.join(parts)

@@ -1,0 +1,35 @@
+"""``hybrid_planner``: the Hybrid APF + ST-Transformer as a live fixed-rate controller node.
+
+The paper's proposed method (its §3.5; ``core.planners.hybrid``) advanced by a
+``create_timer`` timer at ``rate_hz``: each tick steps the hybrid law ahead of the vehicle
+(bounded steps and wall time per tick), tracks the resulting trail with pure pursuit and
+publishes ``cmd_vel``; ``plan`` carries the executed track plus the law's predicted rollout to
+the goal, grown incrementally and refreshed at ``plan_rate_hz``. Reaching the goal publishes
+one zero twist and holds. All of it is :class:`~.planner_node.PlannerNode`; this module only
+names the planner. Topics, parameters and diagnostics: ``msg_docs/hybrid_planner.md``.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from .planner_node import PlannerNode, run_node
+
+__all__ = ['HybridPlannerNode', 'main']
+
+
+class HybridPlannerNode(PlannerNode):
+    """The ``hybrid_apf_st`` planner behind the standard planner-node interface."""
+
+    PLANNER = 'hybrid_apf_st'
+
+    def __init__(self, node_name: str = 'hybrid_planner', **kwargs: Any) -> None:
+        super().__init__(self.PLANNER, node_name, **kwargs)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(HybridPlannerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""Helpers of the node tests: start a console script in its own ROS domain, probe its topics.
+
+Each test owns a ``ROS_DOMAIN_ID`` (10..49 are the node tests'); the probe runs in its own rclpy
+Context bound to that domain, so tests never hear each other.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.srv import SetParameters
+
+from auv_planner_ros.core.terrain import Terrain
+from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+from auv_planner_ros.ros.planner_node import MAP_QOS
+
+BIN = Path(sys.executable).parent
+
+
+def ros_value(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return '[' + ','.join(ros_value(x) for x in v) + ']'
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    return str(v)
+
+
+class NodeProcess:
+    """A console script run as a subprocess with ``--ros-args -p`` overrides."""
+
+    def __init__(self, exe: str, domain: int, log_dir: Path, params: dict[str, Any]) -> None:
+        self.exe = exe
+        args = [str(BIN / exe), '--ros-args']
+        for k, v in params.items():
+            args += ['-p', f'{k}:={ros_value(v)}']
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
+        self.log = log_dir / f'{exe}.log'
+        self._fh = open(self.log, 'w')
+        self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        if not self._fh.closed:
+            self._fh.flush()
+        return self.log.read_text()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._fh.close()
+
+
+class Probe:
+    """A test node on a domain: publishes map and goals, records plan, cmd_vel, diagnostics."""
+
+    def __init__(self, domain: int, target: str) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node('probe', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.target = target
+        self.map_pub = self.node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+        self.goal_pub = self.node.create_publisher(PoseStamped, 'goal_pose', 10)
+        self.plans: list[PathMsg] = []
+        self.cmds: list[tuple[float, Twist]] = []
+        self.diags: list[DiagnosticArray] = []
+        self.node.create_subscription(PathMsg, 'plan', self.plans.append, 10)
+        self.node.create_subscription(
+            Twist, 'cmd_vel', lambda m: self.cmds.append((time.monotonic(), m)), 100)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.diags.append, 10)
+        self.param_client = self.node.create_client(SetParameters, f'/{target}/set_parameters')
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return pred()
+
+    def wait_for_target(self, timeout: float = 20.0) -> bool:
+        """Until the node under test subscribes to goal_pose (it is up and discovered)."""
+        return self.spin_until(lambda: self.goal_pub.get_subscription_count() > 0
+                               and self.map_pub.get_subscription_count() > 0, timeout)
+
+    def publish_map(self, terrain: Terrain) -> None:
+        msg = occupancy_grid_from_terrain(terrain, stamp=self.node.get_clock().now().to_msg())
+        self.map_pub.publish(msg)
+
+    def publish_raw_map(self, msg: OccupancyGrid) -> None:
+        self.map_pub.publish(msg)
+
+    def send_goal(self, x: float, y: float, frame: str = 'map') -> None:
+        g = PoseStamped()
+        g.header.frame_id = frame
+        g.header.stamp = self.node.get_clock().now().to_msg()
+        g.pose.position.x = float(x)
+        g.pose.position.y = float(y)
+        g.pose.orientation.w = 1.0
+        self.goal_pub.publish(g)
+
+    def status(self) -> dict[str, str]:
+        """Key/values of the newest diagnostics status ('' keys absent)."""
+        if not self.diags:
+            return {}
+        st = self.diags[-1].status[0]
+        d = {kv.key: kv.value for kv in st.values}
+        d['_message'] = st.message
+        d['_level'] = str(int.from_bytes(st.level, 'little') if isinstance(st.level, bytes)
+                          else st.level)
+        return d
+
+    def wait_status(self, pred: Callable[[dict[str, str]], bool], timeout: float) -> bool:
+        return self.spin_until(lambda: bool(self.diags) and pred(self.status()), timeout)
+
+    def set_parameters(self, values: dict[str, Any], timeout: float = 10.0):
+        assert self.param_client.wait_for_service(timeout_sec=timeout)
+        req = SetParameters.Request()
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        fut = self.param_client.call_async(req)
+        self.spin_until(fut.done, timeout)
+        assert fut.done(), 'set_parameters did not answer'
+        return fut.result().results
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def plan_points(msg: PathMsg) -> np.ndarray:
+    return np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses])
+
+
+def cmd_rate(cmds: list[tuple[float, Twist]], t_from: float, t_to: float) -> float:
+    n = sum(1 for t, _ in cmds if t_from <= t <= t_to)
+    return n / max(t_to - t_from, 1e-9)
+
+
+def obstacle_terrain(size: int = 40) -> Terrain:
+    """A small seabed: a flat floor with a ridge across the middle that leaves a gap, and a
+    smooth hill; start (3, 3) m and goal (size - 5, size - 5) m are safe and connected."""
+    yy, xx = np.mgrid[0:size, 0:size]
+    z = 0.2 + 0.3 * np.exp(-((xx - 28) ** 2 + (yy - 10) ** 2) / 30.0)
+    z[size // 2 - 2:size // 2 + 2, 0:int(size * 0.65)] = 0.95
+    return Terrain(np.clip(z, 0, 1), tau=0.6, name='ridge')
+
+
+def settle(seconds: float = 0.0) -> None:
+    time.sleep(seconds)
+
+
+__all__ = ['NodeProcess', 'Probe', 'plan_points', 'cmd_rate', 'obstacle_terrain', 'math']
