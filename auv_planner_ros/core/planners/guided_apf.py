@@ -36,7 +36,7 @@ import numpy as np
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
 from ..params import param
 from ..terrain import Terrain
-from .base import StepOutcome, StepperPlanner, StepStatus, failure, rollout
+from .base import PlanResult, StepOutcome, StepperPlanner, StepStatus, failure, rollout
 from .apf import RepulsionField, StagnationDetector
 
 __all__ = ['GuidedAPFConfig', 'GuidedAPFStepper', 'GuidedAPFPlanner', 'APFAStarPlanner',
@@ -50,7 +50,7 @@ class GuidedAPFConfig:
 
     lambda_att: float = param(1.0, 'lambda_att: weight of the attraction to the look-ahead '
                               'point', low=0.0)
-    lambda_rep: float = param(100.0, 'lambda_rep: weight of the repulsion grad Z (Z per cell)',
+    lambda_rep: float = param(50.0, 'lambda_rep: weight of the repulsion grad Z (Z per cell)',
                               low=0.0)
     rep_gain_above_tau: float = param(
         4.0, 'amplification of F_rep where the nearest cell is unsafe (only reachable from an '
@@ -352,12 +352,18 @@ class GuidedAPFPlanner(StepperPlanner):
     guide_planner: ClassVar[str] = ''
 
     def make_stepper(self, guide: np.ndarray | None = None) -> GuidedAPFStepper:
+        """A tracker; without a guide here, pass one to ``reset(..., guide=)``."""
         return GuidedAPFStepper(self.config, guide=guide)
+
+    def plan_guide(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
+                   seed: int = 0) -> PlanResult:
+        """The global guide this planner tracks (what a node passes to the stepper's reset)."""
+        from . import make_planner  # the registry imports this module lazily
+        return make_planner(self.guide_planner).plan(terrain, start, goal, seed=seed)
 
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
-        from . import make_planner  # the registry imports this module lazily
-        guide = make_planner(self.guide_planner).plan(terrain, start, goal, seed=seed)
+        guide = self.plan_guide(terrain, start, goal, seed=seed)
         ginfo = {'guide_planner': self.guide_planner, 'guide_time_s': guide.time_s}
         if not guide.success:
             return failure(start, f'guide planner {self.guide_planner} found no path: '
