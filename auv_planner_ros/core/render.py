@@ -82,13 +82,14 @@ def draw_endpoints(ax: Axes, start: Sequence[float] | None, goal: Sequence[float
 def render_terrain(terrain: Terrain, out_png: str | os.PathLike,
                    paths: Iterable[tuple[str, np.ndarray]] = (), title: str = '', *,
                    start: Sequence[float] | None = None, goal: Sequence[float] | None = None,
-                   size_in: float = 8.0, dpi: int = 120) -> Path:
+                   mark_endpoints: bool = True, size_in: float = 8.0, dpi: int = 120) -> Path:
     """Write a PNG of the terrain with optional labelled paths and start/goal markers.
 
-    ``start``/``goal`` default to the first path's ends. Returns the written path.
+    ``start``/``goal`` default to the first path's ends (``mark_endpoints=False``: no markers
+    unless given). Returns the written path.
     """
     paths = [(str(lbl), np.asarray(p, dtype=np.float64)) for lbl, p in paths]
-    if paths and len(paths[0][1]):
+    if mark_endpoints and paths and len(paths[0][1]):
         start = paths[0][1][0] if start is None else start
         goal = paths[0][1][-1] if goal is None else goal
     aspect = terrain.height / terrain.width
