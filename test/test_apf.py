@@ -250,6 +250,27 @@ def test_guided_stepper_fed_its_own_outputs_reproduces_the_rollout():
     np.testing.assert_array_equal(np.array(pts), ref)
 
 
+def test_guided_stepper_reanchored_behind_its_cursor_still_arrives_safely():
+    """A node re-anchors the law at the measured pose, which may lag far behind."""
+    t = u_trap()
+    st = GuidedAPFStepper(guide=U_GUIDE)
+    st.reset(t, U_START, U_GOAL)
+    trail = [st.step().position for _ in range(40)]
+    assert st.cursor > 30.0
+    pts = [trail[5]]
+    out = st.step(position=trail[5])
+    assert st.cursor < 30.0
+    pts.append(out.position)
+    while st.status is StepStatus.RUNNING and len(pts) < 5000:
+        pts.append(st.step().position)
+    _assert_collision_free_arrival(t, np.array(pts), trail[5], U_GOAL)
+
+
+def test_guided_stepper_needs_a_guide():
+    with pytest.raises(ValueError, match='guide'):
+        GuidedAPFStepper().reset(u_trap(), U_START, U_GOAL)
+
+
 def test_prepare_guide_rejects_unsafe_and_simplifies():
     t = u_trap()
     with pytest.raises(ValueError, match='unsafe'):
@@ -272,5 +293,10 @@ def test_guided_planners_escape_u_trap(name):
     _assert_collision_free_arrival(t, r.path, U_START, U_GOAL)
     g = guide.plan(t, U_START, U_GOAL)
     assert r.info['guide_length'] == pytest.approx(path_length(g.path))
+    # Its stepper plans the same guide by itself at reset, as a node uses it.
+    path, ok, _ = rollout(planner.make_stepper(), t, np.array(U_START), np.array(U_GOAL),
+                          seed=0, max_steps=planner.config.max_steps)
+    assert ok
+    np.testing.assert_array_equal(path, r.path)
     # The guide hugs the ridge, whose steep flanks push the tracker off it a little.
     assert path_length(r.path) <= 1.10 * path_length(g.path)

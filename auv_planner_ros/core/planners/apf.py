@@ -292,6 +292,9 @@ class APFStepper:
             raise RuntimeError('APFStepper.step() called before reset()')
         if position is not None:
             self._x, self._y = float(position[0]), float(position[1])
+            if (self._status is StepStatus.REACHED and math.hypot(
+                    self._gx - self._x, self._gy - self._y) > self.config.goal_reach):
+                self._status = StepStatus.RUNNING   # moved away from the goal again
         if velocity is not None:
             self._wx, self._wy = float(velocity[0]), float(velocity[1])
         if self._status is not StepStatus.RUNNING:

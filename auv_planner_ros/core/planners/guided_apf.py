@@ -113,17 +113,23 @@ def prepare_guide(terrain: Terrain, guide: np.ndarray, goal: Sequence[float]) ->
 class GuidedAPFStepper:
     """APF tracking a collision-free guide path, one step at a time (the Stepper protocol).
 
-    ``reset(terrain, start, goal, seed=, guide=)``: the guide given there, else the one given
-    at construction. Positions supplied to ``step`` re-project the cursor; the never-unsafe
-    guarantee assumes such positions are ones this stepper produced (or at least see the
-    guide), since no step can be made safe from inside unsafe terrain.
+    The guide of an episode is, in this order: the one passed to ``reset(..., guide=)``, the
+    one given at construction, or a fresh plan of the registry planner ``guide_planner`` from
+    the reset's start to its goal (so ``make_stepper()`` + ``reset(terrain, start, goal)``
+    works as for any stepper, e.g. in a node, which re-plans the guide at every reset).
+
+    A position supplied to ``step`` that differs from the stepper's own re-projects the cursor
+    onto the nearest point of the whole guide (a vehicle may lag behind the cursor). The
+    never-unsafe guarantee assumes such positions see the guide; no step can be made safe
+    from inside unsafe terrain.
     """
 
     def __init__(self, config: GuidedAPFConfig | None = None, *,
-                 guide: np.ndarray | None = None) -> None:
+                 guide: np.ndarray | None = None, guide_planner: str | None = None) -> None:
         self.config = config if config is not None else GuidedAPFConfig()
         self.step_size = float(self.config.eta)
         self._guide_in = None if guide is None else as_path(guide)
+        self.guide_planner = guide_planner
         self._stag = StagnationDetector(self.config.stagnation_window,
                                         self.config.stagnation_var)
         self._status = StepStatus.RUNNING
@@ -135,12 +141,20 @@ class GuidedAPFStepper:
     # ----------------------------------------------------------------- set-up
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0, guide: np.ndarray | None = None) -> None:
-        """Bind to a terrain, start, goal and guide; ``seed`` is unused (the law is
-        deterministic) and accepted for the Stepper protocol."""
+        """Bind to a terrain, start, goal and guide; ``seed`` goes to the guide planner (the
+        tracking law itself is deterministic). ValueError when there is no usable guide."""
         if guide is None:
             guide = self._guide_in
+        if guide is None and self.guide_planner:
+            from . import make_planner  # the registry imports this module lazily
+            res = make_planner(self.guide_planner).plan(terrain, start, goal, seed=seed)
+            if not res.success:
+                raise ValueError(f'guide planner {self.guide_planner} found no path: '
+                                 f'{res.reason}')
+            guide = res.path
         if guide is None:
-            raise ValueError('GuidedAPFStepper needs a guide path (at construction or reset)')
+            raise ValueError('GuidedAPFStepper needs a guide path (at construction or reset) '
+                             'or a guide_planner')
         cfg = self.config
         g = prepare_guide(terrain, guide, goal)
         self.guide = g
@@ -268,7 +282,9 @@ class GuidedAPFStepper:
             px, py = float(position[0]), float(position[1])
             if px != self._x or py != self._y:
                 self._x, self._y = px, py
-                self._s, self._i, _, _ = self._project_local(px, py)
+                self._s, self._i = self._project_global(px, py)
+                if self._status is StepStatus.REACHED and not self._finish_if_at_goal():
+                    self._status = StepStatus.RUNNING
         if velocity is not None:
             self._wx, self._wy = float(velocity[0]), float(velocity[1])
         if self._status is not StepStatus.RUNNING:
@@ -352,12 +368,12 @@ class GuidedAPFPlanner(StepperPlanner):
     guide_planner: ClassVar[str] = ''
 
     def make_stepper(self, guide: np.ndarray | None = None) -> GuidedAPFStepper:
-        """A tracker; without a guide here, pass one to ``reset(..., guide=)``."""
-        return GuidedAPFStepper(self.config, guide=guide)
+        """A tracker of ``guide``; without one, each reset plans it with ``guide_planner``."""
+        return GuidedAPFStepper(self.config, guide=guide, guide_planner=self.guide_planner)
 
     def plan_guide(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
                    seed: int = 0) -> PlanResult:
-        """The global guide this planner tracks (what a node passes to the stepper's reset)."""
+        """The global guide this planner tracks."""
         from . import make_planner  # the registry imports this module lazily
         return make_planner(self.guide_planner).plan(terrain, start, goal, seed=seed)
 
