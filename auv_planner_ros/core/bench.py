@@ -462,10 +462,16 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
             with _thread_limit(threads), ProcessPoolExecutor(
                     max_workers=workers, mp_context=ctx, initializer=_init_worker,
                     initargs=(init_arg,)) as pool:
-                futs = [pool.submit(_run_task, p, sc, seed_list, goal_tolerance)
-                        for p, sc in tasks]
+                futs = {pool.submit(_run_task, p, sc, seed_list, goal_tolerance): (p, sc)
+                        for p, sc in tasks}
                 for fut in as_completed(futs):
-                    outcomes.append(fut.result())
+                    try:
+                        outcomes.append(fut.result())
+                    except Exception as e:  # noqa: BLE001 - a worker died (crash, OOM)
+                        p, sc = futs[fut]
+                        why = f'error: worker process failed: {type(e).__name__}: {e}'
+                        outcomes.append(_TaskOutcome(p, sc.name, [
+                            _failed_row(p, sc, s, why, math.nan) for s in seed_list], {}))
                     bar.update(seeds)
     finally:
         bar.close()

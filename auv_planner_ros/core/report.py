@@ -132,7 +132,7 @@ def _mean(values: Iterable[float]) -> float:
 def _cell(rows: Sequence[BenchRow]) -> CellStats:
     ok = [r for r in rows if r.success]
     with_path = [r for r in rows if r.n_points > 0]
-    times = [r.time_s for r in rows]
+    times = [r.time_s for r in rows if math.isfinite(r.time_s)]
     clear = [r.min_clearance for r in with_path if math.isfinite(r.min_clearance)]
     return CellStats(
         n=len(rows),
@@ -308,13 +308,15 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
              'the times.')
     L.append('')
     head = ['Planner', 'Success', 'Optimality (octile)', 'Optimality (any-angle)',
-            'Turning (rad)', 'Max turn (rad)', 'Min clearance (cells)', 'Warm-up (s)', 'Runs']
+            'Turning (rad)', 'Max turn (rad)', 'Min clearance (cells)', 'Warm-up (s)', 'Runs',
+            'Seed-dependent']
     body = []
     for p, c in table1_rows(results):
         body.append([_name(p), f'{100 * c.success_rate:.0f} %', _f_num(c.optimality),
                      _f_num(c.optimality_any_angle), _f_num(c.turning, 2),
                      _f_num(c.max_turn, 2), _f_num(c.min_clearance, 2),
-                     _f_time(results.warmup.get(p, math.nan)), str(c.n)])
+                     _f_time(results.warmup.get(p, math.nan)), str(c.n),
+                     _seed_dependent(results, p)])
     L += _md_table(head, body)
     L.append('')
 
@@ -347,6 +349,32 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                          _pair(_f_rate(c.collision_rate), _f_rate(pc)),
                          f'{100 * c.success_rate:.0f} %'])
         L += _md_table(head, body)
+        L.append('')
+
+    # ---- every planner per scenario
+    L.append('## Every planner per scenario')
+    L.append('')
+    L.append('Ours only (the paper gives per-scenario figures for the five rows above). '
+             'Length over successful runs; a cell with no successful run shows the success '
+             'rate instead.')
+    L.append('')
+    for title, fmt in (('Length (cells)', None), ('Time (s, median)', _f_time),
+                       ('Collision rate', _f_rate)):
+        L.append(f'**{title}**')
+        L.append('')
+        body = []
+        for p in results.planners:
+            cells = [_name(p)]
+            for s in scen:
+                c = summ.get((p, s))
+                if c is None:
+                    cells.append('—')
+                elif fmt is None:
+                    cells.append(_f_len(c.length) if c.success_rate > 0 else '0 % success')
+                else:
+                    cells.append(fmt(c.time_s if fmt is _f_time else c.collision_rate))
+            body.append(cells)
+        L += _md_table(['Planner'] + scen, body)
         L.append('')
 
     # ---- bounds
@@ -455,6 +483,19 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         L.append(f'- Command: `{meta["command"]}`')
     L.append('')
     return '\n'.join(L)
+
+
+def _seed_dependent(results: BenchResults, planner: str) -> str:
+    """'yes' when some scenario's runs differ across seeds (a stochastic planner)."""
+    seeds = {r.seed for r in results.rows_for(planner)}
+    if len(seeds) < 2:
+        return '—'
+    for sc in results.scenarios:
+        lengths = {round(r.length, 6) for r in results.rows_for(planner, sc.name)
+                   if math.isfinite(r.length)}
+        if len(lengths) > 1:
+            return 'yes'
+    return 'no'
 
 
 def _workers(n: int) -> str:
