@@ -278,8 +278,8 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         c = avg[p]
         body.append([
             _name(p),
-            _pair(_f_len(c.length), _f_len(_paper_table1(paper, p, 'length')),
-                  (p, 'average') in flagged),
+            _pair(_f_len(c.length) + _partial(c, len(scen)),
+                  _f_len(_paper_table1(paper, p, 'length')), (p, 'average') in flagged),
             _pair(_f_smooth(c.smoothness), _f_smooth(_paper_table1(paper, p, 'smoothness'))),
             _pair(_f_rate(c.collision_rate),
                   _f_rate(_paper_table1(paper, p, 'collision_rate'))),
@@ -298,6 +298,9 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                               if c.collision_rate == 0) or 'none') + '.')
         L.append('')
 
+    L.append('Length, smoothness and turning average the successful runs; "(k/n sc.)" marks '
+             'an average over only the k scenarios where the planner reached the goal.')
+    L.append('')
     L.append('### Table 1, continued: what the paper did not report')
     L.append('')
     L.append('Optimality = length / the scenario\'s shortest safe length: *octile* is A*\'s '
@@ -483,6 +486,12 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         L.append(f'- Command: `{meta["command"]}`')
     L.append('')
     return '\n'.join(L)
+
+
+def _partial(c: CellStats, n_scenarios: int) -> str:
+    """A mark on an average that covers only the scenarios with a successful run."""
+    k = c.scenarios_with_success
+    return f' ({k}/{n_scenarios} sc.)' if 0 < k < n_scenarios else ''
 
 
 def _seed_dependent(results: BenchResults, planner: str) -> str:
