@@ -30,8 +30,9 @@ The force terms are small pure functions (``attraction``, ``repulsion``, ``apf_f
 ST-Transformer) import; their names and signatures are stable. They take a ``cfg`` that is an
 :class:`APFConfig` or any object with the attributes they read (listed per function).
 
-Internally the stepper keeps its state as Python floats and calls scalar kernels (the same
-ones the public functions wrap), so a step allocates only its outputs.
+Internally a step is one call of a compiled kernel built from the same compiled force terms
+the public functions wrap (``attraction_xy``, ``repulsion_xy``), so it allocates only its
+outputs.
 """
 from __future__ import annotations
 
@@ -47,7 +48,8 @@ from ..terrain import Terrain
 from .base import StepOutcome, StepperPlanner, StepStatus
 
 __all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
-           'StagnationDetector', 'RepulsionField', 'APFStepper', 'APFPlanner']
+           'StagnationDetector', 'RepulsionField', 'attraction_xy', 'repulsion_xy', 'APFStepper',
+           'APFPlanner']
 
 
 @dataclass(frozen=True)
@@ -81,9 +83,10 @@ class APFConfig:
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
 
-# --------------------------------------------------------------------------- scalar kernels
-def _attraction_xy(px: float, py: float, gx: float, gy: float, d_th: float,
-                   gain_far: float) -> tuple[float, float]:
+# --------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, nogil=True)
+def attraction_xy(px, py, gx, gy, d_th, gain_far):
+    """F_att at (px, py) towards (gx, gy) as two floats, compiled (see :func:`attraction`)."""
     ax = gx - px
     ay = gy - py
     if math.hypot(ax, ay) > d_th:
@@ -94,9 +97,9 @@ def _attraction_xy(px: float, py: float, gx: float, gy: float, d_th: float,
 class RepulsionField:
     """grad Z of a terrain, bilinear at any point, amplified where the nearest cell is unsafe.
 
-    Holds references to the terrain's cached arrays and the grid limits, so building one costs
-    nothing and a lookup is a handful of scalar operations. ``at(x, y)`` equals
-    ``Terrain.gradient_at`` (same clamping at the grid edge), times ``gain`` on unsafe cells.
+    Holds references to the terrain's cached arrays, so building one costs nothing; a lookup is
+    one call of the compiled :func:`repulsion_xy`. ``at(x, y)`` equals ``Terrain.gradient_at``
+    (same clamping at the grid edge), times ``gain`` on unsafe cells.
     """
 
     __slots__ = ('gx', 'gy', 'unsafe', 'gain')
@@ -107,13 +110,15 @@ class RepulsionField:
         self.gain = float(gain)
 
     def at(self, px: float, py: float) -> tuple[float, float]:
-        return _gradient_at(self.gx, self.gy, self.unsafe, self.gain, px, py)
+        return repulsion_xy(self.gx, self.gy, self.unsafe, self.gain, px, py)
 
 
 @njit(cache=True, nogil=True)
-def _gradient_at(gx, gy, unsafe, gain, px, py):
-    """Bilinear (gx, gy) at (px, py), clamped like ``Terrain.gradient_at``; times ``gain``
-    where the nearest cell is unsafe. Compiled: it is most of an APF step's arithmetic."""
+def repulsion_xy(gx, gy, unsafe, gain, px, py):
+    """F_rep at (px, py) as two floats, compiled (callable from other numba kernels).
+
+    Bilinear (gx, gy) = grad Z, clamped at the grid edge like ``Terrain.gradient_at``, times
+    ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``)."""
     h, w = gx.shape
     x = min(max(px, 0.0), w - 1.0)
     y = min(max(py, 0.0), h - 1.0)
@@ -141,8 +146,8 @@ def attraction(p: Sequence[float], goal: Sequence[float], cfg: Any) -> np.ndarra
 
     Reads ``cfg.d_th`` and ``cfg.att_gain_far``. Not yet weighted by lambda_att.
     """
-    ax, ay = _attraction_xy(float(p[0]), float(p[1]), float(goal[0]), float(goal[1]),
-                            cfg.d_th, cfg.att_gain_far)
+    ax, ay = attraction_xy(float(p[0]), float(p[1]), float(goal[0]), float(goal[1]),
+                           float(cfg.d_th), float(cfg.att_gain_far))
     return np.array((ax, ay))
 
 
@@ -249,89 +254,121 @@ class StagnationDetector:
 
 
 # --------------------------------------------------------------------------- stepper
+@njit(cache=True, nogil=True)
+def _apf_step(grad_x, grad_y, unsafe, state, params):
+    """The law of one step; updates ``state`` = [x, y, wx, wy, goal x, goal y] in place.
+
+    ``params`` = [lambda_att, lambda_rep, rep_gain_above_tau, beta, eta, d_th, att_gain_far].
+    Returns [x, y, wx, wy, f_att, f_rep, f_apf] (10 floats), w = eta v in cells/step.
+    """
+    x = state[0]
+    y = state[1]
+    ax, ay = attraction_xy(x, y, state[4], state[5], params[5], params[6])
+    rx, ry = repulsion_xy(grad_x, grad_y, unsafe, params[2], x, y)
+    fx = params[0] * ax - params[1] * rx
+    fy = params[0] * ay - params[1] * ry
+    # v <- beta v + (1 - beta) F_hat, carried as w = eta v so that p <- p + w.
+    n = math.hypot(fx, fy)
+    k = (1.0 - params[3]) * params[4] / n if n > 0.0 else 0.0
+    wx = params[3] * state[2] + k * fx
+    wy = params[3] * state[3] + k * fy
+    h, w = unsafe.shape
+    x = min(max(x + wx, 0.0), w - 1.0)
+    y = min(max(y + wy, 0.0), h - 1.0)
+    state[0] = x
+    state[1] = y
+    state[2] = wx
+    state[3] = wy
+    out = np.empty(10)
+    out[0] = x
+    out[1] = y
+    out[2] = wx
+    out[3] = wy
+    out[4] = ax
+    out[5] = ay
+    out[6] = rx
+    out[7] = ry
+    out[8] = fx
+    out[9] = fy
+    return out
+
+
 class APFStepper:
     """The paper's APF law advanced one step at a time (the :class:`Stepper` protocol).
 
     State: position p (cells) and velocity ``eta * v`` (cells/step, the displacement of the
     last step; kept in this form so that feeding a step's outputs back in is exact). Positions
-    are clamped to the grid. Status: REACHED once within ``goal_reach`` of the goal, STUCK when
-    stagnation recurs after ``max_perturbations`` kicks.
+    are clamped to the grid. Status: REACHED once within ``goal_reach`` of the goal (RUNNING
+    again if a supplied position is farther), STUCK when stagnation recurs after
+    ``max_perturbations`` kicks. The law is one compiled call; stagnation and the seeded kicks
+    stay in Python.
     """
 
     def __init__(self, config: APFConfig | None = None) -> None:
-        self.config = config if config is not None else APFConfig()
-        self.step_size = float(self.config.eta)
-        self._field: RepulsionField | None = None
-        self._stag = StagnationDetector(self.config.stagnation_window,
-                                        self.config.stagnation_var)
+        self.config = c = config if config is not None else APFConfig()
+        self.step_size = float(c.eta)
+        self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
+                                 c.eta, c.d_th, c.att_gain_far])
+        self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
         self._status = StepStatus.RUNNING
-        self._x = self._y = self._wx = self._wy = 0.0
-        self._gx = self._gy = 0.0
+        self._state = np.zeros(6)
+        self._terrain: Terrain | None = None
         self._forces: dict[str, np.ndarray] = {}
         self._steps = self._kicks = self._stagnations = 0
 
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0) -> None:
-        cfg = self.config
-        self._field = RepulsionField(terrain, cfg.rep_gain_above_tau)
+        self._terrain = terrain
+        self._grad_x, self._grad_y = terrain.gradient
+        self._unsafe = terrain.unsafe_u8
         self._xmax = terrain.width - 1.0
         self._ymax = terrain.height - 1.0
-        self._x, self._y = float(start[0]), float(start[1])
-        self._gx, self._gy = float(goal[0]), float(goal[1])
-        self._wx = self._wy = 0.0
+        st = self._state
+        st[:] = (float(start[0]), float(start[1]), 0.0, 0.0, float(goal[0]), float(goal[1]))
         self._rng = np.random.default_rng(seed)
         self._stag.reset()
         self._steps = self._kicks = self._stagnations = 0
         self._forces = {}
-        self._status = (StepStatus.REACHED if math.hypot(self._gx - self._x, self._gy - self._y)
-                        <= cfg.goal_reach else StepStatus.RUNNING)
+        self._status = (StepStatus.REACHED if self._goal_distance() <= self.config.goal_reach
+                        else StepStatus.RUNNING)
+
+    def _goal_distance(self) -> float:
+        st = self._state
+        return math.hypot(st[4] - st[0], st[5] - st[1])
 
     def step(self, position: Sequence[float] | None = None,
              velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._field is None:
+        if self._terrain is None:
             raise RuntimeError('APFStepper.step() called before reset()')
+        cfg = self.config
+        st = self._state
         if position is not None:
-            self._x, self._y = float(position[0]), float(position[1])
-            if (self._status is StepStatus.REACHED and math.hypot(
-                    self._gx - self._x, self._gy - self._y) > self.config.goal_reach):
+            st[0], st[1] = float(position[0]), float(position[1])
+            if self._status is StepStatus.REACHED and self._goal_distance() > cfg.goal_reach:
                 self._status = StepStatus.RUNNING   # moved away from the goal again
         if velocity is not None:
-            self._wx, self._wy = float(velocity[0]), float(velocity[1])
+            st[2], st[3] = float(velocity[0]), float(velocity[1])
         if self._status is not StepStatus.RUNNING:
             return StepOutcome(self.position, self.velocity, self._status, self._forces)
-        cfg = self.config
-        x, y = self._x, self._y
-        ax, ay = _attraction_xy(x, y, self._gx, self._gy, cfg.d_th, cfg.att_gain_far)
-        rx, ry = self._field.at(x, y)
-        fx = cfg.lambda_att * ax - cfg.lambda_rep * rx
-        fy = cfg.lambda_att * ay - cfg.lambda_rep * ry
-        n = math.hypot(fx, fy)
-        # v <- beta v + (1 - beta) F_hat, carried as w = eta v so that p <- p + w.
-        k = (1.0 - cfg.beta) * cfg.eta / n if n > 0.0 else 0.0
-        wx = cfg.beta * self._wx + k * fx
-        wy = cfg.beta * self._wy + k * fy
-        x = min(max(x + wx, 0.0), self._xmax)
-        y = min(max(y + wy, 0.0), self._ymax)
+        out = _apf_step(self._grad_x, self._grad_y, self._unsafe, st, self._params)
         self._steps += 1
-        status = StepStatus.RUNNING
-        if math.hypot(self._gx - x, self._gy - y) <= cfg.goal_reach:
-            status = StepStatus.REACHED
-        elif self._stag.push_xy(x, y):
+        if self._goal_distance() <= cfg.goal_reach:
+            self._status = StepStatus.REACHED
+        elif self._stag.push_xy(out[0], out[1]):
             self._stagnations += 1
             if self._kicks >= cfg.max_perturbations:
-                status = StepStatus.STUCK
+                self._status = StepStatus.STUCK
             else:
                 # §3.4: a small random perturbation to leave the local minimum.
                 self._kicks += 1
                 a = self._rng.uniform(0.0, 2.0 * math.pi)
-                x = min(max(x + cfg.perturbation * math.cos(a), 0.0), self._xmax)
-                y = min(max(y + cfg.perturbation * math.sin(a), 0.0), self._ymax)
-        self._x, self._y, self._wx, self._wy = x, y, wx, wy
-        self._status = status
+                st[0] = out[0] = min(max(out[0] + cfg.perturbation * math.cos(a), 0.0),
+                                     self._xmax)
+                st[1] = out[1] = min(max(out[1] + cfg.perturbation * math.sin(a), 0.0),
+                                     self._ymax)
         # One fresh buffer per step, handed out as views: the caller may keep them.
-        b = np.array((x, y, wx, wy, ax, ay, rx, ry, fx, fy))
-        self._forces = {'f_att': b[4:6], 'f_rep': b[6:8], 'f_apf': b[8:10]}
-        return StepOutcome(b[0:2], b[2:4], status, self._forces)
+        self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10]}
+        return StepOutcome(out[0:2], out[2:4], self._status, self._forces)
 
     @property
     def status(self) -> StepStatus:
@@ -339,12 +376,12 @@ class APFStepper:
 
     @property
     def position(self) -> np.ndarray:
-        return np.array((self._x, self._y))
+        return self._state[0:2].copy()
 
     @property
     def velocity(self) -> np.ndarray:
         """eta * v: the last step's displacement, cells/step."""
-        return np.array((self._wx, self._wy))
+        return self._state[2:4].copy()
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:

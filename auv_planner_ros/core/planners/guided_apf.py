@@ -32,12 +32,13 @@ import math
 from typing import Any, ClassVar, Sequence
 
 import numpy as np
+from numba import njit
 
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
 from ..params import param
 from ..terrain import Terrain
-from .base import PlanResult, StepOutcome, StepperPlanner, StepStatus, failure, rollout
-from .apf import RepulsionField, StagnationDetector
+from .base import failure, PlanResult, rollout, StepOutcome, StepperPlanner, StepStatus
+from .apf import repulsion_xy, StagnationDetector
 
 __all__ = ['GuidedAPFConfig', 'GuidedAPFStepper', 'GuidedAPFPlanner', 'APFAStarPlanner',
            'ThetaStarAPFPlanner', 'prepare_guide']
@@ -110,6 +111,167 @@ def prepare_guide(terrain: Terrain, guide: np.ndarray, goal: Sequence[float]) ->
     return np.ascontiguousarray(p)
 
 
+# --------------------------------------------------------------------------- compiled kernels
+# The tracking law of one step, compiled: its guide walk, projection and line-of-sight tests
+# are most of a step's work. ``guide`` is a prepared guide with at least two vertices, ``cum``
+# its arc lengths; the cursor is (s, i): arc length and the segment it lies on.
+_STEP_APF, _STEP_REJECTED, _STEP_FORCED, _STEP_BLOCKED, _STEP_REACHED = 0, 1, 2, 4, 8
+
+
+@njit(cache=True, nogil=True)
+def _guide_point(guide, cum, s, i):
+    """Guide point at arc length s (clamped to the end), walking forward from segment i.
+
+    The cursor only advances, so the walk is amortised O(1) per step; the points equal
+    ``core.geometry.point_at``'s."""
+    n = guide.shape[0]
+    if s >= cum[n - 1]:
+        return guide[n - 1, 0], guide[n - 1, 1], n - 2
+    while i < n - 2 and cum[i + 1] <= s:
+        i += 1
+    seg = cum[i + 1] - cum[i]
+    u = (s - cum[i]) / seg if seg > 0.0 else 0.0
+    return (guide[i, 0] + u * (guide[i + 1, 0] - guide[i, 0]),
+            guide[i, 1] + u * (guide[i + 1, 1] - guide[i, 1]), i)
+
+
+@njit(cache=True, nogil=True)
+def _project_ahead(guide, cum, s0, i0, s_hi, x, y):
+    """Nearest guide point to (x, y) among arc lengths [s0, ~s_hi]: (s, i, qx, qy), s >= s0."""
+    bx, by, bi = _guide_point(guide, cum, s0, i0)
+    best_s = s0
+    best_d = (bx - x) ** 2 + (by - y) ** 2
+    j = bi
+    while j < guide.shape[0] - 1 and cum[j] <= s_hi:
+        seg = cum[j + 1] - cum[j]
+        if seg > 0.0:
+            ax = guide[j, 0]
+            ay = guide[j, 1]
+            dx = guide[j + 1, 0] - ax
+            dy = guide[j + 1, 1] - ay
+            t = ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)
+            t_lo = (s0 - cum[j]) / seg if cum[j] < s0 else 0.0
+            t = 1.0 if t > 1.0 else (t_lo if t < t_lo else t)
+            qx = ax + t * dx
+            qy = ay + t * dy
+            d = (qx - x) ** 2 + (qy - y) ** 2
+            if d < best_d:
+                best_d = d
+                best_s = cum[j] + t * seg
+                bi = j
+                bx = qx
+                by = qy
+        j += 1
+    return best_s, bi, bx, by
+
+
+@njit(cache=True, nogil=True)
+def _at_goal(blocked, guide, x, y, reach):
+    n = guide.shape[0]
+    gx = guide[n - 1, 0]
+    gy = guide[n - 1, 1]
+    return (math.hypot(gx - x, gy - y) <= reach
+            and segment_is_free(blocked, x, y, gx, gy))
+
+
+@njit(cache=True, nogil=True)
+def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
+    """One step of the tracking law; updates ``state`` = [x, y, wx, wy, s, i] in place.
+
+    ``params`` = [lambda_att, lambda_rep, rep_gain_above_tau, beta, eta, lookahead,
+    goal_reach]. Returns (out, code): out = [x, y, wx, wy, f_att, f_rep, f_apf, target]
+    (12 floats), code = one of _STEP_APF/_REJECTED/_FORCED, plus _BLOCKED and _REACHED bits.
+    """
+    x = state[0]
+    y = state[1]
+    wx = state[2]
+    wy = state[3]
+    s = state[4]
+    i = int(state[5])
+    lam_att = params[0]
+    lam_rep = params[1]
+    beta = params[3]
+    eta = params[4]
+    look = params[5]
+    n = guide.shape[0]
+    length = cum[n - 1]
+    # The paper's APF with the attraction to the look-ahead point (apf.attraction/repulsion).
+    qx, qy, _ = _guide_point(guide, cum, s + look, i)
+    ax = qx - x
+    ay = qy - y
+    rx, ry = repulsion_xy(grad_x, grad_y, blocked, params[2], x, y)
+    fx = lam_att * ax - lam_rep * rx
+    fy = lam_att * ay - lam_rep * ry
+    norm = math.hypot(fx, fy)
+    k = (1.0 - beta) * eta / norm if norm > 0.0 else 0.0
+    wx = beta * wx + k * fx
+    wy = beta * wy + k * fy
+    nx = x + wx
+    ny = y + wy
+    s2 = s
+    i2 = i
+    code = _STEP_FORCED if forced else _STEP_APF
+    if not forced:
+        if not segment_is_free(blocked, x, y, nx, ny):
+            code = _STEP_REJECTED
+        else:
+            s2, i2, px, py = _project_ahead(guide, cum, s, i, s + look + 2.0 * eta, nx, ny)
+            if not segment_is_free(blocked, nx, ny, px, py):
+                code = _STEP_REJECTED
+    if code != _STEP_APF:
+        # Move along the guide instead, to the first visible of: the guide point eta further,
+        # the next guide vertex, the cursor point itself.
+        s1 = min(s + eta, length)
+        px, py, i1 = _guide_point(guide, cum, s1, i)
+        nxt = i + 1
+        if segment_is_free(blocked, x, y, px, py):
+            nx, ny, s2, i2 = px, py, s1, i1
+        elif cum[nxt] < s1 and segment_is_free(blocked, x, y, guide[nxt, 0], guide[nxt, 1]):
+            nx, ny, s2, i2 = guide[nxt, 0], guide[nxt, 1], cum[nxt], min(nxt, n - 2)
+        else:
+            px, py, i1 = _guide_point(guide, cum, s, i)
+            if segment_is_free(blocked, x, y, px, py):
+                nx, ny, s2, i2 = px, py, s, i1
+            else:
+                # Only from a supplied position that does not see the guide: stay put.
+                nx, ny, s2, i2 = x, y, s, i
+                code += _STEP_BLOCKED
+        # The vehicle moved along the guide: carry that motion, capped at one step.
+        wx = nx - x
+        wy = ny - y
+        m = math.hypot(wx, wy)
+        if m > eta:
+            wx *= eta / m
+            wy *= eta / m
+    if _at_goal(blocked, guide, nx, ny, params[6]):
+        nx = guide[n - 1, 0]
+        ny = guide[n - 1, 1]
+        s2 = length
+        i2 = n - 2
+        code += _STEP_REACHED
+    state[0] = nx
+    state[1] = ny
+    state[2] = wx
+    state[3] = wy
+    state[4] = s2
+    state[5] = i2
+    out = np.empty(12)
+    out[0] = nx
+    out[1] = ny
+    out[2] = wx
+    out[3] = wy
+    out[4] = ax
+    out[5] = ay
+    out[6] = rx
+    out[7] = ry
+    out[8] = fx
+    out[9] = fy
+    out[10] = qx
+    out[11] = qy
+    return out, code
+
+
+# --------------------------------------------------------------------------- stepper
 class GuidedAPFStepper:
     """APF tracking a collision-free guide path, one step at a time (the Stepper protocol).
 
@@ -121,7 +283,8 @@ class GuidedAPFStepper:
     A position supplied to ``step`` that differs from the stepper's own re-projects the cursor
     onto the nearest point of the whole guide (a vehicle may lag behind the cursor). The
     never-unsafe guarantee assumes such positions see the guide; no step can be made safe
-    from inside unsafe terrain.
+    from inside unsafe terrain. The status is REACHED on arrival; the law never declares
+    itself STUCK (the guide always offers a next step), the step budget bounds an episode.
     """
 
     def __init__(self, config: GuidedAPFConfig | None = None, *,
@@ -130,13 +293,16 @@ class GuidedAPFStepper:
         self.step_size = float(self.config.eta)
         self._guide_in = None if guide is None else as_path(guide)
         self.guide_planner = guide_planner
-        self._stag = StagnationDetector(self.config.stagnation_window,
-                                        self.config.stagnation_var)
+        c = self.config
+        self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
+                                 c.eta, c.lookahead, c.goal_reach])
+        self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
         self._status = StepStatus.RUNNING
-        self._field: RepulsionField | None = None
+        self._state = np.zeros(6)
+        self._terrain: Terrain | None = None
         self._forces: dict[str, np.ndarray] = {}
-        self._x = self._y = self._wx = self._wy = 0.0
         self._steps = self._fallbacks = self._forced = self._stagnations = self._blocked = 0
+        self._force_left = 0
 
     # ----------------------------------------------------------------- set-up
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
@@ -155,30 +321,19 @@ class GuidedAPFStepper:
         if guide is None:
             raise ValueError('GuidedAPFStepper needs a guide path (at construction or reset) '
                              'or a guide_planner')
-        cfg = self.config
         g = prepare_guide(terrain, guide, goal)
         self.guide = g
+        # The kernels walk segments: a one-point guide (start == goal) becomes a null segment.
+        self._g2 = np.ascontiguousarray(g if len(g) > 1 else np.vstack([g, g]))
+        self._cum = arc_lengths(self._g2)
+        self._length = float(self._cum[-1])
+        self._terrain = terrain
         self._blocked_u8 = terrain.unsafe_u8
-        self._field = RepulsionField(terrain, cfg.rep_gain_above_tau)
-        self._gxs = g[:, 0].tolist()
-        self._gys = g[:, 1].tolist()
-        cum = arc_lengths(g)
-        self._cum = cum.tolist()
-        self._length = float(cum[-1])
-        self._nseg = max(len(g) - 1, 1)
-        d = np.diff(g, axis=0) if len(g) > 1 else np.zeros((1, 2))
-        len2 = np.einsum('ij,ij->i', d, d)
-        self._dxs = d[:, 0].tolist()
-        self._dys = d[:, 1].tolist()
-        self._inv2 = np.where(len2 > 0, 1.0 / np.where(len2 > 0, len2, 1.0), 0.0).tolist()
-        if len(g) == 1:
-            self._gxs.append(self._gxs[0])
-            self._gys.append(self._gys[0])
-            self._cum.append(0.0)
-        self._goal = (float(g[-1, 0]), float(g[-1, 1]))
-        self._x, self._y = float(start[0]), float(start[1])
-        self._wx = self._wy = 0.0
-        self._s, self._i = self._project_global(self._x, self._y)
+        self._grad_x, self._grad_y = terrain.gradient
+        st = self._state
+        st[0], st[1] = float(start[0]), float(start[1])
+        st[2] = st[3] = 0.0
+        st[4], st[5] = self._project_global(st[0], st[1])
         self._stag.reset()
         self._force_left = 0
         self._steps = self._fallbacks = self._forced = self._stagnations = self._blocked = 0
@@ -188,9 +343,7 @@ class GuidedAPFStepper:
 
     def _project_global(self, x: float, y: float) -> tuple[float, int]:
         """Arc length and segment of the guide point nearest to (x, y), over the whole guide."""
-        g = self.guide
-        if len(g) == 1:
-            return 0.0, 0
+        g = self._g2
         a = g[:-1]
         d = np.diff(g, axis=0)
         len2 = np.einsum('ij,ij->i', d, d)
@@ -200,75 +353,11 @@ class GuidedAPFStepper:
         j = int(np.argmin(np.hypot(q[:, 0] - x, q[:, 1] - y)))
         return float(self._cum[j] + t[j] * math.sqrt(len2[j])), j
 
-    # ----------------------------------------------------------------- guide walking
-    def _point(self, s: float, i: int) -> tuple[float, float, int]:
-        """Guide point at arc length s (clamped), walking forward from segment i.
-
-        Incremental and scalar on purpose: the cursor only advances, so this is amortised O(1)
-        per step and allocation free; ``core.geometry.point_at`` gives the same points.
-        """
-        cum = self._cum
-        if s >= self._length:
-            return self._goal[0], self._goal[1], self._nseg - 1
-        while i < self._nseg - 1 and cum[i + 1] <= s:
-            i += 1
-        u = (s - cum[i]) * math.sqrt(self._inv2[i]) if self._inv2[i] > 0.0 else 0.0
-        return self._gxs[i] + u * self._dxs[i], self._gys[i] + u * self._dys[i], i
-
-    def _project_local(self, x: float, y: float) -> tuple[float, int, float, float]:
-        """Nearest guide point to (x, y) with arc length in [s, s + lookahead + 2 eta]:
-        (s', segment, qx, qy), s' >= s."""
-        cum = self._cum
-        s0 = self._s
-        s_hi = s0 + self.config.lookahead + 2.0 * self.config.eta
-        best_s, best_i = s0, self._i
-        bx, by, _ = self._point(s0, self._i)
-        best_d = (bx - x) ** 2 + (by - y) ** 2
-        j = self._i
-        while j < self._nseg and cum[j] <= s_hi:
-            inv2 = self._inv2[j]
-            if inv2 > 0.0:
-                ax = self._gxs[j]
-                ay = self._gys[j]
-                dx = self._dxs[j]
-                dy = self._dys[j]
-                t = ((x - ax) * dx + (y - ay) * dy) * inv2
-                seg_len = cum[j + 1] - cum[j]
-                t_lo = (s0 - cum[j]) / seg_len if cum[j] < s0 else 0.0
-                t = 1.0 if t > 1.0 else (t_lo if t < t_lo else t)
-                qx = ax + t * dx
-                qy = ay + t * dy
-                dd = (qx - x) ** 2 + (qy - y) ** 2
-                if dd < best_d:
-                    best_d, best_s, best_i, bx, by = dd, cum[j] + t * seg_len, j, qx, qy
-            j += 1
-        return best_s, best_i, bx, by
-
-    def _fallback(self, x: float, y: float) -> tuple[float, float, float, int]:
-        """A step along the guide that is visible from (x, y): (x', y', s', segment)."""
-        blocked = self._blocked_u8
-        s1 = min(self._s + self.config.eta, self._length)
-        px, py, i = self._point(s1, self._i)
-        if segment_is_free(blocked, x, y, px, py):
-            return px, py, s1, i
-        nxt = self._i + 1
-        if self._cum[nxt] < s1:
-            vx, vy = self._gxs[nxt], self._gys[nxt]
-            if segment_is_free(blocked, x, y, vx, vy):
-                return vx, vy, self._cum[nxt], min(nxt, self._nseg - 1)
-        px, py, i = self._point(self._s, self._i)
-        if segment_is_free(blocked, x, y, px, py):
-            return px, py, self._s, i
-        # Only reachable from an externally supplied position that does not see the guide.
-        self._blocked += 1
-        return x, y, self._s, self._i
-
     def _finish_if_at_goal(self) -> bool:
-        gx, gy = self._goal
-        if (math.hypot(gx - self._x, gy - self._y) <= self.config.goal_reach
-                and segment_is_free(self._blocked_u8, self._x, self._y, gx, gy)):
-            self._x, self._y = gx, gy
-            self._s, self._i = self._length, self._nseg - 1
+        st = self._state
+        if _at_goal(self._blocked_u8, self._g2, st[0], st[1], self.config.goal_reach):
+            st[0], st[1] = self._g2[-1]
+            st[4], st[5] = self._length, len(self._g2) - 2
             self._status = StepStatus.REACHED
             return True
         return False
@@ -276,59 +365,42 @@ class GuidedAPFStepper:
     # ----------------------------------------------------------------- stepping
     def step(self, position: Sequence[float] | None = None,
              velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._field is None:
+        if self._terrain is None:
             raise RuntimeError('GuidedAPFStepper.step() called before reset()')
+        st = self._state
         if position is not None:
             px, py = float(position[0]), float(position[1])
-            if px != self._x or py != self._y:
-                self._x, self._y = px, py
-                self._s, self._i = self._project_global(px, py)
+            if px != st[0] or py != st[1]:
+                st[0], st[1] = px, py
+                st[4], st[5] = self._project_global(px, py)
                 if self._status is StepStatus.REACHED and not self._finish_if_at_goal():
                     self._status = StepStatus.RUNNING
         if velocity is not None:
-            self._wx, self._wy = float(velocity[0]), float(velocity[1])
+            st[2], st[3] = float(velocity[0]), float(velocity[1])
         if self._status is not StepStatus.RUNNING:
             return StepOutcome(self.position, self.velocity, self._status, self._forces)
-        cfg = self.config
-        x, y = self._x, self._y
-        qx, qy, _ = self._point(self._s + cfg.lookahead, self._i)
-        ax, ay = qx - x, qy - y
-        rx, ry = self._field.at(x, y)
-        fx = cfg.lambda_att * ax - cfg.lambda_rep * rx
-        fy = cfg.lambda_att * ay - cfg.lambda_rep * ry
-        n = math.hypot(fx, fy)
-        k = (1.0 - cfg.beta) * cfg.eta / n if n > 0.0 else 0.0
-        wx = cfg.beta * self._wx + k * fx
-        wy = cfg.beta * self._wy + k * fy
-        nx, ny = x + wx, y + wy
-        ok = self._force_left == 0
-        if ok:
-            ok = segment_is_free(self._blocked_u8, x, y, nx, ny)
-            if ok:
-                s, i, px, py = self._project_local(nx, ny)
-                ok = segment_is_free(self._blocked_u8, nx, ny, px, py)
-            if not ok:
-                self._fallbacks += 1
-        else:
+        forced = self._force_left > 0
+        if forced:
             self._force_left -= 1
-            self._forced += 1
-        if not ok:
-            nx, ny, s, i = self._fallback(x, y)
-            # The vehicle moved along the guide: carry that motion, capped at one step.
-            wx, wy = nx - x, ny - y
-            m = math.hypot(wx, wy)
-            if m > cfg.eta:
-                wx *= cfg.eta / m
-                wy *= cfg.eta / m
-        self._x, self._y, self._wx, self._wy = nx, ny, wx, wy
-        self._s, self._i = s, i
+        out, code = _track_step(self._blocked_u8, self._grad_x, self._grad_y, self._g2,
+                                self._cum, st, self._params, forced)
         self._steps += 1
-        if not self._finish_if_at_goal() and self._stag.push_xy(nx, ny):
+        kind = code & 3
+        if kind == _STEP_REJECTED:
+            self._fallbacks += 1
+        elif kind == _STEP_FORCED:
+            self._forced += 1
+        if code & _STEP_BLOCKED:
+            self._blocked += 1
+        if code & _STEP_REACHED:
+            self._status = StepStatus.REACHED
+        elif self._stag.push_xy(out[0], out[1]):
+            # §3.4's stagnation test; the way out is the guide, for one window.
             self._stagnations += 1
-            self._force_left = cfg.stagnation_window
-        b = np.array((self._x, self._y, wx, wy, ax, ay, rx, ry, fx, fy, qx, qy))
-        self._forces = {'f_att': b[4:6], 'f_rep': b[6:8], 'f_apf': b[8:10], 'target': b[10:12]}
-        return StepOutcome(b[0:2], b[2:4], self._status, self._forces)
+            self._force_left = self.config.stagnation_window
+        self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10],
+                        'target': out[10:12]}
+        return StepOutcome(out[0:2], out[2:4], self._status, self._forces)
 
     @property
     def status(self) -> StepStatus:
@@ -336,17 +408,17 @@ class GuidedAPFStepper:
 
     @property
     def position(self) -> np.ndarray:
-        return np.array((self._x, self._y))
+        return self._state[0:2].copy()
 
     @property
     def velocity(self) -> np.ndarray:
         """eta * v, cells/step."""
-        return np.array((self._wx, self._wy))
+        return self._state[2:4].copy()
 
     @property
     def cursor(self) -> float:
         """Arc length along the guide of the tracking cursor (never decreases by itself)."""
-        return self._s
+        return float(self._state[4])
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
