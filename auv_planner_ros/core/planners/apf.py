@@ -21,9 +21,12 @@ with the distance to the goal (hundreds of cells here) while the seabed gradient
 cell, and F_APF is normalised before it drives the motion. Far from the goal the attraction
 therefore dominates the direction completely and the vehicle runs nearly straight through
 high terrain; repulsion only matters within roughly ``lambda_rep * |grad Z| / lambda_att``
-cells of the goal. Raising ``lambda_rep`` moves that radius but not the mechanism. The guided
-planners (``guided_apf``) attract to a look-ahead point a few cells ahead on a global path
-instead, which keeps the two terms comparable.
+cells of the goal. Raising ``lambda_rep`` moves that radius but not the mechanism: on the
+default seabed, lambda_rep from 100 to 1000 leaves the collision rates where they are, and from
+about 300 on the vehicle settles in an equilibrium a few cells short of some goals (the classic
+"goal non-reachable with obstacles nearby" of APF), which the kicks do not cure; hence the
+default 200. The guided planners (``guided_apf``) attract to a look-ahead point a few cells
+ahead on a global path instead, which keeps the two terms comparable.
 
 The force terms are small pure functions (``attraction``, ``repulsion``, ``apf_force``,
 ``momentum_update``, ``StagnationDetector``) that other control laws (the hybrid APF +
@@ -60,7 +63,7 @@ class APFConfig:
     lambda_att: float = param(1.0, 'lambda_att: weight of the attraction F_att = g - p',
                               low=0.0)
     lambda_rep: float = param(
-        500.0, 'lambda_rep: weight of the repulsion F_rep = grad Z (Z per cell, ~1e-2 on a '
+        200.0, 'lambda_rep: weight of the repulsion F_rep = grad Z (Z per cell, ~1e-2 on a '
         'seabed, hence the large weight)', low=0.0)
     rep_gain_above_tau: float = param(
         4.0, 'amplification of F_rep where the nearest cell is unsafe (Z > tau)', low=1.0)
