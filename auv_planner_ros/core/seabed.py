@@ -22,8 +22,10 @@ is exactly 4-connectivity, so ``scipy.ndimage.label``'s default structure decide
 noise breaks that, the field is edited minimally: a small disc around each endpoint is lowered
 below ``tau``, and a disconnected endpoint component is joined to the main one by a narrow
 straight channel along the shortest gap between them (found with a Euclidean distance
-transform of the main component). Channels only lower cells that are unsafe, with a smooth
-profile, so they look like (and are) a cut passage.
+transform of the main component). Edits only ever lower the relief (never raise it), to
+``0.9 tau`` on the disc or channel and blending back to the original relief a few cells
+beyond, so they look like (and are) a cut passage. On the default 992 grid a seed typically
+needs 1-8 discs and 0-4 channels of 3-4 cells width; the rest of the field is untouched.
 """
 from __future__ import annotations
 
