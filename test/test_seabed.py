@@ -100,5 +100,6 @@ def test_builtin_names_load_the_generator():
     assert a.name == 'seabed-3'
     assert np.array_equal(a.elevation, generate_seabed(128, 3).elevation)
     assert load_terrain('seabed', size=64).name == 'seabed-0'
+    assert load_terrain('seabed:5:96').shape == (96, 96)
     with pytest.raises(ValueError):
         load_terrain('seabed:abc')

@@ -20,7 +20,8 @@ Formats, chosen by extension (or a built-in name):
   Pathfinding", IEEE TCIAIG 2012); ``.`` and ``G`` are passable, everything else blocked; the
   first map line is row 0 (``y = 0``), so scenario coordinates (x = column, y = row) apply
   unchanged. :func:`read_scen` reads the matching ``.scen`` files.
-- Built-in names: ``seabed`` / ``seabed:SEED`` (the procedural generator, option ``size``) and
+- Built-in names: ``seabed`` / ``seabed:SEED`` / ``seabed:SEED:SIZE`` (the procedural
+  generator; ``size`` may also be an option) and
   ``etopo`` (the shipped ETOPO2 tile of the Mid-Atlantic Ridge at its stored operating depth).
 
 Occupancy values to elevation: a value v in 0..100 is elevation ``v / 100``; unknown (-1) cells
@@ -61,7 +62,7 @@ OCC_UNKNOWN = -1
 
 DATA_DIR = Path(__file__).resolve().parents[1] / 'data'
 ETOPO_TILE = DATA_DIR / 'etopo_depth_pixel_992.npz'
-BUILTIN_TERRAINS = ('seabed', 'seabed:SEED', 'etopo')
+BUILTIN_TERRAINS = ('seabed', 'seabed:SEED', 'seabed:SEED:SIZE', 'etopo')
 
 _MOVINGAI_PASSABLE = frozenset('.G')
 _DEFAULT_UNSAFE_FRACTION = 0.27
@@ -576,10 +577,14 @@ def _builtin(name: str, options: dict[str, Any]) -> Terrain | None:
     key, _, arg = name.partition(':')
     if key == 'seabed':
         from .seabed import generate_seabed
+        seed_text, _, size_text = arg.partition(':')
         try:
-            seed = int(arg) if arg else int(options.pop('seed', 0))
+            seed = int(seed_text) if seed_text else int(options.pop('seed', 0))
+            if size_text:
+                options['size'] = int(size_text)
         except ValueError:
-            raise ValueError(f'seabed seed must be an integer, got {arg!r}') from None
+            raise ValueError(f'seabed seed and size must be integers (seabed[:SEED[:SIZE]]), '
+                             f'got {name!r}') from None
         kwargs = {k: options[k] for k in ('size', 'tau') if options.get(k) is not None}
         return generate_seabed(seed=seed, **kwargs)
     if key == 'etopo' and not arg:
