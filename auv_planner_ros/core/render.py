@@ -2,9 +2,10 @@
 
 The terrain is drawn in cell units with ``origin='lower'`` so that +y points up, as in the
 ``map`` frame (row 0 at the bottom, like an OccupancyGrid in RViz). Relief is hillshaded with
-``matplotlib.colors.LightSource`` (light from the north-west) over a bathymetric colour map; unsafe cells (``elevation > tau``) get a translucent red tint and a
-thin outline, so what a planner must avoid is visible at a glance. Figures are built on the
-Agg canvas directly (no pyplot), so rendering never changes the caller's matplotlib backend.
+``matplotlib.colors.LightSource`` (light from the north-west) over a bathymetric colour map;
+unsafe cells (``elevation > tau``) get a translucent red tint and a thin outline, so what a
+planner must avoid is visible at a glance. Figures are built on the Agg canvas directly (no
+pyplot), so rendering never changes the caller's matplotlib backend.
 """
 from __future__ import annotations
 
