@@ -9,7 +9,7 @@ from scipy import ndimage
 
 from auv_planner_ros.core.errors import MapFormatError
 from auv_planner_ros.core.geometry import segment_is_free
-from auv_planner_ros.core.maps import (ETOPO_TILE, decode_map_server, load_terrain,
+from auv_planner_ros.core.maps import (decode_map_server, ETOPO_TILE, load_terrain,
                                        occupancy_terrain, read_map_server, read_movingai_map,
                                        read_pgm, read_scen, save_map_server, terrain_occupancy)
 from auv_planner_ros.core.scenarios import SCENARIOS

@@ -7,7 +7,7 @@ from scipy import ndimage
 
 from auv_planner_ros.core.geometry import segment_is_free
 from auv_planner_ros.core.maps import load_terrain
-from auv_planner_ros.core.scenarios import SCENARIOS, scaled_scenario
+from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
 from auv_planner_ros.core.seabed import generate_seabed, scenario_endpoints
 
 

@@ -91,9 +91,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{summary['name'] or args.terrain}: {terrain.width} x {terrain.height} cells, "
-              f"{terrain.resolution:g} m/cell, tau {terrain.tau:.3f}, "
-              f"unsafe {summary['unsafe_fraction']:.1%} -> {out}")
+        label = summary['name'] or args.terrain
+        print(f'{label}: {terrain.width} x {terrain.height} cells, '
+              f'{terrain.resolution:g} m/cell, tau {terrain.tau:.3f}, '
+              f'unsafe {terrain.unsafe.mean():.1%} -> {out}')
         if args.save_yaml is not None:
             print(f"map_server files: {summary['yaml']} + {summary['pgm']}")
     return 0

@@ -94,8 +94,10 @@ def render_terrain(terrain: Terrain, out_png: str | os.PathLike,
         start = paths[0][1][0] if start is None else start
         goal = paths[0][1][-1] if goal is None else goal
     aspect = terrain.height / terrain.width
-    figsize = (size_in, size_in * aspect + 0.6) if aspect <= 1 else (size_in / aspect + 0.8,
-                                                                        size_in)
+    if aspect <= 1:
+        figsize = (size_in, size_in * aspect + 0.6)
+    else:
+        figsize = (size_in / aspect + 0.8, size_in)
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()

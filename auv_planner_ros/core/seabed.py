@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .scenarios import SCENARIO_GRID, SCENARIOS, scaled_scenario
+from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
 __all__ = ['generate_seabed', 'scenario_endpoints', 'UNSAFE_FRACTION', 'ENDPOINT_RADIUS']
