@@ -249,6 +249,8 @@ def test_npy_and_npz(tmp_path):
     e = load_terrain(tmp_path / 'e.npz')
     assert e.tau == 0.3 and e.resolution == 2.0 and e.origin == (1.0, 2.0)
     assert load_terrain(tmp_path / 'e.npz', tau=0.9).tau == 0.9
+    with pytest.raises(ValueError, match='operating_depth'):
+        load_terrain('etopo', tau=0.5)
 
 
 def test_bathymetry_npz_fill_values_and_units(tmp_path):

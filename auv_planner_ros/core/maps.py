@@ -471,7 +471,7 @@ def _default_level(seabed_m: np.ndarray, unsafe_fraction: float) -> float:
 def load_bathymetry(path: str | os.PathLike, *, operating_depth: float | None = None,
                     margin: float | None = None, units: str = 'auto',
                     resolution: float | None = None, origin: Sequence[float] = (0.0, 0.0),
-                    **_: Any) -> Terrain:
+                    tau: float | None = None, **_: Any) -> Terrain:
     """An ETOPO-layout ``.npz`` (``z`` * ``scale_factor``, ``lat`` ascending) as a Terrain.
 
     ``units``: ``'m'``, ``'km'`` or ``'auto'`` (km when the scaled values all lie within
@@ -479,8 +479,13 @@ def load_bathymetry(path: str | os.PathLike, *, operating_depth: float | None = 
     ``margin`` default to the values stored in the file, else a margin of 50 m and the depth
     at which about 27 % of the tile is unsafe. Fill values are replaced by their nearest valid
     neighbour. ``resolution`` defaults to the latitude spacing in metres (1' = 1852 m).
+    ``tau`` is refused: on bathymetry it follows from the depth (``Terrain.with_tau`` exists
+    for a deliberate override).
     """
     p = Path(path)
+    if tau is not None:
+        raise ValueError(f'{p}: bathymetry takes operating_depth/margin, not tau (tau follows '
+                         'from the depth)')
     d = _load_npz(p)
     if 'z' not in d:
         raise MapFormatError(f'{p}: bathymetry npz needs a "z" array')
