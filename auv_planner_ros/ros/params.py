@@ -14,6 +14,7 @@ from typing import Any, Callable, Iterable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -68,6 +69,7 @@ class ParameterTable:
         self._specs: dict[str, ParamSpec] = {}
         self._checks: dict[str, Callable[[Any], str]] = {}
         self._listeners: list[Callable[[dict[str, Any]], None]] = []
+        self._declaring = False
         node.add_on_set_parameters_callback(self._on_set)
         if hasattr(node, 'add_post_set_parameters_callback'):
             node.add_post_set_parameters_callback(self._on_post_set)
@@ -76,9 +78,18 @@ class ParameterTable:
                 overrides: dict[str, Any] | None = None) -> dict[str, Any]:
         """Declare every spec (``prefix + spec.name``); returns name -> current value."""
         out = {}
+        self._declaring = True
+        try:
+            self._declare_all(specs, prefix, overrides or {}, out)
+        finally:
+            self._declaring = False
+        return out
+
+    def _declare_all(self, specs: Iterable[ParamSpec], prefix: str, overrides: dict[str, Any],
+                     out: dict[str, Any]) -> None:
         for spec in specs:
             name = prefix + spec.name
-            default = ros_value((overrides or {}).get(spec.name, spec.default))
+            default = ros_value(overrides.get(spec.name, spec.default))
             self._specs[name] = spec
             desc = descriptor_for(spec, name)
             if isinstance(default, list) and not default:
@@ -87,7 +98,6 @@ class ParameterTable:
             else:
                 p = self._node.declare_parameter(name, default, desc)
             out[name] = self.get(name) if p.value is not None else default
-        return out
 
     def add_check(self, name: str, check: Callable[[Any], str]) -> None:
         """An extra validation for one parameter: returns '' or the reason to refuse."""
@@ -98,7 +108,10 @@ class ParameterTable:
         self._listeners.append(listener)
 
     def get(self, name: str) -> Any:
-        value = self._node.get_parameter(name).value
+        try:
+            value = self._node.get_parameter(name).value
+        except ParameterUninitializedException:  # a typed, unset list: its default
+            value = None
         spec = self._specs.get(name)
         if spec is None:
             return value
@@ -138,6 +151,8 @@ class ParameterTable:
         return SetParametersResult(successful=True)
 
     def _on_post_set(self, params: list[Parameter]) -> None:
+        if self._declaring:
+            return
         changed = {p.name: self.get(p.name) for p in params if p.name in self._specs}
         if changed:
             for listener in self._listeners:

@@ -214,6 +214,7 @@ class PlannerNode(Node):
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f'{node_name}_plan')
         self._planner: BasePlanner | None = None
         self._zero_sent = False
+        self._warm = False
 
         self.model = UnicycleModel(self._vehicle_config())
         self._model_placed = False
@@ -268,8 +269,9 @@ class PlannerNode(Node):
         try:
             self._planner = make_planner(self.planner_name, **self.params.values('planner.'))
             return True
-        except (AuvPlannerError, ValueError, TypeError) as e:
-            self._set_error(f'planner parameters: {e}', state=State.ERROR)
+        except Exception as e:  # noqa: BLE001 — e.g. missing weights: report, keep serving
+            self._set_error(f'planner {self.planner_name} cannot be built: '
+                            f'{type(e).__name__}: {e}', state=State.ERROR)
             self._planner = None
             return False
 
@@ -409,22 +411,38 @@ class PlannerNode(Node):
     def _begin_episode(self, goal: np.ndarray, start: np.ndarray, why: str) -> None:
         assert self.terrain is not None and self._planner is not None
         self._generation += 1
-        gen = self._generation
-        self._episode = _Episode(gen, goal.copy(), start.copy(), t_start=time.monotonic())
+        self._episode = _Episode(self._generation, goal.copy(), start.copy(), t_start=time.monotonic())
         self.state = State.PLANNING
         self._zero_sent = False
         self.track.clear()
         self.track.spacing = 0.25
         self.track.add(start, force=True)
-        terrain, planner, seed = self.terrain, self._planner, self.cfg['seed']
-        self.get_logger().info(f'{why}: planning from {tuple(np.round(start, 2))} to '
-                               f'{tuple(np.round(goal, 2))} (cells)')
-        fut = self._worker.submit(self._prepare, terrain, planner, start, goal, seed)
-        self._job = _Job(gen, fut)
+        self.get_logger().info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
+                               f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
+        self._submit()
+
+    def _submit(self) -> None:
+        """Start the current episode's preparation unless the worker is still busy with an
+        older one (then the timer submits it when that finishes: at most one job in flight,
+        so a flood of goals cannot queue up work)."""
+        ep = self._episode
+        if ep is None or self.terrain is None or self._planner is None:
+            return
+        if self._job is not None and not self._job.future.done():
+            return
+        fut = self._worker.submit(self._prepare, self.terrain, self._planner, ep.start, ep.goal,
+                                  self.cfg['seed'])
+        self._job = _Job(ep.generation, fut)
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> dict[str, Any]:
         """Worker thread: the expensive part of starting an episode."""
+        if not self._warm:
+            self._warm = True
+            try:  # compile the planner's kernels here, not in the first control ticks
+                planner.plan(Terrain(np.zeros((16, 16))), (2.0, 2.0), (13.0, 13.0), seed=0)
+            except Exception:  # noqa: BLE001 — warm-up is best effort
+                pass
         t0 = time.perf_counter()
         reason = check_endpoints(terrain, start, goal) or self._reachability(terrain, start, goal)
         if reason:
@@ -466,12 +484,14 @@ class PlannerNode(Node):
             self._set_error(f'goal rejected: {result["error"]}', state=State.WAITING_FOR_GOAL)
             self._episode = None
             self._stop_once()
+            self.publish_diagnostics()
             return
         res = self.terrain.resolution
         fcfg = FollowerConfig(
             look_ahead=max(self.cfg['look_ahead'] / res, 1.0),
             max_surge=self.cfg['max_surge'] / res, max_yaw_rate=self.cfg['max_yaw_rate'],
             goal_tolerance=min(0.5 * self.cfg['goal_tolerance'] / res, 0.5),
+            turn_in_place_angle=0.6,
             slow_distance=max(2.0, 2.0 * self.cfg['max_surge'] / res))
         ep.follower = PurePursuit(fcfg)
         ep.plan_time_s = float(result.get('time_s', 0.0))
@@ -508,23 +528,30 @@ class PlannerNode(Node):
         self._tick_ms.append((time.perf_counter() - wall) * 1e3)
 
     def _account_lateness(self, now: float) -> None:
+        """Late/skipped ticks against the timer's period grid.
+
+        The grid's phase is learnt, not assumed: the first tick may itself be late, so the
+        anchor moves earlier whenever a tick arrives before the slot it predicts.
+        """
         period = 1.0 / self.cfg['rate_hz']
         self._ticks += 1
         if self._t0 is None:
             self._t0 = now
             self._last_slot = 0
             return
-        elapsed = now - self._t0
-        slot = int(elapsed // period)
-        delay = elapsed - slot * period
-        if delay > 0.9 * period:   # a hair before the next slot: that slot, early
-            slot += 1
-            delay -= period
-        skipped = max(0, slot - self._last_slot - 1)
-        self._ticks_skipped += skipped
+        slot = self._last_slot + 1
+        delay = now - (self._t0 + slot * period)
+        if delay < 0.0:
+            self._t0 += delay
+            delay = 0.0
+        skipped = int(delay // period)
+        if skipped:
+            slot += skipped
+            delay -= skipped * period
+            self._ticks_skipped += skipped
         if skipped or delay > self.cfg['late_fraction'] * period:
             self._ticks_late += 1
-        self._last_slot = max(slot, self._last_slot)
+        self._last_slot = slot
 
     def _tick_body(self, wall: float) -> None:
         dt_wall = 0.0 if self._last_tick_wall is None else wall - self._last_tick_wall
@@ -550,9 +577,13 @@ class PlannerNode(Node):
             return
         if self.state is State.PLANNING:
             job = self._job
-            if job is not None and job.future.done():
+            if job is None:
+                self._submit()
+            elif job.future.done():
                 self._job = None
-                if job.generation == ep.generation:
+                if job.generation != ep.generation:
+                    self._submit()   # a newer goal or map superseded it
+                else:
                     try:
                         self._adopt(job.future.result())
                     except Exception as e:  # noqa: BLE001 — a planner bug is reported
@@ -578,6 +609,7 @@ class PlannerNode(Node):
             self._set_error(f'goal rejected: {reason}')
             if self.state in (State.REACHED, State.STUCK, State.ERROR) or self._episode is None:
                 self.state = State.WAITING_FOR_GOAL
+            self.publish_diagnostics()   # tell now, not at the next 1 Hz report
             return
         assert goal is not None and pose is not None
         self._begin_episode(goal, pose, 'new goal')
@@ -610,6 +642,7 @@ class PlannerNode(Node):
             self._last_cmd = (0.0, 0.0)
             self._stop_once()
             self.publish_plan()
+            self.publish_diagnostics()
             self.get_logger().info(f'goal reached: {dist_goal:.2f} m from it, '
                                    f'{time.monotonic() - ep.t_start:.1f} s')
             return
@@ -705,6 +738,10 @@ class PlannerNode(Node):
             'pose_source': self._pose_source,
             'track_unsafe_points': self._unsafe_track_points,
         }
+        if self.terrain is not None and self._model_placed:
+            ms = self.model.state
+            vals['position_m'] = f'{ms.x:.3f} {ms.y:.3f}'
+            vals['yaw_rad'] = f'{ms.yaw:.3f}'
         if self.terrain is not None:
             vals['map'] = (f'{self.terrain.width}x{self.terrain.height} @ '
                            f'{self.terrain.resolution:g} m, tau {self.terrain.tau:g}')
