@@ -13,7 +13,9 @@ the first message — without it the first messages of a bag go to nobody), mess
 published at ``t0 + (stamp_i - stamp_0) / rate``. Waiting happens on a playback thread with an
 interruptible wait, not in an executor callback. Before exiting, replay waits until reliable
 subscribers acknowledged everything (``wait_for_all_acked``), so a bag whose messages all share
-one timestamp still arrives whole. It exits when done unless ``loop`` is set.
+one timestamp still arrives whole. On a loaded machine discovery can take longer than the
+delay; ``wait_for_subscribers`` then holds playback until every topic has a subscriber.
+It exits when done unless ``loop`` is set.
 """
 from __future__ import annotations
 
@@ -97,6 +99,10 @@ class ReplayNode(Node):
                                    'Seconds to wait before the first message so subscribers '
                                    'discover the publishers.', floating_point_range=seconds,
                                    read_only=True))
+        self.wait_for_subscribers = float(declare(
+            'wait_for_subscribers', 0.0, 'After the delay, wait up to this many seconds until '
+            'every topic with messages has a subscriber (0: do not wait).',
+            floating_point_range=seconds, read_only=True))
         self.ack_timeout = float(declare(
             'ack_timeout', 5.0, 'Seconds to wait at the end for reliable subscribers to '
             'acknowledge every message.', floating_point_range=seconds))
@@ -154,6 +160,8 @@ class ReplayNode(Node):
         try:
             if self._stop.wait(self.delay):
                 return
+            if self.wait_for_subscribers > 0 and not self._await_subscribers():
+                return
             start_ns = None
             if self.start_offset > 0 and self.reader.message_count:
                 start_ns = self.reader.start_time_ns + int(self.start_offset * 1e9)
@@ -169,6 +177,19 @@ class ReplayNode(Node):
             self.get_logger().error(f'replay failed: {e}')
         finally:
             self.done.set()
+
+    def _await_subscribers(self) -> bool:
+        """Until each topic that has messages is subscribed; False when stopped."""
+        pending = [o for n, o in self._outputs.items() if self.reader.counts.get(n, 0)]
+        end = time.monotonic() + self.wait_for_subscribers
+        while pending and time.monotonic() < end:
+            pending = [o for o in pending if o.publisher.get_subscription_count() == 0]
+            if self._stop.wait(0.05):
+                return False
+        if pending:
+            self.get_logger().warning('no subscriber yet on ' +
+                                      ', '.join(o.name for o in pending) + '; playing anyway')
+        return True
 
     def _play_once(self, start_ns: int | None) -> None:
         first_stamp: int | None = None

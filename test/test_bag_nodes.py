@@ -1,0 +1,245 @@
+"""recorder and replay as processes: signals finalise the bag, kill -9 + repair recovers it,
+replay delivers every message with the recorded QoS, a planner node reaches the goal on a
+replayed map. Each test owns one ROS_DOMAIN_ID in 50..89."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Callable
+
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid
+import pytest
+import rclpy
+from rcl_interfaces.msg import Log
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+
+from auv_planner_ros.bag.reader import BagReader
+from auv_planner_ros.bag.writer import BagWriter
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from node_harness import NodeProcess, obstacle_terrain  # noqa: E402
+
+BIN = Path(sys.executable).parent
+SHARED_BAGS = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'rosbag2'
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEEP = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+MAP_OFFER = {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+             'durability': 'transient_local'}
+T0 = 1_700_000_000_000_000_000
+
+
+class Graph:
+    """A test node in its own context on one domain."""
+
+    def __init__(self, domain: int) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node('bag_test', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list[Any]] = {}
+
+    def listen(self, topic: str, cls: type, qos: QoSProfile = DEEP) -> list[Any]:
+        box = self.got.setdefault(topic, [])
+        self.node.create_subscription(cls, topic, box.append, qos)
+        return box
+
+    def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return pred()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def graph_factory():
+    made: list[Graph] = []
+
+    def make(domain: int) -> Graph:
+        made.append(Graph(domain))
+        return made[-1]
+    yield make
+    for g in made:
+        g.close()
+
+
+def small_grid() -> OccupancyGrid:
+    g = OccupancyGrid()
+    g.header.frame_id = 'map'
+    g.info.width, g.info.height, g.info.resolution = 20, 10, 1.0
+    g.info.origin.orientation.w = 1.0
+    g.data = [(i * 3) % 100 for i in range(200)]
+    return g
+
+
+def record_some(graph: Graph, tmp_path: Path, domain: int, n: int = 200
+                ) -> tuple[NodeProcess, Path]:
+    """Start a recorder on chatter + map, publish a latched map and ``n`` strings."""
+    node = graph.node
+    map_pub = node.create_publisher(OccupancyGrid, 'map', LATCHED)
+    map_pub.publish(small_grid())
+    pub = node.create_publisher(String, 'chatter', 10)
+    bag = tmp_path / 'rec'
+    rec = NodeProcess('recorder', domain, tmp_path,
+                      {'output': str(bag), 'topics': ['chatter', 'map'],
+                       'discovery_period': 0.1, 'flush_interval': 0.2})
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0 and
+                            map_pub.get_subscription_count() > 0, 30), rec.output()
+    time.sleep(0.3)  # let the latched map reach the recorder
+    for i in range(n):
+        pub.publish(String(data=f'msg {i}'))
+        time.sleep(0.001)
+    return rec, bag
+
+
+@pytest.mark.parametrize('sig,domain', [(signal.SIGINT, 50), (signal.SIGTERM, 51)])
+def test_signal_leaves_a_complete_bag(graph_factory, tmp_path, sig, domain):
+    graph = graph_factory(domain)
+    rec, bag = record_some(graph, tmp_path, domain)
+    time.sleep(1.0)
+    rec.proc.send_signal(sig)
+    assert rec.proc.wait(timeout=20) == 0, rec.output()
+    rec.stop()
+    reader = BagReader(bag)
+    assert reader.complete and (bag / 'metadata.yaml').is_file()
+    assert reader.counts == {'/chatter': 200, '/map': 1}
+    texts = [reader.deserialize(m).data for m in reader.messages(['/chatter'])]
+    assert texts == [f'msg {i}' for i in range(200)]
+    (offer,) = reader.topics['/map'].offered_qos_profiles
+    assert offer['durability'] == 'transient_local' and offer['reliability'] == 'reliable'
+
+
+def test_kill9_then_repair_recovers_flushed_messages(graph_factory, tmp_path):
+    graph = graph_factory(52)
+    rec, bag = record_some(graph, tmp_path, 52)
+    time.sleep(1.5)  # several flush intervals
+    rec.proc.send_signal(signal.SIGKILL)
+    rec.proc.wait(timeout=10)
+    rec.stop()
+    assert not (bag / 'metadata.yaml').exists()
+    out = subprocess.run([str(BIN / 'auv-planner'), 'bag', 'repair', str(bag)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    reader = BagReader(bag)
+    assert reader.complete and reader.counts == {'/chatter': 200, '/map': 1}
+    info = subprocess.run([str(BIN / 'auv-planner'), 'bag', 'info', str(bag)],
+                          capture_output=True, text=True, timeout=60)
+    assert 'Messages:          201' in info.stdout
+
+
+def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],
+               until: Callable[[], bool], timeout: float = 40) -> NodeProcess:
+    rep = NodeProcess('replay', domain, tmp_path, params)
+    end = time.monotonic() + timeout
+    while rep.alive() and time.monotonic() < end:
+        graph.executor.spin_once(timeout_sec=0.02)
+    assert not rep.alive(), 'replay did not exit at the end of the bag: ' + rep.output()
+    assert rep.proc.returncode == 0, rep.output()
+    graph.spin_until(until, 5)
+    rep.stop()
+    return rep
+
+
+def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_path):
+    path = SHARED_BAGS / 'wbag'
+    if not path.is_dir():
+        pytest.skip('../shared/data/rosbag2 is not present')
+    graph = graph_factory(53)
+    expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
+    boxes = {t: graph.listen('/' + t, String) for t in expected}
+    run_replay(graph, tmp_path, 53, {'bag': str(path), 'wait_for_subscribers': 20.0},
+               lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
+    assert {t: len(b) for t, b in boxes.items()} == expected
+    first = next(BagReader(path).messages(['AAA']))
+    assert boxes['AAA'][0].data == BagReader(path).deserialize(first).data
+
+
+def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
+    path = SHARED_BAGS / 'talker'
+    if not path.is_dir():
+        pytest.skip('../shared/data/rosbag2 is not present')
+    graph = graph_factory(54)
+    # remap so the replay node's own /rosout output is not counted as replayed
+    logs = graph.listen('/replayed_rosout', Log)
+    strings = graph.listen('/chat', String)
+    run_replay(graph, tmp_path, 54,
+               {'bag': str(path), 'rate': 4.0, 'wait_for_subscribers': 20.0,
+                # quoted: ':=' inside an unquoted YAML list item does not parse
+                'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"}, lambda: len(logs) >= 10 and len(strings) >= 10)
+    assert [s.data for s in strings] == [f'Hello, world! {i}' for i in range(10)]
+    assert len(logs) == 10
+
+
+def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
+    bag = tmp_path / 'mapbag'
+    grid = small_grid()
+    with BagWriter(bag) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[MAP_OFFER])
+        w.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
+        w.write('/map', serialize_message(grid), T0)
+        for i in range(1, 31):
+            w.write('/cmd_vel', serialize_message(Twist()), T0 + i * 100_000_000)
+    graph = graph_factory(55)
+    rep = NodeProcess('replay', 55, tmp_path, {'bag': str(bag), 'delay': 0.3})
+    time.sleep(1.5)  # the map went out ~1 s ago, to nobody
+    maps = graph.listen('/map', OccupancyGrid, LATCHED)
+    assert graph.spin_until(lambda: len(maps) == 1, 15), rep.output()
+    assert list(maps[0].data) == list(grid.data) and maps[0].info.width == 20
+    rep.proc.wait(timeout=30)
+    assert rep.proc.returncode == 0
+    rep.stop()
+
+
+def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
+    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+    import auv_planner_ros
+    weights = Path(auv_planner_ros.__file__).parent / 'data' / 'st_transformer.pt'
+    # the hybrid needs trained weights; A* runs the same node machinery without them
+    exe = 'hybrid_planner' if weights.is_file() else 'astar_planner'
+    terrain = obstacle_terrain(40)
+    bag = tmp_path / 'mission'
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.pose.position.x, goal.pose.position.y = 35.0, 35.0
+    goal.pose.orientation.w = 1.0
+    with BagWriter(bag) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[MAP_OFFER])
+        w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
+        w.write('/map', serialize_message(occupancy_grid_from_terrain(terrain)), T0)
+        w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
+    graph = graph_factory(56)
+    from diagnostic_msgs.msg import DiagnosticArray
+    diags = graph.listen('/diagnostics', DiagnosticArray, 10)
+    planner = NodeProcess(exe, 56, tmp_path, {'start': [3.0, 3.0], 'time_scale': 20.0})
+    try:
+        assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 30), \
+            planner.output()
+
+        def state() -> str:
+            if not diags:
+                return ''
+            return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
+        rep = NodeProcess('replay', 56, tmp_path,
+                          {'bag': str(bag), 'wait_for_subscribers': 20.0})
+        assert graph.spin_until(lambda: state() == 'reached', 60), planner.output()
+        rep.proc.wait(timeout=20)
+        rep.stop()
+    finally:
+        planner.stop()
