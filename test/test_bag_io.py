@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 from mcap.reader import make_reader
 import pytest
@@ -55,7 +56,8 @@ def make_goal(x: float, y: float) -> PoseStamped:
     return p
 
 
-def write_sample_bag(path: Path, *, compression: str = 'zstd', **kw) -> list[tuple[str, bytes, int]]:
+def write_sample_bag(path: Path, *, compression: str = 'zstd',
+                     **kw: Any) -> list[tuple[str, bytes, int]]:
     """Map + goals + cmd_vel; returns what was written (topic, cdr, t)."""
     written = []
     with BagWriter(path, compression=compression, **kw) as bag:

@@ -3,7 +3,6 @@ replay delivers every message with the recorded QoS, a planner node reaches the 
 replayed map. Each test owns one ROS_DOMAIN_ID in 50..89."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -182,7 +181,8 @@ def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     run_replay(graph, tmp_path, 54,
                {'bag': str(path), 'rate': 4.0, 'wait_for_subscribers': 20.0,
                 # quoted: ':=' inside an unquoted YAML list item does not parse
-                'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"}, lambda: len(logs) >= 10 and len(strings) >= 10)
+                'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"},
+               lambda: len(logs) >= 10 and len(strings) >= 10)
     assert [s.data for s in strings] == [f'Hello, world! {i}' for i in range(10)]
     assert len(logs) == 10
 

@@ -228,8 +228,9 @@ def adapt_offer_to_recorded(profiles: Sequence[Mapping[str, Any]], depth: int = 
 
     When all recorded publishers agree on the policies that matter for matching, offer that
     profile (so a recorded latched ``map`` is latched again, with its own depth, or depth 1 when
-    the recorder only learnt the policies from discovery); otherwise the rclcpp default. Volatile topics get ``depth`` so bursts of messages sharing one timestamp
-    are not overwritten before a reliable subscriber acknowledges them.
+    the recorder only learnt the policies from discovery); otherwise the rclcpp default.
+    Volatile topics get ``depth`` so bursts of messages sharing one timestamp are not
+    overwritten before a reliable subscriber acknowledges them.
     """
     if not profiles:
         return profile_from_dict(default_profile(depth))

@@ -296,8 +296,8 @@ class BagWriter:
         metadata = {'offered_qos_profiles': dump_profiles(topic.meta.offered_qos_profiles)}
         if topic.meta.type_description_hash:
             metadata['topic_type_hash'] = topic.meta.type_description_hash
-        topic.channel_id = f.mcap.register_channel(topic.meta.name, topic.meta.serialization_format,
-                                                   sid, metadata)
+        topic.channel_id = f.mcap.register_channel(
+            topic.meta.name, topic.meta.serialization_format, sid, metadata)
 
     @staticmethod
     def _file_info(f: _File) -> FileInfo:
