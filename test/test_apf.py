@@ -10,10 +10,10 @@ from scipy import ndimage
 from auv_planner_ros.core.errors import ParameterError, PlannerNotAvailable
 from auv_planner_ros.core.geometry import path_is_free, path_length, point_at
 from auv_planner_ros.core.metrics import evaluate_path
-from auv_planner_ros.core.planners import StepStatus, make_planner, planner_class
-from auv_planner_ros.core.planners.apf import (APFConfig, APFPlanner, APFStepper,
-                                               StagnationDetector, apf_force, attraction,
-                                               momentum_update, repulsion)
+from auv_planner_ros.core.planners import make_planner, planner_class, StepStatus
+from auv_planner_ros.core.planners.apf import (apf_force, APFConfig, APFPlanner, APFStepper,
+                                               attraction, momentum_update, repulsion,
+                                               StagnationDetector)
 from auv_planner_ros.core.planners.base import rollout
 from auv_planner_ros.core.planners.guided_apf import (GuidedAPFConfig, GuidedAPFStepper,
                                                       prepare_guide)

@@ -43,12 +43,12 @@ from dataclasses import dataclass
 import math
 from typing import Any, Sequence
 
-import numpy as np
 from numba import njit
+import numpy as np
 
+from .base import StepOutcome, StepperPlanner, StepStatus
 from ..params import param
 from ..terrain import Terrain
-from .base import StepOutcome, StepperPlanner, StepStatus
 
 __all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
            'StagnationDetector', 'RepulsionField', 'attraction_xy', 'repulsion_xy', 'APFStepper',

@@ -31,14 +31,14 @@ from dataclasses import dataclass
 import math
 from typing import Any, ClassVar, Sequence
 
-import numpy as np
 from numba import njit
+import numpy as np
 
+from .apf import repulsion_xy, StagnationDetector
+from .base import failure, PlanResult, rollout, StepOutcome, StepperPlanner, StepStatus
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
 from ..params import param
 from ..terrain import Terrain
-from .base import failure, PlanResult, rollout, StepOutcome, StepperPlanner, StepStatus
-from .apf import repulsion_xy, StagnationDetector
 
 __all__ = ['GuidedAPFConfig', 'GuidedAPFStepper', 'GuidedAPFPlanner', 'APFAStarPlanner',
            'ThetaStarAPFPlanner', 'prepare_guide']
