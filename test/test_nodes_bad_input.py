@@ -7,6 +7,7 @@ import math
 import time
 
 from nav_msgs.msg import OccupancyGrid
+from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, Probe
 import numpy as np
 import pytest
 
@@ -15,8 +16,6 @@ from auv_planner_ros.core.geometry import path_is_free
 from auv_planner_ros.core.planners import planner_class
 from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
-
-from node_harness import NodeProcess, Probe, cmd_rate, obstacle_terrain, plan_points
 
 DOMAIN = 20
 EXE = 'astar_planner'

@@ -22,8 +22,9 @@ def drive(model: UnicycleModel, follower: PurePursuit, terrain: Terrain | None =
     if terrain is not None:
         blocked = terrain.unsafe_u8
 
-        def line_free(a, b):
+        def free(a, b):
             return segment_is_free(blocked, a[0], a[1], b[0], b[1])
+        line_free = free
     for _ in range(steps):
         s = model.state
         cmd = follower.command((s.x, s.y), s.yaw, line_free=line_free)

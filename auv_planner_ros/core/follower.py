@@ -72,8 +72,9 @@ class PurePursuit:
     """Tracks a polyline that may grow at its end while it is being followed."""
 
     def __init__(self, config: FollowerConfig | None = None, **params) -> None:
-        self.config = config if config is not None else build_config(FollowerConfig, params,
-                                                                      owner='follower')
+        if config is None:
+            config = build_config(FollowerConfig, params, owner='follower')
+        self.config = config
         self._pts = np.zeros((16, 2))
         self._cum = np.zeros(16)
         self._n = 0

@@ -59,8 +59,9 @@ class UnicycleModel:
     """Integrates commanded (surge, yaw rate) into a pose, honouring speed and accel limits."""
 
     def __init__(self, config: VehicleConfig | None = None, **params) -> None:
-        self.config = config if config is not None else build_config(VehicleConfig, params,
-                                                                      owner='vehicle')
+        if config is None:
+            config = build_config(VehicleConfig, params, owner='vehicle')
+        self.config = config
         self.state = VehicleState()
 
     def reset(self, x: float, y: float, yaw: float = 0.0) -> None:

@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 from typing import Any, Callable
 
-from ..core.planners import PLANNERS
 from .planner_node import PlannerNode, run_node
+from ..core.planners import PLANNERS
 
 __all__ = ['BaselinePlannerNode', 'BASELINES', 'main'] + [
     f'main_{n}' for n in PLANNERS if n != 'hybrid_apf_st']

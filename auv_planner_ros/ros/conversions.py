@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import array
 import math
-from typing import Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion

@@ -29,14 +29,14 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from .hybrid_planner import HybridPlannerNode
+from .map_publisher import MapPublisherNode
+from .planner_node import State
 from ..core.maps import load_terrain
 from ..core.metrics import evaluate_path
 from ..core.params import param
 from ..core.planners import make_planner
-from ..core.scenarios import SCENARIOS, scaled_scenario
-from .hybrid_planner import HybridPlannerNode
-from .map_publisher import MapPublisherNode
-from .planner_node import State
+from ..core.scenarios import scaled_scenario, SCENARIOS
 
 __all__ = ['DemoConfig', 'run_demo', 'main']
 

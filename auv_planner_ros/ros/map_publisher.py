@@ -18,13 +18,13 @@ from typing import Any
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 
+from .conversions import occupancy_grid_from_terrain
+from .params import ParameterTable
+from .planner_node import MAP_QOS, run_node
 from ..core.errors import AuvPlannerError
 from ..core.maps import load_terrain
 from ..core.params import param, param_specs
 from ..core.terrain import Terrain
-from .conversions import occupancy_grid_from_terrain
-from .params import ParameterTable
-from .planner_node import MAP_QOS, run_node
 
 __all__ = ['MapPublisherNode', 'MapPublisherConfig', 'main']
 
@@ -34,13 +34,13 @@ class MapPublisherConfig:
     terrain: str = param('seabed', 'terrain file (npy, npz, map_server yaml, MovingAI map, '
                          'pgm/png) or built-in name: seabed, seabed:SEED, etopo')
     frame_id: str = param('map', 'frame of the published map')
-    resolution: float = param(0.0, 'cell size (m); 0 keeps the terrain\'s own', low=0.0,
+    resolution: float = param(0.0, "cell size (m); 0 keeps the terrain's own", low=0.0,
                               high=1e6)
     origin: list = param([], '[x, y] world position (m) of cell (0, 0); empty keeps the '
-                         'terrain\'s own')
+                         "terrain's own")
     tau: float = param(-1.0, 'unsafe threshold to apply to the terrain; -1 keeps its own',
                        low=-1.0, high=0.999)
-    size: int = param(0, 'grid size of the built-in seabed (cells); 0 = the paper\'s 992',
+    size: int = param(0, "grid size of the built-in seabed (cells); 0 = the paper's 992",
                       low=0, high=8192)
     publish_period: float = param(0.0, 'seconds between republications; 0 publishes once '
                                   '(latched)', low=0.0, high=86400.0)

@@ -48,9 +48,11 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from scipy import ndimage
 
+from .conversions import odometry_to_grid, path_cdr, pose_to_grid, terrain_from_occupancy_grid
+from .params import ParameterTable
 from ..core.errors import AuvPlannerError, PlannerNotAvailable
 from ..core.follower import FollowerConfig, PurePursuit, SteppedReference
 from ..core.geometry import segment_is_free
@@ -59,8 +61,6 @@ from ..core.planners import make_planner, planner_class
 from ..core.planners.base import BasePlanner, check_endpoints, StepStatus
 from ..core.terrain import Terrain
 from ..core.vehicle import UnicycleModel, VehicleConfig
-from .conversions import odometry_to_grid, path_cdr, pose_to_grid, terrain_from_occupancy_grid
-from .params import ParameterTable
 
 __all__ = ['PlannerNode', 'NodeConfig', 'State', 'MAP_QOS', 'run_node']
 
@@ -411,7 +411,8 @@ class PlannerNode(Node):
     def _begin_episode(self, goal: np.ndarray, start: np.ndarray, why: str) -> None:
         assert self.terrain is not None and self._planner is not None
         self._generation += 1
-        self._episode = _Episode(self._generation, goal.copy(), start.copy(), t_start=time.monotonic())
+        self._episode = _Episode(self._generation, goal.copy(), start.copy(),
+                                 t_start=time.monotonic())
         self.state = State.PLANNING
         self._zero_sent = False
         self.track.clear()

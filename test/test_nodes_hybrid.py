@@ -1,0 +1,146 @@
+"""``hybrid_planner`` as a user meets it: a real process on its own ROS domain (10), a map, a
+start, a goal; it publishes a plan to the goal, cmd_vel at rate_hz, and drives there without
+touching unsafe terrain — first on its own vehicle model, then closed loop on odometry."""
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, Probe
+import numpy as np
+import pytest
+
+from auv_planner_ros.core.errors import PlannerNotAvailable
+from auv_planner_ros.core.metrics import evaluate_path
+from auv_planner_ros.core.planners import make_planner, planner_class
+from auv_planner_ros.core.vehicle import UnicycleModel
+from auv_planner_ros.ros.conversions import yaw_to_quaternion
+
+DOMAIN = 10
+EXE = 'hybrid_planner'
+RATE = 20.0
+TOL = 2.0
+
+try:
+    planner_class('hybrid_apf_st')
+except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
+    pytest.skip(f'hybrid_apf_st is not built yet: {e}', allow_module_level=True)
+
+
+def planner_overrides() -> dict:
+    try:
+        make_planner('hybrid_apf_st')
+        return {}
+    except OSError:  # trained weights not shipped yet: the node runs the untrained model
+        return {'planner.untrained': True}
+
+
+@pytest.fixture(scope='module')
+def node(tmp_path_factory):
+    proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('hybrid'),
+                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 6.0,
+                        'max_surge': 2.0, 'goal_tolerance': TOL, **planner_overrides()})
+    probe = Probe(DOMAIN, EXE)
+    try:
+        assert probe.wait_for_target(40.0), proc.output()
+        yield proc, probe
+    finally:
+        probe.close()
+        proc.stop()
+
+
+def running_window(probe: Probe) -> tuple[float, float]:
+    """Wall-clock span of the non-zero commands."""
+    moving = [t for t, m in probe.cmds if m.linear.x != 0.0 or m.angular.z != 0.0]
+    return moving[0], moving[-1]
+
+
+def test_drives_to_the_goal_on_its_model_collision_free_at_rate(node):
+    proc, probe = node
+    terrain = obstacle_terrain()
+    goal = (35.0, 35.0)
+    probe.publish_map(terrain)
+    assert probe.wait_status(lambda s: s.get('state') == 'waiting for goal', 10.0), \
+        probe.status()
+    probe.send_goal(*goal)
+    assert probe.wait_status(lambda s: s['state'] == 'reached', 60.0), \
+        (probe.status(), proc.output()[-2000:])
+    probe.spin_for(0.6)
+    # a plan (while running) already predicted the whole way to the goal
+    ends = [np.hypot(*(plan_points(p)[-1] - goal)) for p in probe.plans[:-1] if p.poses]
+    assert ends and min(ends) <= TOL
+    # the final plan is the executed track: from the start to within tolerance, no collision
+    track = plan_points(probe.plans[-1])
+    assert np.allclose(track[0], (3.0, 3.0), atol=1e-6)
+    m = evaluate_path(terrain, track, np.array(goal), goal_tolerance=TOL)
+    assert m.success, m
+    assert m.collision_rate == 0.0, m
+    assert probe.plans[-1].header.frame_id == 'map'
+    # cmd_vel at rate_hz while driving, and one zero twist at the end, then silence
+    t0, t1 = running_window(probe)
+    assert t1 - t0 > 1.0
+    rate = cmd_rate(probe.cmds, t0, t1)
+    assert 0.8 * RATE <= rate <= 1.2 * RATE, rate
+    last_t, last = probe.cmds[-1]
+    assert last.linear.x == 0.0 and last.angular.z == 0.0
+    assert last_t - t1 < 1.0
+    st = probe.status()
+    for key in ('tick_compute_p99_ms', 'ticks_on_time_pct', 'ticks_late', 'law_step_p99_ms'):
+        assert key in st, st
+    assert int(st['track_unsafe_points']) == 0
+
+
+def test_closed_loop_on_odometry_with_a_current(node):
+    """The probe simulates the vehicle from cmd_vel with a 0.3 m/s cross current and publishes
+    odometry; the node must take its pose from it and still arrive."""
+    proc, probe = node
+    terrain = obstacle_terrain()
+    sim = UnicycleModel(max_surge=2.0, max_yaw_rate=1.0)
+    y = float(probe.status().get('position_m', '35 35').split()[1])
+    start, goal = ((35.0, 35.0), (3.0, 3.0)) if y > 20 else ((3.0, 3.0), (35.0, 35.0))
+    sim.reset(*start, yaw=0.0)
+    cmd = [0.0, 0.0]
+    dt = 0.05
+    scale = 6.0
+
+    def on_cmd(m: Twist) -> None:
+        cmd[0], cmd[1] = m.linear.x, m.angular.z
+
+    def publish_odom() -> None:
+        s = sim.step(cmd[0], cmd[1], dt * scale)
+        s.y += 0.3 * dt * scale      # the current
+        o = Odometry()
+        o.header.frame_id = 'map'
+        o.header.stamp = probe.node.get_clock().now().to_msg()
+        o.pose.pose.position.x, o.pose.pose.position.y = s.x, s.y
+        o.pose.pose.orientation = yaw_to_quaternion(s.yaw)
+        o.twist.twist.linear.x, o.twist.twist.angular.z = s.surge, s.yaw_rate
+        odom_pub.publish(o)
+        track.append((s.x, s.y))
+
+    track: list[tuple[float, float]] = []
+    odom_pub = probe.node.create_publisher(Odometry, 'odom', 10)
+    probe.node.create_subscription(Twist, 'cmd_vel', on_cmd, 10)
+    timer = probe.node.create_timer(dt, publish_odom)
+    try:
+        probe.spin_for(0.5)
+        probe.send_goal(*goal)
+        assert probe.wait_status(lambda s: s['pose_source'] == 'odom' and
+                                 s['state'] == 'running', 20.0), probe.status()
+        assert probe.wait_status(lambda s: s['state'] == 'reached', 60.0), probe.status()
+    finally:
+        probe.node.destroy_timer(timer)
+    pts = np.asarray(track)
+    assert math.hypot(*(pts[-1] - goal)) <= TOL + 0.5
+    assert evaluate_path(terrain, pts, np.array(goal), goal_tolerance=TOL + 0.5).collision_rate \
+        == 0.0
+
+
+def test_algorithm_constants_are_validated_parameters(node):
+    proc, probe = node
+    res = probe.set_parameters({'planner.beta': 1.5})
+    assert not res[0].successful and 'beta' in res[0].reason
+    res = probe.set_parameters({'planner.eta': 1.5})
+    assert res[0].successful, res[0].reason
+    assert proc.alive()
