@@ -293,3 +293,43 @@ def test_disk_full_is_a_clear_error_and_prefix_stays_readable(tmp_path):
         reader = BagReader(tmp_path / 'full')
     xs = [deserialize_message(m.data, Twist).linear.x for m in reader.messages()]
     assert len(xs) > 100 and xs == [float(i) for i in range(len(xs))]
+
+
+def test_replay_eval_plans_on_every_recorded_map(tmp_path):
+    import csv
+
+    from nav_msgs.msg import Odometry
+
+    from auv_planner_ros.cli import main as cli_main
+    from auv_planner_ros.core.terrain import Terrain
+    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+    import numpy as np
+
+    z = np.full((30, 30), 0.2)
+    z[10:20, 0:22] = 0.9  # a wall with a gap on the right
+    terrain = Terrain(z, tau=0.6)
+    other = Terrain(np.full((20, 20), 0.1), tau=0.6)
+    bag = tmp_path / 'mission'
+    with BagWriter(bag) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[MAP_QOS])
+        w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
+        w.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        odom = Odometry()
+        odom.pose.pose.position.x = odom.pose.pose.position.y = 2.0
+        odom.pose.pose.orientation.w = 1.0
+        w.write('/odom', serialize_message(odom), T0)
+        for k in range(3):  # map_server-style republishing: one distinct map
+            w.write('/map', serialize_message(occupancy_grid_from_terrain(terrain)), T0 + k)
+        w.write('/goal_pose', serialize_message(make_goal(5.0, 27.0)), T0 + 10)
+        w.write('/map', serialize_message(occupancy_grid_from_terrain(other)), T0 + 20)
+        w.write('/goal_pose', serialize_message(make_goal(15.0, 15.0)), T0 + 30)
+    out = tmp_path / 'eval'
+    assert cli_main(['replay-eval', str(bag), '--planners', 'astar', '--out', str(out)]) == 0
+    rows = list(csv.DictReader(open(out / 'metrics.csv')))
+    assert [(r['map'], r['goal'], r['planner'], r['success']) for r in rows] == [
+        ('0', '0', 'astar', 'True'), ('1', '0', 'astar', 'True')]
+    assert float(rows[0]['collision_rate']) == 0.0
+    assert float(rows[0]['length_cells']) > 25.0  # around the wall, not through it
+    assert abs(float(rows[1]['length_cells']) - 13.0 * 2 ** 0.5) < 1e-6
+    assert (out / 'map_0.png').is_file() and (out / 'map_1.png').is_file()
+    assert '| astar |' in (out / 'metrics.md').read_text()
