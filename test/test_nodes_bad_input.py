@@ -19,7 +19,7 @@ from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
 
 DOMAIN = 20
 EXE = 'astar_planner'
-RATE = 20.0
+RATE = 40.0
 
 try:
     planner_class('astar')
@@ -30,7 +30,7 @@ except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
 @pytest.fixture(scope='module')
 def node(tmp_path_factory):
     proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('bad_input'),
-                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 6.0,
+                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
                         'max_surge': 2.0})
     probe = Probe(DOMAIN, EXE)
     try:
@@ -133,8 +133,8 @@ def test_goal_flood_does_not_stall_the_loop(node):
     n0 = len(probe.cmds)
     t0 = time.monotonic()
     sent = 0
-    # 1 kHz for 1.5 s: alternate between two valid goals
-    while time.monotonic() - t0 < 1.5:
+    # 1 kHz for 1.2 s: alternate between two valid goals
+    while time.monotonic() - t0 < 1.2:
         k = sent % 2
         probe.send_goal(35.0 - 2 * k, 35.0)
         sent += 1

@@ -19,7 +19,7 @@ from auv_planner_ros.ros.conversions import yaw_to_quaternion
 
 DOMAIN = 10
 EXE = 'hybrid_planner'
-RATE = 20.0
+RATE = 40.0
 TOL = 2.0
 
 try:
@@ -39,7 +39,7 @@ def planner_overrides() -> dict:
 @pytest.fixture(scope='module')
 def node(tmp_path_factory):
     proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('hybrid'),
-                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 6.0,
+                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
                         'max_surge': 2.0, 'goal_tolerance': TOL, **planner_overrides()})
     probe = Probe(DOMAIN, EXE)
     try:
@@ -102,7 +102,7 @@ def test_closed_loop_on_odometry_with_a_current(node):
     sim.reset(*start, yaw=0.0)
     cmd = [0.0, 0.0]
     dt = 0.05
-    scale = 6.0
+    scale = 8.0
 
     def on_cmd(m: Twist) -> None:
         cmd[0], cmd[1] = m.linear.x, m.angular.z

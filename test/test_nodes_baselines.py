@@ -1,0 +1,140 @@
+"""Baseline planner executables behave like the hybrid node: plan to the goal, cmd_vel at
+rate_hz, a collision-free executed track. Three run at once, each on its own ROS domain
+(11, 12, 13): two one-shot planners (planned on a worker thread, tracked by pure pursuit) and
+one reactive (its stepper run ahead of the vehicle). ``map_publisher`` is checked on 14."""
+from __future__ import annotations
+
+from nav_msgs.msg import OccupancyGrid
+from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, Probe
+import numpy as np
+import pytest
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from auv_planner_ros.core.errors import PlannerNotAvailable
+from auv_planner_ros.core.maps import save_map_server
+from auv_planner_ros.core.metrics import evaluate_path
+from auv_planner_ros.core.planners import planner_class
+from auv_planner_ros.ros.baseline_planner import BaselinePlannerNode
+from auv_planner_ros.ros.conversions import terrain_from_occupancy_grid
+from auv_planner_ros.ros.map_publisher import MapPublisherNode
+from auv_planner_ros.ros.planner_node import MAP_QOS, State
+
+RATE = 40.0
+TOL = 2.0
+# (planner, domain) in order of preference; the first three that are built run.
+CANDIDATES = [('astar', 11), ('theta_star', 12), ('apf_astar', 13), ('dijkstra', 12),
+              ('theta_star_apf', 13), ('rrt_star', 11)]
+
+
+def built() -> list[tuple[str, int]]:
+    out, domains = [], set()
+    for name, dom in CANDIDATES:
+        try:
+            planner_class(name)
+        except PlannerNotAvailable:
+            continue
+        if dom in domains:
+            dom = max(d for _, d in CANDIDATES) + len(out) + 1
+        out.append((name, dom))
+        domains.add(dom)
+        if len(out) == 3:
+            break
+    return out
+
+
+def test_three_baseline_executables_reach_the_goal(tmp_path):
+    runs = built()
+    if len(runs) < 3:
+        pytest.skip(f'fewer than three baseline planners are built: {runs}')
+    terrain = obstacle_terrain()
+    goal = (35.0, 35.0)
+    procs = [NodeProcess(f'{n}_planner', d, tmp_path,
+                         {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
+                          'max_surge': 2.0, 'goal_tolerance': TOL}) for n, d in runs]
+    probes = [Probe(d, f'{n}_planner') for n, d in runs]
+    try:
+        for p, pr in zip(procs, probes):
+            assert pr.wait_for_target(40.0), p.output()
+            pr.publish_map(terrain)
+        for pr in probes:
+            pr.spin_for(0.2)
+            pr.send_goal(*goal)
+        pending = set(range(len(runs)))
+        for _ in range(1500):                        # round-robin, bounded (~60 s)
+            for i in list(pending):
+                probes[i].spin_for(0.02)
+                if probes[i].status().get('state') in ('reached', 'stuck', 'error'):
+                    pending.discard(i)
+            if not pending:
+                break
+        for (name, _), p, pr in zip(runs, procs, probes):
+            pr.spin_for(0.3)
+            st = pr.status()
+            assert st['state'] == 'reached', (name, st, p.output()[-2000:])
+            assert st['planner'] == name
+            track = plan_points(pr.plans[-1])
+            m = evaluate_path(terrain, track, np.array(goal), goal_tolerance=TOL)
+            assert m.success and m.collision_rate == 0.0, (name, m)
+            moving = [t for t, c in pr.cmds if c.linear.x != 0.0 or c.angular.z != 0.0]
+            rate = cmd_rate(pr.cmds, moving[0], moving[-1])
+            assert 0.8 * RATE <= rate <= 1.2 * RATE, (name, rate)
+            assert p.alive()
+    finally:
+        for pr in probes:
+            pr.close()
+        for p in procs:
+            p.stop()
+
+
+def test_unbuilt_planner_node_starts_and_says_why():
+    missing = [n for n in ('pso', 'bco', 'aco', 'rrt_star', 'ga') if not _is_built(n)]
+    if not missing:
+        pytest.skip('every baseline planner is built')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=15)
+    try:
+        node = BaselinePlannerNode(missing[0], context=ctx)
+        assert node.state is State.ERROR and 'not available' in node.last_error
+        assert node.diagnostics_values()['state'] == 'error'
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _is_built(name: str) -> bool:
+    try:
+        planner_class(name)
+        return True
+    except PlannerNotAvailable:
+        return False
+
+
+def test_map_publisher_serves_a_map_server_file_latched(tmp_path):
+    terrain = obstacle_terrain()
+    yaml_path = tmp_path / 'ridge.yaml'
+    save_map_server(terrain, yaml_path)
+    probe = Probe(14, 'map_publisher')
+    got: list[OccupancyGrid] = []
+    pub = MapPublisherNode(context=probe.context, parameter_overrides=[
+        Parameter('terrain', value=str(yaml_path)), Parameter('tau', value=0.6)])
+    try:
+        probe.executor.add_node(pub)
+        probe.spin_for(0.5)
+        assert pub.publications == 1
+        # subscribe only after the map was published: transient_local must still deliver it
+        late = Node('late_subscriber', context=probe.context)
+        late.create_subscription(OccupancyGrid, 'map', got.append, MAP_QOS)
+        probe.executor.add_node(late)
+        assert probe.spin_until(lambda: bool(got), 10.0)
+        back = terrain_from_occupancy_grid(got[0], tau=0.6)
+        assert np.array_equal(back.unsafe, terrain.unsafe)
+        assert got[0].header.frame_id == 'map'
+        # a bad terrain parameter is reported, the node keeps its map
+        pub.set_parameters([Parameter('terrain', value=str(tmp_path / 'missing.yaml'))])
+        assert pub.terrain is not None and pub.publications == 1
+    finally:
+        probe.executor.remove_node(pub)
+        pub.destroy_node()
+        probe.close()
