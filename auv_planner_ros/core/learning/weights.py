@@ -1,0 +1,129 @@
+"""Weights files of the ST-Transformer, and the run-time predictor the planners call.
+
+File format (``.pt``, read with ``torch.load(path, weights_only=True)``, never unpickling code):
+a plain dict ``{'format': FORMAT, 'config': {ModelConfig fields}, 'state_dict': {name: tensor}}``
+of primitive types and tensors only. The shipped file is ``auv_planner_ros/data/
+st_transformer.pt`` with its model card ``st_transformer.card.json`` beside it (whose
+``weights_sha256`` is the sha256 of the ``.pt`` file).
+
+``untrained`` weights are the module's own initialisation under ``torch.manual_seed(seed)``,
+which is what the paper ran (its ST-Transformer row is an untrained model with a fallback).
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from .fast import CompiledSTTransformer
+from .model import encode_inputs, ModelConfig, patch_offsets, STTransformer
+from ..terrain import Terrain
+
+__all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
+           'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',
+           'make_predictor']
+
+FORMAT = 'auv_planner_ros.st_transformer/1'
+DATA_DIR = Path(__file__).resolve().parents[2] / 'data'
+SHIPPED_WEIGHTS = DATA_DIR / 'st_transformer.pt'
+SHIPPED_CARD = DATA_DIR / 'st_transformer.card.json'
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, 'rb') as f:
+        for chunk in iter(lambda: f.read(1 << 20), b''):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def save_weights(model: STTransformer, path: str | Path) -> str:
+    """Write the model (config + float32 state_dict); returns the file's sha256."""
+    sd = {k: v.detach().to(torch.float32).cpu().contiguous() for k, v in
+          model.state_dict().items()}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({'format': FORMAT, 'config': model.cfg.to_dict(), 'state_dict': sd}, path)
+    return sha256_file(path)
+
+
+def load_weights(path: str | Path) -> tuple[ModelConfig, dict[str, torch.Tensor]]:
+    """(config, state_dict) of a weights file, loaded with ``weights_only=True``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'ST-Transformer weights not found: {path}')
+    blob = torch.load(path, map_location='cpu', weights_only=True)
+    if not isinstance(blob, Mapping) or blob.get('format') != FORMAT:
+        raise ValueError(f'{path} is not an ST-Transformer weights file (format {FORMAT!r})')
+    return ModelConfig.from_dict(blob['config']), dict(blob['state_dict'])
+
+
+def untrained_model(seed: int = 0, cfg: ModelConfig | None = None) -> STTransformer:
+    """The module at its initialisation under ``torch.manual_seed(seed)`` (deterministic)."""
+    gen_state = torch.random.get_rng_state()
+    try:
+        torch.manual_seed(int(seed))
+        return STTransformer(cfg or ModelConfig()).eval()
+    finally:
+        torch.random.set_rng_state(gen_state)
+
+
+def load_model(path: str | Path | None = None) -> STTransformer:
+    """A torch module from a weights file (the shipped one by default), in eval mode."""
+    cfg, sd = load_weights(SHIPPED_WEIGHTS if path is None else path)
+    model = STTransformer(cfg)
+    model.load_state_dict(sd)
+    return model.eval()
+
+
+class Predictor:
+    """Next-waypoint queries on one terrain: features + compiled forward, bounded cost.
+
+    ``predict(window, start, goal)`` -> the predicted next waypoint ``p_hat`` (world cells);
+    ``window`` is the recent trajectory, oldest first, last = current position (only the last
+    ``cfg.window`` points are read, so the cost does not grow with the trajectory).
+    """
+
+    def __init__(self, cfg: ModelConfig, state_dict: Mapping[str, torch.Tensor]) -> None:
+        self.cfg = cfg
+        self.forward = CompiledSTTransformer(cfg, state_dict)
+        self._offsets = np.ascontiguousarray(patch_offsets(cfg), dtype=np.float64)
+        self._elevation: np.ndarray | None = None
+        self._tau = 0.5
+
+    def bind(self, terrain: Terrain) -> None:
+        self._elevation = np.ascontiguousarray(terrain.elevation, dtype=np.float64)
+        self._tau = float(terrain.tau)
+
+    def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        traj, ctx, patch, rot = encode_inputs(self.cfg, window, start, goal, self._elevation,
+                                              self._tau, self._offsets)
+        y = self.forward(traj, ctx, patch)
+        p = window[-1]
+        return p + self.cfg.out_scale * (rot @ y)
+
+
+_CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
+
+
+def make_predictor(*, weights: str = '', untrained: bool = False,
+                   untrained_seed: int = 0) -> Predictor:
+    """A predictor from a weights file ('' = shipped) or the untrained model (cached per key)."""
+    if untrained:
+        key: Any = ('untrained', int(untrained_seed))
+    else:
+        path = Path(weights).resolve() if weights else SHIPPED_WEIGHTS
+        if not path.is_file():
+            raise FileNotFoundError(f'ST-Transformer weights not found: {path}')
+        key = ('file', str(path), path.stat().st_mtime_ns)
+    if key not in _CACHE:
+        if untrained:
+            m = untrained_model(untrained_seed)
+            _CACHE[key] = (m.cfg, {k: v.detach().clone() for k, v in m.state_dict().items()})
+        else:
+            _CACHE[key] = load_weights(weights or SHIPPED_WEIGHTS)
+    cfg, sd = _CACHE[key]
+    return Predictor(cfg, sd)

@@ -1,0 +1,699 @@
+"""``hybrid_apf_st``: the paper's Hybrid APF + ST-Transformer (§3.3-3.5), with a safety shield.
+
+Reference: the paper's §3.1 (APF, from :mod:`.apf`), §3.2 (the model, :mod:`..learning`),
+§3.3 (the hybrid control law), §3.4 (long-scenario adaptation, stagnation detection) and §3.5.
+
+The control law, as the paper writes it (``shield=False`` runs exactly this)::
+
+    F_APF     = lambda_att F_att - lambda_rep F_rep           (apf.apf_force, attraction to g;
+                                                               F_att scaled beyond d_th)
+    d_learned = p_hat_{t+1} - p_t                             (the model; goal direction when
+                                                               the prediction is invalid)
+    d_goal    = (g - p) / |g - p|
+    d_final   = w1 F_APF + w2 d_learned + w3 d_goal,          w1 > w2 > w3 (validated)
+    v <- beta v + (1 - beta) d_final / |d_final|,   p <- p + eta v
+
+and on stagnation (variance of recent positions below a threshold) a seeded random kick; after
+``max_perturbations`` kicks the stepper reports STUCK.
+
+**Safety shield** (``shield=True``, the default; beyond the paper, each choice below is ours):
+
+1. *Safe heading.* The intended step ``eta v`` is tested with the shared line-of-sight test
+   (:func:`..geometry.segment_is_free`); if it would end in or cross an unsafe cell, headings
+   rotated by +-k * ``shield_angle`` are tried in order of deviation and the closest free one
+   is taken; the velocity becomes the step actually taken. So no step ever touches an unsafe
+   cell, and the path's ``collision_rate`` is exactly 0.
+2. *Navigation field.* At reset a Dijkstra cost-to-go from the goal is computed
+   (:func:`.grid_search.distance_field`) on the terrain coarsened so that its longer side has
+   at most ``nav_cells`` cells (a coarse cell is blocked when more than ``nav_block_fraction``
+   of its cells are unsafe): a 992 x 992 field costs ~0.5 s, the 248 x 248 one ~20 ms. The full
+   resolution field is computed lazily, only when the coarse one fails to guide (no visible
+   guide point, a stagnation, no safe heading, or an unreachable start), and is then used for
+   the rest of the episode. Following the full field's descent always makes progress, so every
+   goal reachable from the start is reached (given the step budget).
+3. *Carrot.* The attraction aims at the farthest point along the field's descent path (up to
+   ``lookahead`` cells) that is in line of sight, instead of at the raw goal. This string-pulls
+   the field's grid path toward an any-angle one, which is what gets the length close to
+   Theta*'s. The long-scenario gain still scales the attraction while ``|g - p| > d_th``.
+4. *Balanced terms.* F_APF and d_learned are normalised to unit length before weighting
+   (the paper's raw ``g - p`` is hundreds of cells long and would make w2, w3 irrelevant),
+   and a step is at least ``min_speed * eta`` long.
+5. *Escape.* A stagnation makes the vehicle follow the carrot alone (no momentum, no other
+   term) for ``escape_steps`` steps, instead of a random kick; a second one also switches to
+   the full-resolution field.
+
+The stepper takes an externally supplied position / velocity each step (the node closes the
+loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
+reachable safe cell (``info['recoveries']``). A successful episode ends exactly at the goal.
+Per step: one model inference over a bounded window, one APF evaluation, a carrot search and
+the heading test -- independent of the trajectory length.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from types import SimpleNamespace
+from typing import Any, Sequence
+
+from numba import njit
+import numpy as np
+
+from ..errors import ParameterError
+from ..geometry import segment_is_free
+from ..learning.weights import make_predictor, Predictor
+from ..params import param
+from ..terrain import Terrain
+from .apf import apf_force, attraction, repulsion, StagnationDetector
+from .base import StepOutcome, StepperPlanner, StepStatus
+from .grid_search import distance_field
+from .st_transformer import prediction_ok, TrajectoryWindow
+
+__all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'NavigationField',
+           'shield_step']
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """Parameters of the hybrid law (paper §3.3-3.4) and of the safety shield (ours)."""
+
+    w1: float = param(0.6, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
+                      low=0.0)
+    w2: float = param(0.3, 'w2: weight of the learned direction d_learned', low=0.0)
+    w3: float = param(0.1, 'w3: weight of the goal direction d_goal', low=0.0)
+    lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
+    lambda_rep: float = param(200.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell)',
+                              low=0.0)
+    rep_gain_above_tau: float = param(4.0, 'repulsion amplification on unsafe cells', low=1.0)
+    beta: float = param(0.5, 'beta: momentum coefficient', low=0.0, high=0.999)
+    eta: float = param(2.0, 'eta: step size in cells (the shipped model was trained at 2)',
+                       low=0.1, high=20.0)
+    d_th: float = param(300.0, 'd_th: goal distance (cells) beyond which the attraction is '
+                        'scaled by att_gain_far (long-scenario adaptation)', low=0.0)
+    att_gain_far: float = param(2.0, 'attraction gain while |g - p| > d_th', low=1.0)
+    stagnation_window: int = param(20, 'positions whose variance detects stagnation',
+                                   low=2, high=10000)
+    stagnation_var: float = param(1.0, 'stagnation when that variance (cells^2) is below this',
+                                  low=0.0)
+    perturbation: float = param(2.0, 'random kick (cells) on stagnation, shield off', low=0.0)
+    max_perturbations: int = param(10, 'kicks per episode before STUCK, shield off', low=0)
+    goal_reach: float = param(1.0, 'REACHED within this distance (cells), shield off; the '
+                              'shielded stepper steps exactly onto the goal', low=1e-3)
+    weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model')
+    untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
+    untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
+    backward_cos: float = param(-0.5, 'the model falls back to the goal direction when its '
+                                'direction\'s cosine with the goal direction is below this',
+                                low=-1.0, high=1.0)
+    shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
+                         '(False = the paper\'s method as written)')
+    shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
+                                low=0.5, high=90.0)
+    lookahead: float = param(96.0, 'carrot look-ahead along the navigation path, cells',
+                             low=1.0)
+    nav_cells: int = param(256, 'the coarse navigation field has at most this many cells per '
+                           'side', low=16)
+    nav_block_fraction: float = param(0.5, 'a coarse cell is blocked when more than this '
+                                      'fraction of its cells is unsafe', low=0.0, high=1.0)
+    min_speed: float = param(0.5, 'shielded steps are at least min_speed * eta long',
+                             low=0.0, high=1.0)
+    arrive_radius: float = param(6.0, 'shielded: within this distance (cells) of a visible '
+                                 'goal, head straight for it', low=0.0)
+    stall_steps: int = param(40, 'shielded: steps without a lower cost-to-go that count as a '
+                             'stall (then the full-resolution field guides)', low=1)
+    escape_steps: int = param(30, 'steps of pure field following after a stagnation', low=1)
+    max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
+
+    def check(self) -> None:
+        if not self.w1 > self.w2 > self.w3:
+            raise ParameterError(
+                f'hybrid weights must satisfy w1 > w2 > w3 (safety first), got w1={self.w1}, '
+                f'w2={self.w2}, w3={self.w3}')
+
+
+# --------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, nogil=True)
+def _descent(nav, blocked, r, c, max_len):
+    """Cells (k, 2) [row, col] of the steepest descent of a cost-to-go field from (r, c).
+
+    Moves are the graph's: 8 neighbours, diagonals only when both orthogonal cells are free.
+    The chain stops at the goal (nav 0), at max_len cells, or where no neighbour improves.
+    """
+    h, w = nav.shape
+    out = np.empty((max_len + 1, 2), dtype=np.int64)
+    out[0, 0] = r
+    out[0, 1] = c
+    k = 1
+    while k <= max_len:
+        cur = nav[r, c]
+        if cur <= 0.0:
+            break
+        best = np.inf
+        br = -1
+        bc = -1
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                rr = r + dr
+                cc = c + dc
+                if rr < 0 or cc < 0 or rr >= h or cc >= w or blocked[rr, cc]:
+                    continue
+                step = 1.0
+                if dr != 0 and dc != 0:
+                    if blocked[r, cc] or blocked[rr, c]:
+                        continue
+                    step = 1.4142135623730951
+                nv = nav[rr, cc]
+                v = nv + step
+                # Strict descent (nv < cur) keeps the chain finite whatever the rounding.
+                if nv < cur and v < best:
+                    best = v
+                    br = rr
+                    bc = cc
+        if br < 0:
+            break
+        r = br
+        c = bc
+        out[k, 0] = r
+        out[k, 1] = c
+        k += 1
+    return out[:k]
+
+
+@njit(cache=True, nogil=True)
+def _farthest_visible(blocked, px, py, pts):
+    """Index of the farthest (last) point of ``pts`` visible from (px, py), or -1."""
+    for i in range(pts.shape[0] - 1, -1, -1):
+        if segment_is_free(blocked, px, py, pts[i, 0], pts[i, 1]):
+            return i
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
+    """The free displacement closest in heading to (wx, wy): (wx', wy', ok).
+
+    Tries the displacement itself (length at least ``min_len``), then rotations by
+    +-angle_step, +-2 angle_step, ... up to 180 degrees; each candidate's whole segment must
+    pass the shared line-of-sight test. Then the same at half length. ``ok`` False: none is
+    free.
+    """
+    n = math.sqrt(wx * wx + wy * wy)
+    if n < 1e-12:
+        return 0.0, 0.0, False
+    length = max(n, min_len)
+    ux = wx / n
+    uy = wy / n
+    k_max = int(math.ceil(math.pi / angle_step))
+    for scale in (1.0, 0.5):
+        ll = length * scale
+        for k in range(0, k_max + 1):
+            for sgn in (1.0, -1.0):
+                if k == 0 and sgn < 0:
+                    continue
+                a = sgn * k * angle_step
+                ca = math.cos(a)
+                sa = math.sin(a)
+                dx = ll * (ux * ca - uy * sa)
+                dy = ll * (ux * sa + uy * ca)
+                if segment_is_free(blocked, px, py, px + dx, py + dy):
+                    return dx, dy, True
+    return 0.0, 0.0, False
+
+
+# --------------------------------------------------------------------------- navigation field
+class NavigationField:
+    """Cost-to-go to the goal, coarse first, full resolution on demand; carrot queries."""
+
+    def __init__(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray, *,
+                 nav_cells: int, block_fraction: float) -> None:
+        self.terrain = terrain
+        self.goal = goal
+        self.blocked = terrain.unsafe_u8
+        h, w = terrain.shape
+        self.factor = max(1, int(math.ceil(max(h, w) / nav_cells)))
+        self.fine: np.ndarray | None = None
+        self.fine_reason = ''
+        self.fine_computations = 0
+        if self.factor == 1:
+            self._use_fine('grid small enough')
+        else:
+            f = self.factor
+            hc, wc = -(-h // f), -(-w // f)
+            pad = np.ones((hc * f, wc * f), dtype=np.float64)
+            pad[:h, :w] = terrain.unsafe
+            frac = pad.reshape(hc, f, wc, f).mean(axis=(1, 3))
+            cb = frac > block_fraction
+            for q in (start, goal):
+                r, c = terrain.nearest_cell(q)
+                cb[r // f, c // f] = False
+            self.coarse_blocked = np.ascontiguousarray(cb, dtype=np.uint8)
+            # Each coarse cell's guide point: its safe cell nearest to the block centre (a
+            # block centre itself may well be unsafe).
+            safe = ~pad.astype(bool).reshape(hc, f, wc, f).transpose(0, 2, 1, 3).reshape(
+                hc, wc, f * f)
+            iy, ix = np.divmod(np.arange(f * f), f)
+            d_centre = np.hypot(iy - (f - 1) / 2.0, ix - (f - 1) / 2.0)
+            k = np.argmin(np.where(safe, d_centre, np.inf), axis=2)
+            rows = np.arange(hc)[:, None] * f + iy[k]
+            cols = np.arange(wc)[None, :] * f + ix[k]
+            self.guide = np.stack([cols, rows], axis=-1).astype(np.float64)
+            self._local: tuple | None = None
+            self._prev: tuple | None = None
+            self.local_fields = 0
+            gr, gc = terrain.nearest_cell(goal)
+            ct = Terrain.from_occupancy(cb)
+            self.coarse = distance_field(ct, (float(gc // f), float(gr // f)))
+            self.goal_coarse = (gr // f, gc // f)
+
+    @property
+    def using_fine(self) -> bool:
+        return self.fine is not None
+
+    def _use_fine(self, why: str = '') -> None:
+        if self.fine is None:
+            self.fine_reason = why
+            self.fine = distance_field(self.terrain, self.goal)
+            self.fine_computations += 1
+
+    def switch_to_fine(self, why: str) -> None:
+        self._use_fine(why)
+
+    def value(self, p: np.ndarray) -> float:
+        """Cost-to-go (cells) at p on the field in use: the progress measure."""
+        r, c = self.terrain.nearest_cell(p)
+        if self.fine is not None:
+            return float(self.fine[r, c])
+        f = self.factor
+        return float(self.coarse[r // f, c // f]) * f
+
+    def carrot(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
+        """The farthest visible point along the descent path within ``lookahead``, or None.
+
+        A None from the coarse field switches to the full one and retries there.
+        """
+        r, c = self.terrain.nearest_cell(p)
+        if self.fine is None and math.hypot(self.goal[0] - p[0],
+                                            self.goal[1] - p[1]) <= 2.0 * lookahead:
+            # Near the goal the coarse cells are at their least faithful (the goal's own cell
+            # is forced free): a full-resolution field to the goal on a crop decides.
+            got = self._local_carrot(p, self.goal, lookahead)
+            if got is not None:
+                return got
+        if self.fine is None:
+            got = self._coarse_carrot(p, r, c, lookahead)
+            if got is not None:
+                return got
+            self._use_fine('no visible guide point on the coarse field')
+        assert self.fine is not None
+        if not math.isfinite(self.fine[r, c]):
+            return None
+        chain = _descent(self.fine, self.blocked, r, c, max(1, int(lookahead)))
+        pts = chain[:, ::-1].astype(np.float64)
+        if chain[-1, 0] == self.terrain.nearest_cell(self.goal)[0] and \
+                chain[-1, 1] == self.terrain.nearest_cell(self.goal)[1]:
+            pts[-1] = self.goal
+        i = _farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        return None if i < 0 else pts[i]
+
+    def _coarse_carrot(self, p: np.ndarray, r: int, c: int,
+                       lookahead: float) -> np.ndarray | None:
+        f = self.factor
+        cr, cc = r // f, c // f
+        nav = self.coarse
+        hc, wc = nav.shape
+        if not math.isfinite(nav[cr, cc]):
+            best = math.inf
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, c2 = cr + dr, cc + dc
+                    if 0 <= rr < hc and 0 <= c2 < wc and nav[rr, c2] < best:
+                        best, br, bc = nav[rr, c2], rr, c2
+            if not math.isfinite(best):
+                return None
+            cr, cc = br, bc
+        chain = _descent(nav, self.coarse_blocked, cr, cc, max(1, int(lookahead / f)))
+        pts = self.guide[chain[:, 0], chain[:, 1]]
+        if chain[-1, 0] == self.goal_coarse[0] and chain[-1, 1] == self.goal_coarse[1]:
+            pts[-1] = self.goal
+        i = _farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        prev = self._prev
+        if prev is not None and math.hypot(prev[0][0] - p[0], prev[0][1] - p[1]) <= 1.5:
+            prev = self._prev = None  # reached: it no longer holds the vehicle
+        # Hysteresis: neighbouring coarse cells may descend on different sides of a fine
+        # obstacle; never trade a visible, unreached carrot for one with a higher cost-to-go,
+        # or the vehicle can dither between the two.
+        keep_prev = prev is not None and segment_is_free(self.blocked, p[0], p[1], prev[0][0],
+                                                         prev[0][1])
+        if i >= 1 or (i == 0 and len(pts) == 1):
+            value = float(nav[chain[i, 0], chain[i, 1]])
+            if keep_prev and value > prev[1]:
+                return prev[0]
+            self._prev = (pts[i].copy(), value)
+            self._local = None
+            return pts[i]
+        if keep_prev:
+            return prev[0]
+        self._prev = None
+        if len(chain) < 2:
+            return None  # a coarse dead end: the full field decides
+        return self._local_carrot(p, pts[-1], lookahead)
+
+    def _local_carrot(self, p: np.ndarray, target: np.ndarray,
+                      lookahead: float) -> np.ndarray | None:
+        """No coarse guide point in sight: a full-resolution field toward the farthest one,
+        on a crop around the vehicle and that point only (a few ms), cached while in use."""
+        if self._local is not None:
+            # Keep the field in use while it still guides the vehicle to its target.
+            got = self._local_descent(p, lookahead)
+            if got is not None:
+                return got
+        key = (float(target[0]), float(target[1]))
+        if self._local is None or self._local[0] != key:
+            m = max(16, int(lookahead / 2))
+            h, w = self.terrain.shape
+            x0 = max(0, int(min(p[0], target[0])) - m)
+            y0 = max(0, int(min(p[1], target[1])) - m)
+            x1 = min(w, int(max(p[0], target[0])) + m + 2)
+            y1 = min(h, int(max(p[1], target[1])) + m + 2)
+            sub = Terrain(self.terrain.elevation[y0:y1, x0:x1], tau=self.terrain.tau)
+            field = distance_field(sub, (target[0] - x0, target[1] - y0))
+            self._local = (key, field, sub.unsafe_u8, x0, y0)
+            self.local_fields += 1
+        return self._local_descent(p, lookahead)
+
+    def _local_descent(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
+        assert self._local is not None
+        key, field, blocked, x0, y0 = self._local
+        target = np.array(key)
+        r, c = self.terrain.nearest_cell(p)
+        r -= y0
+        c -= x0
+        if not (0 <= r < field.shape[0] and 0 <= c < field.shape[1]) or \
+                not math.isfinite(field[r, c]) or field[r, c] <= 1.0:
+            return None  # outside its crop, cut off, or arrived: this field is done
+        chain = _descent(field, blocked, r, c, max(1, int(lookahead)))
+        pts = chain[:, ::-1].astype(np.float64) + np.array((x0, y0), dtype=np.float64)
+        if len(chain) and chain[-1, 0] + y0 == int(round(target[1])) and \
+                chain[-1, 1] + x0 == int(round(target[0])):
+            pts[-1] = target
+        i = _farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        return None if i < 0 else pts[i]
+
+
+# --------------------------------------------------------------------------- stepper
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = math.hypot(v[0], v[1])
+    return v / n if n > 0.0 and math.isfinite(n) else np.zeros(2)
+
+
+class HybridStepper:
+    """The hybrid law one step at a time (the Stepper protocol); see the module docstring.
+
+    ``velocity`` is the last step's displacement (cells/step, = eta v); a supplied velocity is
+    read in the same unit.
+    """
+
+    def __init__(self, config: HybridConfig | None = None,
+                 predictor: Predictor | None = None) -> None:
+        self.config = cfg = config if config is not None else HybridConfig()
+        self.predictor = predictor if predictor is not None else make_predictor(
+            weights=cfg.weights, untrained=cfg.untrained, untrained_seed=cfg.untrained_seed)
+        self.step_size = float(cfg.eta)
+        self._window = TrajectoryWindow(self.predictor.cfg.window)
+        self._stag = StagnationDetector(cfg.stagnation_window, cfg.stagnation_var)
+        # The carrot is already within look-ahead: its attraction is never the far-field one.
+        self._near_cfg = SimpleNamespace(d_th=math.inf, att_gain_far=1.0)
+        self._terrain: Terrain | None = None
+        self._nav: NavigationField | None = None
+        self._status = StepStatus.RUNNING
+        self._p = np.zeros(2)
+        self._v = np.zeros(2)
+        self._start = np.zeros(2)
+        self._goal = np.zeros(2)
+        self._forces: dict[str, np.ndarray] = {}
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self._steps = self._fallbacks = self._kicks = self._stagnations = 0
+        self._shield_turns = self._recoveries = self._escape_left = self._stalls = 0
+        self._best_value = math.inf
+        self._since_progress = 0
+
+    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
+              seed: int = 0) -> None:
+        cfg = self.config
+        self._terrain = terrain
+        self._blocked = terrain.unsafe_u8
+        self.predictor.bind(terrain)
+        self._start = np.array(start, dtype=np.float64).reshape(2)
+        self._goal = np.array(goal, dtype=np.float64).reshape(2)
+        self._p = self._start.copy()
+        self._v = np.zeros(2)
+        self._window.reset(self._p)
+        self._stag.reset()
+        self._rng = np.random.default_rng(seed)
+        self._reset_counters()
+        self._forces = {}
+        self._status = StepStatus.RUNNING
+        self._nav = None
+        if cfg.shield:
+            if not terrain.is_safe_point(self._goal):
+                self._status = StepStatus.STUCK
+                return
+            self._nav = NavigationField(terrain, self._start, self._goal,
+                                        nav_cells=cfg.nav_cells,
+                                        block_fraction=cfg.nav_block_fraction)
+            if np.array_equal(self._p, self._goal):
+                self._status = StepStatus.REACHED
+        elif np.hypot(*(self._goal - self._p)) <= cfg.goal_reach:
+            self._status = StepStatus.REACHED
+
+    # ----------------------------------------------------------------- the step
+    def step(self, position: Sequence[float] | None = None,
+             velocity: Sequence[float] | None = None) -> StepOutcome:
+        if self._terrain is None:
+            raise RuntimeError('HybridStepper.step() called before reset()')
+        cfg = self.config
+        if position is not None:
+            self._p = np.array(position, dtype=np.float64).reshape(2)
+            self._window.replace_last(self._p)
+            if self._status is StepStatus.REACHED and not self._at_goal(self._p):
+                self._status = StepStatus.RUNNING  # pushed off the goal: go back
+        if velocity is not None:
+            self._v = np.array(velocity, dtype=np.float64).reshape(2) / cfg.eta
+        if self._status is not StepStatus.RUNNING:
+            return StepOutcome(self._p.copy(), cfg.eta * self._v, self._status, self._forces)
+        new = self._shielded(self._p) if cfg.shield else self._paper(self._p)
+        new[0] = min(max(new[0], 0.0), self._terrain.width - 1.0)
+        new[1] = min(max(new[1], 0.0), self._terrain.height - 1.0)
+        self._v = (new - self._p) / cfg.eta
+        self._p = new
+        self._window.push(new)
+        self._steps += 1
+        if self._status is StepStatus.RUNNING and self._at_goal(new):
+            self._status = StepStatus.REACHED
+        return StepOutcome(new.copy(), cfg.eta * self._v, self._status, self._forces)
+
+    def _at_goal(self, p: np.ndarray) -> bool:
+        if self.config.shield:
+            return bool(p[0] == self._goal[0] and p[1] == self._goal[1])
+        return math.hypot(self._goal[0] - p[0], self._goal[1] - p[1]) <= self.config.goal_reach
+
+    def _learned(self, p: np.ndarray, d_goal: np.ndarray) -> np.ndarray:
+        p_hat = self.predictor.predict(self._window.view(), self._start, self._goal)
+        if prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
+                         backward_cos=self.config.backward_cos):
+            return p_hat - p
+        self._fallbacks += 1
+        return d_goal.copy()
+
+    def _paper(self, p: np.ndarray) -> np.ndarray:
+        """§3.3-3.4 exactly: no collision checks."""
+        cfg = self.config
+        assert self._terrain is not None
+        to_goal = self._goal - p
+        d_goal = _unit(to_goal)
+        f_att, f_rep, f_apf = apf_force(self._terrain, p, self._goal, cfg)
+        d_learned = self._learned(p, d_goal)
+        d_final = cfg.w1 * f_apf + cfg.w2 * d_learned + cfg.w3 * d_goal
+        self._v = cfg.beta * self._v + (1.0 - cfg.beta) * _unit(d_final)
+        new = p + cfg.eta * self._v
+        if self._stag.push(new):
+            self._stagnations += 1
+            if self._kicks >= cfg.max_perturbations:
+                self._status = StepStatus.STUCK
+            else:
+                self._kicks += 1
+                a = self._rng.uniform(0.0, 2.0 * math.pi)
+                new = new + cfg.perturbation * np.array((math.cos(a), math.sin(a)))
+        self._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
+                        'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final}
+        return new
+
+    def _shielded(self, p: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        nav = self._nav
+        terrain = self._terrain
+        assert nav is not None and terrain is not None
+        if not terrain.is_safe_point(p):
+            return self._recover(p)
+        if nav.fine is not None:
+            r, c = terrain.nearest_cell(p)
+            if not math.isfinite(nav.fine[r, c]):
+                return self._recover(p)  # a safe pocket cut off from the goal
+        to_goal = self._goal - p
+        dist = math.hypot(to_goal[0], to_goal[1])
+        if dist <= cfg.arrive_radius and segment_is_free(self._blocked, p[0], p[1],
+                                                         self._goal[0], self._goal[1]):
+            # Arrival: straight at the visible goal, landing exactly on it (momentum and the
+            # other terms could otherwise make the vehicle circle it).
+            u = _unit(to_goal)
+            self._forces = {'d_goal': u}
+            if dist <= cfg.eta:
+                return self._goal.copy()
+            self._v = u
+            return p + cfg.eta * u
+        carrot = nav.carrot(p, cfg.lookahead)
+        if carrot is None:
+            # Even the full field sees no way on: the goal is unreachable from here.
+            self._status = StepStatus.STUCK
+            return p.copy()
+        d_goal = _unit(to_goal)
+        to_carrot = carrot - p
+        if self._escape_left > 0:
+            self._escape_left -= 1
+            u = _unit(to_carrot)
+            self._v = u
+            w = u * min(cfg.eta, math.hypot(to_carrot[0], to_carrot[1]))
+            self._forces = {'carrot': carrot, 'd_goal': d_goal, 'd_final': u}
+        else:
+            f_att = attraction(p, carrot, self._near_cfg)
+            if dist > cfg.d_th:
+                f_att = cfg.att_gain_far * f_att
+            f_rep = repulsion(terrain, p, cfg)
+            f_apf = cfg.lambda_att * f_att - cfg.lambda_rep * f_rep
+            d_learned = self._learned(p, d_goal)
+            d_final = (cfg.w1 * _unit(f_apf) + cfg.w2 * _unit(d_learned) + cfg.w3 * d_goal)
+            v = cfg.beta * self._v + (1.0 - cfg.beta) * _unit(d_final)
+            speed = math.hypot(v[0], v[1])
+            if speed < cfg.min_speed:
+                v = _unit(v if speed > 0 else d_final) * cfg.min_speed
+            self._v = v
+            w = cfg.eta * v
+            self._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
+                            'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final,
+                            'carrot': carrot}
+        wx, wy, ok = shield_step(self._blocked, p[0], p[1], w[0], w[1],
+                                 math.radians(cfg.shield_angle), cfg.min_speed * cfg.eta)
+        if not ok:
+            # Boxed in at this step length: head straight for the (visible) carrot.
+            nav.switch_to_fine('no safe heading')
+            carrot = nav.carrot(p, cfg.lookahead)
+            if carrot is None:
+                self._status = StepStatus.STUCK
+                return p.copy()
+            u = carrot - p
+            lim = min(cfg.eta, math.hypot(u[0], u[1]))
+            wx, wy = _unit(u) * lim
+            self._escape_left = cfg.escape_steps
+        elif wx != w[0] or wy != w[1]:
+            self._shield_turns += 1
+        new = np.array((p[0] + wx, p[1] + wy))
+        value = nav.value(new)
+        if value < self._best_value - 1e-9:
+            self._best_value = value
+            self._since_progress = 0
+        else:
+            self._since_progress += 1
+            if self._since_progress > cfg.stall_steps:
+                # No progress on the cost-to-go: guided out by the full-resolution field,
+                # for good if it happens again there.
+                self._stalls += 1
+                self._escape_left = cfg.escape_steps if not nav.using_fine else cfg.max_steps
+                nav.switch_to_fine('no progress')
+                self._best_value = nav.value(new)
+                self._since_progress = 0
+        if self._stag.push(new):
+            # First follow the carrot alone; only a repeated stagnation costs the full field.
+            self._stagnations += 1
+            if self._stagnations > 1:
+                nav.switch_to_fine('repeated stagnation')
+            self._escape_left = cfg.escape_steps
+        return new
+
+    def _recover(self, p: np.ndarray) -> np.ndarray:
+        """Lead a position supplied inside unsafe (or cut-off) terrain to the nearest safe,
+        reachable cell centre within a few cells."""
+        assert self._nav is not None and self._terrain is not None
+        self._recoveries += 1
+        fine = self._nav.fine if self._nav.fine is not None else None
+        if fine is None:
+            self._nav.switch_to_fine('recovery from unsafe terrain')
+            fine = self._nav.fine
+        assert fine is not None
+        r, c = self._terrain.nearest_cell(p)
+        h, w = fine.shape
+        for rad in (1, 2, 3, 4, 6, 8):
+            r0, r1 = max(0, r - rad), min(h, r + rad + 1)
+            c0, c1 = max(0, c - rad), min(w, c + rad + 1)
+            win = fine[r0:r1, c0:c1]
+            ok = np.isfinite(win)
+            if ok.any():
+                rr, cc = np.nonzero(ok)
+                d = np.hypot(rr + r0 - p[1], cc + c0 - p[0])
+                i = int(np.argmin(d))
+                self._forces = {}
+                return np.array((float(cc[i] + c0), float(rr[i] + r0)))
+        self._status = StepStatus.STUCK
+        return p.copy()
+
+    # ----------------------------------------------------------------- protocol
+    @property
+    def status(self) -> StepStatus:
+        return self._status
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._p.copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.config.eta * self._v
+
+    @property
+    def last_forces(self) -> dict[str, np.ndarray]:
+        """The terms of the last step: f_att, f_rep, f_apf, d_learned, d_goal, d_final and,
+        shielded, the carrot."""
+        return self._forces
+
+    def stats(self) -> dict[str, Any]:
+        out: dict[str, Any] = {'fallbacks': self._fallbacks, 'stagnations': self._stagnations,
+                               'hybrid_steps': self._steps}
+        if self.config.shield:
+            nav = self._nav
+            out.update({'shield_turns': self._shield_turns, 'recoveries': self._recoveries,
+                        'stalls': self._stalls,
+                        'nav_factor': nav.factor if nav else 0,
+                        'fine_field': nav.fine_reason if nav else ''})
+        else:
+            out['perturbations'] = self._kicks
+        return out
+
+
+class HybridAPFSTPlanner(StepperPlanner):
+    """``hybrid_apf_st``: a rollout of :class:`HybridStepper`."""
+
+    name = 'hybrid_apf_st'
+    Config = HybridConfig
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        cfg = self.config
+        self._predictor = make_predictor(weights=cfg.weights, untrained=cfg.untrained,
+                                         untrained_seed=cfg.untrained_seed)
+
+    def make_stepper(self) -> HybridStepper:
+        return HybridStepper(self.config, self._predictor)
