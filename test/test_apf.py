@@ -213,14 +213,21 @@ def test_guided_stepper_escapes_u_trap_collision_free():
     assert path_length(path) <= 1.05 * path_length(U_GUIDE)
 
 
-def test_guided_stepper_keeps_out_of_unsafe_even_when_pulled_into_it():
-    """Weights that drive it straight into the ridge: the safety fallback still holds."""
+def test_guided_stepper_keeps_out_of_unsafe_even_when_pushed_into_it():
+    """A measured velocity that would carry the step into the ridge: the fallback holds."""
     t = u_trap()
-    cfg = GuidedAPFConfig(lambda_rep=0.0, lookahead=60.0, beta=0.95)
-    path, ok, info = rollout(GuidedAPFStepper(cfg, guide=U_GUIDE), t, np.array(U_START),
-                             np.array(U_GOAL), seed=0, max_steps=5000)
-    assert ok and info['fallback_steps'] > 0
-    _assert_collision_free_arrival(t, path, U_START, U_GOAL)
+    st = GuidedAPFStepper(guide=U_GUIDE)
+    st.reset(t, U_START, U_GOAL)
+    pts = [np.array(U_START)]
+    while st.cursor < 40.0:                # on the guide's leg along the U's arm
+        pts.append(st.step().position)
+    p = pts[-1]
+    out = st.step(velocity=(0.0, 20.0))    # towards the arm, 6 cells away
+    assert st.stats()['fallback_steps'] == 1 and out.position[1] < p[1] + 2.0
+    pts.append(out.position)
+    while st.status is StepStatus.RUNNING and len(pts) < 5000:
+        pts.append(st.step().position)
+    _assert_collision_free_arrival(t, np.array(pts), U_START, U_GOAL)
 
 
 def test_guided_stepper_cursor_only_advances_and_follows_point_at():

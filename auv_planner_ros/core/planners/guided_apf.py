@@ -56,10 +56,13 @@ class GuidedAPFConfig:
     rep_gain_above_tau: float = param(
         4.0, 'amplification of F_rep where the nearest cell is unsafe (only reachable from an '
         'externally supplied position)', low=1.0)
-    beta: float = param(0.7, 'beta: momentum coefficient', low=0.0, high=0.999)
+    beta: float = param(0.5, 'beta: momentum coefficient (lighter than plain APF: the guide turns '
+                        'sharply and momentum overshoots turns)', low=0.0, high=0.999)
     eta: float = param(1.0, 'eta: step size in cells', low=1e-3, high=50.0)
     lookahead: float = param(8.0, 'arc length (cells) ahead of the cursor of the attracting '
                              'guide point', low=0.0)
+    rep_cap: float = param(0.5, 'largest ratio |lambda_rep F_rep| / |lambda_att F_att|: the '
+                           'repulsion bends the motion but never stalls or reverses it', low=0.0)
     stagnation_window: int = param(30, 'positions whose variance detects stagnation',
                                    low=2, high=10000)
     stagnation_var: float = param(1.0, 'stagnation below this positional variance (cells^2); '
@@ -179,7 +182,7 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
     """One step of the tracking law; updates ``state`` = [x, y, wx, wy, s, i] in place.
 
     ``params`` = [lambda_att, lambda_rep, rep_gain_above_tau, beta, eta, lookahead,
-    goal_reach]. Returns (out, code): out = [x, y, wx, wy, f_att, f_rep, f_apf, target]
+    goal_reach, rep_cap]. Returns (out, code): out = [x, y, wx, wy, f_att, f_rep, f_apf, target]
     (12 floats), code = one of _STEP_APF/_REJECTED/_FORCED, plus _BLOCKED and _REACHED bits.
     """
     x = state[0]
@@ -196,12 +199,21 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
     n = guide.shape[0]
     length = cum[n - 1]
     # The paper's APF with the attraction to the look-ahead point (apf.attraction/repulsion).
+    # The point must be visible: behind a corner it would pull the step into the corner, so
+    # the look-ahead is halved until it is (down to one step).
     qx, qy, _ = _guide_point(guide, cum, s + look, i)
+    while look > eta and not segment_is_free(blocked, x, y, qx, qy):
+        look *= 0.5
+        qx, qy, _ = _guide_point(guide, cum, s + look, i)
     ax = qx - x
     ay = qy - y
     rx, ry = repulsion_xy(grad_x, grad_y, blocked, params[2], x, y)
-    fx = lam_att * ax - lam_rep * rx
-    fy = lam_att * ay - lam_rep * ry
+    # Capped relative to the attraction, so F_APF always points towards the look-ahead side.
+    rep = lam_rep * math.hypot(rx, ry)
+    cap = params[7] * lam_att * math.hypot(ax, ay)
+    scale = lam_rep * cap / rep if rep > cap else lam_rep
+    fx = lam_att * ax - scale * rx
+    fy = lam_att * ay - scale * ry
     norm = math.hypot(fx, fy)
     k = (1.0 - beta) * eta / norm if norm > 0.0 else 0.0
     wx = beta * wx + k * fx
@@ -215,7 +227,7 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
         if not segment_is_free(blocked, x, y, nx, ny):
             code = _STEP_REJECTED
         else:
-            s2, i2, px, py = _project_ahead(guide, cum, s, i, s + look + 2.0 * eta, nx, ny)
+            s2, i2, px, py = _project_ahead(guide, cum, s, i, s + params[5] + 2.0 * eta, nx, ny)
             if not segment_is_free(blocked, nx, ny, px, py):
                 code = _STEP_REJECTED
     if code != _STEP_APF:
@@ -295,7 +307,7 @@ class GuidedAPFStepper:
         self.guide_planner = guide_planner
         c = self.config
         self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
-                                 c.eta, c.lookahead, c.goal_reach])
+                                 c.eta, c.lookahead, c.goal_reach, c.rep_cap])
         self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
         self._status = StepStatus.RUNNING
         self._state = np.zeros(6)
