@@ -243,3 +243,56 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         rep.stop()
     finally:
         planner.stop()
+
+
+def test_recorder_in_process_with_multithreaded_executor(tmp_path):
+    from rclpy.executors import MultiThreadedExecutor
+
+    from auv_planner_ros.ros.recorder import RecorderNode
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=57)
+    executor = MultiThreadedExecutor(context=context)
+    talker = Node('talker', context=context)
+    pub = talker.create_publisher(String, 'chatter', 10)
+    rec = RecorderNode(str(tmp_path / 'inproc'), ['chatter'], context=context)
+    try:
+        executor.add_node(talker)
+        executor.add_node(rec)
+        end = time.monotonic() + 20
+        while pub.get_subscription_count() == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for i in range(50):
+            pub.publish(String(data=str(i)))
+        end = time.monotonic() + 10
+        while rec.received.get('/chatter', 0) < 50 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        meta = rec.close()
+        assert meta.message_count == 50 and rec.error is None
+        bag = BagReader(tmp_path / 'inproc')
+        assert bag.complete and [bag.deserialize(m).data for m in bag.messages()] == \
+            [str(i) for i in range(50)]
+    finally:
+        executor.shutdown()
+        rec.destroy_node()
+        talker.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_path):
+    src = tmp_path / 'whole'
+    with BagWriter(src, chunk_size=400) as w:
+        w.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(200):
+            w.write('/chatter', serialize_message(String(data=f'm{i}')), T0 + i * 1000)
+    data = (src / 'whole_0.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.warns(Warning):
+        prefix = BagReader(cut).message_count
+    assert 0 < prefix < 200
+    graph = graph_factory(58)
+    got = graph.listen('/chatter', String)
+    rep = run_replay(graph, tmp_path, 58, {'bag': str(cut), 'wait_for_subscribers': 20.0},
+                     lambda: len(got) >= prefix)
+    assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
+    assert 'truncated' in rep.output()

@@ -104,6 +104,8 @@ class RecorderNode(Node):
             raise ValueError(f'recorder: storage {storage!r} is not supported (only mcap)')
         if comp not in _COMPRESSIONS:
             raise ValueError(f'recorder: compression must be one of {_COMPRESSIONS}')
+        if raw_topics is None:  # `topics:=[]` on the command line arrives as "not set"
+            raw_topics = []
         if isinstance(raw_topics, str):
             raw_topics = [t for t in raw_topics.replace(',', ' ').split()]
         names = [str(t) for t in raw_topics if str(t).strip()]

@@ -110,6 +110,8 @@ class ReplayNode(Node):
 
         if not path:
             raise ValueError('replay: parameter "bag" (bag directory or .mcap file) is required')
+        raw_topics = [] if raw_topics is None else raw_topics  # `:=[]` arrives as not set
+        raw_remap = [] if raw_remap is None else raw_remap
         if isinstance(raw_topics, str):
             raw_topics = raw_topics.replace(',', ' ').split()
         if isinstance(raw_remap, str):
