@@ -8,7 +8,7 @@ import pytest
 from scipy import ndimage
 
 from auv_planner_ros.core.errors import ParameterError, PlannerNotAvailable
-from auv_planner_ros.core.geometry import path_is_free, path_length, point_at
+from auv_planner_ros.core.geometry import path_is_free, path_length, point_at, segment_is_free
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner, planner_class, StepStatus
 from auv_planner_ros.core.planners.apf import (apf_force, APFConfig, APFPlanner, APFStepper,
@@ -230,16 +230,46 @@ def test_guided_stepper_keeps_out_of_unsafe_even_when_pushed_into_it():
     _assert_collision_free_arrival(t, np.array(pts), U_START, U_GOAL)
 
 
-def test_guided_stepper_cursor_only_advances_and_follows_point_at():
+def test_guided_repulsion_bends_but_never_reverses_the_motion():
     t = u_trap()
-    st = GuidedAPFStepper(guide=U_GUIDE)
+    cfg = GuidedAPFConfig(lambda_rep=1e4, rep_cap=0.5)      # repulsion would dominate
+    st = GuidedAPFStepper(cfg, guide=U_GUIDE)
     st.reset(t, U_START, U_GOAL)
-    cursors = [st.cursor]
+    pts, capped = [np.array(U_START)], 0
+    while st.status is StepStatus.RUNNING:
+        out = st.step()
+        pts.append(out.position)
+        f_att, f_apf = out.forces['f_att'], out.forces['f_apf']
+        push = np.linalg.norm(f_apf - cfg.lambda_att * f_att)
+        assert push <= 0.5 * cfg.lambda_att * np.linalg.norm(f_att) * (1 + 1e-9)
+        capped += push > 0 and push < cfg.lambda_rep * np.linalg.norm(out.forces['f_rep'])
+        assert np.dot(f_apf, f_att) > 0.0
+    assert capped > 0
+    _assert_collision_free_arrival(t, np.array(pts), U_START, U_GOAL)
+
+
+def test_guided_stepper_cursor_only_advances_and_targets_a_visible_guide_point():
+    t = u_trap()
+    # A guide rounding the corner of the U's arm within a cell or two: the full look-ahead
+    # point behind the corner is out of sight there.
+    hug = np.array([(10.0, 30.0), (15.0, 13.0), (44.0, 12.5), U_GOAL])
+    assert path_is_free(t.unsafe_u8, hug)
+    st = GuidedAPFStepper(guide=hug)
+    st.reset(t, hug[0], U_GOAL)
+    cursors, p, shortened = [st.cursor], hug[0], 0
+    lookaheads = st.config.lookahead * 0.5 ** np.arange(4)          # 8, 4, 2, 1 cells
     while st.status is StepStatus.RUNNING:
         out = st.step()
         cursors.append(st.cursor)
-        s_t = min(cursors[-2] + st.config.lookahead, path_length(st.guide))
-        np.testing.assert_allclose(out.forces['target'], point_at(st.guide, s_t), atol=1e-9)
+        # The target is the guide point a look-ahead beyond the cursor, halved until visible.
+        cand = point_at(st.guide, cursors[-2] + lookaheads)
+        k = int(np.argmin(np.linalg.norm(cand - out.forces['target'], axis=1)))
+        np.testing.assert_allclose(out.forces['target'], cand[k], atol=1e-9)
+        assert k == 3 or segment_is_free(t.unsafe_u8, *p, *cand[k])
+        assert all(not segment_is_free(t.unsafe_u8, *p, *c) for c in cand[:k])
+        shortened += k > 0
+        p = out.position
+    assert shortened > 0
     assert np.all(np.diff(cursors) >= 0.0)
 
 
