@@ -8,17 +8,21 @@ Path Tracking Algorithm", CMU-RI-TR-92-01, 1992) applied to the APF's attractive
 The law per step (cell units)::
 
     s     <- max(s, arc length of p's projection on the guide)        (only advances)
-    q      = guide(s + lookahead)
-    F_APF  = lambda_att (q - p) - lambda_rep grad Z(p)                (apf.attraction/repulsion)
+    q      = guide(s + L), L = lookahead, halved while q is not visible from p
+    F_rep  = grad Z(p), scaled down so |lambda_rep F_rep| <= rep_cap |lambda_att (q - p)|
+    F_APF  = lambda_att (q - p) - lambda_rep F_rep                    (apf.attraction/repulsion)
     w     <- beta w + (1 - beta) eta F_APF / |F_APF|;  p' = p + w     (apf's momentum law)
 
 Attracting to a point a few cells ahead instead of the far goal keeps attraction and
-repulsion comparable, which is what plain APF lacks. The guide is collision free, and the
-stepper never leaves it out of sight: a step is accepted only when the segment p -> p' and the
-segment from p' to its projection on the guide both pass ``core.geometry.segment_is_free``.
-Otherwise the step falls back to moving along the guide (to the guide point ``eta`` further on,
-or to the next guide vertex, or back onto the guide at the cursor; the first visible one), so
-every segment of the path passes the shared line-of-sight test and ``collision_rate == 0``.
+repulsion comparable, which is what plain APF lacks. A look-ahead point behind a corner would
+pull the step into the corner, hence the visibility test; the cap (rep_cap < 1) keeps F_APF
+pointing to the look-ahead side, so repulsion bends the motion but cannot stall it (on binary
+maps grad Z jumps to 0.5 at every wall). The guide is collision free, and the stepper never
+leaves it out of sight: a step is accepted only when the segment p -> p' and the segment from
+p' to its projection on the guide both pass ``core.geometry.segment_is_free``. Otherwise the
+step falls back to moving along the guide (to the guide point ``eta`` further on, or to the
+next guide vertex, or back onto the guide at the cursor; the first visible one), so every
+segment of the path passes the shared line-of-sight test and ``collision_rate == 0``.
 Stagnation (§3.4: variance of recent positions) switches to guide steps for one window
 instead of random kicks: the guide is a known way out. The episode ends exactly at the goal.
 
