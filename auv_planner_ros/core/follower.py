@@ -17,6 +17,7 @@ the trail, the law is re-anchored at the measured pose (closed loop).
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 import time
@@ -217,7 +218,8 @@ class SteppedReference:
         self.reanchors = 0
         self.status = StepStatus.RUNNING
         self.exhausted = False
-        self.step_times: list[float] = []
+        self.step_times: deque[float] = deque(maxlen=4096)
+        self._typical_step = 0.0
 
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0) -> None:
@@ -229,6 +231,7 @@ class SteppedReference:
         self.reanchors = 0
         self.status = StepStatus.RUNNING
         self.exhausted = False
+        self.step_times.clear()
 
     @property
     def done(self) -> bool:
@@ -260,9 +263,15 @@ class SteppedReference:
         n = 0
         while ahead < lead and n < max_steps and not self.done:
             t0 = time.perf_counter()
+            # a step that would probably overrun the budget waits for the next tick
+            if n and t0 + self._typical_step > t_end:
+                break
             out = self.stepper.step()
             t1 = time.perf_counter()
             self.step_times.append(t1 - t0)
+            # running estimate of a typical step (median-like: outliers move it little)
+            self._typical_step += 0.05 * (min(t1 - t0, 4.0 * self._typical_step + 1e-4)
+                                          - self._typical_step)
             self.steps += 1
             n += 1
             pts = self._append(out.position, out.status)

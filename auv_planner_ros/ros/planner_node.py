@@ -111,7 +111,7 @@ class NodeConfig:
                               '(demo: run faster than real time)', low=1e-3, high=1000.0)
     steps_per_tick: int = param(40, 'most reactive-law steps per tick (bounds the tick cost)',
                                 low=1, high=100000)
-    step_budget_ms: float = param(2.0, 'wall-time budget of the reactive-law steps of one tick '
+    step_budget_ms: float = param(1.0, 'wall-time budget of the reactive-law steps of one tick '
                                   '(ms)', low=0.01, high=1000.0)
     predict_horizon: float = param(0.0, 'how far ahead of the vehicle the reactive law runs (m); '
                                    '0 = all the way to the goal', low=0.0, high=1e9)
@@ -224,7 +224,10 @@ class PlannerNode(Node):
         self._unsafe_track_points = 0
 
         # timing
+        # wall time of each tick, and the CPU time this thread spent in it: on a loaded
+        # machine the two differ by the time the scheduler gave to other processes
         self._tick_ms: deque[float] = deque(maxlen=4096)
+        self._tick_cpu_ms: deque[float] = deque(maxlen=4096)
         self._ticks = 0
         self._ticks_late = 0
         self._ticks_skipped = 0
@@ -519,6 +522,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ the loop
     def _tick(self) -> None:
         wall = time.perf_counter()
+        cpu = time.thread_time()
         self._account_lateness(time.monotonic())
         try:
             self._tick_body(wall)
@@ -527,6 +531,7 @@ class PlannerNode(Node):
             self._episode = None
             self._stop_once()
         self._tick_ms.append((time.perf_counter() - wall) * 1e3)
+        self._tick_cpu_ms.append((time.thread_time() - cpu) * 1e3)
 
     def _account_lateness(self, now: float) -> None:
         """Late/skipped ticks against the timer's period grid.
@@ -712,8 +717,8 @@ class PlannerNode(Node):
         ep = self._episode
         step_p99 = 0.0
         if ep is not None and ep.reference is not None and ep.reference.step_times:
-            st = ep.reference.step_times[-4096:]
-            step_p99 = float(np.percentile(st, 99)) * 1e3
+            step_p99 = float(np.percentile(np.fromiter(ep.reference.step_times, float),
+                                           99)) * 1e3
         ticks = max(self._ticks, 1)
         vals: dict[str, Any] = {
             'state': self.state.value,
@@ -728,6 +733,7 @@ class PlannerNode(Node):
             'tick_compute_p50_ms': f'{p50:.3f}',
             'tick_compute_p99_ms': f'{p99:.3f}',
             'tick_compute_max_ms': f'{mx:.3f}',
+            'tick_cpu_p99_ms': f'{_percentiles(self._tick_cpu_ms)[1]:.3f}',
             'law_step_p99_ms': f'{step_p99:.4f}',
             'cmd_vel_published': self._cmd_count,
             'plans_published': self._plans_published,
