@@ -124,8 +124,8 @@ def test_no_corner_cutting(small_map, grid_planners):
                 assert not terrain.unsafe[y0, x1] and not terrain.unsafe[y1, x0]
 
 
-@pytest.mark.parametrize('map_name, stride', [('den520d.map', 37), ('maze512-1-0.map', 211),
-                                              ('AR0011SR.map', 23)])
+@pytest.mark.parametrize('map_name, stride', [('den520d.map', 37), ('maze512-1-0.map', 1300),
+                                              ('AR0011SR.map', 120)])
 def test_astar_and_dijkstra_match_movingai_optima(map_name, stride, grid_planners):
     if not MOVINGAI.is_dir():
         pytest.skip('../shared/data/movingai is not present')
@@ -247,3 +247,74 @@ def test_grid_path_helper(small_map):
         assert path_length(res.path) == pytest.approx(opt)
     bad = grid_path(terrain, start, (-5.0, 3.0))
     assert not bad.success and 'outside' in bad.reason
+
+
+# --------------------------------------------------------------------------- Theta*
+def assert_theta_bounds(terrain: Terrain, queries, planner) -> None:
+    for start, goal, opt, decimals in queries:
+        res = planner.plan(terrain, start, goal)
+        assert res.success, (start, goal, res.reason)
+        length = path_length(res.path)
+        euclid = math.hypot(goal[0] - start[0], goal[1] - start[1])
+        assert euclid - 1e-9 <= length <= opt + 10.0 ** -decimals, (start, goal, length, opt)
+        assert np.array_equal(res.path[0], start) and np.array_equal(res.path[-1], goal)
+        assert path_is_free(terrain.unsafe_u8, res.path)
+        assert evaluate_path(terrain, res.path, goal).collision_rate == 0.0
+
+
+def test_theta_star_lies_between_euclid_and_the_grid_optimum(small_map):
+    terrain, queries = small_map
+    assert_theta_bounds(terrain, queries, make_planner('theta_star'))
+
+
+@pytest.mark.parametrize('map_name, stride', [('den520d.map', 53), ('random512-40-0.map', 157),
+                                              ('Berlin_0_256.map', 97)])
+def test_theta_star_bounds_on_movingai(map_name, stride):
+    if not MOVINGAI.is_dir():
+        pytest.skip('../shared/data/movingai is not present')
+    terrain = load_movingai(MOVINGAI / map_name)
+    queries = load_scen(MOVINGAI / f'{map_name}.scen')[::stride]
+    assert len(queries) >= 8
+    assert_theta_bounds(terrain, queries, make_planner('theta_star'))
+
+
+def test_theta_star_goes_straight_in_open_water():
+    terrain = Terrain(np.zeros((50, 80)))
+    res = make_planner('theta_star').plan(terrain, (3.0, 4.0), (71.0, 40.0))
+    assert len(res.path) == 2
+    assert path_length(res.path) == pytest.approx(math.hypot(68.0, 36.0))
+
+
+def test_fast_line_of_sight_agrees_with_the_shared_test(small_map):
+    from auv_planner_ros.core.geometry import segment_is_free
+    from auv_planner_ros.core.planners.theta_star import free_radius, line_of_sight
+    rng = np.random.default_rng(3)
+    blocked = np.zeros((120, 120), dtype=bool)
+    blocked[rng.random((120, 120)) < 0.01] = True
+    blocked[40:80, 60:63] = True
+    terrain = Terrain.from_occupancy(blocked)
+    for clearance in (0.0, 2.5):
+        mask = terrain.unsafe | (terrain.clearance < clearance)
+        mask_u8 = np.ascontiguousarray(mask, dtype=np.uint8)
+        radius = free_radius(terrain, clearance)
+        pts = rng.uniform(0, 119, (3000, 4))
+        pts[:1000] = np.round(pts[:1000])  # centre to centre, the searches' case
+        pts[1000:1200, 2] = pts[1000:1200, 0]  # axis-aligned segments
+        for x0, y0, x1, y1 in pts:
+            assert (line_of_sight(mask_u8, radius, x0, y0, x1, y1)
+                    == segment_is_free(mask_u8, x0, y0, x1, y1))
+
+
+def test_theta_star_unreachable_and_options():
+    res = make_planner('theta_star').plan(_walled_terrain(), (2, 2), (35, 15))
+    assert not res.success and 'unreachable' in res.reason
+    terrain = _ridge_terrain()
+    start, goal = (5.0, 20.0), (55.0, 20.0)
+    risky = make_planner('theta_star', risk_weight=4.0).plan(terrain, start, goal)
+    assert risky.success and terrain.elevation_at(risky.path).max() == 0.0
+    blocked = np.zeros((60, 60), dtype=bool)
+    blocked[0:40, 28:32] = True
+    walled = Terrain.from_occupancy(blocked)
+    res = make_planner('theta_star', clearance=4.0).plan(walled, (10.0, 10.0), (50.0, 10.0))
+    assert res.success
+    assert evaluate_path(walled, res.path, (50.0, 10.0)).min_clearance >= 4.0

@@ -1,0 +1,266 @@
+"""Theta*: any-angle search on the grid, as Lazy Theta*, compiled with numba.
+
+Theta* (Nash, Daniel, Koenig & Felner, "Theta*: Any-Angle Path Planning on Grids", AAAI 2007;
+JAIR 39, 2010) is A* on the 8-connected grid graph whose nodes may take any earlier node with
+line of sight as parent, so paths are polylines between cell centres instead of chains of
+unit moves. Lazy Theta* (Nash, Koenig & Tovey, "Lazy Theta*: Any-Angle Path Planning and Path
+Length Analysis in 3D", AAAI 2010) assumes the grandparent is visible when a node is generated
+and checks it once, when the node is expanded, falling back to the best expanded neighbour
+otherwise; that is one line-of-sight test per expansion instead of one per generated edge.
+
+The line-of-sight test is the package's shared :func:`core.geometry.segment_is_free` (a
+conservative supercover), called from the compiled loop, so every segment of a returned path
+is free and its ``collision_rate`` is exactly 0; the paper's Theta* (collision rate 0.378)
+evidently used a weaker test. A final greedy string pulling (:func:`core.geometry.shortcut`)
+removes vertices the search left in (it only ever shortens). The heuristic is the Euclidean
+distance, admissible for any-angle paths; ``risk_weight`` and ``clearance`` behave as for A*
+(:mod:`._grid`): a segment's cost is its length times ``1 + w * mean Z`` along it.
+
+Lengths lie between the straight-line distance and the 8-connected optimum (A*'s length).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import ClassVar
+
+from numba import njit
+import numpy as np
+
+from ..geometry import first_blocked_segment, segment_is_free, shortcut
+from ..terrain import Terrain
+from ._grid import GridOptions, prepare_grid, segment_risk_factor
+from ._heap import heap_grow, heap_new, heap_pop, heap_push
+from .base import BasePlanner, failure
+
+__all__ = ['ThetaStarPlanner', 'line_of_sight', 'free_radius']
+
+_SQRT2 = math.sqrt(2.0)
+_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
+_DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _cost(elevation, risk_weight, ax, ay, bx, by):
+    return math.hypot(bx - ax, by - ay) * segment_risk_factor(elevation, risk_weight, ax, ay,
+                                                              bx, by)
+
+
+# Cells traversed exactly where the clearance allows no longer jump: one jump (a scattered read
+# plus a square root) costs about as much as tracing 15 cells exactly, measured on the seabed.
+_EXACT_CHUNK = 16.0
+
+
+@njit(cache=True, nogil=True)
+def line_of_sight(blocked, radius, x0, y0, x1, y1):
+    """``segment_is_free(blocked, x0, y0, x1, y1)``, sped up by jumps over open water.
+
+    ``radius[r, c]`` is a safe radius around the centre of cell (r, c): every cell whose
+    centre lies closer than ``radius + sqrt(1/2)`` to it is free (see :func:`free_radius`).
+    A point x on the segment with nearest cell centre q touches only cells whose centres lie
+    within ``sqrt(1/2)`` of x, so every segment point within ``radius[q] - |x - q|`` of x
+    touches only free cells and the trace jumps that far (sphere tracing; Hart, "Sphere
+    tracing", The Visual Computer 12, 1996). Where the jump would be short, the next
+    ``_EXACT_CHUNK`` cells are decided by the shared supercover test itself; the union of those
+    pieces' cells is the segment's, so the answer agrees with the shared test.
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    length = math.hypot(dx, dy)
+    if length == 0.0:
+        return segment_is_free(blocked, x0, y0, x1, y1)
+    h, w = blocked.shape
+    ux = dx / length
+    uy = dy / length
+    t = 0.0
+    x = x0
+    y = y0
+    while True:
+        r = int(math.floor(y + 0.5))
+        c = int(math.floor(x + 0.5))
+        if r < 0 or c < 0 or r >= h or c >= w:
+            return False
+        jump = radius[r, c] - math.hypot(x - c, y - r)
+        if jump > _EXACT_CHUNK:
+            t += jump
+            if t >= length:
+                return True
+        else:
+            t_next = t + _EXACT_CHUNK
+            if t_next >= length:
+                return segment_is_free(blocked, x, y, x1, y1)
+            nx = x0 + ux * t_next
+            ny = y0 + uy * t_next
+            if not segment_is_free(blocked, x, y, nx, ny):
+                return False
+            t = t_next
+        # Recompute from the start point (not incrementally) so axis-aligned segments keep
+        # their exact coordinate and drift never accumulates.
+        x = x0 + ux * t if dx != 0.0 else x0
+        y = y0 + uy * t if dy != 0.0 else y0
+
+
+def free_radius(terrain: Terrain, clearance: float = 0.0) -> np.ndarray:
+    """The safe radius field :func:`line_of_sight` jumps by, for a given ``clearance`` option.
+
+    ``Terrain.clearance`` is the distance from each centre to the nearest unsafe centre; a
+    clearance option ``c`` additionally blocks centres closer than ``c`` to unsafe terrain, so
+    centres within ``D - c`` of a centre with clearance ``D`` are free either way (the relaxed
+    discs around endpoints only free more cells). Subtracting ``sqrt(1/2)`` turns "centres
+    closer than" into "cells touched by points closer than". The field is rounded down to
+    whole cells and stored as uint8 (capped at 255): a trace reads it at scattered cells, and
+    a one-byte field stays in cache where a float64 one (8 bytes a cell) does not.
+    """
+    d = terrain.clearance - float(clearance) - math.sqrt(0.5)
+    return np.ascontiguousarray(np.clip(np.floor(d), 0, 255).astype(np.uint8))
+
+
+@njit(cache=True, nogil=True)
+def _expand(blocked, radius, elevation, risk_weight, source, target, g, parent, closed, keys,
+            nodes, size, counters):
+    """The Lazy Theta* loop; returns ``(size, found)``. ``counters`` = [expansions, LOS tests].
+
+    Stops early (not found, heap non-empty) when the next expansion could overflow the heap;
+    the caller grows it and calls again (see ``grid_search._expand`` for why).
+    """
+    h, w = blocked.shape
+    b = blocked.reshape(h * w)
+    tx = target % w
+    ty = target // w
+    limit = keys.shape[0] - 8
+    while size > 0:
+        if size > limit:
+            return size, False
+        _, u, size = heap_pop(keys, nodes, size)
+        if closed[u]:
+            continue
+        uy = u // w
+        ux = u - uy * w
+        p = parent[u]
+        if p != u:
+            py = p // w
+            px = p - py * w
+            counters[1] += 1
+            if not line_of_sight(blocked, radius, px, py, ux, uy):
+                # The assumed grandparent is hidden: take the best expanded neighbour (there is
+                # one, the node that generated u).
+                best = np.inf
+                best_v = -1
+                for k in range(8):
+                    vx = ux + _DX[k]
+                    vy = uy + _DY[k]
+                    if vx < 0 or vy < 0 or vx >= w or vy >= h:
+                        continue
+                    v = vy * w + vx
+                    if closed[v] == 0:
+                        continue
+                    if k >= 4 and (b[uy * w + vx] != 0 or b[vy * w + ux] != 0):
+                        continue
+                    c = g[v] + _cost(elevation, risk_weight, vx, vy, ux, uy)
+                    if c < best:
+                        best = c
+                        best_v = v
+                parent[u] = best_v
+                g[u] = best
+        closed[u] = 1
+        counters[0] += 1
+        if u == target:
+            return size, True
+        p = parent[u]
+        py = p // w
+        px = p - py * w
+        gp = g[p]
+        for k in range(8):
+            vx = ux + _DX[k]
+            vy = uy + _DY[k]
+            if vx < 0 or vy < 0 or vx >= w or vy >= h:
+                continue
+            v = vy * w + vx
+            if b[v] != 0 or closed[v] != 0:
+                continue
+            if k >= 4 and (b[uy * w + vx] != 0 or b[vy * w + ux] != 0):
+                continue
+            gv = gp + _cost(elevation, risk_weight, px, py, vx, vy)
+            if gv < g[v]:
+                g[v] = gv
+                parent[v] = p
+                f = gv + math.hypot(vx - tx, vy - ty)
+                size = heap_push(keys, nodes, size, f, v)
+    return size, False
+
+
+@njit(cache=True, nogil=True)
+def _lazy_theta_star(blocked, radius, elevation, risk_weight, source, target):
+    """Returns ``(vertices (N, 2) x/y from source to target or empty, cost, expansions, los)``."""
+    h, w = blocked.shape
+    n = h * w
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.uint8)
+    keys, nodes = heap_new(1024 + n // 16)
+    counters = np.zeros(2, dtype=np.int64)
+    g[source] = 0.0
+    parent[source] = source
+    size = heap_push(keys, nodes, 0, 0.0, source)
+    found = False
+    while True:
+        size, found = _expand(blocked, radius, elevation, risk_weight, source, target, g, parent,
+                              closed, keys, nodes, size, counters)
+        if found or size == 0:
+            break
+        keys, nodes = heap_grow(keys, nodes)
+    if not found:
+        return np.empty((0, 2)), np.inf, counters[0], counters[1]
+    count = 1
+    u = target
+    while u != source:
+        u = parent[u]
+        count += 1
+    out = np.empty((count, 2))
+    u = target
+    for i in range(count - 1, -1, -1):
+        out[i, 0] = u % w
+        out[i, 1] = u // w
+        u = parent[u]
+    return out, g[target], counters[0], counters[1]
+
+
+class ThetaStarPlanner(BasePlanner):
+    """Lazy Theta* with the shared line of sight: short any-angle paths that never collide."""
+
+    name: ClassVar[str] = 'theta_star'
+
+    @dataclass(frozen=True)
+    class Config(GridOptions):
+        pass
+
+    def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
+              seed: int) -> tuple[np.ndarray, bool, dict]:
+        cfg = self.config
+        grid = prepare_grid(terrain, (('start', start), ('goal', goal)),
+                            risk_weight=cfg.risk_weight, clearance=cfg.clearance)
+        source = grid.cell_index(start)
+        target = grid.cell_index(goal)
+        radius = free_radius(terrain, cfg.clearance)
+        cells, cost, expansions, los = _lazy_theta_star(grid.blocked, radius, grid.elevation,
+                                                        grid.risk_weight, source, target)
+        info = {'expansions': int(expansions), 'iterations': int(expansions),
+                'los_checks': int(los), 'clearance_relaxed_at': list(grid.relaxed)}
+        if len(cells) == 0:
+            return failure(start, f'goal unreachable: the {int(expansions)} cells reachable '
+                           'from the start do not include it', **info)
+        # Exact endpoints: each lies in its own (safe) cell, so the joins to the centres are
+        # free; string pulling then drops the centres wherever the exact point sees further.
+        path = np.concatenate([start.reshape(1, 2), cells, goal.reshape(1, 2)])
+        if grid.risk_weight <= 0.0:
+            path = shortcut(grid.blocked, path)
+        else:
+            # Shortcuts shorten but may cross higher terrain: only drop duplicate centres.
+            keep = np.ones(len(path), dtype=bool)
+            keep[1:] = np.any(np.diff(path, axis=0) != 0.0, axis=1)
+            path = path[keep]
+        info['cost'] = float(cost)
+        if first_blocked_segment(grid.blocked, path) >= 0:  # a guard; line_of_sight is exact
+            return failure(start, 'internal error: a path segment failed the line of sight',
+                           **info)
+        return path, True, info
