@@ -100,7 +100,8 @@ def prepare_guide(terrain: Terrain, guide: np.ndarray, goal: Sequence[float]) ->
         p = np.vstack([p, g])
     keep = np.ones(len(p), dtype=bool)
     keep[1:] = np.any(p[1:] != p[:-1], axis=1)
-    p = p[keep]
+    p = np.ascontiguousarray(p[keep])
+    q = p
     if len(p) > 2:
         d0 = p[1:-1] - p[:-2]
         d1 = p[2:] - p[1:-1]
@@ -108,14 +109,17 @@ def prepare_guide(terrain: Terrain, guide: np.ndarray, goal: Sequence[float]) ->
         dot = np.einsum('ij,ij->i', d0, d1)
         scale = np.hypot(d0[:, 0], d0[:, 1]) * np.hypot(d1[:, 0], d1[:, 1])
         straight = (np.abs(cross) <= 1e-12 * scale) & (dot > 0)
-        p = p[np.concatenate([[True], ~straight, [True]])]
-    bad = first_blocked_segment(blocked, np.ascontiguousarray(p))
+        q = np.ascontiguousarray(p[np.concatenate([[True], ~straight, [True]])])
+    if first_blocked_segment(blocked, q) < 0:
+        return q
+    # Merging collinear segments cannot add a touched cell but for rounding; keep the original.
+    bad = first_blocked_segment(blocked, p)
     if bad >= 0:
         raise ValueError(f'the guide crosses unsafe terrain at segment {bad} '
                          f'({p[bad, 0]:.2f}, {p[bad, 1]:.2f}) -> '
                          f'({p[min(bad + 1, len(p) - 1), 0]:.2f}, '
                          f'{p[min(bad + 1, len(p) - 1), 1]:.2f})')
-    return np.ascontiguousarray(p)
+    return p
 
 
 # --------------------------------------------------------------------------- compiled kernels
@@ -316,6 +320,8 @@ class GuidedAPFStepper:
         self._status = StepStatus.RUNNING
         self._state = np.zeros(6)
         self._terrain: Terrain | None = None
+        self.guide = np.empty((0, 2))
+        self._length = 0.0
         self._forces: dict[str, np.ndarray] = {}
         self._steps = self._fallbacks = self._forced = self._stagnations = self._blocked = 0
         self._force_left = 0
