@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 import signal
-import subprocess
 import sys
 import time
 from typing import Any, Callable
@@ -23,6 +22,7 @@ from std_msgs.msg import String
 
 from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.writer import BagWriter
+from rosbags.rosbag2 import Reader as RosbagsReader
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from node_harness import NodeProcess, obstacle_terrain  # noqa: E402
@@ -88,59 +88,54 @@ def small_grid() -> OccupancyGrid:
     return g
 
 
-def record_some(graph: Graph, tmp_path: Path, domain: int, n: int = 200
-                ) -> tuple[NodeProcess, Path]:
-    """Start a recorder on chatter + map, publish a latched map and ``n`` strings."""
+def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tmp_path):
+    """Three recorders on the same graph: SIGINT, SIGTERM and SIGKILL one each."""
+    from auv_planner_ros.cli import main as cli_main
+    graph = graph_factory(50)
     node = graph.node
     map_pub = node.create_publisher(OccupancyGrid, 'map', LATCHED)
     map_pub.publish(small_grid())
     pub = node.create_publisher(String, 'chatter', 10)
-    bag = tmp_path / 'rec'
-    rec = NodeProcess('recorder', domain, tmp_path,
-                      {'output': str(bag), 'topics': ['chatter', 'map'],
-                       'discovery_period': 0.1, 'flush_interval': 0.2})
-    assert graph.spin_until(lambda: pub.get_subscription_count() > 0 and
-                            map_pub.get_subscription_count() > 0, 30), rec.output()
-    time.sleep(0.3)  # let the latched map reach the recorder
-    for i in range(n):
+    sigs = {'int': signal.SIGINT, 'term': signal.SIGTERM, 'kill': signal.SIGKILL}
+    recs = {}
+    for name in sigs:
+        log_dir = tmp_path / f'log_{name}'
+        log_dir.mkdir()
+        recs[name] = NodeProcess('recorder', 50, log_dir,
+                                 {'output': str(tmp_path / name), 'topics': ['chatter', 'map'],
+                                  'discovery_period': 0.1, 'flush_interval': 0.2})
+    assert graph.spin_until(lambda: pub.get_subscription_count() == 3 and
+                            map_pub.get_subscription_count() == 3, 30), \
+        recs['int'].output()
+    time.sleep(0.3)  # let the latched map reach the recorders
+    for i in range(200):
         pub.publish(String(data=f'msg {i}'))
         time.sleep(0.001)
-    return rec, bag
+    pub.wait_for_all_acked()
+    time.sleep(1.0)  # several flush intervals
+    for name, sig in sigs.items():
+        recs[name].proc.send_signal(sig)
+    for name, rec in recs.items():
+        code = rec.proc.wait(timeout=20)
+        assert code == (-signal.SIGKILL if name == 'kill' else 0), rec.output()
+        rec.stop()
 
+    for name in ('int', 'term'):
+        reader = BagReader(tmp_path / name)
+        assert reader.complete and (tmp_path / name / 'metadata.yaml').is_file()
+        assert reader.counts == {'/chatter': 200, '/map': 1}
+        texts = [reader.deserialize(m).data for m in reader.messages(['/chatter'])]
+        assert texts == [f'msg {i}' for i in range(200)]
+        (offer,) = reader.topics['/map'].offered_qos_profiles
+        assert offer['durability'] == 'transient_local' and offer['reliability'] == 'reliable'
 
-@pytest.mark.parametrize('sig,domain', [(signal.SIGINT, 50), (signal.SIGTERM, 51)])
-def test_signal_leaves_a_complete_bag(graph_factory, tmp_path, sig, domain):
-    graph = graph_factory(domain)
-    rec, bag = record_some(graph, tmp_path, domain)
-    time.sleep(1.0)
-    rec.proc.send_signal(sig)
-    assert rec.proc.wait(timeout=20) == 0, rec.output()
-    rec.stop()
-    reader = BagReader(bag)
-    assert reader.complete and (bag / 'metadata.yaml').is_file()
-    assert reader.counts == {'/chatter': 200, '/map': 1}
-    texts = [reader.deserialize(m).data for m in reader.messages(['/chatter'])]
-    assert texts == [f'msg {i}' for i in range(200)]
-    (offer,) = reader.topics['/map'].offered_qos_profiles
-    assert offer['durability'] == 'transient_local' and offer['reliability'] == 'reliable'
-
-
-def test_kill9_then_repair_recovers_flushed_messages(graph_factory, tmp_path):
-    graph = graph_factory(52)
-    rec, bag = record_some(graph, tmp_path, 52)
-    time.sleep(1.5)  # several flush intervals
-    rec.proc.send_signal(signal.SIGKILL)
-    rec.proc.wait(timeout=10)
-    rec.stop()
-    assert not (bag / 'metadata.yaml').exists()
-    out = subprocess.run([str(BIN / 'auv-planner'), 'bag', 'repair', str(bag)],
-                         capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    reader = BagReader(bag)
+    killed = tmp_path / 'kill'
+    assert not (killed / 'metadata.yaml').exists()
+    assert cli_main(['bag', 'repair', str(killed)]) == 0
+    reader = BagReader(killed)
     assert reader.complete and reader.counts == {'/chatter': 200, '/map': 1}
-    info = subprocess.run([str(BIN / 'auv-planner'), 'bag', 'info', str(bag)],
-                          capture_output=True, text=True, timeout=60)
-    assert 'Messages:          201' in info.stdout
+    with RosbagsReader(killed) as r:
+        assert r.message_count == 201
 
 
 def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],
@@ -163,7 +158,8 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_pa
     graph = graph_factory(53)
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
     boxes = {t: graph.listen('/' + t, String) for t in expected}
-    run_replay(graph, tmp_path, 53, {'bag': str(path), 'wait_for_subscribers': 20.0},
+    run_replay(graph, tmp_path, 53, {'bag': str(path), 'wait_for_subscribers': 20.0,
+                                     'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
     first = next(BagReader(path).messages(['AAA']))
@@ -179,7 +175,7 @@ def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     logs = graph.listen('/replayed_rosout', Log)
     strings = graph.listen('/chat', String)
     run_replay(graph, tmp_path, 54,
-               {'bag': str(path), 'rate': 4.0, 'wait_for_subscribers': 20.0,
+               {'bag': str(path), 'rate': 10.0, 'wait_for_subscribers': 20.0, 'delay': 0.2,
                 # quoted: ':=' inside an unquoted YAML list item does not parse
                 'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"},
                lambda: len(logs) >= 10 and len(strings) >= 10)
@@ -194,11 +190,13 @@ def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
         w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[MAP_OFFER])
         w.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist')
         w.write('/map', serialize_message(grid), T0)
-        for i in range(1, 31):
+        for i in range(1, 41):
             w.write('/cmd_vel', serialize_message(Twist()), T0 + i * 100_000_000)
     graph = graph_factory(55)
+    cmds = graph.listen('/cmd_vel', Twist)
     rep = NodeProcess('replay', 55, tmp_path, {'bag': str(bag), 'delay': 0.3})
-    time.sleep(1.5)  # the map went out ~1 s ago, to nobody
+    # cmd_vel arriving means the map (stamped before it) went out already, to nobody
+    assert graph.spin_until(lambda: len(cmds) > 0, 30), rep.output()
     maps = graph.listen('/map', OccupancyGrid, LATCHED)
     assert graph.spin_until(lambda: len(maps) == 1, 15), rep.output()
     assert list(maps[0].data) == list(grid.data) and maps[0].info.width == 20
@@ -237,7 +235,7 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
                 return ''
             return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
         rep = NodeProcess('replay', 56, tmp_path,
-                          {'bag': str(bag), 'wait_for_subscribers': 20.0})
+                          {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
         assert graph.spin_until(lambda: state() == 'reached', 60), planner.output()
         rep.proc.wait(timeout=20)
         rep.stop()
@@ -292,7 +290,8 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_pa
     assert 0 < prefix < 200
     graph = graph_factory(58)
     got = graph.listen('/chatter', String)
-    rep = run_replay(graph, tmp_path, 58, {'bag': str(cut), 'wait_for_subscribers': 20.0},
+    rep = run_replay(graph, tmp_path, 58, {'bag': str(cut), 'wait_for_subscribers': 20.0,
+                                           'delay': 0.2},
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
     assert 'truncated' in rep.output()
