@@ -155,7 +155,9 @@ def test_apf_stagnates_in_u_trap_and_reports_failure():
     t = u_trap()
     r = make_planner('apf').plan(t, U_START, U_GOAL, seed=3)
     assert not r.success and r.info['status'] == 'stuck' and 'stuck' in r.reason
+    # Stagnation fired once per kick, and once more to give up.
     assert r.info['perturbations'] == APFConfig().max_perturbations
+    assert r.info['stagnations'] == APFConfig().max_perturbations + 1
     # It got stuck inside the U, short of the ridge.
     assert 16.0 < r.path[-1, 0] < 36.0 and 18.0 < r.path[-1, 1] < 46.0
 
