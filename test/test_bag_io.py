@@ -10,9 +10,14 @@ import sys
 import textwrap
 from typing import Any
 
+from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
+from nav_msgs.msg import OccupancyGrid
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
+from rosbags.typesys import get_typestore, Stores
 
 from auv_planner_ros.bag.errors import BagTruncatedWarning, BagWriteError
 from auv_planner_ros.bag.metadata import BagMetadata
@@ -21,14 +26,6 @@ from auv_planner_ros.bag.qos import dump_profiles, parse_profiles
 from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.repair import repair_bag
 from auv_planner_ros.bag.writer import BagWriter
-
-rosbags = pytest.importorskip('rosbags')
-from rosbags.rosbag2 import Reader as RosbagsReader  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter  # noqa: E402
-from rosbags.typesys import get_typestore, Stores  # noqa: E402
-
-from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from nav_msgs.msg import OccupancyGrid  # noqa: E402
 
 SHARED_BAGS = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'rosbag2'
 T0 = 1_700_000_000_000_000_000
@@ -299,11 +296,11 @@ def test_replay_eval_plans_on_every_recorded_map(tmp_path):
     import csv
 
     from nav_msgs.msg import Odometry
+    import numpy as np
 
     from auv_planner_ros.cli import main as cli_main
     from auv_planner_ros.core.terrain import Terrain
     from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
-    import numpy as np
 
     z = np.full((30, 30), 0.2)
     z[10:20, 0:22] = 0.9  # a wall with a gap on the right

@@ -9,20 +9,21 @@ import sys
 import time
 from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid
 import pytest
-import rclpy
 from rcl_interfaces.msg import Log
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
 from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.writer import BagWriter
-from rosbags.rosbag2 import Reader as RosbagsReader
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from node_harness import NodeProcess, obstacle_terrain  # noqa: E402
@@ -206,8 +207,8 @@ def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
 
 
 def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
-    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
     import auv_planner_ros
+    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
     weights = Path(auv_planner_ros.__file__).parent / 'data' / 'st_transformer.pt'
     # the hybrid needs trained weights; A* runs the same node machinery without them
     exe = 'hybrid_planner' if weights.is_file() else 'astar_planner'
@@ -223,7 +224,6 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         w.write('/map', serialize_message(occupancy_grid_from_terrain(terrain)), T0)
         w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
     graph = graph_factory(56)
-    from diagnostic_msgs.msg import DiagnosticArray
     diags = graph.listen('/diagnostics', DiagnosticArray, 10)
     planner = NodeProcess(exe, 56, tmp_path, {'start': [3.0, 3.0], 'time_scale': 20.0})
     try:

@@ -27,8 +27,8 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Sch
 from mcap.stream_reader import breakup_chunk, StreamReader
 
 from .errors import BagReadError, BagTruncatedWarning
-from .metadata import BagMetadata, FileInfo, METADATA_FILENAME, TIME_MAX, TopicInfo, \
-    TopicMetadata
+from .metadata import (BagMetadata, FileInfo, METADATA_FILENAME, TIME_MAX, TopicInfo,
+                       TopicMetadata)
 from .msgdefs import import_message_type
 from .qos import parse_profiles
 

@@ -25,9 +25,9 @@ import sys
 import threading
 from typing import Any, Sequence
 
-import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
