@@ -295,3 +295,49 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_pa
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
     assert 'truncated' in rep.output()
+
+
+def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
+    from auv_planner_ros.ros.replay import ReplayNode
+    bag = tmp_path / 'timed'
+    with BagWriter(bag) as w:
+        w.add_topic('/a', 'std_msgs/msg/String')
+        w.add_topic('/b', 'std_msgs/msg/String')
+        for i in range(10):
+            w.write('/a', serialize_message(String(data=f'a{i}')), T0 + i * 10_000_000)
+            w.write('/b', serialize_message(String(data=f'b{i}')), T0 + i * 10_000_000 + 1)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=59)
+    executor = SingleThreadedExecutor(context=context)
+    listener = Node('listener', context=context)
+    got: list[str] = []
+    listener.create_subscription(String, 'a_out', lambda m: got.append(m.data), DEEP)
+    executor.add_node(listener)
+    nodes = []
+    try:
+        once = ReplayNode(str(bag), start_offset=0.05, topics=['a'], remap=['/a:=/a_out'],
+                          rate=5.0, delay=0.0, context=context)
+        nodes.append(once)
+        executor.add_node(once)
+        end = time.monotonic() + 20
+        while not (once.done.is_set() and len(got) >= 5) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        assert once.done.is_set() and once.counts == {'/a_out': 5}  # 50 ms in: a5..a9 only
+        assert got == [f'a{i}' for i in range(5, 10)]
+
+        looping = ReplayNode(str(bag), topics=['/b'], loop=True, rate=100.0, delay=0.0,
+                             node_name='looping', context=context)
+        nodes.append(looping)
+        end = time.monotonic() + 20
+        while looping.published < 25 and time.monotonic() < end:
+            time.sleep(0.02)
+        assert looping.published >= 25 and not looping.done.is_set()  # still going
+        looping.close()
+        assert looping.done.wait(5)
+    finally:
+        for n in nodes:
+            n.close()
+            n.destroy_node()
+        executor.shutdown()
+        listener.destroy_node()
+        rclpy.try_shutdown(context=context)
