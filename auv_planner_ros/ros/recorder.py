@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import queue
+import signal
 import sys
 import threading
 from typing import Any, Sequence
@@ -235,11 +236,18 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    # a file size limit (ulimit -f) then fails the write with EFBIG, reported like a full disk,
+    # instead of killing the process before the bag is finalised
+    if hasattr(signal, 'SIGXFSZ'):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     rclpy.init(args=args)
     node: RecorderNode | None = None
     status = 0
     try:
         node = RecorderNode()
+        # rclpy.spin() until shutdown, except that a write error must also end the process;
+        # shutting the context down from the writer thread would break in-process users that
+        # share it, so the error is polled here instead
         while rclpy.ok() and node.error is None:
             rclpy.spin_once(node, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -222,6 +222,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = ReplayNode()
+        # rclpy.spin() until shutdown or until the playback thread has finished the bag
         while rclpy.ok() and not node.done.is_set():
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
