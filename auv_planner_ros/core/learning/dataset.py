@@ -15,8 +15,8 @@ Per map: the five paper scenarios scaled to the map (``scaled_scenario``) plus
 pairs with no path are skipped. Each path of n waypoints gives n - 1 samples: the window of
 the last ``window`` waypoints (front-padded) -> the next waypoint. A fraction ``noise_frac``
 of samples also gets a copy whose current position is displaced by Gaussian noise
-(``noise_std`` cells, kept only if safe and in line of sight of the target), with the same
-target: this teaches the model to steer back onto the expert path, which matters because at run
+(``noise_std`` cells, kept only if safe, in line of sight of the target and within the
+output range), with the same target: this teaches the model to steer back onto the expert path, which matters because at run
 time it is fed its own (imperfect) trajectory.
 
 Everything is drawn from ``numpy.random.default_rng(seed)``: the same arguments give the same
@@ -106,7 +106,9 @@ def path_samples(cfg: ModelConfig, terrain: Terrain, path: np.ndarray, rng: np.r
             noisy = win.copy()
             noisy[-1] = win[-1] + rng.normal(0.0, noise_std, 2)
             q, nxt = noisy[-1], path[t + 1]
-            if terrain.is_safe_point(q) and segment_is_free(blocked, q[0], q[1], nxt[0], nxt[1]):
+            # Keep the corrective target inside the tanh range (|y| < 0.9).
+            if (math.hypot(*(nxt - q)) < 0.9 * cfg.out_scale and terrain.is_safe_point(q)
+                    and segment_is_free(blocked, q[0], q[1], nxt[0], nxt[1])):
                 variants.append(noisy)
         for w in variants:
             traj, ctx, patch, rot = encode_inputs(cfg, w, start, goal, elev, terrain.tau,

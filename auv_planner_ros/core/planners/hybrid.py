@@ -106,6 +106,8 @@ class HybridConfig:
     backward_cos: float = param(-0.5, 'the model falls back to the goal direction when its '
                                 'direction\'s cosine with the goal direction is below this',
                                 low=-1.0, high=1.0)
+    model_every: int = param(1, 'run the model every this many steps (the learned direction '
+                             'is held in between)', low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          '(False = the paper\'s method as written)')
     shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
@@ -441,6 +443,8 @@ class HybridStepper:
         self._shield_turns = self._recoveries = self._escape_left = self._stalls = 0
         self._best_value = math.inf
         self._since_progress = 0
+        self._inferences = 0
+        self._learned_last: np.ndarray | None = None
 
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0) -> None:
@@ -503,12 +507,18 @@ class HybridStepper:
         return math.hypot(self._goal[0] - p[0], self._goal[1] - p[1]) <= self.config.goal_reach
 
     def _learned(self, p: np.ndarray, d_goal: np.ndarray) -> np.ndarray:
+        every = self.config.model_every
+        if every > 1 and self._learned_last is not None and self._steps % every:
+            return self._learned_last  # between inferences: the last learned direction
+        self._inferences += 1
         p_hat = self.predictor.predict(self._window.view(), self._start, self._goal)
         if prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
                          backward_cos=self.config.backward_cos):
-            return p_hat - p
-        self._fallbacks += 1
-        return d_goal.copy()
+            self._learned_last = p_hat - p
+        else:
+            self._fallbacks += 1
+            self._learned_last = d_goal.copy()
+        return self._learned_last
 
     def _paper(self, p: np.ndarray) -> np.ndarray:
         """§3.3-3.4 exactly: no collision checks."""
@@ -671,7 +681,7 @@ class HybridStepper:
 
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {'fallbacks': self._fallbacks, 'stagnations': self._stagnations,
-                               'hybrid_steps': self._steps}
+                               'hybrid_steps': self._steps, 'inferences': self._inferences}
         if self.config.shield:
             nav = self._nav
             out.update({'shield_turns': self._shield_turns, 'recoveries': self._recoveries,

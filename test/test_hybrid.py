@@ -1,0 +1,178 @@
+"""The hybrid APF + ST-Transformer and the standalone ST-Transformer planner.
+
+Small terrains and the untrained model (deterministic), so these stay fast; the guarantees
+tested (the shield, reaching reachable goals, closed-loop stepping) do not depend on training.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auv_planner_ros.core.errors import ParameterError
+from auv_planner_ros.core.geometry import segment_is_free
+from auv_planner_ros.core.metrics import evaluate_path
+from auv_planner_ros.core.planners import make_planner, StepStatus
+from auv_planner_ros.core.planners.grid_search import grid_path
+from auv_planner_ros.core.planners.hybrid import HybridConfig, HybridStepper, shield_step
+from auv_planner_ros.core.terrain import Terrain
+
+
+def random_terrain(rng: np.random.Generator, size: int = 48) -> Terrain:
+    """Random blobs and bars: many narrow gaps and concave pockets."""
+    z = np.zeros((size, size))
+    yy, xx = np.mgrid[:size, :size]
+    for _ in range(rng.integers(8, 16)):
+        cx, cy = rng.uniform(0, size, 2)
+        r = rng.uniform(2.0, 7.0)
+        z[(xx - cx) ** 2 + (yy - cy) ** 2 < r * r] = 1.0
+    for _ in range(rng.integers(1, 4)):
+        r0, c0 = rng.integers(0, size, 2)
+        if rng.random() < 0.5:
+            z[r0, c0:c0 + rng.integers(5, 20)] = 1.0
+        else:
+            z[r0:r0 + rng.integers(5, 20), c0] = 1.0
+    return Terrain(z, tau=0.5)
+
+
+def safe_pair(rng: np.random.Generator, terrain: Terrain) -> tuple[tuple, tuple]:
+    safe = np.argwhere(~terrain.unsafe)
+    while True:
+        a, b = safe[rng.integers(len(safe), size=2)]
+        if np.hypot(*(a - b)) > terrain.width / 3:
+            return (float(a[1]), float(a[0])), (float(b[1]), float(b[0]))
+
+
+def u_trap() -> tuple[Terrain, tuple, tuple]:
+    """A U-shaped wall open away from the goal, with the start inside it."""
+    z = np.zeros((60, 60))
+    z[15:45, 35] = 1.0   # the bottom of the U, between start and goal
+    z[15, 15:36] = 1.0   # the two arms, opening toward -x
+    z[44, 15:36] = 1.0
+    return Terrain(z, tau=0.5), (28.0, 30.0), (52.0, 30.0)
+
+
+def test_weights_must_put_safety_first():
+    with pytest.raises(ParameterError, match='w1 > w2 > w3'):
+        make_planner('hybrid_apf_st', untrained=True, w1=0.3, w2=0.5, w3=0.1)
+    with pytest.raises(ParameterError):
+        make_planner('hybrid_apf_st', untrained=True, w1=0.6, w2=0.1, w3=0.1)
+    make_planner('hybrid_apf_st', untrained=True, w1=0.5, w2=0.4, w3=0.1)
+
+
+def test_shield_step_picks_the_closest_free_heading():
+    blocked = np.zeros((20, 20), dtype=np.uint8)
+    blocked[:, 12] = 1                                   # a wall straight ahead (+x)
+    dx, dy, ok = shield_step(blocked, 10.0, 10.0, 2.0, 0.3, np.radians(10.0), 1.0)
+    assert ok and segment_is_free(blocked, 10.0, 10.0, 10.0 + dx, 10.0 + dy)
+    assert dx < 2.0 and np.hypot(dx, dy) > 0.99       # turned, not stopped
+    free = np.zeros((20, 20), dtype=np.uint8)
+    assert shield_step(free, 10.0, 10.0, 2.0, 0.3, 0.2, 1.0) == (2.0, 0.3, True)
+
+
+@pytest.mark.parametrize('nav_cells', [256, 16])
+def test_shield_never_enters_or_crosses_unsafe_cells(nav_cells):
+    """Property test: random terrains, random endpoints, every step of every episode.
+
+    ``nav_cells=16`` coarsens the navigation field (3 x 3 blocks on these 48 x 48 maps), so
+    the coarse guide, the local fields and the stall fallback are exercised too.
+    """
+    rng = np.random.default_rng(7)
+    planner = make_planner('hybrid_apf_st', untrained=True, max_steps=1500,
+                           nav_cells=nav_cells)
+    episodes = reached = 0
+    for _ in range(16):
+        terrain = random_terrain(rng)
+        blocked = terrain.unsafe_u8
+        for _ in range(2):
+            start, goal = safe_pair(rng, terrain)
+            res = planner.plan(terrain, start, goal, seed=episodes)
+            path = res.path
+            episodes += 1
+            for a, b in zip(path[:-1], path[1:]):
+                assert segment_is_free(blocked, a[0], a[1], b[0], b[1]), (start, goal, a, b)
+            assert evaluate_path(terrain, path, goal).collision_rate == 0.0
+            if grid_path(terrain, start, goal).path is not None:
+                # Reachable goals are reached, exactly.
+                assert res.success, (start, goal, res.info)
+                assert np.array_equal(path[-1], goal)
+                reached += 1
+            else:
+                assert not res.success
+    assert reached >= episodes // 2
+
+
+def test_hybrid_escapes_a_u_shaped_trap():
+    terrain, start, goal = u_trap()
+    res = make_planner('hybrid_apf_st', untrained=True).plan(terrain, start, goal)
+    m = evaluate_path(terrain, res.path, goal)
+    assert res.success and m.collision_rate == 0.0
+    # It leaves the U around an arm instead of pushing against its bottom for long.
+    assert m.length < 3.0 * grid_path(terrain, start, goal).cost
+
+
+def test_closed_loop_with_supplied_positions():
+    """A node feeds back measured poses: slightly off the commanded ones, never unsafe."""
+    terrain, start, goal = u_trap()
+    rng = np.random.default_rng(3)
+    stepper = HybridStepper(HybridConfig(untrained=True))
+    stepper.reset(terrain, start, goal)
+    pose = np.array(start)
+    for _ in range(2000):
+        out = stepper.step(position=pose)
+        if out.status is not StepStatus.RUNNING:
+            break
+        assert terrain.is_safe_point(out.position)
+        assert segment_is_free(terrain.unsafe_u8, pose[0], pose[1], *out.position)
+        noisy = out.position + rng.normal(0.0, 0.1, 2)
+        pose = noisy if terrain.is_safe_point(noisy) else out.position
+    assert out.status is StepStatus.REACHED
+    np.testing.assert_array_equal(out.position, goal)
+    # Exact feedback of the stepper's own outputs reproduces the rollout.
+    stepper.reset(terrain, start, goal)
+    fed = [np.array(start)]
+    while stepper.status is StepStatus.RUNNING:
+        fed.append(stepper.step(position=fed[-1], velocity=stepper.velocity).position)
+    res = make_planner('hybrid_apf_st', untrained=True).plan(terrain, start, goal)
+    np.testing.assert_allclose(np.array(fed), res.path)
+
+
+def test_supplied_position_inside_unsafe_terrain_is_led_out():
+    terrain, start, goal = u_trap()
+    stepper = HybridStepper(HybridConfig(untrained=True))
+    stepper.reset(terrain, start, goal)
+    out = stepper.step(position=(35.0, 30.0))             # on the wall
+    assert terrain.is_safe_point(out.position)
+    assert stepper.stats()['recoveries'] == 1
+
+
+def test_unreachable_goal_fails_quickly():
+    z = np.zeros((30, 30))
+    z[:, 15] = 1.0
+    res = make_planner('hybrid_apf_st', untrained=True).plan(Terrain(z, tau=0.5), (5, 5),
+                                                             (25, 25))
+    assert not res.success and res.info['steps'] <= 2 and res.reason
+
+
+def test_untrained_is_deterministic_and_the_paper_mode_runs():
+    terrain, start, goal = u_trap()
+    for params in ({}, {'shield': False, 'max_steps': 300}):
+        a = make_planner('hybrid_apf_st', untrained=True, **params).plan(terrain, start, goal,
+                                                                         seed=1)
+        b = make_planner('hybrid_apf_st', untrained=True, **params).plan(terrain, start, goal,
+                                                                         seed=1)
+        np.testing.assert_array_equal(a.path, b.path)
+        assert a.info == b.info
+    st1 = make_planner('st_transformer', untrained=True).plan(terrain, start, goal)
+    st2 = make_planner('st_transformer', untrained=True).plan(terrain, start, goal)
+    np.testing.assert_array_equal(st1.path, st2.path)
+    assert 'fallbacks' in st1.info
+
+
+def test_st_transformer_falls_back_to_the_goal_direction():
+    """An untrained model's unusable predictions are replaced by the goal direction."""
+    terrain = Terrain(np.zeros((40, 40)), tau=0.5)
+    res = make_planner('st_transformer', untrained=True, backward_cos=0.99).plan(
+        terrain, (2.0, 20.0), (37.0, 20.0))
+    assert res.success and res.info['fallbacks'] > 0
+    np.testing.assert_array_equal(res.path[-1], (37.0, 20.0))
+    assert res.info['fallbacks'] <= res.info['steps']

@@ -1,0 +1,140 @@
+"""The ST-Transformer: shapes, bounds, compiled forward, determinism, weights files, training."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from auv_planner_ros.core.learning.dataset import build_dataset, DatasetSpec, EVAL_SEEDS
+from auv_planner_ros.core.learning.fast import CompiledSTTransformer
+from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
+from auv_planner_ros.core.learning.train import _loss, _tensors, fit, train_model, TrainSpec
+from auv_planner_ros.core.learning.weights import (
+    load_model, load_weights, save_weights, sha256_file, SHIPPED_CARD, SHIPPED_WEIGHTS,
+    untrained_model)
+
+TINY_DATA = DatasetSpec(n_maps=1, sizes=(64,), pairs_per_map=3, seed=0)
+
+
+def _random_batch(cfg: ModelConfig, b: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    traj = torch.randn(b, cfg.window, 2, generator=g) * 3.0
+    ctx = torch.randn(b, 6, generator=g)
+    patch = torch.rand(b, cfg.patch, cfg.patch, generator=g) - 0.5
+    return traj, ctx, patch
+
+
+@pytest.mark.parametrize('use_terrain', [True, False])
+def test_forward_shape_and_tanh_bound(use_terrain):
+    cfg = ModelConfig(use_terrain=use_terrain)
+    model = untrained_model(0, cfg)
+    traj, ctx, patch = _random_batch(cfg, 7)
+    with torch.no_grad():
+        y = model(traj * 100.0, ctx, patch if use_terrain else None)
+    assert y.shape == (7, 2)
+    assert torch.all(y.abs() <= 1.0)
+
+
+@pytest.mark.parametrize('use_terrain', [True, False])
+def test_compiled_forward_matches_torch(use_terrain):
+    cfg = ModelConfig(use_terrain=use_terrain)
+    model = untrained_model(5, cfg)
+    fast = CompiledSTTransformer(cfg, model.state_dict())
+    traj, ctx, patch = _random_batch(cfg, 3, seed=1)
+    with torch.no_grad():
+        ref = model(traj, ctx, patch if use_terrain else None).numpy()
+    for i in range(3):
+        got = fast(traj[i].numpy(), ctx[i].numpy(), patch[i].numpy() if use_terrain else None)
+        np.testing.assert_allclose(got, ref[i], atol=2e-5)
+
+
+def test_features_are_goal_aligned_and_bounded_window():
+    cfg = ModelConfig()
+    elev = np.zeros((50, 50))
+    long_traj = np.stack([np.arange(40.0), np.full(40, 10.0)], axis=1)
+    traj, ctx, patch, rot = encode_inputs(cfg, long_traj, long_traj[0], np.array([39.0, 30.0]),
+                                          elev, 0.6)
+    assert traj.shape == (cfg.window, 2) and patch.shape == (cfg.patch, cfg.patch)
+    np.testing.assert_allclose(traj[-1], 0.0)
+    np.testing.assert_allclose(ctx[3:5], [1.0, 0.0], atol=1e-12)  # goal lies on the +x axis
+    np.testing.assert_allclose(rot @ np.array([1.0, 0.0]), [0.0, 1.0], atol=1e-12)
+    # A short history is front-padded, never longer than the window.
+    short, _, _, _ = encode_inputs(cfg, long_traj[:3], long_traj[0], np.array([39.0, 30.0]),
+                                   elev, 0.6)
+    assert short.shape == (cfg.window, 2)
+    # Off-grid samples read as unsafe (+0.5), safe flat ground as -tau.
+    _, _, edge, _ = encode_inputs(cfg, np.array([[0.0, 0.0]]), np.zeros(2),
+                                  np.array([10.0, 0.0]), elev, 0.6)
+    assert edge.max() == pytest.approx(0.5) and edge.min() == pytest.approx(-0.5)
+
+
+def test_untrained_model_is_deterministic():
+    a = untrained_model(3).state_dict()
+    b = untrained_model(3).state_dict()
+    c = untrained_model(4).state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_weights_round_trip_weights_only(tmp_path):
+    model = untrained_model(1)
+    path = tmp_path / 'm.pt'
+    sha = save_weights(model, path)
+    assert sha == sha256_file(path)
+    blob = torch.load(path, weights_only=True)  # no pickled objects inside
+    assert set(blob) == {'format', 'config', 'state_dict'}
+    cfg, sd = load_weights(path)
+    assert cfg == model.cfg
+    loaded = load_model(path)
+    traj, ctx, patch = _random_batch(cfg, 2)
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(traj, ctx, patch), model(traj, ctx, patch))
+
+
+def test_dataset_is_deterministic_and_avoids_evaluation_seeds():
+    cfg = ModelConfig()
+    a = build_dataset(cfg, TINY_DATA)
+    b = build_dataset(cfg, TINY_DATA)
+    assert len(a) > 50
+    for name in ('traj', 'ctx', 'patch', 'target'):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert np.all(np.abs(a.target) < 1.0)  # every expert step fits the tanh range
+    assert not set(TINY_DATA.map_seeds()) & set(EVAL_SEEDS)
+    with pytest.raises(ValueError):
+        build_dataset(cfg, DatasetSpec(n_maps=1, sizes=(64,), seed_base=20))
+
+
+def test_tiny_training_lowers_the_loss():
+    cfg = ModelConfig()
+    data = build_dataset(cfg, TINY_DATA)
+    train, val = data.split(0.2, 0)
+    torch.manual_seed(0)
+    model = STTransformer(cfg)
+    with torch.no_grad():
+        before = float(_loss(model.eval(), _tensors(val)))
+    history = fit(model, train, val, TrainSpec(epochs=4, batch_size=64, lr=3e-3))
+    assert history[-1]['val_loss'] < 0.7 * before
+    assert history[-1]['train_loss'] < history[0]['train_loss']
+
+
+def test_training_run_is_deterministic_and_writes_a_card(tmp_path):
+    spec = TrainSpec(epochs=1, batch_size=128)
+    cards = [train_model(tmp_path / d, data=TINY_DATA, spec=spec) for d in ('a', 'b')]
+    assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
+    on_disk = json.loads((tmp_path / 'a' / 'st_transformer.card.json').read_text())
+    assert on_disk['weights_sha256'] == sha256_file(tmp_path / 'a' / 'st_transformer.pt')
+    assert on_disk['data']['samples'] > 0 and len(on_disk['losses']) == 1
+
+
+def test_shipped_weights_load_and_match_their_card():
+    assert SHIPPED_WEIGHTS.is_file() and SHIPPED_CARD.is_file()
+    card = json.loads(SHIPPED_CARD.read_text())
+    assert card['weights_sha256'] == sha256_file(SHIPPED_WEIGHTS)
+    assert SHIPPED_WEIGHTS.stat().st_size <= 5 * 1024 * 1024
+    cfg, sd = load_weights(SHIPPED_WEIGHTS)
+    assert cfg == ModelConfig.from_dict(card['model_config'])
+    model = load_model()
+    assert model.n_parameters() == card['parameters']
+    assert all(torch.isfinite(v).all() for v in sd.values())
