@@ -190,3 +190,18 @@ def test_occupancy_grid_round_trip_keeps_the_unsafe_mask():
     unknown = occupancy_grid_from_terrain(t)
     unknown.data[0] = -1
     assert terrain_from_occupancy_grid(unknown, tau=0.6).unsafe[0, 0]
+
+
+def test_fast_path_serialisation_equals_rclpy():
+    from builtin_interfaces.msg import Time
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.serialization import deserialize_message
+    from auv_planner_ros.ros.conversions import path_cdr, path_msg
+    t = Terrain(np.zeros((20, 30)), resolution=0.5, origin=(3.0, -2.0))
+    rng = np.random.default_rng(0)
+    for frame in ('map', 'a', 'world_frame'):
+        for n in (0, 1, 2, 7):
+            pts = rng.uniform(0, 10, (n, 2))
+            stamp = Time(sec=12, nanosec=345)
+            fast = deserialize_message(path_cdr(t, pts, frame_id=frame, stamp=stamp), PathMsg)
+            assert fast == path_msg(t, pts, frame_id=frame, stamp=stamp)

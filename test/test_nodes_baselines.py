@@ -4,6 +4,8 @@ rate_hz, a collision-free executed track. Three run at once, each on its own ROS
 one reactive (its stepper run ahead of the vehicle). ``map_publisher`` is checked on 14."""
 from __future__ import annotations
 
+import time
+
 from nav_msgs.msg import OccupancyGrid
 from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, Probe
 import numpy as np
@@ -16,12 +18,15 @@ from auv_planner_ros.core.errors import PlannerNotAvailable
 from auv_planner_ros.core.maps import save_map_server
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import planner_class
+from auv_planner_ros.core.planners.base import BasePlanner, RolloutConfig
+from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.ros.baseline_planner import BaselinePlannerNode
 from auv_planner_ros.ros.conversions import terrain_from_occupancy_grid
 from auv_planner_ros.ros.map_publisher import MapPublisherNode
 from auv_planner_ros.ros.planner_node import MAP_QOS, State
 
 RATE = 40.0
+SLOW_RATE = 20.0   # the in-process test shares one executor with its probe
 TOL = 2.0
 # (planner, domain) in order of preference; the first three that are built run.
 CANDIDATES = [('astar', 11), ('theta_star', 12), ('apf_astar', 13), ('dijkstra', 12),
@@ -137,4 +142,50 @@ def test_map_publisher_serves_a_map_server_file_latched(tmp_path):
     finally:
         probe.executor.remove_node(pub)
         pub.destroy_node()
+        probe.close()
+
+
+class _SlowPlanner(BasePlanner):
+    """A one-shot planner that takes 1.5 s and returns the straight segment."""
+
+    name = 'slow'
+    Config = RolloutConfig
+
+    def _plan(self, terrain, start, goal, seed):
+        time.sleep(1.5)
+        return np.array([start, goal]), True, {}
+
+
+def test_one_shot_planning_runs_off_the_executor_thread(monkeypatch):
+    """While a slow plan is computed, the loop keeps ticking (zero twists at rate_hz) and the
+    node keeps reporting 'planning' on diagnostics; then it drives the plan."""
+    from auv_planner_ros.ros import planner_node
+    monkeypatch.setattr(planner_node, 'planner_class', lambda name: _SlowPlanner)
+    monkeypatch.setattr(planner_node, 'make_planner', lambda name, **kw: _SlowPlanner(**kw))
+    probe = Probe(18, 'astar_planner')
+    node = BaselinePlannerNode('astar', context=probe.context, parameter_overrides=[
+        Parameter('start', value=[3.0, 3.0]), Parameter('rate_hz', value=SLOW_RATE),
+        Parameter('time_scale', value=8.0), Parameter('max_surge', value=2.0)])
+    try:
+        node._warm = True   # no warm-up plan: time only the real one
+        probe.executor.add_node(node)
+        z = np.full((30, 30), 0.1)
+        probe.publish_map(Terrain(z, tau=0.6))
+        assert probe.spin_until(lambda: node.state is State.WAITING_FOR_GOAL, 5.0)
+        probe.send_goal(25.0, 25.0)
+        assert probe.spin_until(lambda: node.state is State.PLANNING, 5.0)
+        t0, n0, k0 = time.monotonic(), len(probe.cmds), node._ticks
+        probe.spin_until(lambda: node.state is not State.PLANNING, 5.0)
+        t1, k1 = time.monotonic(), node._ticks
+        assert t1 - t0 > 1.0
+        during = probe.cmds[n0:]
+        assert during and all(c.linear.x == 0.0 and c.angular.z == 0.0 for _, c in during)
+        # the loop kept ticking (the exact rate is checked on the executables above; here the
+        # probe shares the process and its executor)
+        assert (k1 - k0) / (t1 - t0) >= 0.5 * SLOW_RATE
+        assert any(d.status[0].values[0].value == 'planning' for d in probe.diags)
+        assert probe.spin_until(lambda: node.state is State.REACHED, 20.0), node.last_error
+    finally:
+        probe.executor.remove_node(node)
+        node.destroy_node()
         probe.close()
