@@ -1,0 +1,96 @@
+"""Particle swarm optimisation over path waypoints.
+
+Kennedy & Eberhart, "Particle swarm optimization", ICNN 1995, with the linearly decreasing
+inertia weight of Shi & Eberhart, "A modified particle swarm optimizer", ICEC 1998
+(w: 0.9 -> 0.4) and per-gene velocity clamping to a share of each gene's range (Eberhart & Shi,
+CEC 2000). Candidates, fitness and decoding are the shared ones of :mod:`.path_encoding`; the
+memetic write-back improves personal bests, never positions, so the swarm dynamics stay PSO's.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from ..params import param
+
+__all__ = ['PSOPlanner', 'PSOConfig', 'PSOState']
+
+
+@dataclass(frozen=True)
+class PSOConfig(MetaheuristicConfig):
+    inertia_start: float = param(0.9, 'inertia weight at the start of the budget', low=0.0,
+                                 high=1.5)
+    inertia_end: float = param(0.4, 'inertia weight at the end of the budget', low=0.0,
+                               high=1.5)
+    cognitive: float = param(1.5, 'acceleration towards the personal best (c1)', low=0.0,
+                             high=4.0)
+    social: float = param(1.5, 'acceleration towards the swarm best (c2)', low=0.0, high=4.0)
+    velocity_clamp: float = param(0.1, 'largest per-gene speed as a share of the gene range',
+                                  low=0.0, high=1.0)
+    initial_velocity: float = param(0.02, 'initial per-gene speed spread (share of range)',
+                                    low=0.0, high=1.0)
+
+
+@dataclass
+class PSOState(SearchState):
+    x: np.ndarray
+    v: np.ndarray
+    pbest: np.ndarray
+    pbest_f: np.ndarray
+    best_genome: np.ndarray
+    best_fitness: float
+
+    def population(self) -> np.ndarray:
+        return self.pbest
+
+    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        order = np.argsort(self.pbest_f, kind='stable')[:count]
+        return self.pbest[order].copy(), self.pbest_f[order].copy()
+
+    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        # Improved memories replace the worst personal bests.
+        worst = np.argsort(self.pbest_f, kind='stable')[::-1][:len(fitness)]
+        self.pbest[worst] = genomes
+        self.pbest_f[worst] = fitness
+
+
+class PSOPlanner(EncodedPlanner):
+    """``pso``: inertia-weight particle swarm with velocity clamping."""
+
+    name: ClassVar[str] = 'pso'
+    Config: ClassVar[type] = PSOConfig
+
+    def _start(self, genomes: np.ndarray, evaluator: PathEvaluator,
+               rng: np.random.Generator) -> PSOState:
+        cfg = self.config
+        enc = evaluator.encoding
+        f = evaluator.score(genomes).fitness
+        v = rng.uniform(-1.0, 1.0, genomes.shape) * (cfg.initial_velocity * enc.range)
+        i = int(np.argmin(f))
+        return PSOState(genomes.copy(), v, genomes.copy(), f.copy(), genomes[i].copy(),
+                        float(f[i]))
+
+    def _iterate(self, state: PSOState, evaluator: PathEvaluator, rng: np.random.Generator,
+                 progress: float) -> None:
+        cfg = self.config
+        enc = evaluator.encoding
+        w = cfg.inertia_start + (cfg.inertia_end - cfg.inertia_start) * progress
+        r1 = rng.random(state.x.shape)
+        r2 = rng.random(state.x.shape)
+        vmax = cfg.velocity_clamp * enc.range
+        v = (w * state.v + cfg.cognitive * r1 * (state.pbest - state.x)
+             + cfg.social * r2 * (state.best_genome - state.x))
+        v = np.clip(v, -vmax, vmax)
+        x = enc.clip(state.x + v)
+        # A particle stopped by a bound loses the speed that pushed it there.
+        v = np.where(np.abs(x - (state.x + v)) > 1e-9, 0.0, v)
+        x = evaluator.repair(x, cfg.repair_steps)
+        f = evaluator.score(x).fitness
+        better = f < state.pbest_f
+        state.pbest[better] = x[better]
+        state.pbest_f[better] = f[better]
+        state.x, state.v = x, v
+        state.offer_best(state.pbest, state.pbest_f)
