@@ -22,7 +22,7 @@ def _random_batch(cfg: ModelConfig, b: int, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     traj = torch.randn(b, cfg.window, 2, generator=g) * 3.0
     ctx = torch.randn(b, 6, generator=g)
-    patch = torch.rand(b, cfg.patch, cfg.patch, generator=g) - 0.5
+    patch = torch.rand(b, cfg.channels, cfg.patch, cfg.patch, generator=g) - 0.5
     return traj, ctx, patch
 
 
@@ -56,7 +56,8 @@ def test_features_are_goal_aligned_and_bounded_window():
     long_traj = np.stack([np.arange(40.0), np.full(40, 10.0)], axis=1)
     traj, ctx, patch, rot = encode_inputs(cfg, long_traj, long_traj[0], np.array([39.0, 30.0]),
                                           elev, 0.6)
-    assert traj.shape == (cfg.window, 2) and patch.shape == (cfg.patch, cfg.patch)
+    assert traj.shape == (cfg.window, 2)
+    assert patch.shape == (cfg.channels, cfg.patch, cfg.patch)
     np.testing.assert_allclose(traj[-1], 0.0)
     np.testing.assert_allclose(ctx[3:5], [1.0, 0.0], atol=1e-12)  # goal lies on the +x axis
     np.testing.assert_allclose(rot @ np.array([1.0, 0.0]), [0.0, 1.0], atol=1e-12)

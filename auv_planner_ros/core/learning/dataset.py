@@ -114,7 +114,7 @@ def path_samples(cfg: ModelConfig, terrain: Terrain, path: np.ndarray, rng: np.r
             traj, ctx, patch, rot = encode_inputs(cfg, w, start, goal, elev, terrain.tau,
                                                   offsets)
             y = (path[t + 1] - w[-1]) @ rot / cfg.out_scale
-            out.append((traj, ctx, patch if patch is not None else np.zeros((1, 1)), y))
+            out.append((traj, ctx, patch if patch is not None else np.zeros((1, 1, 1)), y))
 
 
 def _random_pairs(terrain: Terrain, k: int, rng: np.random.Generator) -> list[tuple]:

@@ -93,7 +93,8 @@ def _forward(traj, ctx, patch, use_terrain, n_heads,
         for j in range(d):
             x[i + off, j] = pts[i, j] + pe_b[j]
     if use_terrain:
-        p_in = patch.reshape(patch.shape[0] * patch.shape[1], 1).copy()
+        p_in = np.ascontiguousarray(
+            patch.reshape(patch.shape[0], patch.shape[1] * patch.shape[2]).T)
         f1 = _gelu(_conv(p_in, k1_idx, k1_w, k1_b))
         f2 = _gelu(_conv(f1, k2_idx, k2_w, k2_b))
         # torch's Flatten of (C, H, W): channel-major.
@@ -168,7 +169,7 @@ def _im2col_index(side_in: int) -> tuple[np.ndarray, int]:
 class CompiledSTTransformer:
     """The model's forward for one query, from a ``state_dict``; same inputs as the module.
 
-    ``__call__(traj (W, 2), ctx (6,), patch (P, P) or None) -> (2,)`` in [-1, 1].
+    ``__call__(traj (W, 2), ctx (6,), patch (C, P, P) or None) -> (2,)`` in [-1, 1].
     """
 
     def __init__(self, cfg: ModelConfig, state_dict: Mapping[str, torch.Tensor]) -> None:
@@ -212,7 +213,7 @@ class CompiledSTTransformer:
             stack(L + 'linear1.weight', True), stack(L + 'linear1.bias'),
             stack(L + 'linear2.weight', True), stack(L + 'linear2.bias'),
             a('norm.weight'), a('norm.bias'), a('head.weight', True), a('head.bias'))
-        self._no_patch = np.zeros((1, 1))
+        self._no_patch = np.zeros((1, 1, 1))
 
     def __call__(self, traj: np.ndarray, ctx: np.ndarray,
                  patch: np.ndarray | None = None) -> np.ndarray:

@@ -13,11 +13,13 @@ Architecture (what the paper describes, plus a local terrain token):
   ``[ux, uy, tanh(d / ctx_scale)]`` (unit direction and squashed distance in the same frame;
   the goal's direction is (1, 0) by construction), projected to ``d_model`` and *added* to
   every token, as in the paper.
-- **Terrain token (beyond the paper, on by default).** A ``patch`` x ``patch`` elevation patch
-  sampled every ``patch_stride`` cells around ``p_t`` in the same rotated frame, as
-  ``clip(Z - tau, -0.5, 0.5)`` (off-grid counts as unsafe, ``+0.5``), through a small CNN to
-  one token prepended to the sequence. Subtracting ``tau`` makes the input mean the same thing
-  whatever the map's threshold.
+- **Terrain token (beyond the paper, on by default).** Two ``patch`` x ``patch`` elevation
+  patches around ``p_t`` in the same rotated frame, sampled every ``patch_stride`` cells (near
+  field, +-14 cells) and every ``far_stride`` cells (far field, +-42 cells: the seabed's
+  obstacles are tens to hundreds of cells wide), as ``clip(Z - tau, -0.5, 0.5)`` (off-grid
+  counts as unsafe, ``+0.5``); they are the two channels of a small CNN that makes one token
+  prepended to the sequence. Subtracting ``tau`` makes the input mean the same thing whatever
+  the map's threshold.
 - **Encoder.** ``nn.TransformerEncoder`` (pre-norm, GELU), self-attention over the tokens.
 - **Output.** The current-position token through a linear head and ``tanh``: the next waypoint
   in normalised coordinates, ``p_hat = p_t + out_scale * R * tanh(.)``, bounded by construction.
@@ -62,6 +64,11 @@ class ModelConfig:
     use_terrain: bool = True
     patch: int = 15            # odd: the patch is centred on the current position
     patch_stride: float = 2.0  # cells between patch samples (covers (patch-1)*stride cells)
+    far_stride: float = 6.0    # cells between far-field samples; 0 = no far-field channel
+
+    @property
+    def channels(self) -> int:
+        return 2 if self.far_stride > 0 else 1
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -69,7 +76,9 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> 'ModelConfig':
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
+        values = {k: v for k, v in d.items() if k in names}
+        values.setdefault('far_stride', 0.0)  # files written before the far-field channel
+        return cls(**values)
 
 
 def goal_frame(p: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -87,11 +96,15 @@ def goal_frame(p: np.ndarray, goal: np.ndarray) -> np.ndarray:
 
 
 def patch_offsets(cfg: ModelConfig) -> np.ndarray:
-    """Frame-coordinate offsets (patch*patch, 2) of the terrain samples, row-major (v, u)."""
+    """Frame-coordinate offsets (channels*patch*patch, 2) of the terrain samples: per channel
+    (near, then far) row-major (v, u)."""
     h = (cfg.patch - 1) // 2
-    ticks = (np.arange(cfg.patch) - h) * cfg.patch_stride
-    uu, vv = np.meshgrid(ticks, ticks)
-    return np.stack([uu.ravel(), vv.ravel()], axis=1)
+    out = []
+    for stride in (cfg.patch_stride, cfg.far_stride)[:cfg.channels]:
+        ticks = (np.arange(cfg.patch) - h) * stride
+        uu, vv = np.meshgrid(ticks, ticks)
+        out.append(np.stack([uu.ravel(), vv.ravel()], axis=1))
+    return np.concatenate(out)
 
 
 @njit(cache=True, nogil=True)
@@ -130,7 +143,9 @@ def _encode(window, n_window, start, goal, elevation, tau, offsets, pos_scale, c
             ctx[3 * m] = (vx * rot[0, 0] + vy * rot[1, 0]) / d
             ctx[3 * m + 1] = (vx * rot[0, 1] + vy * rot[1, 1]) / d
             ctx[3 * m + 2] = math.tanh(d / ctx_scale)
-    out = np.zeros((patch, patch))
+    pp = patch * patch
+    n_ch = max(1, offsets.shape[0] // pp)
+    out = np.zeros((n_ch, patch, patch))
     if use_terrain:
         h, w = elevation.shape
         for i in range(offsets.shape[0]):
@@ -143,7 +158,8 @@ def _encode(window, n_window, start, goal, elevation, tau, offsets, pos_scale, c
             v = 0.5
             if 0 <= r < h and 0 <= cc < w:
                 v = min(0.5, max(-0.5, elevation[r, cc] - tau))
-            out[i // patch, i % patch] = v
+            k = i % pp
+            out[i // pp, k // patch, k % patch] = v
     return traj, ctx, out, rot
 
 
@@ -154,7 +170,7 @@ def encode_inputs(cfg: ModelConfig, window: np.ndarray, start: np.ndarray, goal:
                   elevation: np.ndarray | None = None, tau: float = 0.5,
                   offsets: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
-    """Model inputs for one query: (traj (W, 2), ctx (6,), patch (P, P) or None, R (2, 2)).
+    """Model inputs for one query: (traj (W, 2), ctx (6,), patch (C, P, P) or None, R (2, 2)).
 
     ``window``: the most recent positions, oldest first, last = current position; at most
     ``cfg.window`` are used, fewer are front-padded with the oldest. ``R`` maps the model's
@@ -172,7 +188,7 @@ def encode_inputs(cfg: ModelConfig, window: np.ndarray, start: np.ndarray, goal:
 
 
 class STTransformer(nn.Module):
-    """Next-waypoint predictor: (traj (B, W, 2), ctx (B, 6), patch (B, P, P)) -> (B, 2) in [-1, 1].
+    """Next waypoint: (traj (B, W, 2), ctx (B, 6), patch (B, C, P, P)) -> (B, 2) in [-1, 1].
 
     The output is the next waypoint relative to the current one in the goal-aligned frame,
     divided by ``cfg.out_scale`` (see the module docstring and :func:`encode_inputs`).
@@ -193,7 +209,7 @@ class STTransformer(nn.Module):
         nn.init.normal_(self.pos_embed, std=0.02)
         if cfg.use_terrain:
             self.terrain_cnn = nn.Sequential(
-                nn.Conv2d(1, 8, 3, stride=2, padding=1), nn.GELU(),
+                nn.Conv2d(cfg.channels, 8, 3, stride=2, padding=1), nn.GELU(),
                 nn.Conv2d(8, 16, 3, stride=2, padding=1), nn.GELU(),
                 nn.Flatten())
             side = (((cfg.patch + 1) // 2) + 1) // 2
@@ -210,7 +226,9 @@ class STTransformer(nn.Module):
         if self.cfg.use_terrain:
             if patch is None:
                 raise ValueError('this model takes a terrain patch (cfg.use_terrain)')
-            t = self.terrain_proj(self.terrain_cnn(patch.unsqueeze(1))).unsqueeze(1)
+            if patch.dim() == 3:
+                patch = patch.unsqueeze(1)
+            t = self.terrain_proj(self.terrain_cnn(patch)).unsqueeze(1)
             tokens = torch.cat([t, tokens], dim=1)
         tokens = tokens + self.pos_embed + self.ctx_embed(ctx).unsqueeze(1)
         h = self.encoder(tokens)
