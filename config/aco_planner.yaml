@@ -3,9 +3,26 @@
 # ros2 run auv_planner_ros aco_planner --ros-args --params-file config/aco_planner.yaml -p start:="[x, y]"
 # `start` ([x, y] metres, map frame) is not listed: an empty list has no type in a
 # parameter file. Without it (and without odometry) goals are refused.
-# planner.* constants of aco are not listed: its implementation was not built when this file was generated.
 aco_planner:
-  ros__parameters: {tau: 0.6, goal_tolerance: 2.0, rate_hz: 20.0, plan_rate_hz: 2.0,
-    max_surge: 1.0, max_yaw_rate: 1.0, max_surge_accel: 1.0, max_yaw_accel: 4.0, look_ahead: 2.0,
-    odom_timeout: 0.5, reanchor_distance: 1.5, time_scale: 1.0, steps_per_tick: 40,
-    step_budget_ms: 1.0, predict_horizon: 0.0, late_fraction: 0.5, seed: 0, frame_id: map}
+  ros__parameters:
+    tau: 0.6
+    goal_tolerance: 2.0
+    rate_hz: 20.0
+    plan_rate_hz: 2.0
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
+    odom_timeout: 0.5
+    reanchor_distance: 1.5
+    time_scale: 1.0
+    steps_per_tick: 40
+    step_budget_ms: 1.0
+    predict_horizon: 0.0
+    late_fraction: 0.5
+    seed: 0
+    frame_id: map
+    planner: {ants: 10, iterations: 40, time_budget_s: 0.9, lattice_step: 6, node_clearance: 1.0,
+      attach_radius: 30.0, alpha: 1.0, beta: 6.0, rho: 0.1, q: 100.0, tau_ratio: 50.0,
+      best_every: 5, max_steps: 6000, fillet: 12.0, output_spacing: 1.0}

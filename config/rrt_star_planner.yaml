@@ -3,9 +3,26 @@
 # ros2 run auv_planner_ros rrt_star_planner --ros-args --params-file config/rrt_star_planner.yaml -p start:="[x, y]"
 # `start` ([x, y] metres, map frame) is not listed: an empty list has no type in a
 # parameter file. Without it (and without odometry) goals are refused.
-# planner.* constants of rrt_star are not listed: its implementation was not built when this file was generated.
 rrt_star_planner:
-  ros__parameters: {tau: 0.6, goal_tolerance: 2.0, rate_hz: 20.0, plan_rate_hz: 2.0,
-    max_surge: 1.0, max_yaw_rate: 1.0, max_surge_accel: 1.0, max_yaw_accel: 4.0, look_ahead: 2.0,
-    odom_timeout: 0.5, reanchor_distance: 1.5, time_scale: 1.0, steps_per_tick: 40,
-    step_budget_ms: 1.0, predict_horizon: 0.0, late_fraction: 0.5, seed: 0, frame_id: map}
+  ros__parameters:
+    tau: 0.6
+    goal_tolerance: 2.0
+    rate_hz: 20.0
+    plan_rate_hz: 2.0
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
+    odom_timeout: 0.5
+    reanchor_distance: 1.5
+    time_scale: 1.0
+    steps_per_tick: 40
+    step_budget_ms: 1.0
+    predict_horizon: 0.0
+    late_fraction: 0.5
+    seed: 0
+    frame_id: map
+    planner: {risk_weight: 0.0, clearance: 0.0, max_iterations: 3000, time_limit: 2.0,
+      goal_bias: 0.1, max_edge: 40.0, gamma_factor: 1.1, informed: true, guide: astar,
+      guide_bias: 0.5, guide_sigma: 2.0, domain_radius: 2.0, tighten_sweeps: 30, max_near: 64}

@@ -122,8 +122,8 @@ def test_refused_parameter_gives_the_reason(node):
     results = probe.set_parameters({'rate_hz': -5.0})
     assert not results[0].successful
     assert 'rate_hz' in results[0].reason
-    results = probe.set_parameters({'start': [1.0, 2.0, 3.0]})
-    assert not results[0].successful and '3 values' in results[0].reason
+    results = probe.set_parameters({'start': [1.0, 2.0, 3.0, 4.0]})
+    assert not results[0].successful and '4 values' in results[0].reason
     assert_alive(proc, probe)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 import json
+import math
 from pathlib import Path
 import shutil
 import sys
@@ -101,7 +102,9 @@ def run_demo(opts: argparse.Namespace, ros_args: list[str] | None = None) -> dic
     try:
         mp = MapPublisherNode(terrain=terrain, parameter_overrides=[
             Parameter('tau', value=float(terrain.tau))])
-        params = {'start': [float(v) for v in start_w], 'tau': float(terrain.tau),
+        heading = math.atan2(goal_w[1] - start_w[1], goal_w[0] - start_w[0])
+        params = {'start': [float(start_w[0]), float(start_w[1]), heading],
+                  'tau': float(terrain.tau),
                   'rate_hz': float(opts.rate_hz), 'time_scale': float(opts.time_scale),
                   'max_surge': float(opts.max_surge), 'plan_rate_hz': 2.0,
                   **_hybrid_overrides()}

@@ -84,8 +84,9 @@ class State(enum.Enum):
 class NodeConfig:
     """Node options (ROS parameters of every planner node; metres, seconds, radians)."""
 
-    start: list = param([], '[x, y] start in metres in the map frame, used when no odometry '
-                        'is fresh (empty: odometry required)')
+    start: list = param([], '[x, y] or [x, y, yaw] start (metres, radians; map frame) of the '
+                        'kinematic model, used when no odometry is fresh (empty: odometry '
+                        'required)')
     tau: float = param(0.6, 'unsafe threshold on elevation = map cell value / 100', low=1e-3,
                        high=0.999)
     goal_tolerance: float = param(2.0, 'the goal counts as reached within this distance (m)',
@@ -264,8 +265,8 @@ class PlannerNode(Node):
 
     @staticmethod
     def _check_start(v: list) -> str:
-        if len(v) not in (0, 2):
-            return f'must be [] or [x, y] in metres, got {len(v)} values'
+        if len(v) not in (0, 2, 3):
+            return f'must be [], [x, y] or [x, y, yaw], got {len(v)} values'
         return ''
 
     def _rebuild_planner(self) -> bool:
@@ -368,8 +369,9 @@ class PlannerNode(Node):
                 self._set_error(f'odometry ignored: {e}')
         if not self._model_placed:
             start = self.cfg['start']
-            if len(start) != 2:
+            if len(start) not in (2, 3):
                 return None, ''
+            self._yaw = start[2] if len(start) == 3 else self._yaw
             self.model.reset(start[0], start[1], self._yaw)
             self._model_placed = True
         s = self.model.state
