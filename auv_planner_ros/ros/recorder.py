@@ -142,6 +142,13 @@ class RecorderNode(Node):
                                                      p.value > 0):
                 return SetParametersResult(successful=False,
                                            reason='discovery_period must be > 0')
+        for p in params:  # all valid: apply (depth: to topics subscribed from now on)
+            if p.name == 'queue_depth':
+                self._depth = int(p.value)
+            elif p.name == 'discovery_period':
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(float(p.value), self._discover)
         return SetParametersResult(successful=True)
 
     # -- discovery -------------------------------------------------------------------------
