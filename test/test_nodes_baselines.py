@@ -10,7 +10,6 @@ from nav_msgs.msg import OccupancyGrid
 from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, Probe
 import numpy as np
 import pytest
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -93,27 +92,29 @@ def test_three_baseline_executables_reach_the_goal(tmp_path):
             p.stop()
 
 
-def test_unbuilt_planner_node_starts_and_says_why():
-    missing = [n for n in ('pso', 'bco', 'aco', 'rrt_star', 'ga') if not _is_built(n)]
-    if not missing:
-        pytest.skip('every baseline planner is built')
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=15)
+def test_unbuilt_planner_node_starts_and_says_why(monkeypatch):
+    """A planner whose module is missing: the node starts, reports why, refuses goals."""
+    from auv_planner_ros.ros import planner_node
+
+    def missing(name):
+        raise PlannerNotAvailable(f'planner {name!r} is not available: no module')
+    monkeypatch.setattr(planner_node, 'planner_class', missing)
+    probe = Probe(15, 'pso_planner')
+    node = BaselinePlannerNode('pso', context=probe.context,
+                               parameter_overrides=[Parameter('start', value=[3.0, 3.0])])
     try:
-        node = BaselinePlannerNode(missing[0], context=ctx)
+        probe.executor.add_node(node)
         assert node.state is State.ERROR and 'not available' in node.last_error
-        assert node.diagnostics_values()['state'] == 'error'
-        node.destroy_node()
+        probe.publish_map(obstacle_terrain())
+        probe.spin_until(lambda: node.terrain is not None, 5.0)
+        probe.send_goal(30.0, 30.0)
+        assert probe.spin_until(lambda: 'goal rejected' in node.last_error, 5.0)
+        assert 'not available' in node.last_error and node.state is State.ERROR
+        assert probe.wait_status(lambda s: s['state'] == 'error', 3.0)
     finally:
-        rclpy.try_shutdown(context=ctx)
-
-
-def _is_built(name: str) -> bool:
-    try:
-        planner_class(name)
-        return True
-    except PlannerNotAvailable:
-        return False
+        probe.executor.remove_node(node)
+        node.destroy_node()
+        probe.close()
 
 
 def test_map_publisher_serves_a_map_server_file_latched(tmp_path):

@@ -182,6 +182,7 @@ class PlannerNode(Node):
         self.planner_name = planner_name
         self._planner_cls: type[BasePlanner] | None = None
         self._unavailable = ''
+        self._build_error = ''
         try:
             self._planner_cls = planner_class(planner_name)
         except PlannerNotAvailable as e:
@@ -274,8 +275,9 @@ class PlannerNode(Node):
             self._planner = make_planner(self.planner_name, **self.params.values('planner.'))
             return True
         except Exception as e:  # noqa: BLE001 — e.g. missing weights: report, keep serving
-            self._set_error(f'planner {self.planner_name} cannot be built: '
-                            f'{type(e).__name__}: {e}', state=State.ERROR)
+            self._build_error = (f'planner {self.planner_name} cannot be built: '
+                                 f'{type(e).__name__}: {e}')
+            self._set_error(self._build_error, state=State.ERROR)
             self._planner = None
             return False
 
@@ -330,8 +332,8 @@ class PlannerNode(Node):
     def _apply_terrain(self, terrain: Terrain) -> None:
         self.terrain = terrain
         self._labels = None
-        if self._unavailable:
-            return
+        if self._unavailable or self._planner is None:
+            return   # stays in state error: the planner cannot run
         if self._episode is not None:
             self._restart_episode('new map')
         elif self.state in (State.WAITING_FOR_MAP, State.ERROR):
@@ -564,10 +566,17 @@ class PlannerNode(Node):
     def _tick_body(self, wall: float) -> None:
         dt_wall = 0.0 if self._last_tick_wall is None else wall - self._last_tick_wall
         self._last_tick_wall = wall
-        if self.terrain is None or self._planner is None:
+        if self.terrain is None:
             return
         with self._lock:
             goal_msg, self._pending_goal = self._pending_goal, None
+        if self._planner is None:
+            if goal_msg is not None:
+                self._goals_rejected += 1
+                self.last_error = ('goal rejected: the planner is not available: '
+                                   f'{self._unavailable or self._build_error}')
+                self.publish_diagnostics()
+            return
         period = 1.0 / self.cfg['rate_hz']
         # the model advances first, by the time the last command has been in force
         with self._lock:
