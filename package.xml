@@ -27,6 +27,8 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
