@@ -30,9 +30,10 @@ from .terrain import Terrain  # noqa: E402
 __all__ = ['write_figures', 'fig1', 'paths_figure', 'bars_figure', 'FIG1_PLANNERS']
 
 FIG1_PLANNERS = ('apf', 'st_transformer', 'hybrid_apf_st')
-# one distinct colour per planner, in table order (readable on the hillshade)
-PATH_COLOURS = ('#ffd400', '#00e5ff', '#ff4fd8', '#7CFC00', '#ff8c00', '#ffffff', '#1e90ff',
-                '#ff1744', '#b388ff', '#00c853', '#ffab40', '#18ffff', '#eeff41')
+# one distinct colour per planner, in table order (Trubetzkoy's distinct-colour set; the
+# renderer's dark outline keeps the light ones readable on the hillshade)
+PATH_COLOURS = ('#ffe119', '#e6194b', '#f032e6', '#911eb4', '#f58231', '#ffffff', '#4363d8',
+                '#42d4f4', '#bfef45', '#000000', '#fabed4', '#3cb44b', '#9a6324')
 _DPI = 110
 
 
