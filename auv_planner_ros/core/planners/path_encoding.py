@@ -1202,6 +1202,7 @@ class EncodedPlanner(BasePlanner):
         genomes = self._initial_genomes(terrain, enc, rng, info)
         genomes = ev.repair(genomes, cfg.repair_steps)
         history: list[float] = []
+        kept: tuple[float, PathEncoding, np.ndarray] | None = None
         generations = 0
         stopped_by = 'iterations'
         state = self._start(genomes, ev, rng)
@@ -1210,6 +1211,8 @@ class EncodedPlanner(BasePlanner):
         done = 0
         for stage, (k, budget) in enumerate(zip(schedule, budgets)):
             if stage > 0:
+                # Keep the coarse stage's best: re-encoding may lose a little of it.
+                kept = (float(state.best_fitness), enc, state.best_genome.copy())
                 new_enc = PathEncoding(start, goal, k, terrain.shape,
                                        lateral_extent=cfg.lateral_extent)
                 pop = enc.reencode(state.population(), new_enc)
@@ -1228,7 +1231,7 @@ class EncodedPlanner(BasePlanner):
                 if cfg.local_every and generations % cfg.local_every == 0:
                     self._memetic(state, ev)
                 f = float(state.best_fitness)
-                history.append(f)
+                history.append(min(f, kept[0]) if kept is not None else f)
                 if f < best_seen - 1e-9 * max(1.0, abs(best_seen)):
                     best_seen = f
                     stall = 0
@@ -1243,7 +1246,10 @@ class EncodedPlanner(BasePlanner):
             if stopped_by == 'time':
                 break
         best, best_f, polished = self._polish(state.best_genome, float(state.best_fitness), ev)
-        history.append(best_f)
+        if kept is not None and kept[0] < best_f:
+            best_f, enc, best = kept
+            ev.set_encoding(enc)
+        history.append(min(best_f, history[-1]) if history else best_f)
         path = ev.final_path(best, cfg.output_spacing, cfg.fillet)
         final = score_polylines(terrain, [path], cfg.clearance_margin)[0]
         blocked = int(first_blocked_segment(terrain.unsafe_u8, path))

@@ -1,0 +1,185 @@
+"""GA, PSO, BCO and ACO, and the shared encoding they search (core.planners.path_encoding)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auv_planner_ros.core.errors import ParameterError
+from auv_planner_ros.core.geometry import first_blocked_segment
+from auv_planner_ros.core.metrics import evaluate_path
+from auv_planner_ros.core.planners import make_planner
+from auv_planner_ros.core.planners.path_encoding import (
+    PathEncoding, PathEvaluator, bspline_basis, initial_population, round_corners)
+from auv_planner_ros.core.terrain import Terrain
+
+METAHEURISTICS = ('ga', 'pso', 'bco', 'aco')
+# Small budgets keep every run well under a second; no time budget, so runs are seed-exact.
+FAST = {
+    'ga': dict(population=16, max_iterations=40, time_budget_s=0.0),
+    'pso': dict(population=16, max_iterations=40, time_budget_s=0.0),
+    'bco': dict(population=16, max_iterations=40, time_budget_s=0.0),
+    'aco': dict(ants=6, iterations=15, time_budget_s=0.0),
+}
+
+
+def disc_terrain(size: int = 100, radius: float = 18.0) -> Terrain:
+    """One round obstacle in the middle of an open square."""
+    yy, xx = np.mgrid[:size, :size]
+    c = (size - 1) / 2.0
+    return Terrain.from_occupancy((xx - c) ** 2 + (yy - c) ** 2 <= radius ** 2)
+
+
+def cluttered_terrain(size: int = 120, seed: int = 3) -> Terrain:
+    """Scattered square blocks, with a clear margin around the start and goal corners."""
+    rng = np.random.default_rng(seed)
+    blocked = np.zeros((size, size), dtype=bool)
+    for _ in range(14):
+        r, c = rng.integers(15, size - 20, size=2)
+        s = rng.integers(6, 14)
+        blocked[r:r + s, c:c + s] = True
+    blocked[:15, :15] = False
+    blocked[-15:, -15:] = False
+    return Terrain.from_occupancy(blocked)
+
+
+# ------------------------------------------------------------------ encoding and decoding
+def test_collinear_control_points_decode_to_the_straight_segment():
+    start, goal = np.array([5.0, 7.0]), np.array([80.0, 52.0])
+    for k in (1, 2, 5, 12):
+        enc = PathEncoding(start, goal, k, (100, 100), degree=3)
+        curve = enc.decode(enc.straight_line(0.0), 300)[0]
+        assert np.array_equal(curve[0], start) and np.array_equal(curve[-1], goal)
+        d = goal - start
+        off = np.abs(d[0] * (curve[:, 1] - start[1]) - d[1] * (curve[:, 0] - start[0]))
+        assert off.max() / np.hypot(*d) < 1e-9
+        along = (curve - start) @ d
+        assert np.all(np.diff(along) > 0)          # in order, no backtracking
+        path = enc.decode_path(enc.straight_line(0.0)[0], 1.0)
+        assert evaluate_path(disc_terrain(), path, goal).length == pytest.approx(np.hypot(*d))
+
+
+def test_basis_partition_of_unity_and_compiled_curve_matches_scipy():
+    b = bspline_basis(9, 200)
+    assert np.allclose(b.sum(axis=1), 1.0)
+    t = disc_terrain()
+    enc = PathEncoding(np.array([5.0, 5.0]), np.array([94.0, 90.0]), 6, t.shape)
+    ev = PathEvaluator(t, enc, decoder='spline')
+    g = initial_population(enc, 8, np.random.default_rng(1))
+    polys = ev.polylines(g)
+    dense = enc.decode(g, len(polys[0]))
+    assert np.abs(np.stack(polys) - dense).max() < 1e-9
+
+
+def test_genome_frame_round_trip_and_clip_keeps_points_on_the_grid():
+    enc = PathEncoding(np.array([10.0, 90.0]), np.array([90.0, 10.0]), 4, (100, 100))
+    g = np.random.default_rng(0).uniform(-500, 500, (5, enc.dim))
+    pts = enc.to_points(g)
+    assert np.allclose(enc.from_points(pts), g)
+    clipped = enc.to_points(enc.clip(g))
+    assert clipped.min() > -1e-9 and clipped.max() < 99.0 + 1e-9
+
+
+# ------------------------------------------------------------------ batch scoring
+@pytest.mark.parametrize('decoder', ['spline', 'waypoints'])
+def test_batch_scores_equal_per_path_metrics(decoder):
+    t = cluttered_terrain()
+    start, goal = np.array([5.0, 5.0]), np.array([114.0, 112.0])
+    enc = PathEncoding(start, goal, 6, t.shape, degree=3)
+    ev = PathEvaluator(t, enc, decoder=decoder, margin=3.0)
+    g = initial_population(enc, 12, np.random.default_rng(2))
+    score = ev.score(g)
+    for i, poly in enumerate(ev.polylines(g)):
+        m = evaluate_path(t, poly, goal)
+        assert score.length[i] == pytest.approx(m.length, rel=1e-12)
+        assert score.collision_rate[i] == pytest.approx(m.collision_rate, abs=1e-12)
+        # The scored turning is of the control polygon (spline) or of the polyline's vertices;
+        # the metric's 1-cell resampling is inscribed in either, so it turns no more.
+        assert m.turning <= score.turning[i] + 1e-6
+    assert ev.evaluations == len(g)
+    if decoder == 'spline':
+        assert score.unsafe.max() > 0                 # the test does exercise collisions
+
+
+def test_any_collision_scores_worse_than_any_detour():
+    t = Terrain.from_occupancy(np.pad(np.ones((1, 1), bool), ((50, 49), (50, 49))))
+    start, goal = np.array([5.0, 50.0]), np.array([95.0, 50.0])
+    enc = PathEncoding(start, goal, 5, t.shape)
+    ev = PathEvaluator(t, enc, decoder='spline', margin=3.0)
+    straight = enc.straight_line(0.0)
+    zigzag = enc.clip(enc.straight_line(np.array([[40.0, -45.0, 45.0, -45.0, 40.0]])))
+    s, z = ev.score(straight), ev.score(zigzag)
+    assert s.unsafe[0] > 0 and z.unsafe[0] == 0
+    assert s.fitness[0] > z.fitness[0]
+    assert z.length[0] > 1.5 * s.length[0]
+    # The bound behind it: the worst collision-free score stays below one unsafe sample.
+    # (deficit: at most the margin per 0.5-cell sample, integrated: margin * (L + 1)).
+    worst_free = np.array([[enc.max_length, 0.0, 1.0, ev.margin * (enc.max_length + 1),
+                            math.pi * enc.k]])
+    one_hit = np.array([[0.0, 1.0, 1.0, 0.0, 0.0]])
+    assert ev.fitness_of(worst_free)[0] < ev.fitness_of(one_hit)[0]
+
+
+def test_round_corners_keeps_a_free_path_free_and_smooth():
+    t = disc_terrain()
+    poly = np.array([[5.0, 50.0], [50.0, 20.0], [95.0, 50.0]])
+    assert first_blocked_segment(t.unsafe_u8, poly) < 0
+    out = round_corners(t.unsafe_u8, poly, fillet=12.0)
+    assert first_blocked_segment(t.unsafe_u8, out) < 0
+    assert np.array_equal(out[0], poly[0]) and np.array_equal(out[-1], poly[-1])
+    assert evaluate_path(t, out, poly[-1]).max_turn < evaluate_path(t, poly, poly[-1]).max_turn
+
+
+# ------------------------------------------------------------------ the planners
+@pytest.mark.parametrize('name', METAHEURISTICS)
+def test_finds_a_collision_free_path_around_one_obstacle(name):
+    t = disc_terrain()
+    start, goal = (5.0, 50.0), (94.0, 49.0)
+    r = make_planner(name, **FAST[name]).plan(t, start, goal, seed=0)
+    m = evaluate_path(t, r.path, goal, start=start)
+    assert r.success and m.success
+    assert m.collision_rate == 0.0
+    assert first_blocked_segment(t.unsafe_u8, r.path) < 0
+    # Around an 18-cell disc the shortest path is about 1.1 x the straight line.
+    assert m.length < 1.25 * m.euclid
+    assert m.smoothness < 0.5      # the paper's GA/PSO/BCO/ACO scored 15-93
+    for key in ('generations', 'evaluations', 'history'):
+        assert key in r.info
+
+
+@pytest.mark.parametrize('name', METAHEURISTICS)
+def test_deterministic_for_a_seed(name):
+    t = cluttered_terrain()
+    a = make_planner(name, **FAST[name]).plan(t, (5, 5), (114, 112), seed=7)
+    b = make_planner(name, **FAST[name]).plan(t, (5, 5), (114, 112), seed=7)
+    assert np.array_equal(a.path, b.path)
+    assert a.info['history'] == b.info['history']
+
+
+@pytest.mark.parametrize('name', METAHEURISTICS)
+def test_improves_its_best_fitness_on_a_small_map(name):
+    t = cluttered_terrain()
+    r = make_planner(name, **FAST[name]).plan(t, (5, 5), (114, 112), seed=1)
+    h = np.asarray(r.info['history'])
+    assert r.success
+    assert np.all(np.diff(h) <= 1e-9 * np.abs(h[:-1]))   # best-so-far never worsens
+    assert h[-1] < h[0]
+    assert evaluate_path(t, r.path, (114, 112)).collision_rate == 0.0
+
+
+@pytest.mark.parametrize('name', ['ga', 'pso', 'bco'])
+def test_spline_decoder_still_plans(name):
+    t = disc_terrain()
+    r = make_planner(name, decoder='spline', **FAST[name]).plan(t, (5, 50), (94, 49), seed=0)
+    m = evaluate_path(t, r.path, (94, 49))
+    assert r.success and m.collision_rate == 0.0 and m.smoothness < 0.5
+
+
+def test_parameters_are_validated():
+    with pytest.raises(ParameterError):
+        make_planner('ga', min_control_points=10, max_control_points=4)
+    with pytest.raises(ParameterError):
+        make_planner('pso', decoder='bezier')
+    with pytest.raises(ParameterError):
+        make_planner('aco', rho=1.5)
