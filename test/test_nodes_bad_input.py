@@ -90,7 +90,8 @@ def test_malformed_map_is_rejected_and_the_old_map_kept(node, msg, words):
     ((80.0, 5.0), 'map', ('outside the map',)),
     ((5.0, 20.0), 'map', ('unsafe terrain',)),
     ((30.0, 30.0), 'odom', ("goal frame 'odom'", "map frame 'map'")),
-], ids=['outside', 'unsafe', 'foreign_frame'])
+    ((math.nan, 30.0), 'map', ('not finite',)),
+], ids=['outside', 'unsafe', 'foreign_frame', 'nan'])
 def test_bad_goal_is_rejected_with_the_reason(node, goal, frame, words):
     proc, probe = node
     before = counter(probe, 'goals_rejected')

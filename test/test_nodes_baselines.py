@@ -169,6 +169,9 @@ def test_one_shot_planning_runs_off_the_executor_thread(monkeypatch):
         Parameter('time_scale', value=8.0), Parameter('max_surge', value=2.0)])
     try:
         node._warm = True   # no warm-up plan: time only the real one
+        rng = node.describe_parameter('rate_hz').floating_point_range[0]
+        assert (rng.from_value, rng.to_value) == (0.1, 1000.0)
+        assert node.describe_parameter('planner.max_steps').integer_range[0].from_value == 1
         probe.executor.add_node(node)
         z = np.full((30, 30), 0.1)
         probe.publish_map(Terrain(z, tau=0.6))
