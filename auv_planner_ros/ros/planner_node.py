@@ -64,6 +64,10 @@ from ..core.vehicle import UnicycleModel, VehicleConfig
 
 __all__ = ['PlannerNode', 'NodeConfig', 'State', 'MAP_QOS', 'run_node']
 
+# Executed-track sampling (cells): chords of 0.5 cell on a 1-cell turn radius sag 0.03 cell,
+# and a 1300-cell track stays a few thousand poses in `plan`.
+TRACK_SPACING = 0.5
+
 # What Nav2's map_server offers: late joiners get the last map.
 MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -222,7 +226,7 @@ class PlannerNode(Node):
         self._model_placed = False
         self._pose_source = 'none'
         self._yaw = 0.0
-        self.track = _Track(0.25)
+        self.track = _Track(TRACK_SPACING)
         self._unsafe_track_points = 0
 
         # timing
@@ -423,7 +427,7 @@ class PlannerNode(Node):
         self.state = State.PLANNING
         self._zero_sent = False
         self.track.clear()
-        self.track.spacing = 0.25
+        self.track.spacing = TRACK_SPACING
         self.track.add(start, force=True)
         self.get_logger().info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
                                f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
