@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.geometry import path_is_free, path_length
+from auv_planner_ros.core.geometry import path_is_free, path_length, resample
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.grid_search import distance_field, grid_path
@@ -318,3 +318,102 @@ def test_theta_star_unreachable_and_options():
     res = make_planner('theta_star', clearance=4.0).plan(walled, (10.0, 10.0), (50.0, 10.0))
     assert res.success
     assert evaluate_path(walled, res.path, (50.0, 10.0)).min_clearance >= 4.0
+
+
+# --------------------------------------------------------------------------- RRT*
+def _gap_terrain() -> Terrain:
+    blocked = np.zeros((120, 160), dtype=bool)
+    blocked[:, 78:82] = True
+    blocked[90:96, 78:82] = False   # one gap, far from the straight line
+    return Terrain.from_occupancy(blocked)
+
+
+@pytest.mark.parametrize('guide', ['none', 'astar'])
+def test_rrt_star_is_deterministic_per_seed(guide):
+    terrain = _gap_terrain()
+    planner = make_planner('rrt_star', guide=guide, max_iterations=1500)
+    a = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
+    b = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
+    assert a.success and b.success
+    assert a.info['stopped_by'] == 'iterations'
+    assert np.array_equal(a.path, b.path)
+    assert a.info['tree_nodes'] == b.info['tree_nodes']
+
+
+@pytest.mark.parametrize('guide', ['none', 'astar'])
+def test_rrt_star_paths_are_free_and_short(guide):
+    terrain = _gap_terrain()
+    start, goal = (10.0, 10.0), (150.0, 20.0)
+    res = make_planner('rrt_star', guide=guide, max_iterations=3000).plan(terrain, start, goal)
+    assert res.success, res.reason
+    assert np.array_equal(res.path[0], start) and np.array_equal(res.path[-1], goal)
+    assert path_is_free(terrain.unsafe_u8, res.path)
+    assert evaluate_path(terrain, res.path, goal).collision_rate == 0.0
+    theta = make_planner('theta_star').plan(terrain, start, goal)
+    assert path_length(res.path) <= 1.05 * path_length(theta.path)
+
+
+def test_rrt_star_on_the_shipped_map(small_map):
+    terrain, queries = small_map
+    planner = make_planner('rrt_star', guide='none', max_iterations=800)
+    for start, goal, opt, _ in queries[::4]:
+        res = planner.plan(terrain, start, goal, seed=1)
+        assert res.success, (start, goal, res.reason)
+        assert path_is_free(terrain.unsafe_u8, res.path)
+        assert evaluate_path(terrain, res.path, goal).collision_rate == 0.0
+        assert path_length(res.path) >= math.hypot(goal[0] - start[0], goal[1] - start[1]) - 1e-9
+
+
+def test_rrt_star_unreachable_fails_at_once():
+    res = make_planner('rrt_star').plan(_walled_terrain(), (2, 2), (35, 15))
+    assert not res.success and 'unreachable' in res.reason
+    assert res.info['iterations'] == 0
+
+
+def test_rrt_star_options():
+    terrain = _ridge_terrain()
+    start, goal = (5.0, 20.0), (55.0, 20.0)
+    plain = make_planner('rrt_star').plan(terrain, start, goal)
+    risky = make_planner('rrt_star', risk_weight=4.0).plan(terrain, start, goal)
+    assert plain.success and risky.success
+
+    def high_fraction(path: np.ndarray) -> float:
+        rows, cols = terrain.nearest_cells(resample(path, 0.5))
+        return float(np.mean(terrain.elevation[rows, cols] > 0.25))
+
+    # Straight across the ridge (4 of 50 cells) versus through the gap; segment costs sample
+    # about once a cell, so a corner may graze a high cell.
+    assert high_fraction(plain.path) > 0.06
+    assert high_fraction(risky.path) < 0.04
+    blocked = np.zeros((60, 60), dtype=bool)
+    blocked[0:40, 28:32] = True
+    walled = Terrain.from_occupancy(blocked)
+    for guide in ('none', 'astar'):
+        res = make_planner('rrt_star', clearance=4.0, guide=guide).plan(walled, (10.0, 10.0),
+                                                                         (50.0, 10.0))
+        assert res.success
+        assert evaluate_path(walled, res.path, (50.0, 10.0)).min_clearance >= 4.0
+
+
+# --------------------------------------------------------------------------- the seabed
+@pytest.fixture(scope='module')
+def seabed():
+    seabed_module = pytest.importorskip('auv_planner_ros.core.seabed')
+    return seabed_module.generate_seabed(992, 0)
+
+
+def test_all_four_on_the_seabed_scenarios(seabed):
+    from auv_planner_ros.core.scenarios import SCENARIOS
+    planners = {n: make_planner(n) for n in ('astar', 'dijkstra', 'theta_star', 'rrt_star')}
+    for sc in SCENARIOS.values():
+        lengths = {}
+        for name, p in planners.items():
+            res = p.plan(seabed, sc.start, sc.goal, seed=0)
+            assert res.success, (name, sc.name, res.reason)
+            m = evaluate_path(seabed, res.path, sc.goal, start=sc.start)
+            assert m.success and m.collision_rate == 0.0, (name, sc.name)
+            lengths[name] = m.length
+        assert lengths['astar'] == pytest.approx(lengths['dijkstra'], abs=1e-6)
+        assert sc.euclid - 1e-9 <= lengths['theta_star'] <= lengths['astar']
+        # The benchmark target is 1.05; this guards against gross regressions only.
+        assert lengths['rrt_star'] <= 1.10 * lengths['theta_star'], sc.name

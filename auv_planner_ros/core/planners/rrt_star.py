@@ -1,0 +1,621 @@
+"""RRT*: asymptotically optimal sampling-based planning, compiled with numba.
+
+Algorithm: Karaman & Frazzoli, "Sampling-based algorithms for optimal motion planning",
+IJRR 30(7), 2011 (RRT*: choose the cheapest visible parent among the nodes within
+``r_n = min(gamma (log n / n)^(1/2), max_edge)``, then rewire those neighbours through the new
+node; ``gamma = gamma_factor * gamma*`` with ``gamma* = 2 (1 + 1/d)^(1/d) (mu(X_free) /
+zeta_d)^(1/d)`` for ``d = 2``). Goal-biased sampling (LaValle & Kuffner, "Randomized
+kinodynamic planning", IJRR 20(5), 2001). Once a solution of cost ``c_best`` exists, samples are
+drawn from the prolate ellipse with foci start and goal and major axis ``c_best``, the only
+region that can still improve it (Informed RRT*: Gammell, Srinivasa & Barfoot, IROS 2014).
+
+Two additions make it work on a seabed of open basins joined by narrow channels, where plain
+RRT* spends its whole budget filling the first basin (the narrow-passage problem):
+
+- dynamic domains (Yershova, Jaillet, Simeon & LaValle, "Dynamic-domain RRTs", ICRA 2005): a
+  node whose extension hit terrain accepts only samples within ``domain_radius * max_edge``, and
+  a blocked extension still advances as far as the way is clear;
+- ``guide='astar'`` (the default): the tree starts from the string-pulled A* path (a chain of
+  nodes at most ``max_edge / 2`` apart) and ``guide_bias`` of the samples fall around that
+  path, in the spirit of Theta*-RRT (Palmieri, Koenig & Arras, ICRA 2016). RRT* then starts
+  with a solution, so informed sampling and rewiring improve it from the first iteration; the
+  uniform share of the samples keeps other homotopy classes reachable. ``guide='none'`` is
+  textbook RRT*.
+
+Then the tree path is post-processed: greedy string pulling (:func:`core.geometry.shortcut`)
+and a vertex-tightening pass that slides each vertex towards the chord of its neighbours while
+both new segments stay visible (a discrete version of the "path short-cutting / smoothing" of
+Geraerts & Overmars, "Creating high-quality paths for motion planning", IJRR 26(8), 2007). Both
+only ever shorten the path and never add a blocked segment. Every collision check is the shared
+line of sight (:func:`core.geometry.segment_is_free`), so ``collision_rate`` is exactly 0.
+
+Near neighbours come from a uniform bucket grid with bucket side ``max_edge`` (a near-set query
+reads 3 x 3 buckets). Determinism: all randomness is drawn from ``np.random.default_rng(seed)``
+in fixed-size chunks, so the iteration budget gives the same path for the same seed; the time
+budget is a safety cap checked between chunks (``info['stopped_by']`` says which one ended the
+run).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import time
+from typing import ClassVar
+
+from numba import njit
+import numpy as np
+from scipy import ndimage
+
+from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
+from ..params import param
+from ..terrain import Terrain
+from ._grid import GridOptions, prepare_grid, segment_risk_factor
+from .base import BasePlanner, failure
+from .grid_search import grid_path
+
+__all__ = ['RRTStarPlanner', 'tighten']
+
+_CHUNK = 256  # iterations per compiled call; randomness is drawn per chunk
+_EXTENT_BISECTIONS = 6  # resolution 1/64 of an edge when an extension is cut short
+_MIN_EXTENSION = 1.0  # cells: shorter extensions add nodes without exploring
+_GUIDE_STEP = 2.0  # cells between guide-path points sampled around
+
+# Columns of the float and int node tables.
+_X, _Y, _COST, _EDGE, _DOMAIN = 0, 1, 2, 3, 4
+_PARENT, _CHILD, _SIBLING, _NEXT = 0, 1, 2, 3
+# Entries of the int64 state vector.
+_N, _GOAL, _ITER, _SOLVED_AT, _REWIRES = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, nogil=True)
+def _edge_cost(elevation, risk_weight, x0, y0, x1, y1):
+    return math.hypot(x1 - x0, y1 - y0) * segment_risk_factor(elevation, risk_weight, x0, y0,
+                                                              x1, y1)
+
+
+@njit(cache=True, nogil=True)
+def _free_point(blocked, x, y):
+    h, w = blocked.shape
+    r = int(math.floor(y + 0.5))
+    c = int(math.floor(x + 0.5))
+    return 0 <= r < h and 0 <= c < w and blocked[r, c] == 0
+
+
+@njit(cache=True, nogil=True)
+def _bucket(x, y, bucket_size, nbx, nby):
+    bx = min(max(int(x / bucket_size), 0), nbx - 1)
+    by = min(max(int(y / bucket_size), 0), nby - 1)
+    return bx, by
+
+
+@njit(cache=True, nogil=True)
+def _insert(fnode, inode, head, bucket_size, nbx, nby, i):
+    bx, by = _bucket(fnode[i, _X], fnode[i, _Y], bucket_size, nbx, nby)
+    b = by * nbx + bx
+    inode[i, _NEXT] = head[b]
+    head[b] = i
+
+
+@njit(cache=True, nogil=True)
+def _attach(fnode, inode, child, parent, edge):
+    """Make ``parent`` the parent of ``child`` (which must be detached)."""
+    inode[child, _PARENT] = parent
+    inode[child, _SIBLING] = inode[parent, _CHILD]
+    inode[parent, _CHILD] = child
+    fnode[child, _EDGE] = edge
+    fnode[child, _COST] = fnode[parent, _COST] + edge
+
+
+@njit(cache=True, nogil=True)
+def _detach(inode, child):
+    parent = inode[child, _PARENT]
+    prev = -1
+    c = inode[parent, _CHILD]
+    while c != child:
+        prev = c
+        c = inode[c, _SIBLING]
+    if prev < 0:
+        inode[parent, _CHILD] = inode[child, _SIBLING]
+    else:
+        inode[prev, _SIBLING] = inode[child, _SIBLING]
+    inode[child, _SIBLING] = -1
+    inode[child, _PARENT] = -1
+
+
+@njit(cache=True, nogil=True)
+def _propagate(fnode, inode, root, stack):
+    """Recompute the costs of ``root``'s descendants after its own cost changed."""
+    top = 0
+    c = inode[root, _CHILD]
+    while c >= 0:
+        stack[top] = c
+        top += 1
+        c = inode[c, _SIBLING]
+    while top > 0:
+        top -= 1
+        v = stack[top]
+        fnode[v, _COST] = fnode[inode[v, _PARENT], _COST] + fnode[v, _EDGE]
+        c = inode[v, _CHILD]
+        while c >= 0:
+            stack[top] = c
+            top += 1
+            c = inode[c, _SIBLING]
+
+
+@njit(cache=True, nogil=True)
+def _reparent(fnode, inode, v, parent, edge, stack):
+    _detach(inode, v)
+    _attach(fnode, inode, v, parent, edge)
+    _propagate(fnode, inode, v, stack)
+
+
+@njit(cache=True, nogil=True)
+def _nearest(fnode, inode, head, bucket_size, nbx, nby, x, y):
+    bx, by = _bucket(x, y, bucket_size, nbx, nby)
+    best = -1
+    best_d2 = np.inf
+    ring = 0
+    limit = max(nbx, nby)
+    while ring <= limit:
+        for qy in range(by - ring, by + ring + 1):
+            if qy < 0 or qy >= nby:
+                continue
+            on_edge_row = qy == by - ring or qy == by + ring
+            step = 1 if on_edge_row else 2 * ring
+            qx = bx - ring
+            while qx <= bx + ring:
+                if 0 <= qx < nbx:
+                    i = head[qy * nbx + qx]
+                    while i >= 0:
+                        d2 = (fnode[i, _X] - x) ** 2 + (fnode[i, _Y] - y) ** 2
+                        if d2 < best_d2:
+                            best_d2 = d2
+                            best = i
+                        i = inode[i, _NEXT]
+                if step == 0:
+                    break
+                qx += step
+        # Nodes in ring + 1 lie at least ring * bucket_size away from any point of this bucket.
+        if best >= 0 and best_d2 <= (ring * bucket_size) ** 2:
+            break
+        ring += 1
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _near(fnode, inode, head, bucket_size, nbx, nby, x, y, radius, out):
+    """Indices of nodes within ``radius`` (<= bucket_size) of (x, y) into ``out``; count."""
+    bx, by = _bucket(x, y, bucket_size, nbx, nby)
+    r2 = radius * radius
+    k = 0
+    for qy in range(max(by - 1, 0), min(by + 2, nby)):
+        for qx in range(max(bx - 1, 0), min(bx + 2, nbx)):
+            i = head[qy * nbx + qx]
+            while i >= 0:
+                if (fnode[i, _X] - x) ** 2 + (fnode[i, _Y] - y) ** 2 <= r2 and k < out.shape[0]:
+                    out[k] = i
+                    k += 1
+                i = inode[i, _NEXT]
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, state, cbest,
+               samples, gx, gy, goal_bias, guide, guide_bias, guide_sigma, max_edge, gamma,
+               informed, domain, near_buf, cost_buf, stack):
+    """Run ``len(samples)`` RRT* iterations on the tree held in the arrays."""
+    h, w = blocked.shape
+    bucket_size = max_edge
+    sx = fnode[0, _X]
+    sy = fnode[0, _Y]
+    c_min = math.hypot(gx - sx, gy - sy)
+    cx = 0.5 * (sx + gx)
+    cy = 0.5 * (sy + gy)
+    if c_min > 0:
+        ex = (gx - sx) / c_min
+        ey = (gy - sy) / c_min
+    else:
+        ex = 1.0
+        ey = 0.0
+    cap = fnode.shape[0]
+    for it in range(samples.shape[0]):
+        n = state[_N]
+        if n >= cap - 1:
+            break
+        state[_ITER] += 1
+        u0 = samples[it, 0]
+        u1 = samples[it, 1]
+        u2 = samples[it, 2]
+        # ---- sample
+        if u0 < goal_bias:
+            qx = gx
+            qy = gy
+        elif u0 < goal_bias + guide_bias and guide.shape[0] > 0:
+            # Around a point of the guide path: Box-Muller normal offsets of sigma cells.
+            j = min(int(samples[it, 3] * guide.shape[0]), guide.shape[0] - 1)
+            rad = guide_sigma * math.sqrt(-2.0 * math.log(max(samples[it, 4], 1e-300)))
+            th = 2.0 * math.pi * samples[it, 5]
+            qx = min(max(guide[j, 0] + rad * math.cos(th), 0.0), w - 1.0)
+            qy = min(max(guide[j, 1] + rad * math.sin(th), 0.0), h - 1.0)
+        elif informed and state[_GOAL] >= 0 and cbest[0] < np.inf:
+            a = 0.5 * cbest[0]
+            b = 0.5 * math.sqrt(max(cbest[0] ** 2 - c_min ** 2, 0.0))
+            if math.pi * a * b < h * w:
+                rad = math.sqrt(u1)
+                th = 2.0 * math.pi * u2
+                lx = a * rad * math.cos(th)
+                ly = b * rad * math.sin(th)
+                qx = cx + ex * lx - ey * ly
+                qy = cy + ey * lx + ex * ly
+                if qx < 0 or qy < 0 or qx > w - 1 or qy > h - 1:
+                    continue
+            else:
+                qx = u1 * (w - 1)
+                qy = u2 * (h - 1)
+                dx = (qx - cx) * ex + (qy - cy) * ey
+                dy = -(qx - cx) * ey + (qy - cy) * ex
+                if (dx / a) ** 2 + (dy / max(b, 1e-12)) ** 2 > 1.0:
+                    continue
+        else:
+            qx = u1 * (w - 1)
+            qy = u2 * (h - 1)
+        if not _free_point(blocked, qx, qy):
+            continue
+        # ---- steer from the nearest node, within its dynamic domain
+        near_i = _nearest(fnode, inode, head, bucket_size, nbx, nby, qx, qy)
+        nx0 = fnode[near_i, _X]
+        ny0 = fnode[near_i, _Y]
+        d = math.hypot(qx - nx0, qy - ny0)
+        if d < 1e-9 or d > fnode[near_i, _DOMAIN]:
+            continue
+        if d > max_edge:
+            qx = nx0 + (qx - nx0) * max_edge / d
+            qy = ny0 + (qy - ny0) * max_edge / d
+        if not segment_is_free(blocked, nx0, ny0, qx, qy):
+            # Extend as far as the way is clear (visibility along a ray is monotone, so
+            # bisection finds the free extent); a blocked full step would waste the sample.
+            lo = 0.0
+            hi = 1.0
+            for _ in range(_EXTENT_BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                if segment_is_free(blocked, nx0, ny0, nx0 + mid * (qx - nx0),
+                                   ny0 + mid * (qy - ny0)):
+                    lo = mid
+                else:
+                    hi = mid
+            # A node whose extension hits terrain sits on an obstacle boundary: from now on it
+            # only takes samples close to it (its Voronoi region is mostly unreachable).
+            fnode[near_i, _DOMAIN] = domain
+            if lo * min(d, max_edge) < _MIN_EXTENSION:
+                continue
+            qx = nx0 + lo * (qx - nx0)
+            qy = ny0 + lo * (qy - ny0)
+        # ---- choose the cheapest visible parent in the shrinking ball
+        radius = min(gamma * math.sqrt(math.log(n + 1.0) / (n + 1.0)), max_edge)
+        k = _near(fnode, inode, head, bucket_size, nbx, nby, qx, qy, radius, near_buf)
+        for j in range(k):
+            i = near_buf[j]
+            cost_buf[j] = fnode[i, _COST] + _edge_cost(elevation, risk_weight, fnode[i, _X],
+                                                       fnode[i, _Y], qx, qy)
+        parent = near_i
+        pedge = _edge_cost(elevation, risk_weight, nx0, ny0, qx, qy)
+        pcost = fnode[near_i, _COST] + pedge
+        order = np.argsort(cost_buf[:k])
+        for j in order:
+            if cost_buf[j] >= pcost:
+                break
+            i = near_buf[j]
+            if segment_is_free(blocked, fnode[i, _X], fnode[i, _Y], qx, qy):
+                parent = i
+                pcost = cost_buf[j]
+                pedge = pcost - fnode[i, _COST]
+                break
+        v = n
+        state[_N] = n + 1
+        fnode[v, _X] = qx
+        fnode[v, _Y] = qy
+        fnode[v, _DOMAIN] = np.inf
+        inode[v, _CHILD] = -1
+        inode[v, _SIBLING] = -1
+        _attach(fnode, inode, v, parent, pedge)
+        _insert(fnode, inode, head, bucket_size, nbx, nby, v)
+        # ---- rewire the neighbours through the new node
+        for j in range(k):
+            i = near_buf[j]
+            if i == parent or i == 0:
+                continue
+            e = _edge_cost(elevation, risk_weight, qx, qy, fnode[i, _X], fnode[i, _Y])
+            if pcost + e < fnode[i, _COST] - 1e-9:
+                if segment_is_free(blocked, qx, qy, fnode[i, _X], fnode[i, _Y]):
+                    _reparent(fnode, inode, i, v, e, stack)
+                    state[_REWIRES] += 1
+        # ---- connect to the goal
+        g = state[_GOAL]
+        dg = math.hypot(gx - qx, gy - qy)
+        if dg <= max_edge:
+            e = _edge_cost(elevation, risk_weight, qx, qy, gx, gy)
+            if (g < 0 or pcost + e < fnode[g, _COST] - 1e-9) and \
+                    segment_is_free(blocked, qx, qy, gx, gy):
+                if g < 0:
+                    g = state[_N]
+                    state[_N] = g + 1
+                    state[_GOAL] = g
+                    state[_SOLVED_AT] = state[_ITER]
+                    fnode[g, _X] = gx
+                    fnode[g, _Y] = gy
+                    fnode[g, _DOMAIN] = np.inf
+                    inode[g, _CHILD] = -1
+                    inode[g, _SIBLING] = -1
+                    _attach(fnode, inode, g, v, e)
+                    _insert(fnode, inode, head, bucket_size, nbx, nby, g)
+                else:
+                    _reparent(fnode, inode, g, v, e, stack)
+        if state[_GOAL] >= 0:
+            cbest[0] = fnode[state[_GOAL], _COST]
+
+
+@njit(cache=True, nogil=True)
+def _seed_tree(fnode, inode, head, nbx, nby, state, cbest, path, max_edge, elevation,
+               risk_weight):
+    """Grow the tree along a free path (start first): a chain of nodes at most ``max_edge / 2``
+    apart, ending in the goal node, so the search starts from a solution and improves it.
+
+    Every chain edge lies on a segment of the path, so it is as free as the path.
+    """
+    step = 0.5 * max_edge
+    prev = 0
+    cap = fnode.shape[0]
+    for i in range(path.shape[0] - 1):
+        x0 = path[i, 0]
+        y0 = path[i, 1]
+        x1 = path[i + 1, 0]
+        y1 = path[i + 1, 1]
+        pieces = max(1, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / step)))
+        for j in range(1, pieces + 1):
+            v = state[_N]
+            if v >= cap - 1:
+                return False
+            t = j / pieces
+            x = x1 if j == pieces else x0 + t * (x1 - x0)
+            y = y1 if j == pieces else y0 + t * (y1 - y0)
+            state[_N] = v + 1
+            fnode[v, _X] = x
+            fnode[v, _Y] = y
+            fnode[v, _DOMAIN] = np.inf
+            inode[v, _CHILD] = -1
+            inode[v, _SIBLING] = -1
+            _attach(fnode, inode, v, prev,
+                    _edge_cost(elevation, risk_weight, fnode[prev, _X], fnode[prev, _Y], x, y))
+            _insert(fnode, inode, head, max_edge, nbx, nby, v)
+            prev = v
+    state[_GOAL] = prev
+    state[_SOLVED_AT] = 0
+    cbest[0] = fnode[prev, _COST]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _tree_path(fnode, inode, goal):
+    count = 1
+    i = goal
+    while inode[i, _PARENT] >= 0:
+        i = inode[i, _PARENT]
+        count += 1
+    out = np.empty((count, 2))
+    i = goal
+    for j in range(count - 1, -1, -1):
+        out[j, 0] = fnode[i, _X]
+        out[j, 1] = fnode[i, _Y]
+        i = inode[i, _PARENT]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _tighten(blocked, elevation, risk_weight, path, sweeps, tol):
+    """Slide interior vertices towards their neighbours' chord while both segments stay free.
+
+    Each sweep moves vertex i to the farthest point along the way from it to its projection on
+    the chord (i-1, i+1) for which both new segments pass the line of sight and the cost does
+    not rise (bisection to ``tol`` cells); a vertex that reaches the chord is dropped.
+    """
+    n = path.shape[0]
+    p = path.copy()
+    keep = np.ones(n, dtype=np.bool_)
+    for _ in range(sweeps):
+        moved = 0.0
+        prev = 0
+        for i in range(1, n - 1):
+            if not keep[i]:
+                continue
+            nxt = i + 1
+            while not keep[nxt]:
+                nxt += 1
+            ax = p[prev, 0]
+            ay = p[prev, 1]
+            bx = p[nxt, 0]
+            by = p[nxt, 1]
+            vx = p[i, 0]
+            vy = p[i, 1]
+            old = (_edge_cost(elevation, risk_weight, ax, ay, vx, vy)
+                   + _edge_cost(elevation, risk_weight, vx, vy, bx, by))
+            dx = bx - ax
+            dy = by - ay
+            dd = dx * dx + dy * dy
+            t = 0.0 if dd == 0.0 else min(max(((vx - ax) * dx + (vy - ay) * dy) / dd, 0.0), 1.0)
+            tx = ax + t * dx
+            ty = ay + t * dy
+            dist = math.hypot(tx - vx, ty - vy)
+            if dist < tol:
+                continue
+            if (segment_is_free(blocked, ax, ay, bx, by)
+                    and _edge_cost(elevation, risk_weight, ax, ay, bx, by) <= old):
+                keep[i] = False
+                moved += dist
+                continue
+            lo = 0.0
+            hi = 1.0
+            best_x = vx
+            best_y = vy
+            while (hi - lo) * dist > tol:
+                mid = 0.5 * (lo + hi)
+                mx = vx + mid * (tx - vx)
+                my = vy + mid * (ty - vy)
+                if (segment_is_free(blocked, ax, ay, mx, my)
+                        and segment_is_free(blocked, mx, my, bx, by)
+                        and _edge_cost(elevation, risk_weight, ax, ay, mx, my)
+                        + _edge_cost(elevation, risk_weight, mx, my, bx, by) <= old):
+                    lo = mid
+                    best_x = mx
+                    best_y = my
+                else:
+                    hi = mid
+            if lo > 0.0:
+                moved += lo * dist
+                p[i, 0] = best_x
+                p[i, 1] = best_y
+            prev = i
+        if moved < tol:
+            break
+    return p[keep]
+
+
+def tighten(blocked: np.ndarray, path: np.ndarray, *, sweeps: int = 30, tol: float = 0.05,
+            elevation: np.ndarray | None = None, risk_weight: float = 0.0) -> np.ndarray:
+    """Locally shorten a free polyline (endpoints fixed) without adding a blocked segment."""
+    p = np.ascontiguousarray(path, dtype=np.float64)
+    if len(p) < 3:
+        return p.copy()
+    if elevation is None:
+        z = np.zeros((1, 1))
+        z.setflags(write=False)  # the same (read-only) array type as Terrain.elevation
+    else:
+        z = np.ascontiguousarray(elevation, dtype=np.float64)
+    return _tighten(blocked, z, float(risk_weight), p, int(sweeps), float(tol))
+
+
+class RRTStarPlanner(BasePlanner):
+    """RRT* with goal bias, informed sampling and path tightening on the shared line of sight."""
+
+    name: ClassVar[str] = 'rrt_star'
+
+    @dataclass(frozen=True)
+    class Config(GridOptions):
+        max_iterations: int = param(3000, 'sampling iterations (the deterministic budget)',
+                                    low=1, high=10_000_000)
+        time_limit: float = param(2.0, 'wall-time cap in seconds, checked every '
+                                  f'{_CHUNK} iterations', low=0.001, high=3600.0)
+        goal_bias: float = param(0.1, 'probability of sampling the goal itself',
+                                 low=0.0, high=1.0)
+        max_edge: float = param(40.0, 'cells: longest tree edge, and the cap on the rewiring '
+                                'radius', low=1.0, high=10_000.0)
+        gamma_factor: float = param(1.1, 'rewiring constant as a multiple of Karaman & '
+                                    "Frazzoli's gamma* (> 1 for asymptotic optimality)",
+                                    low=0.01, high=100.0)
+        informed: bool = param(True, 'sample the informed ellipse once a solution exists')
+        guide: str = param('astar', "'astar': start the tree from the (shortcut) A* path and "
+                           'draw guide_bias of the samples around it; '
+                           "'none': plain RRT* from the start alone", choices=('astar', 'none'))
+        guide_bias: float = param(0.5, 'fraction of samples drawn around the guide path',
+                                  low=0.0, high=1.0)
+        guide_sigma: float = param(2.0, 'cells: spread of the samples around the guide path',
+                                   low=0.0, high=1000.0)
+        domain_radius: float = param(2.0, 'dynamic domain (multiples of max_edge) of a node '
+                                     'whose extension hit terrain; samples farther from it '
+                                     'are skipped', low=0.01, high=1e6)
+        tighten_sweeps: int = param(30, 'vertex-tightening sweeps after shortcutting '
+                                    '(0 = plain shortcut only)', low=0, high=10_000)
+        max_near: int = param(64, 'most neighbours considered per new node', low=1,
+                              high=100_000)
+
+    def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
+              seed: int) -> tuple[np.ndarray, bool, dict]:
+        t0 = time.perf_counter()
+        cfg = self.config
+        grid = prepare_grid(terrain, (('start', start), ('goal', goal)),
+                            risk_weight=cfg.risk_weight, clearance=cfg.clearance)
+        blocked = grid.blocked
+        info: dict = {'clearance_relaxed_at': list(grid.relaxed)}
+        # Free space is connected exactly as the 4-connected free cells are (a segment through
+        # a cell corner touches both side cells), so a labelling decides reachability at once.
+        labels, _ = ndimage.label(blocked == 0)
+        sr, sc = Terrain.nearest_cell(start)
+        gr, gc = Terrain.nearest_cell(goal)
+        if labels[sr, sc] != labels[gr, gc]:
+            return failure(start, 'goal unreachable: start and goal lie in different safe '
+                           'regions', iterations=0, expansions=0, **info)
+        h, w = terrain.shape
+        free_area = float(np.count_nonzero(labels == labels[sr, sc]))
+        gamma = cfg.gamma_factor * 2.0 * math.sqrt(1.5) * math.sqrt(free_area / math.pi)
+        max_edge = float(cfg.max_edge)
+
+        seed_path = None
+        if cfg.guide == 'astar':
+            g = grid_path(terrain, start, goal, risk_weight=cfg.risk_weight,
+                          clearance=cfg.clearance)
+            if g.path is not None:
+                # String pulling may cross higher ground, so not under a risk weight.
+                seed_path = g.path if grid.risk_weight > 0.0 else shortcut(blocked, g.path)
+                guide = np.ascontiguousarray(resample(g.path, _GUIDE_STEP))
+                info['guide_expansions'] = g.expansions
+        chain = 0
+        if seed_path is not None:
+            seg = np.hypot(*np.diff(seed_path, axis=0).T)
+            chain = int(np.sum(np.maximum(1, np.ceil(seg / (0.5 * max_edge)))))
+        else:
+            guide = np.empty((0, 2))
+
+        cap = cfg.max_iterations + chain + 2
+        fnode = np.zeros((cap, 5))
+        inode = np.full((cap, 4), -1, dtype=np.int64)
+        nby = int(math.ceil(h / max_edge))
+        nbx = int(math.ceil(w / max_edge))
+        head = np.full(nbx * nby, -1, dtype=np.int64)
+        fnode[0, _X] = start[0]
+        fnode[0, _Y] = start[1]
+        fnode[0, _DOMAIN] = np.inf
+        _insert(fnode, inode, head, max_edge, nbx, nby, 0)
+        state = np.zeros(5, dtype=np.int64)
+        state[_N] = 1
+        state[_GOAL] = -1
+        state[_SOLVED_AT] = -1
+        cbest = np.array([np.inf])
+        if seed_path is not None:
+            _seed_tree(fnode, inode, head, nbx, nby, state, cbest, seed_path, max_edge,
+                       grid.elevation, grid.risk_weight)
+            info['guide_cost'] = float(cbest[0])
+        near_buf = np.empty(cfg.max_near, dtype=np.int64)
+        cost_buf = np.empty(cfg.max_near)
+        stack = np.empty(cap, dtype=np.int64)
+        guide_bias = cfg.guide_bias if len(guide) else 0.0
+        rng = np.random.default_rng(seed)
+        stopped_by = 'iterations'
+        done = 0
+        while done < cfg.max_iterations:
+            k = min(_CHUNK, cfg.max_iterations - done)
+            samples = rng.random((k, 6))
+            _run_chunk(blocked, grid.elevation, grid.risk_weight, fnode, inode, head, nbx, nby,
+                       state, cbest, samples, float(goal[0]), float(goal[1]), cfg.goal_bias,
+                       guide, guide_bias, cfg.guide_sigma, max_edge, gamma, cfg.informed,
+                       cfg.domain_radius * max_edge, near_buf, cost_buf, stack)
+            done += k
+            if time.perf_counter() - t0 > cfg.time_limit:
+                stopped_by = 'time'
+                break
+        info.update(iterations=int(state[_ITER]), expansions=int(state[_N]),
+                    tree_nodes=int(state[_N]), rewires=int(state[_REWIRES]),
+                    solved_at_iteration=int(state[_SOLVED_AT]), stopped_by=stopped_by)
+        if state[_GOAL] < 0:
+            return failure(start, f'no path found in {int(state[_ITER])} iterations '
+                           f'(stopped by the {stopped_by} budget)', **info)
+        path = _tree_path(fnode, inode, int(state[_GOAL]))
+        info['tree_cost'] = float(fnode[state[_GOAL], _COST])
+        info['tree_length'] = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+        if grid.risk_weight <= 0.0:
+            path = shortcut(blocked, path)
+        if cfg.tighten_sweeps > 0:
+            path = tighten(blocked, path, sweeps=cfg.tighten_sweeps,
+                           elevation=grid.elevation, risk_weight=grid.risk_weight)
+        if first_blocked_segment(blocked, path) >= 0:  # a guard: every step above keeps LOS
+            return failure(start, 'internal error: a path segment failed the line of sight',
+                           **info)
+        return path, True, info
