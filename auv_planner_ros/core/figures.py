@@ -12,6 +12,7 @@ bottom, as RViz shows a map). The path drawn for a cell is seed 0's.
 """
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -34,6 +35,8 @@ FIG1_PLANNERS = ('apf', 'st_transformer', 'hybrid_apf_st')
 # renderer's dark outline keeps the light ones readable on the hillshade)
 PATH_COLOURS = ('#ffe119', '#e6194b', '#f032e6', '#911eb4', '#f58231', '#ffffff', '#4363d8',
                 '#42d4f4', '#bfef45', '#000000', '#fabed4', '#3cb44b', '#9a6324')
+# the path colours plus the renderer's and fallback's start/goal marker colours
+_EXACT_COLOURS = PATH_COLOURS + ('#00e676', '#ff1744', '#6b0000')
 _DPI = 110
 
 
@@ -71,6 +74,30 @@ def _draw_endpoints(ax, start: Sequence[float], goal: Sequence[float]) -> None:
             label='start')
     ax.plot(*goal, marker='*', color='#ff1744', markeredgecolor='k', markersize=12, zorder=5,
             label='goal')
+
+
+def _save(fig, out: Path, **kw: Any) -> None:
+    """Write a PNG with a 256-colour palette that keeps the path colours exact.
+
+    A hillshaded 992 x 992 relief is high-frequency detail that full-colour PNG compresses
+    poorly (4 MB for Fig. 1); a median-cut palette of the terrain plus the path and marker
+    colours is about a quarter of that and looks the same.
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format='png', dpi=_DPI, **kw)
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
+        out.write_bytes(buf.getvalue())
+        return
+    im = Image.open(io.BytesIO(buf.getvalue())).convert('RGB')
+    exact = [tuple(int(c[i:i + 2], 16) for i in (1, 3, 5)) for c in _EXACT_COLOURS]
+    base = im.quantize(colors=256 - len(exact), method=Image.Quantize.MEDIANCUT,
+                       dither=Image.Dither.NONE)
+    palette = base.getpalette()[:3 * (256 - len(exact))] + [v for c in exact for v in c]
+    pal_img = Image.new('P', (1, 1))
+    pal_img.putpalette(palette)
+    im.quantize(palette=pal_img, dither=Image.Dither.NONE).save(out, optimize=True)
 
 
 def _name(p: str) -> str:
@@ -121,7 +148,7 @@ def fig1(results: BenchResults, terrain: Terrain, out: Path) -> Path:
     fig.suptitle('Fig. 1 (the paper left it empty): paths on the benchmark terrain, seed 0',
                  fontsize=11)
     fig.tight_layout()
-    fig.savefig(out, dpi=_DPI)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -145,7 +172,7 @@ def paths_figure(results: BenchResults, terrain: Terrain, scenario: str, out: Pa
     ax.set_yticks([])
     ax.legend(loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize=8, frameon=False)
     fig.tight_layout()
-    fig.savefig(out, dpi=_DPI, bbox_inches='tight')
+    _save(fig, out, bbox_inches='tight')
     plt.close(fig)
     return out
 
@@ -177,7 +204,7 @@ def bars_figure(results: BenchResults, out: Path, paper: dict[str, Any] | None =
     fig.suptitle('Table 1, ours vs the paper (ours: average over the scenarios run)',
                  fontsize=11)
     fig.tight_layout()
-    fig.savefig(out, dpi=_DPI)
+    _save(fig, out)
     plt.close(fig)
     return out
 
