@@ -260,6 +260,11 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
              f'Every cell reads **ours / paper**; ⚠ marks a published value below the '
              f'Euclidean lower bound (see [Lower bounds](#lower-bounds)).')
     L.append('')
+    L.append('The paper\'s terrain is not published, nor its machine or implementation: the '
+             'scenarios\' start and goal points (and so their straight-line bounds) are the '
+             'same, but lengths, collisions and times are measured on a different map and '
+             'computer, so the paper\'s column is context, not a like-for-like baseline.')
+    L.append('')
 
     # ---- Table 1
     L.append('## Table 1: average over the scenarios')
