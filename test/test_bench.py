@@ -207,3 +207,23 @@ def test_cli_tiny_run_and_figure_rerender(tmp_path: Path, capsys):
     assert sorted(p.name for p in (docs / 'figures').glob('*.png')) == pngs
     assert cli_main(['figure', str(out), '--out', str(tmp_path / 'again')]) == 0
     assert sorted(p.name for p in (tmp_path / 'again').glob('*.png')) == pngs
+
+
+def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path, capsys):
+    from auv_planner_ros.cli.bench import parse_params
+    assert parse_params(['apf.max_steps=50', 'apf.beta=0.5', 'ga.name=x']) == {
+        'apf': {'max_steps': 50, 'beta': 0.5}, 'ga': {'name': 'x'}}
+    with pytest.raises(ValueError):
+        parse_params(['max_steps=50'])
+    if 'apf' not in available_planners():
+        pytest.skip('apf is not built')
+    res = run_benchmark(small_terrain(), planners='apf', scenarios='diagonal', seeds=1,
+                        workers=0, progress=False, planner_params={'apf': {'max_steps': 5}})
+    (row,) = res.rows
+    assert not row.success and row.n_points <= 7  # start + 5 steps (+ goal on arrival)
+    assert 'max_steps=5' in render_report(res)
+    code = cli_main(['bench', '--planners', 'apf', '--scenarios', 'diagonal', '--seeds', '1',
+                     '--workers', '0', '--terrain', 'seabed:0:64', '--out', str(tmp_path),
+                     '--no-figures', '--no-progress', '--param', 'apf.no_such_option=1'])
+    assert code == 1
+    assert 'no_such_option' in capsys.readouterr().err

@@ -13,8 +13,9 @@ import shlex
 import shutil
 import sys
 import time
+from typing import Any
 
-__all__ = ['register', 'run', 'DEFAULT_WORKERS']
+__all__ = ['register', 'run', 'parse_params', 'DEFAULT_WORKERS']
 
 # Two processes on this two-core class of machine; each worker is single-threaded for fair
 # timings (see core.bench), so more workers than cores would only time the scheduler.
@@ -51,9 +52,25 @@ def register(subparsers) -> None:
                    help='repeats of the C++ yardstick per query (its fastest is used)')
     p.add_argument('--goal-tolerance', type=float, default=2.0,
                    help='success radius around the goal, cells (default 2)')
+    p.add_argument('--param', action='append', default=[], metavar='PLANNER.KEY=VALUE',
+                   help='a non-default planner option, e.g. rrt_star.max_iterations=5000 '
+                        '(repeatable; VALUE is read as YAML: 3, 0.5, true, text)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     p.set_defaults(func=run)
+
+
+def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``['rrt_star.max_iterations=5000', ...]`` -> ``{'rrt_star': {'max_iterations': 5000}}``."""
+    import yaml
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, eq, value = item.partition('=')
+        planner, dot, name = key.strip().partition('.')
+        if not (eq and dot and planner and name):
+            raise ValueError(f'--param {item!r}: expected PLANNER.KEY=VALUE')
+        out.setdefault(planner, {})[name] = yaml.safe_load(value) if value.strip() else ''
+    return out
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -67,6 +84,8 @@ def _command(args: argparse.Namespace) -> str:
         parts += ['--reference', '--reference-repeats', str(args.reference_repeats)]
     if args.goal_tolerance != 2.0:
         parts += ['--goal-tolerance', f'{args.goal_tolerance:g}']
+    for item in args.param:
+        parts += ['--param', item]
     return ' '.join(shlex.quote(p) for p in parts)
 
 
@@ -78,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
     if args.workers < 0:
         raise ValueError(f'--workers must be >= 0, got {args.workers}')
+    params = parse_params(args.param)
     t0 = time.perf_counter()
     terrain_spec = args.terrain
     if not terrain_spec.startswith(('seabed', 'etopo')):
@@ -86,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
                             seeds=args.seeds, workers=args.workers,
                             goal_tolerance=args.goal_tolerance,
                             progress=not args.no_progress, cpp_reference=args.reference,
-                            cpp_repeats=args.reference_repeats, command=_command(args))
+                            cpp_repeats=args.reference_repeats, command=_command(args),
+                            planner_params=params)
     figures: list[Path] = []
     if not args.no_figures and results.terrain is not None:
         from ..core.figures import write_figures

@@ -47,13 +47,14 @@ import os
 from pathlib import Path
 import platform
 import time
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 from scipy import ndimage
 
 from .errors import PlannerNotAvailable
 from .metrics import evaluate_path
+from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
@@ -268,8 +269,8 @@ def _failed_row(planner: str, sc: Scenario, seed: int, reason: str, time_s: floa
                     nan, nan, nan, 0, time_s, reason)
 
 
-def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int],
-              goal_tolerance: float) -> _TaskOutcome:
+def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolerance: float,
+              params: dict[str, Any] | None = None) -> _TaskOutcome:
     """Plan one scenario with one planner for every seed (in the current worker)."""
     terrain: Terrain = _WORKER['terrain']
     out = _TaskOutcome(planner_name, sc.name, [], {})
@@ -277,7 +278,7 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int],
     if planner_name not in cache:
         t0 = time.perf_counter()
         try:
-            planner = make_planner(planner_name)
+            planner = make_planner(planner_name, **(params or {}))
             planner.plan(terrain, sc.start, sc.goal, seed=0)
         except PlannerNotAvailable as e:
             out.missing = str(e)
@@ -412,12 +413,14 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
                   scenarios: str | Sequence[str] | None = None, seeds: int = 3,
                   workers: int = 0, goal_tolerance: float = GOAL_TOLERANCE,
                   progress: bool = True, cpp_reference: bool = False,
-                  cpp_repeats: int = 3, command: str = '') -> BenchResults:
+                  cpp_repeats: int = 3, command: str = '',
+                  planner_params: Mapping[str, Mapping[str, Any]] | None = None) -> BenchResults:
     """Run planners x scenarios x seeds; see the module docstring for the protocol.
 
     ``terrain``: a :class:`Terrain`, or a spec for :func:`build_terrain` (each worker then
     builds it itself). ``cpp_reference``: also compile and run the C++ A*/Dijkstra yardstick
-    (``core.reference``) on the same grid and queries.
+    (``core.reference``) on the same grid and queries. ``planner_params``: non-default
+    options per planner name (``{'rrt_star': {'max_iterations': 5000}}``), validated up front.
     """
     if seeds < 1:
         raise ValueError(f'seeds must be >= 1, got {seeds}')
@@ -425,6 +428,10 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         raise ValueError(f'workers must be >= 0, got {workers}')
     names = resolve_planners(planners)
     scen_names = resolve_scenarios(scenarios)
+    params = {k: dict(v) for k, v in (planner_params or {}).items()}
+    stray = sorted(set(params) - set(PLANNERS))
+    if stray:
+        raise ValueError(f'parameters for unknown planner(s) {", ".join(stray)}')
     started = datetime.datetime.now(datetime.timezone.utc)
     wall0 = time.perf_counter()
 
@@ -439,10 +446,13 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
     runnable = []
     for n in names:
         try:
-            planner_class(n)
-            runnable.append(n)
+            cls = planner_class(n)
         except PlannerNotAvailable as e:
             missing[n] = str(e)
+            continue
+        if params.get(n):
+            build_config(cls.Config, params[n], owner=n)  # a bad option fails before the run
+        runnable.append(n)
 
     seed_list = list(range(seeds))
     tasks = [(p, sc) for p in runnable for sc in placed]
@@ -452,7 +462,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         if workers == 0:
             _init_worker(local)
             for p, sc in tasks:
-                outcomes.append(_run_task(p, sc, seed_list, goal_tolerance))
+                outcomes.append(_run_task(p, sc, seed_list, goal_tolerance, params.get(p)))
                 bar.update(seeds)
         else:
             ctx = multiprocessing.get_context('spawn')
@@ -462,8 +472,8 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
             with _thread_limit(threads), ProcessPoolExecutor(
                     max_workers=workers, mp_context=ctx, initializer=_init_worker,
                     initargs=(init_arg,)) as pool:
-                futs = {pool.submit(_run_task, p, sc, seed_list, goal_tolerance): (p, sc)
-                        for p, sc in tasks}
+                futs = {pool.submit(_run_task, p, sc, seed_list, goal_tolerance,
+                                    params.get(p)): (p, sc) for p, sc in tasks}
                 for fut in as_completed(futs):
                     try:
                         outcomes.append(fut.result())
@@ -509,6 +519,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         'unsafe_fraction': float(local.unsafe.mean()),
         'terrain_build_s': terrain_s,
         'planners_requested': names,
+        'planner_params': params,
         'scenarios': scen_names,
         'scenario_notes': notes,
         'seeds': seeds,

@@ -260,6 +260,11 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
              f'Every cell reads **ours / paper**; ⚠ marks a published value below the '
              f'Euclidean lower bound (see [Lower bounds](#lower-bounds)).')
     L.append('')
+    if meta.get('planner_params'):
+        L.append('Non-default planner parameters: ' + '; '.join(
+            f'`{p}` ' + ', '.join(f'{k}={v!r}' for k, v in kv.items())
+            for p, kv in meta['planner_params'].items() if kv) + '.')
+        L.append('')
     L.append('The paper\'s terrain is not published, nor its machine or implementation: the '
              'scenarios\' start and goal points (and so their straight-line bounds) are the '
              'same, but lengths, collisions and times are measured on a different map and '
@@ -381,6 +386,23 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                     cells.append(_f_len(c.length) if c.success_rate > 0 else '0 % success')
                 else:
                     cells.append(fmt(c.time_s if fmt is _f_time else c.collision_rate))
+            body.append(cells)
+        L += _md_table(['Planner'] + scen, body)
+        L.append('')
+
+    spread = [p for p in results.planners if _seed_dependent(results, p) == 'yes']
+    if spread:
+        L.append('**Spread over seeds** (seed-dependent planners: shortest – longest successful '
+                 'length, and successes / runs)')
+        L.append('')
+        body = []
+        for p in spread:
+            cells = [_name(p)]
+            for s in scen:
+                rows = results.rows_for(p, s)
+                ok = [r.length for r in rows if r.success]
+                rng = f'{min(ok):.1f} – {max(ok):.1f}' if ok else '—'
+                cells.append(f'{rng} ({len(ok)}/{len(rows)})')
             body.append(cells)
         L += _md_table(['Planner'] + scen, body)
         L.append('')
