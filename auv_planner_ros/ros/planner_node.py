@@ -298,8 +298,9 @@ class PlannerNode(Node):
             old = self.model.state
             self.model = UnicycleModel(self._vehicle_config())
             self.model.state = old
-        if 'start' in changed and self._episode is None and self.cfg['start']:
-            self._model_placed = False
+        if 'start' in changed and self.cfg['start'] and self.state not in (State.RUNNING,
+                                                                           State.PLANNING):
+            self._model_placed = False   # re-place the kinematic model at the new start
         if any(n.startswith('planner.') for n in changed) or 'seed' in changed:
             if self._rebuild_planner() and self._episode is not None:
                 self._restart_episode('planner parameters changed')
