@@ -227,3 +227,17 @@ def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path
                      '--no-figures', '--no-progress', '--param', 'apf.no_such_option=1'])
     assert code == 1
     assert 'no_such_option' in capsys.readouterr().err
+
+
+def test_cpp_reference_compares_the_same_queries(shared_dir):
+    import shutil
+    if shutil.which('g++') is None or 'astar' not in available_planners():
+        pytest.skip('needs g++ and the astar planner')
+    res = run_benchmark(small_terrain(), planners='astar', scenarios='diagonal,long', seeds=1,
+                        workers=0, progress=False, cpp_reference=True)
+    assert [d['scenario'] for d in res.cpp_reference] == ['diagonal', 'long']
+    for d in res.cpp_reference:
+        assert d['ours_astar_length'] == pytest.approx(d['astar_length'])  # same optimum
+        assert d['astar_ms'] > 0 and d['ours_astar_s'] > 0
+    md = render_report(res)
+    assert '## Against the C++ yardstick' in md and '| diagonal | astar |' in md

@@ -565,10 +565,11 @@ def _cpp_reference(terrain: Terrain, placed: Sequence[Scenario], rows: Sequence[
         for ours, theirs in (('astar', 'astar'), ('dijkstra', 'dijkstra'),
                              ('theta_star', 'astar')):
             t = [r.time_s for r in rows if r.planner == ours and r.scenario == sc.name]
-            d[f'{ours}_s'] = float(np.median(t)) if t else math.nan
+            # 'ours_' keys: the reference's own fields are astar_length, astar_ms, ...
+            d[f'ours_{ours}_s'] = float(np.median(t)) if t else math.nan
             lens = [r.length for r in rows
                     if r.planner == ours and r.scenario == sc.name and r.success]
-            d[f'{ours}_length'] = float(np.median(lens)) if lens else None
-            d[f'{ours}_ref'] = theirs
+            d[f'ours_{ours}_length'] = float(np.median(lens)) if lens else None
+            d[f'ours_{ours}_ref'] = theirs
         out.append(d)
     return out

@@ -551,15 +551,15 @@ def _cpp_table(rows: Sequence[dict[str, Any]]) -> list[str]:
     body = []
     for d in rows:
         for ours in ('astar', 'dijkstra', 'theta_star'):
-            t = d.get(f'{ours}_s')
+            t = d.get(f'ours_{ours}_s')
             if t is None or not math.isfinite(t):
                 continue
-            ref_name = d.get(f'{ours}_ref', 'astar')
+            ref_name = d.get(f'ours_{ours}_ref', 'astar')
             ref_ms = d.get(f'{ref_name}_ms')
             ref_ms = math.nan if ref_ms is None else float(ref_ms)
             ratio = 1000 * t / ref_ms if ref_ms > 0 else math.nan
             ref_len = d.get(f'{ref_name}_length')
-            our_len = d.get(f'{ours}_length')
+            our_len = d.get(f'ours_{ours}_length')
             lens = (f'{our_len:.2f} / {ref_len:.2f}'
                     if our_len is not None and ref_len is not None else '—')
             body.append([d.get('scenario', '?'), ours, f'{1000 * t:.1f}', f'C++ {ref_name}',
