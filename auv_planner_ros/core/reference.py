@@ -14,13 +14,16 @@ and the binary prints one line a query::
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 import hashlib
 import os
+import platform
 from pathlib import Path
 import shutil
 import subprocess
 import tempfile
+import sys
 from typing import Sequence
 
 import numpy as np
@@ -28,7 +31,7 @@ import numpy as np
 from .terrain import Terrain
 
 __all__ = ['RefResult', 'ReferenceUnavailable', 'run_reference', 'build_reference',
-           'default_source', 'cache_dir']
+           'default_source', 'cache_dir', 'Comparison', 'compare_with_reference', 'main']
 
 _SOURCE_NAME = 'ref_grid_search.cpp'
 _ENV_SOURCE = 'AUV_PLANNER_REF_SOURCE'
@@ -146,3 +149,109 @@ def run_reference(terrain: Terrain, queries: Sequence[tuple[Sequence[float], Seq
         results.append(RefResult(s, g, _length(f[1]), int(f[2]), float(f[3]), _length(f[5]),
                                  int(f[6]), float(f[7])))
     return results
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One planner on one query against the reference, times in ms (medians of repeats)."""
+
+    query: str
+    planner: str
+    ours_ms: float
+    ref_ms: float
+    ours_length: float
+    ref_length: float | None
+    success: bool
+
+    @property
+    def ratio(self) -> float:
+        return self.ours_ms / self.ref_ms if self.ref_ms > 0 else float('inf')
+
+
+def compare_with_reference(terrain: Terrain, queries: dict[str, tuple], planners: Sequence[str],
+                           *, repeats: int = 5, seed: int = 0,
+                           source: str | os.PathLike | None = None) -> list[Comparison]:
+    """Time our planners and the C++ searches on the same grid and queries, interleaved.
+
+    Each planner is warmed up once per query (compilation, caches), then every repeat runs the
+    reference once per query and each planner once; medians over repeats are reported.
+    ``dijkstra`` is compared with the reference Dijkstra, every other planner with the
+    reference A* (the yardstick of the issue's targets).
+    """
+    from .geometry import path_length
+    from .planners import make_planner
+
+    names = list(queries)
+    pairs = [queries[n] for n in names]
+    made = {p: make_planner(p) for p in planners}
+    for planner in made.values():
+        for start, goal in pairs:
+            planner.plan(terrain, start, goal, seed=seed)
+    ref_a = {n: [] for n in names}
+    ref_d = {n: [] for n in names}
+    ours = {(n, p): [] for n in names for p in planners}
+    last = {}
+    ref_len = {}
+    for _ in range(repeats):
+        for n, r in zip(names, run_reference(terrain, pairs, repeats=1, source=source)):
+            ref_a[n].append(r.astar_ms)
+            ref_d[n].append(r.dijkstra_ms)
+            ref_len[n] = r.astar_length
+        for n, (start, goal) in zip(names, pairs):
+            for p, planner in made.items():
+                res = planner.plan(terrain, start, goal, seed=seed)
+                ours[(n, p)].append(1e3 * res.time_s)
+                last[(n, p)] = res
+    out = []
+    for n in names:
+        for p in planners:
+            res = last[(n, p)]
+            ref = ref_d[n] if p == 'dijkstra' else ref_a[n]
+            out.append(Comparison(n, p, float(np.median(ours[(n, p)])), float(np.median(ref)),
+                                  path_length(res.path), ref_len[n], res.success))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print our time / the C++ reference's time per scenario on the default seabed."""
+    ap = argparse.ArgumentParser(prog='python -m auv_planner_ros.core.reference',
+                                 description=main.__doc__)
+    ap.add_argument('--size', type=int, default=992, help='seabed size (cells)')
+    ap.add_argument('--seed', type=int, default=0, help='seabed seed')
+    ap.add_argument('--repeats', type=int, default=5, help='timed repeats per query')
+    ap.add_argument('--planners', default='astar,dijkstra,theta_star,rrt_star',
+                    help='comma-separated planner names')
+    ap.add_argument('--source', default=None, help='reference C++ source')
+    args = ap.parse_args(argv)
+    from .scenarios import SCENARIOS, scaled_scenario
+    from .seabed import generate_seabed
+
+    terrain = generate_seabed(size=args.size, seed=args.seed)
+    queries = {}
+    for sc in SCENARIOS.values():
+        s = scaled_scenario(sc, terrain.shape) if args.size != 992 else sc
+        queries[sc.name] = (s.start, s.goal)
+    planners = [p.strip() for p in args.planners.split(',') if p.strip()]
+    try:
+        rows = compare_with_reference(terrain, queries, planners, repeats=args.repeats,
+                                      source=args.source)
+    except ReferenceUnavailable as e:
+        print(f'reference unavailable: {e}', file=sys.stderr)
+        return 1
+    print(f'# {terrain!r}; {platform.processor() or platform.machine()}, '
+          f'{os.cpu_count()} CPUs; median of {args.repeats} after warm-up')
+    print(f'{"query":9s} {"planner":11s} {"ours ms":>9s} {"ref ms":>8s} {"ratio":>6s} '
+          f'{"length":>9s} {"ref A* len":>10s}')
+    for r in rows:
+        ref_len = f'{r.ref_length:10.2f}' if r.ref_length is not None else '         -'
+        print(f'{r.query:9s} {r.planner:11s} {r.ours_ms:9.1f} {r.ref_ms:8.1f} {r.ratio:6.2f} '
+              f'{r.ours_length:9.2f} {ref_len}{"" if r.success else "  FAILED"}')
+    for p in planners:
+        sel = [r for r in rows if r.planner == p]
+        print(f'median {p:11s} ours {np.median([r.ours_ms for r in sel]):7.1f} ms, '
+              f'ratio {np.median([r.ratio for r in sel]):.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

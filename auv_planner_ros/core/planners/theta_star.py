@@ -195,7 +195,7 @@ def _lazy_theta_star(blocked, radius, elevation, risk_weight, source, target):
     h, w = blocked.shape
     n = h * w
     g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
+    parent = np.full(n, -1, dtype=np.int32)  # grids stay below 2**31 cells; saves 4 B a cell
     closed = np.zeros(n, dtype=np.uint8)
     keys, nodes = heap_new(1024 + n // 16)
     counters = np.zeros(2, dtype=np.int64)
