@@ -162,8 +162,8 @@ def test_untrained_is_deterministic_and_the_paper_mode_runs():
                                                                          seed=1)
         np.testing.assert_array_equal(a.path, b.path)
         assert a.info == b.info
-    st1 = make_planner('st_transformer', untrained=True).plan(terrain, start, goal)
-    st2 = make_planner('st_transformer', untrained=True).plan(terrain, start, goal)
+    st1 = make_planner('st_transformer', untrained=True, max_steps=300).plan(terrain, start, goal)
+    st2 = make_planner('st_transformer', untrained=True, max_steps=300).plan(terrain, start, goal)
     np.testing.assert_array_equal(st1.path, st2.path)
     assert 'fallbacks' in st1.info
 

@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--eval-seeds', type=int, default=0,
                    help='evaluate on held-out seabeds 1..N after training (default 0: skip)')
     p.add_argument('--eval-size', type=int, default=992, help='held-out seabed size')
+    p.add_argument('--eval-only', action='store_true',
+                   help='do not train: evaluate the weights already in --out (with '
+                        '--eval-seeds) and store the results in its card')
     p.add_argument('--no-terrain', action='store_true',
                    help='train the model without the local terrain patch input')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -73,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
                 bar.close()
             return res
 
+    if args.eval_only:
+        return _eval_only(args, heldout)
     cfg = ModelConfig(use_terrain=not args.no_terrain)
     data = DatasetSpec(n_maps=args.maps, sizes=tuple(args.sizes), pairs_per_map=args.pairs,
                        seed=args.seed)
@@ -89,4 +94,23 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({k: {m: v[m] for m in ('success_rate', 'collision_rate_mean',
                                                  'fallbacks_per_episode')}
                           for k, v in card['heldout']['results'].items()}, indent=2))
+    return 0
+
+
+def _eval_only(args: argparse.Namespace, heldout) -> int:
+    from ..core.learning.train import write_card
+    from ..core.learning.weights import sha256_file
+
+    if heldout is None:
+        raise ValueError('--eval-only needs --eval-seeds N (N >= 1)')
+    weights = args.out / 'st_transformer.pt'
+    card_path = args.out / 'st_transformer.card.json'
+    card = json.loads(card_path.read_text())
+    if card.get('weights_sha256') != sha256_file(weights):
+        raise ValueError(f'{card_path} does not describe {weights} (sha256 differs)')
+    card['heldout'] = heldout(weights)
+    write_card(card_path, card)
+    print(json.dumps({k: {m: v[m] for m in ('success_rate', 'collision_rate_mean',
+                                             'fallbacks_per_episode', 'length_mean')}
+                      for k, v in card['heldout']['results'].items()}, indent=2))
     return 0

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from types import SimpleNamespace
 from typing import Any, Sequence
 
 from numba import njit
@@ -63,7 +62,7 @@ from ..geometry import segment_is_free
 from ..learning.weights import make_predictor, Predictor
 from ..params import param
 from ..terrain import Terrain
-from .apf import apf_force, attraction, repulsion, StagnationDetector
+from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
 from .base import StepOutcome, StepperPlanner, StepStatus
 from .grid_search import distance_field
 from .st_transformer import prediction_ok, TrajectoryWindow
@@ -83,8 +82,8 @@ class HybridConfig:
     w2: float = param(0.3, 'w2: weight of the learned direction d_learned', low=0.0)
     w3: float = param(0.1, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
-    lambda_rep: float = param(200.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell)',
-                              low=0.0)
+    lambda_rep: float = param(50.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell; the '
+                              'shield, not repulsion, keeps the vehicle safe)', low=0.0)
     rep_gain_above_tau: float = param(4.0, 'repulsion amplification on unsafe cells', low=1.0)
     beta: float = param(0.5, 'beta: momentum coefficient', low=0.0, high=0.999)
     eta: float = param(2.0, 'eta: step size in cells (the shipped model was trained at 2)',
@@ -106,8 +105,9 @@ class HybridConfig:
     backward_cos: float = param(-0.5, 'the model falls back to the goal direction when its '
                                 'direction\'s cosine with the goal direction is below this',
                                 low=-1.0, high=1.0)
-    model_every: int = param(1, 'run the model every this many steps (the learned direction '
-                             'is held in between)', low=1, high=100)
+    model_every: int = param(2, 'run the model every this many steps (the learned direction '
+                             'is held in between: a 2-cell step changes it little)',
+                             low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          '(False = the paper\'s method as written)')
     shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
@@ -223,6 +223,42 @@ def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
                 if segment_is_free(blocked, px, py, px + dx, py + dy):
                     return dx, dy, True
     return 0.0, 0.0, False
+
+
+@njit(cache=True, nogil=True)
+def _shielded_law(grad_x, grad_y, blocked, px, py, vx, vy, cx, cy, dist_goal, dlx, dly, dgx,
+                  dgy, w1, w2, w3, lambda_att, lambda_rep, rep_gain, d_th, gain_far, beta, eta,
+                  min_speed, angle_step):
+    """One shielded hybrid step, compiled: the blend, the momentum update and the heading
+    search. The APF terms are :mod:`.apf`'s kernels, with the attraction aimed at the carrot
+    (cx, cy) and scaled by ``gain_far`` while the *goal* is farther than ``d_th``."""
+    fax, fay = attraction_xy(px, py, cx, cy, np.inf, 1.0)
+    if dist_goal > d_th:
+        fax *= gain_far
+        fay *= gain_far
+    frx, fry = repulsion_xy(grad_x, grad_y, blocked, rep_gain, px, py)
+    fx = lambda_att * fax - lambda_rep * frx
+    fy = lambda_att * fay - lambda_rep * fry
+    n = math.hypot(fx, fy)
+    ux, uy = (fx / n, fy / n) if n > 0.0 else (0.0, 0.0)
+    n = math.hypot(dlx, dly)
+    lx, ly = (dlx / n, dly / n) if n > 0.0 else (0.0, 0.0)
+    dfx = w1 * ux + w2 * lx + w3 * dgx
+    dfy = w1 * uy + w2 * ly + w3 * dgy
+    n = math.hypot(dfx, dfy)
+    hx, hy = (dfx / n, dfy / n) if n > 0.0 else (0.0, 0.0)
+    nvx = beta * vx + (1.0 - beta) * hx
+    nvy = beta * vy + (1.0 - beta) * hy
+    speed = math.hypot(nvx, nvy)
+    if speed < min_speed:
+        if speed > 0.0:
+            nvx *= min_speed / speed
+            nvy *= min_speed / speed
+        else:
+            nvx = hx * min_speed
+            nvy = hy * min_speed
+    wx, wy, ok = shield_step(blocked, px, py, eta * nvx, eta * nvy, angle_step, min_speed * eta)
+    return wx, wy, ok, nvx, nvy, fax, fay, frx, fry, fx, fy, dfx, dfy
 
 
 # --------------------------------------------------------------------------- navigation field
@@ -426,8 +462,6 @@ class HybridStepper:
         self.step_size = float(cfg.eta)
         self._window = TrajectoryWindow(self.predictor.cfg.window)
         self._stag = StagnationDetector(cfg.stagnation_window, cfg.stagnation_var)
-        # The carrot is already within look-ahead: its attraction is never the far-field one.
-        self._near_cfg = SimpleNamespace(d_th=math.inf, att_gain_far=1.0)
         self._terrain: Terrain | None = None
         self._nav: NavigationField | None = None
         self._status = StepStatus.RUNNING
@@ -573,6 +607,7 @@ class HybridStepper:
             return p.copy()
         d_goal = _unit(to_goal)
         to_carrot = carrot - p
+        self._escape_left_used = self._escape_left > 0
         if self._escape_left > 0:
             self._escape_left -= 1
             u = _unit(to_carrot)
@@ -580,24 +615,23 @@ class HybridStepper:
             w = u * min(cfg.eta, math.hypot(to_carrot[0], to_carrot[1]))
             self._forces = {'carrot': carrot, 'd_goal': d_goal, 'd_final': u}
         else:
-            f_att = attraction(p, carrot, self._near_cfg)
-            if dist > cfg.d_th:
-                f_att = cfg.att_gain_far * f_att
-            f_rep = repulsion(terrain, p, cfg)
-            f_apf = cfg.lambda_att * f_att - cfg.lambda_rep * f_rep
             d_learned = self._learned(p, d_goal)
-            d_final = (cfg.w1 * _unit(f_apf) + cfg.w2 * _unit(d_learned) + cfg.w3 * d_goal)
-            v = cfg.beta * self._v + (1.0 - cfg.beta) * _unit(d_final)
-            speed = math.hypot(v[0], v[1])
-            if speed < cfg.min_speed:
-                v = _unit(v if speed > 0 else d_final) * cfg.min_speed
-            self._v = v
-            w = cfg.eta * v
-            self._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
-                            'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final,
+            gx, gy = terrain.gradient
+            (wx, wy, ok, vx, vy, fax, fay, frx, fry, fx, fy, dfx, dfy) = _shielded_law(
+                gx, gy, self._blocked, p[0], p[1], self._v[0], self._v[1], carrot[0],
+                carrot[1], dist, d_learned[0], d_learned[1], d_goal[0], d_goal[1], cfg.w1,
+                cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep, cfg.rep_gain_above_tau,
+                cfg.d_th, cfg.att_gain_far, cfg.beta, cfg.eta, cfg.min_speed,
+                math.radians(cfg.shield_angle))
+            self._v = np.array((vx, vy))
+            w = (cfg.eta * vx, cfg.eta * vy)
+            terms = np.array(((fax, fay), (frx, fry), (fx, fy), (dfx, dfy)))
+            self._forces = {'f_att': terms[0], 'f_rep': terms[1], 'f_apf': terms[2],
+                            'd_learned': d_learned, 'd_goal': d_goal, 'd_final': terms[3],
                             'carrot': carrot}
-        wx, wy, ok = shield_step(self._blocked, p[0], p[1], w[0], w[1],
-                                 math.radians(cfg.shield_angle), cfg.min_speed * cfg.eta)
+        if self._escape_left_used:
+            wx, wy, ok = shield_step(self._blocked, p[0], p[1], w[0], w[1],
+                                     math.radians(cfg.shield_angle), cfg.min_speed * cfg.eta)
         if not ok:
             # Boxed in at this step length: head straight for the (visible) carrot.
             nav.switch_to_fine('no safe heading')
@@ -609,7 +643,7 @@ class HybridStepper:
             lim = min(cfg.eta, math.hypot(u[0], u[1]))
             wx, wy = _unit(u) * lim
             self._escape_left = cfg.escape_steps
-        elif wx != w[0] or wy != w[1]:
+        elif abs(wx - w[0]) + abs(wy - w[1]) > 1e-9:
             self._shield_turns += 1
         new = np.array((p[0] + wx, p[1] + wy))
         value = nav.value(new)
