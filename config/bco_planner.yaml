@@ -29,5 +29,6 @@ bco_planner:
       snap_clearance: 2.0, max_depth: 7, fillet: 12.0, inflate: 0.0, endpoint_radius: 40.0,
       proximity_weight: 1.0, turning_weight: 2.0, eval_spacing: 1.0, repair_steps: 1,
       repair_gain: 1.5, repair_spacing: 2.0, local_every: 5, local_count: 3, local_steps: 8,
-      local_shrink: 0.3, polish_rounds: 30, output_spacing: 1.0, limit: 15, modification_rate: 0.2,
+      local_shrink: 0.3, polish_rounds: 30, unblock_rounds: 12, unblock_batch: 24,
+      unblock_sigma: 12.0, output_spacing: 1.0, limit: 15, modification_rate: 0.2,
       scout_amplitude: 0.5}

@@ -144,9 +144,9 @@ BEHAVIOUR = """## Behaviour
   `reanchor_distance` off the trail; one-shot planners plan once on a worker thread (the
   executor keeps serving). A pure-pursuit follower (`core/follower.py`, look-ahead point kept in
   line of sight) turns the reference into `cmd_vel` every tick; while planning, a zero twist.
-- **plan**: executed track (a point every 0.5 cell) + the rest of the reference (for a reactive law:
-  its predicted rollout to the goal), published at `plan_rate_hz`, when a plan is adopted and on
-  arrival (then the executed track alone). Serialised directly as CDR.
+- **plan**: executed track (a point every 0.5 cell) + the rest of the reference (for a reactive
+  law: its predicted rollout to the goal), published at `plan_rate_hz`, when a plan is adopted
+  and on arrival (then the executed track alone). Serialised directly as CDR.
 - **Arrival**: within `goal_tolerance` metres, one zero twist, then silence until the next goal.
   Stuck (the law stalls or the reference ends short of the goal): one zero twist, state `stuck`.
 - Parameters are declared with descriptors (description, `FloatingPointRange` /
