@@ -417,3 +417,35 @@ def test_all_four_on_the_seabed_scenarios(seabed):
         assert sc.euclid - 1e-9 <= lengths['theta_star'] <= lengths['astar']
         # The benchmark target is 1.05; this guards against gross regressions only.
         assert lengths['rrt_star'] <= 1.10 * lengths['theta_star'], sc.name
+
+
+def test_rrt_star_on_dense_random_obstacles():
+    # 40 % random blocked cells: paths squeeze through cell corners, where a careless
+    # post-processing step would leave a segment that fails the line of sight.
+    if not MOVINGAI.is_dir():
+        pytest.skip('../shared/data/movingai is not present')
+    terrain = load_movingai(MOVINGAI / 'random512-40-0.map')
+    wanted = {((188.0, 491.0), (68.0, 293.0)), ((353.0, 225.0), (343.0, 485.0))}
+    queries = [q for q in load_scen(MOVINGAI / 'random512-40-0.map.scen') if q[:2] in wanted]
+    assert len(queries) == 2
+    planner = make_planner('rrt_star')
+    for start, goal, opt, decimals in queries:
+        res = planner.plan(terrain, start, goal, seed=0)
+        assert res.success, (start, goal, res.reason)
+        assert evaluate_path(terrain, res.path, goal).collision_rate == 0.0
+        assert path_length(res.path) <= opt + 10.0 ** -decimals
+
+
+def test_rrt_star_on_a_synthetic_maze_of_corners():
+    rng = np.random.default_rng(11)
+    blocked = rng.random((90, 90)) < 0.35
+    blocked[:3, :3] = False
+    blocked[-3:, -3:] = False
+    terrain = Terrain.from_occupancy(blocked)
+    for guide in ('astar', 'none'):
+        res = make_planner('rrt_star', guide=guide, max_iterations=2000).plan(
+            terrain, (1.0, 1.0), (88.0, 88.0))
+        if not res.success:
+            assert 'unreachable' in res.reason or guide == 'none'
+            continue
+        assert path_is_free(terrain.unsafe_u8, res.path)

@@ -446,6 +446,7 @@ def _tighten(blocked, elevation, risk_weight, path, sweeps, tol):
             ty = ay + t * dy
             dist = math.hypot(tx - vx, ty - vy)
             if dist < tol:
+                prev = i  # (nearly) on the chord already: it stays, and anchors the next one
                 continue
             if (segment_is_free(blocked, ax, ay, bx, by)
                     and _edge_cost(elevation, risk_weight, ax, ay, bx, by) <= old):
