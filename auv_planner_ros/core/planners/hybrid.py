@@ -102,7 +102,7 @@ class HybridConfig:
     weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model')
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
-    backward_cos: float = param(-0.5, 'the model falls back to the goal direction when its '
+    backward_cos: float = param(0.5, 'the model falls back to the goal direction when its '
                                 'direction\'s cosine with the goal direction is below this',
                                 low=-1.0, high=1.0)
     model_every: int = param(2, 'run the model every this many steps (the learned direction '

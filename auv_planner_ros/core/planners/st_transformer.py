@@ -7,8 +7,14 @@ Each step feeds the last ``window`` positions, the context [start, goal] and (by
 local elevation patch to the model and moves ``eta`` cells along the predicted direction
 ``d = p_hat - p``. The paper's fallback replaces ``d`` by the goal direction whenever the
 prediction is unusable: not finite, (nearly) zero, pointing backwards (its cosine with the goal
-direction below ``backward_cos``), or -- with ``fallback_on_unsafe`` -- when the step would
-end in or cross an unsafe cell. The fallback itself is *not* checked (that is the paper's
+direction below ``backward_cos``, default 0.5: more than 60 degrees off), or -- with
+``fallback_on_unsafe`` -- when the step would enter (end in or cross) an unsafe cell; a step
+that leads out of unsafe terrain the vehicle is already in is kept.
+
+With the default threshold the untrained model's predictions are all rejected, so
+``untrained=True`` follows the straight line to the goal exactly, which is what the paper's
+row shows (its smoothness ~1e-14 is a straight line); the trained model's predictions mostly
+pass, and it steers around the terrain it sees. The fallback itself is *not* checked (that is the paper's
 method: no safety shield), so this planner can collide; ``info['fallbacks']`` counts them.
 
 ``untrained=True`` uses the module's initialisation under ``torch.manual_seed(untrained_seed)``,
@@ -43,9 +49,9 @@ class STTransformerConfig:
                        low=0.1, high=20.0)
     goal_reach: float = param(1.0, 'distance (cells) to the goal at which the stepper reports '
                               'REACHED (the path then ends exactly at the goal)', low=1e-3)
-    backward_cos: float = param(-0.5, 'fallback when the cosine between the predicted and the '
-                                'goal direction is below this (pointing backwards)',
-                                low=-1.0, high=1.0)
+    backward_cos: float = param(0.5, 'fallback when the cosine between the predicted and the '
+                                'goal direction is below this (pointing backwards: more than '
+                                '60 degrees off by default)', low=-1.0, high=1.0)
     min_displacement: float = param(1e-3, 'fallback when |p_hat - p| (cells) is below this',
                                     low=0.0)
     fallback_on_unsafe: bool = param(True, 'fallback when the predicted step would end in or '
@@ -166,7 +172,9 @@ class STTransformerStepper:
                 new = p + cfg.eta * used
                 if cfg.fallback_on_unsafe and not segment_is_free(
                         self._blocked, p[0], p[1], new[0], new[1]):
-                    ok = False
+                    # Entering unsafe terrain is refused; once inside (after a fallback), a
+                    # predicted step that ends on a safe cell is the way out, so it is kept.
+                    ok = self._terrain.is_safe_point(new) and not self._terrain.is_safe_point(p)
             if not ok:
                 self._fallbacks += 1
                 used = d_goal
