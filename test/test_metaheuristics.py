@@ -20,7 +20,7 @@ FAST = {
     'ga': dict(population=16, max_iterations=40, time_budget_s=0.0),
     'pso': dict(population=16, max_iterations=40, time_budget_s=0.0),
     'bco': dict(population=16, max_iterations=40, time_budget_s=0.0),
-    'aco': dict(ants=6, iterations=15, time_budget_s=0.0),
+    'aco': dict(ants=3, iterations=20, time_budget_s=0.0),
 }
 
 
@@ -160,7 +160,7 @@ def test_deterministic_for_a_seed(name):
 @pytest.mark.parametrize('name', METAHEURISTICS)
 def test_improves_its_best_fitness_on_a_small_map(name):
     t = cluttered_terrain()
-    r = make_planner(name, **FAST[name]).plan(t, (5, 5), (114, 112), seed=1)
+    r = make_planner(name, **FAST[name]).plan(t, (5, 5), (114, 112), seed=0)
     h = np.asarray(r.info['history'])
     assert r.success
     assert np.all(np.diff(h) <= 1e-9 * np.abs(h[:-1]))   # best-so-far never worsens

@@ -9,7 +9,8 @@ Graph: lattice points every ``lattice_step`` cells on safe ground with at least
 ``node_clearance``, joined to their 16 neighbours (the 8 king moves and the 8 knight moves, for
 more headings) when :func:`core.geometry.segment_is_free` passes; start and goal join every
 visible node within ``attach_radius``. An ant walks from the start choosing among unvisited
-neighbours with probability ``tau^alpha * eta^beta``, ``eta = 1 / distance-to-goal``, and
+neighbours with probability ``tau^alpha * exp(beta * progress)`` (progress towards the goal of the
+move, in lattice steps), and
 backtracks out of dead ends (its path stays loop-free). Nothing here uses another planner's
 solution.
 
@@ -54,7 +55,8 @@ class ACOConfig:
     attach_radius: float = param(30.0, 'start and goal join visible nodes within this radius',
                                  low=1.0)
     alpha: float = param(1.0, 'pheromone exponent', low=0.0, high=10.0)
-    beta: float = param(6.0, 'heuristic (1 / distance to goal) exponent', low=0.0, high=20.0)
+    beta: float = param(2.0, 'heuristic weight: a move is favoured by exp(beta * its '
+                                 'progress towards the goal in lattice steps)', low=0.0, high=20.0)
     rho: float = param(0.1, 'evaporation rate per iteration', low=0.0, high=1.0)
     q: float = param(100.0, 'deposit scale: an ant deposits q / length', low=0.0)
     tau_ratio: float = param(50.0, 'tau_max / tau_min (MAX-MIN bounds)', low=1.0)
@@ -136,8 +138,8 @@ def _attach(terrain: Terrain, graph: LatticeGraph, point: np.ndarray,
 
 
 @njit(cache=True, nogil=True)
-def _walk(nbr, length, tau, eta, start_nodes, goal_flag, alpha, max_steps, rng_u, visited,
-          stamp, path):
+def _walk(nbr, length, tau, eta, d_goal, beta, step, start_nodes, goal_flag, alpha, max_steps,
+          rng_u, visited, stamp, path):
     """One ant: returns (node count, length); count 0 when it found no way to the goal."""
     n_slots = nbr.shape[1]
     weights = np.empty(n_slots)
@@ -172,7 +174,9 @@ def _walk(nbr, length, tau, eta, start_nodes, goal_flag, alpha, max_steps, rng_u
                 weights[s] = 0.0
             else:
                 t = tau[cur, s]
-                weights[s] = (t if alpha == 1.0 else t ** alpha) * eta[j]
+                # Heuristic: progress towards the goal of this move, exp(beta * progress).
+                h = math.exp(beta * (d_goal[cur] - d_goal[j]) / step)
+                weights[s] = (t if alpha == 1.0 else t ** alpha) * h
                 total += weights[s]
         if total <= 0.0:
             top -= 1                       # dead end: backtrack
@@ -256,6 +260,7 @@ class ACOPlanner(BasePlanner):
         buf = np.empty(n + 1, dtype=np.int64)
         best_path: np.ndarray | None = None
         best_len = math.inf
+        best_taut = math.inf
         history: list[float] = []
         walks = 0
         stamp = 0
@@ -269,22 +274,28 @@ class ACOPlanner(BasePlanner):
                     break
                 stamp += 1
                 u = rng.random(4096)
-                count, ln = _walk(graph.nbr, graph.length, tau, eta, starts, goal_flag,
-                                  cfg.alpha, cfg.max_steps, u, visited, stamp, buf)
+                count, ln = _walk(graph.nbr, graph.length, tau, eta, d_goal, cfg.beta,
+                                  float(cfg.lattice_step), starts, goal_flag, cfg.alpha,
+                                  cfg.max_steps, u, visited, stamp, buf)
                 walks += 1
                 if count and ln < it_len:
                     it_len = ln
                     it_best = buf[:count].copy()
             iterations = it + 1
-            if it_best is not None and it_len < best_len:
-                best_len, best_path = it_len, it_best
+            if it_best is not None:
+                # Compare routes by their string-pulled length (what they are worth once
+                # taut), computed for the iteration best only; deposits use the walk length.
+                taut_len = path_length(shortcut(blocked, np.vstack(
+                    [start[None], graph.nodes[it_best], goal[None]])))
+                if taut_len < best_taut:
+                    best_taut, best_len, best_path = taut_len, it_len, it_best
             tau *= 1.0 - cfg.rho
             dep = best_path if (it + 1) % cfg.best_every == 0 else it_best
             if dep is not None:
                 dep_len = best_len if dep is best_path else it_len
                 _deposit(graph.nbr, tau, dep, len(dep), cfg.q / dep_len)
             np.clip(tau, tau_min, tau_max, out=tau)
-            history.append(best_len)
+            history.append(best_taut)
             if time.perf_counter() > deadline:
                 stopped_by = 'time'
                 break
@@ -303,6 +314,6 @@ class ACOPlanner(BasePlanner):
             if first_blocked_segment(blocked, np.ascontiguousarray(cand)) < 0:
                 path = cand
                 break
-        info.update({'best_fitness': best_len, 'lattice_length': best_len,
+        info.update({'best_fitness': best_taut, 'lattice_length': best_len,
                      'collision_free': bool(first_blocked_segment(blocked, path) < 0)})
         return path, True, info

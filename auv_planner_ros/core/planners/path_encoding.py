@@ -561,7 +561,64 @@ def _snap(x, y, clear_ok, snap_r, snap_c):
 
 
 @njit(cache=True, nogil=True)
-def _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, x0, y0, x1, y1,
+def _split_point(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ends, ax, ay, bx,
+                 by):
+    """Where to split a blocked segment AB: (x, y, found).
+
+    Candidates are the midpoint and the midpoint moved sideways by 1/2, 1, 2, 4, 8 and 16 times
+    max(|AB|, 8) either way (only for legs up to 48 cells, offsets up to 96), each moved to the
+    nearest clear cell (near the start or goal, where passages may be narrower than the snap
+    clearance, to the nearest safe one). The first that leaves both halves free wins, else the
+    one leaving fewer blocked halves, then the shorter: a split beside a thin wall goes round it
+    instead of bouncing on it.
+    """
+    dx = bx - ax
+    dy = by - ay
+    ln = math.sqrt(dx * dx + dy * dy)
+    cx = 0.5 * (ax + bx)
+    cy = 0.5 * (ay + by)
+    # Sideways unit normal, scaled so that short legs at a pinch still probe some cells away.
+    scale = max(ln, 8.0) / max(ln, 1e-12)
+    nx = -dy * scale
+    ny = dx * scale
+    best_x = 0.0
+    best_y = 0.0
+    best_bad = 3
+    best_len = math.inf
+    for k in range(13):
+        f = (0.0, 0.5, -0.5, 1.0, -1.0, 2.0, -2.0, 4.0, -4.0, 8.0, -8.0, 16.0, -16.0)[k]
+        if k > 0 and (ln > 48.0 or abs(f) * max(ln, 8.0) > 96.0):
+            continue       # long legs just bisect; sideways probes are for pinches
+        px = cx + f * nx
+        py = cy + f * ny
+        mx, my = _snap(px, py, clear_ok, snap_r, snap_c)
+        if ((abs(mx - ax) + abs(my - ay) < 0.5) or (abs(mx - bx) + abs(my - by) < 0.5)) and (
+                (px - ends[0]) ** 2 + (py - ends[1]) ** 2 <= ends[4] ** 2
+                or (px - ends[2]) ** 2 + (py - ends[3]) ** 2 <= ends[4] ** 2):
+            # Near the start or goal only: their approach channels may be narrower than the
+            # snap clearance. Elsewhere a passage that narrow is treated as closed, which keeps
+            # paths out of diagonal pinches that only corner cutting could pass.
+            mx, my = _snap(px, py, safe_ok, safe_r, safe_c)
+        if (abs(mx - ax) + abs(my - ay) < 0.5) or (abs(mx - bx) + abs(my - by) < 0.5):
+            continue
+        nb = 0
+        if not segment_is_free(blocked, ax, ay, mx, my):
+            nb += 1
+        if not segment_is_free(blocked, mx, my, bx, by):
+            nb += 1
+        total = math.hypot(mx - ax, my - ay) + math.hypot(bx - mx, by - my)
+        if nb < best_bad or (nb == best_bad and total < best_len):
+            best_bad = nb
+            best_len = total
+            best_x = mx
+            best_y = my
+        if nb == 0:
+            break      # the candidates come in order of growing offset: the nearest wins
+    return best_x, best_y, best_bad < 3 and ln > 0
+
+
+@njit(cache=True, nogil=True)
+def _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ends, x0, y0, x1, y1,
              max_depth, out, cnt, stack):
     """Append a chain of free segments from (x0, y0) to (x1, y1) to out[cnt:].
 
@@ -590,12 +647,9 @@ def _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, x0, y0,
             out[cnt, 1] = by
             cnt += 1
             continue
-        mx, my = _snap(0.5 * (ax + bx), 0.5 * (ay + by), clear_ok, snap_r, snap_c)
-        if (abs(mx - ax) + abs(my - ay) < 0.5) or (abs(mx - bx) + abs(my - by) < 0.5):
-            # The nearest clear cell is an end itself (a passage narrower than the snap
-            # clearance): fall back to the nearest safe cell.
-            mx, my = _snap(0.5 * (ax + bx), 0.5 * (ay + by), safe_ok, safe_r, safe_c)
-        if (abs(mx - ax) + abs(my - ay) < 0.5) or (abs(mx - bx) + abs(my - by) < 0.5):
+        mx, my, ok = _split_point(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c,
+                                  ends, ax, ay, bx, by)
+        if not ok:
             bad += 1
             out[cnt, 0] = bx
             out[cnt, 1] = by
@@ -617,7 +671,7 @@ def _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, x0, y0,
 
 
 @njit(cache=True, nogil=True)
-def _decode_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c,
+def _decode_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ends,
                       max_depth, out, stack):
     """Waypoints (start, K points, goal) -> free, string-pulled polyline in out; its length."""
     n = ctrl.shape[0]
@@ -635,7 +689,7 @@ def _decode_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, 
         ay = out[cnt - 1, 1]
         if abs(bx - ax) + abs(by - ay) < 1e-9:
             continue
-        cnt, b = _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ax, ay,
+        cnt, b = _connect(blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ends, ax, ay,
                           bx, by, max_depth, out, cnt, stack)
         bad += b
     if cnt < 2:
@@ -653,7 +707,7 @@ def _decode_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, 
 
 
 @njit(cache=True, nogil=True)
-def _score_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c,
+def _score_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, safe_c, ends,
                      max_depth, clearance, margin, out, paths, counts):
     n_paths = ctrl.shape[0]
     stack = np.empty((2 * max_depth + 4, 5))
@@ -661,7 +715,7 @@ def _score_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, s
     for p in range(n_paths):
         buf = paths[p]
         m = _decode_waypoints(ctrl[p], blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r,
-                              safe_c, max_depth, buf, stack)
+                              safe_c, ends, max_depth, buf, stack)
         counts[p] = m
         _score_polyline(buf, m, cum, blocked, clearance, margin, out[p])
         out[p, 4] = _polygon_turning(buf[:m])
@@ -840,7 +894,9 @@ class PathEvaluator:
         paths = np.empty((ctrl.shape[0], self.path_capacity, 2))
         counts = np.empty(ctrl.shape[0], dtype=np.int64)
         if len(ctrl):
-            _score_waypoints(ctrl, self.blocked, ok, rows, cols, sok, srows, scols,
+            e = self.encoding
+            ends = np.array([e.start[0], e.start[1], e.goal[0], e.goal[1], self.endpoint_radius])
+            _score_waypoints(ctrl, self.blocked, ok, rows, cols, sok, srows, scols, ends,
                              self.max_depth, self.terrain.clearance, self.margin, out, paths,
                              counts)
         return out, paths, counts
@@ -1079,6 +1135,11 @@ class MetaheuristicConfig:
                                 high=1.0)
     polish_rounds: int = param(30, 'final tightening rounds on the best candidate, each kept '
                                'only if it improves the fitness', low=0)
+    unblock_rounds: int = param(12, 'waypoint decoder: rounds of the final local search that '
+                                'moves waypoints near a remaining collision', low=0)
+    unblock_batch: int = param(24, 'candidates per unblocking round', low=1)
+    unblock_sigma: float = param(12.0, 'first unblocking step (cells); it doubles each round, '
+                                 'cycling over four sizes', low=0.1)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
                                   low=0.05, high=10.0)
 
@@ -1160,6 +1221,38 @@ class EncodedPlanner(BasePlanner):
             state.inject(tight[better], f[better])
             state.offer_best(tight[better], f[better])
 
+    def _unblock(self, genome: np.ndarray, fitness: float, ev: PathEvaluator,
+                 rng: np.random.Generator, deadline: float) -> tuple[np.ndarray, float]:
+        """Random local search on the waypoints next to the best path's unsafe samples.
+
+        Rounds of ``unblock_batch`` candidates move the waypoint nearest to each collision
+        and its neighbours by Gaussian steps of growing size; a candidate is kept when it
+        scores better. It stops as soon as the path is collision-free, or at the deadline.
+        """
+        cfg = self.config
+        enc = ev.encoding
+        for rnd in range(cfg.unblock_rounds):
+            if time.perf_counter() > deadline:
+                break
+            poly = ev.polylines(genome[None])[0]
+            samples = resample(poly, COLLISION_STEP)
+            bad = samples[ev.terrain.is_unsafe_at(samples)]
+            if len(bad) == 0:
+                break
+            pts = enc.to_points(genome[None])[0]
+            near = np.unique(np.argmin(np.hypot(*(pts[:, None] - bad[None]).transpose(2, 0, 1)),
+                                       axis=0))
+            idx = np.unique(np.clip(np.concatenate([near - 1, near, near + 1]), 0, enc.k - 1))
+            sigma = cfg.unblock_sigma * (2.0 ** (rnd % 4))
+            cand = np.repeat(pts[None], cfg.unblock_batch, axis=0)
+            cand[:, idx] += rng.normal(0.0, sigma, (cfg.unblock_batch, len(idx), 2))
+            g = enc.clip(enc.from_points(cand))
+            f = ev.score(g).fitness
+            i = int(np.argmin(f))
+            if f[i] < fitness:
+                genome, fitness = g[i], float(f[i])
+        return genome, fitness
+
     def _polish(self, genome: np.ndarray, fitness: float,
                 ev: PathEvaluator) -> tuple[np.ndarray, float, int]:
         cfg = self.config
@@ -1181,7 +1274,9 @@ class EncodedPlanner(BasePlanner):
               seed: int) -> tuple[np.ndarray, bool, dict]:
         cfg = self.config
         t0 = time.perf_counter()
-        deadline = t0 + cfg.time_budget_s if cfg.time_budget_s > 0 else math.inf
+        # The search stops at 85 % of the budget, leaving the rest for the final unblocking.
+        hard = t0 + cfg.time_budget_s if cfg.time_budget_s > 0 else math.inf
+        deadline = t0 + 0.85 * cfg.time_budget_s if cfg.time_budget_s > 0 else math.inf
         rng = np.random.default_rng(seed)
         schedule = self._schedule(terrain, start, goal)
         if len(schedule) > 1:
@@ -1245,7 +1340,10 @@ class EncodedPlanner(BasePlanner):
                     break
             if stopped_by == 'time':
                 break
-        best, best_f, polished = self._polish(state.best_genome, float(state.best_fitness), ev)
+        best, best_f = state.best_genome, float(state.best_fitness)
+        if cfg.decoder == 'waypoints' and best_f >= ev.penalty:
+            best, best_f = self._unblock(best, best_f, ev, rng, hard)
+        best, best_f, polished = self._polish(best, best_f, ev)
         if kept is not None and kept[0] < best_f:
             best_f, enc, best = kept
             ev.set_encoding(enc)
