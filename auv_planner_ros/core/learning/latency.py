@@ -10,7 +10,9 @@ on the default seabed (``generate_seabed(992, 0)``) and its five scenarios:
 - per scenario: hybrid success, collision rate, length, length / Theta*'s, and the median
   ``plan()`` wall time over ``--repeats`` runs after a warm-up.
 
-Timings are wall clock on a machine that may be shared: report them with the load.
+Timings are given as wall clock and as the thread's CPU time (``time.thread_time``): on a
+shared machine the wall-clock tail is other processes' scheduling, the CPU time is this code's
+cost. Report both, with the load average printed alongside.
 """
 from __future__ import annotations
 
@@ -49,6 +51,8 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
                            'scenarios': {}}
     infer: list[float] = []
     steps: list[float] = []
+    infer_cpu: list[float] = []
+    steps_cpu: list[float] = []
     for sc in SCENARIOS.values():
         hybrid.plan(terrain, sc.start, sc.goal)  # warm-up (compilation, caches)
         # Per-step latency, stepping by hand exactly as the node does.
@@ -56,9 +60,11 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
         stepper.reset(terrain, sc.start, sc.goal)
         traj = [np.asarray(sc.start, dtype=np.float64)]
         for _ in range(hybrid.config.max_steps):
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             o = stepper.step()
             steps.append(time.perf_counter() - t0)
+            steps_cpu.append(time.thread_time() - c0)
             traj.append(o.position)
             if o.status.value != 'running':
                 break
@@ -66,12 +72,17 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
         arr = np.asarray(traj)
         for i in range(1, len(arr)):
             win = arr[max(0, i - w):i]
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             pred.predict(win, arr[0], np.asarray(sc.goal))
             infer.append(time.perf_counter() - t0)
+            infer_cpu.append(time.thread_time() - c0)
         times = []
+        cpu = []
         for _ in range(repeats):
+            c0 = time.thread_time()
             res = hybrid.plan(terrain, sc.start, sc.goal)
+            cpu.append(time.thread_time() - c0)
             times.append(res.time_s)
         m = evaluate_path(terrain, res.path, sc.goal, start=sc.start)
         ref = theta.plan(terrain, sc.start, sc.goal)
@@ -80,11 +91,16 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
             'success': bool(res.success and m.success), 'collision_rate': m.collision_rate,
             'length': round(m.length, 2), 'theta_star_length': round(ref_len, 2),
             'length_ratio': round(m.length / ref_len, 4), 'median_time_s': float(np.median(times)),
+            'median_cpu_s': float(np.median(cpu)),
             'steps': int(res.info.get('steps', 0)), 'fine_field': res.info.get('fine_field', '')}
-    out['inference'] = _pct(infer)
-    out['hybrid_step'] = _pct(steps)
+    out['inference_wall'] = _pct(infer)
+    out['inference_cpu'] = _pct(infer_cpu)
+    out['hybrid_step_wall'] = _pct(steps)
+    out['hybrid_step_cpu'] = _pct(steps_cpu)
     out['median_episode_s'] = float(np.median([s['median_time_s']
                                                for s in out['scenarios'].values()]))
+    out['median_episode_cpu_s'] = float(np.median([s['median_cpu_s']
+                                                   for s in out['scenarios'].values()]))
     return out
 
 
