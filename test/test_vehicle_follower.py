@@ -168,3 +168,12 @@ def test_stepped_reference_grows_to_the_goal_within_its_budgets():
     assert np.allclose(ref.points[-1], [10.0, 0.0])
     pts = ref.reanchor((4.0, 2.0))
     assert np.allclose(pts[0], [4.0, 2.0]) and ref.reanchors == 1
+
+
+def test_predict_matches_step_and_leaves_the_state_alone():
+    m = UnicycleModel(max_surge=1.0, max_yaw_rate=0.5)
+    m.reset(1.0, 2.0, 0.3)
+    pts = m.predict(1.0, 0.4, 0.5)
+    assert np.allclose(pts[0], [1.0, 2.0]) and m.state.x == 1.0
+    m.step(1.0, 0.4, 0.5)
+    assert np.allclose(pts[-1], m.state.position)

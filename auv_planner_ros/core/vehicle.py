@@ -77,19 +77,31 @@ class UnicycleModel:
 
     def step(self, surge: float, yaw_rate: float, dt: float) -> VehicleState:
         """Advance ``dt`` seconds holding the command; returns the new state."""
+        self.state, _ = self._integrate(self.state, surge, yaw_rate, dt, record=False)
+        return self.state
+
+    def predict(self, surge: float, yaw_rate: float, dt: float) -> np.ndarray:
+        """Positions (one per sub-step, the current one first) the vehicle would pass through
+        holding the command for ``dt`` seconds; the state is not changed."""
+        _, pts = self._integrate(self.state, surge, yaw_rate, dt, record=True)
+        return pts
+
+    def _integrate(self, s: VehicleState, surge: float, yaw_rate: float, dt: float, *,
+                   record: bool) -> tuple[VehicleState, np.ndarray]:
         if not (math.isfinite(surge) and math.isfinite(yaw_rate)):
             raise ValueError(f'vehicle command must be finite, got ({surge}, {yaw_rate})')
         if dt <= 0.0:
-            return self.state
+            return s, np.array([[s.x, s.y]])
         c = self.config
         u_cmd, r_cmd = self.clamp_command(surge, yaw_rate)
         n = max(1, int(math.ceil(dt / c.max_substep - 1e-9)))
         h = dt / n
-        s = self.state
         du = c.max_surge_accel * h
         dr = c.max_yaw_accel * h
         x, y, yaw, u, r = s.x, s.y, s.yaw, s.surge, s.yaw_rate
-        for _ in range(n):
+        pts = np.empty((n + 1, 2)) if record else np.empty((1, 2))
+        pts[0] = x, y
+        for i in range(n):
             u = u + min(max(u_cmd - u, -du), du)
             r = r + min(max(r_cmd - r, -dr), dr)
             dyaw = r * h
@@ -102,5 +114,6 @@ class UnicycleModel:
                 x += radius * (math.sin(yaw + dyaw) - math.sin(yaw))
                 y -= radius * (math.cos(yaw + dyaw) - math.cos(yaw))
             yaw = wrap_angle(yaw + dyaw)
-        self.state = VehicleState(x, y, yaw, u, r)
-        return self.state
+            if record:
+                pts[i + 1] = x, y
+        return VehicleState(x, y, yaw, u, r), pts

@@ -120,6 +120,7 @@ so far, re-anchorings on odometry |
 | `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh odometry) or `model`; the pose used |
 | `goal_m`, `distance_to_goal_m`, `track_length_m`, `episode_time_s` | the episode so far |
 | `track_unsafe_points` | executed-track samples whose cell is unsafe (0 expected) |
+| `shield_stops` | ticks where the command shield found no free arc and stopped the surge |
 | `cmd_vel_published`, `plans_published` | output counts |
 """
 
@@ -144,6 +145,8 @@ BEHAVIOUR = """## Behaviour
   `reanchor_distance` off the trail; one-shot planners plan once on a worker thread (the
   executor keeps serving). A pure-pursuit follower (`core/follower.py`, look-ahead point kept in
   line of sight) turns the reference into `cmd_vel` every tick; while planning, a zero twist.
+  A command shield predicts the arc the command sweeps in the next two periods with the vehicle
+  model and halves the surge (down to a turn in place) until that arc is free.
 - **plan**: executed track (a point every 0.5 cell) + the rest of the reference (for a reactive
   law: its predicted rollout to the goal), published at `plan_rate_hz`, when a plan is adopted
   and on arrival (then the executed track alone). Serialised directly as CDR.

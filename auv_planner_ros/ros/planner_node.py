@@ -55,7 +55,7 @@ from .conversions import odometry_to_grid, path_cdr, pose_to_grid, terrain_from_
 from .params import ParameterTable
 from ..core.errors import AuvPlannerError, PlannerNotAvailable
 from ..core.follower import FollowerConfig, PurePursuit, SteppedReference
-from ..core.geometry import segment_is_free
+from ..core.geometry import first_blocked_segment, segment_is_free
 from ..core.params import param, param_specs
 from ..core.planners import make_planner, planner_class
 from ..core.planners.base import BasePlanner, check_endpoints, StepStatus
@@ -228,6 +228,7 @@ class PlannerNode(Node):
         self._yaw = 0.0
         self.track = _Track(TRACK_SPACING)
         self._unsafe_track_points = 0
+        self._shield_slowdowns = 0
 
         # timing
         # wall time of each tick, and the CPU time this thread spent in it: on a loaded
@@ -588,7 +589,9 @@ class PlannerNode(Node):
             od = self._odom
         fresh_odom = od is not None and time.monotonic() - od[0] <= self.cfg['odom_timeout']
         if not fresh_odom and self._model_placed and self._episode is not None:
-            dt = min(dt_wall, 3.0 * period) * self.cfg['time_scale']
+            # a late tick is integrated over at most two periods (the horizon the command
+            # shield checks): the model's time stretches rather than overshooting
+            dt = min(dt_wall, 2.0 * period) * self.cfg['time_scale']
             self.model.step(self._last_cmd[0], self._last_cmd[1], dt)
         pose, source = self._current_pose()
         self._pose_source = source or 'none'
@@ -686,7 +689,30 @@ class PlannerNode(Node):
             self.publish_plan()
             return
         # follower units are cells; cmd_vel is metres
-        self._publish_cmd(cmd.surge * res, cmd.yaw_rate)
+        u, r = self._shield(cmd.surge * res, cmd.yaw_rate, pose)
+        self._publish_cmd(u, r)
+
+    def _shield(self, surge: float, yaw_rate: float, pose: np.ndarray) -> tuple[float, float]:
+        """Slow the command down until the arc it sweeps in the next two periods is free.
+
+        Pure pursuit keeps the chord to its pursuit point free, but the vehicle moves on an arc,
+        and a late tick holds the command longer: the predicted arc over two periods (the most
+        the kinematic model integrates per tick) must pass the line-of-sight test, else the
+        surge is halved (three times, then zero: turn in place, which sweeps nothing).
+        """
+        terrain = self.terrain
+        assert terrain is not None
+        if surge <= 0.0 or not terrain.is_safe_point(pose):
+            return surge, yaw_rate
+        horizon = 2.0 / self.cfg['rate_hz'] * self.cfg['time_scale']
+        blocked = terrain.unsafe_u8
+        for _ in range(3):
+            arc = terrain.to_grid(self.model.predict(surge, yaw_rate, horizon))
+            if first_blocked_segment(blocked, np.ascontiguousarray(arc)) < 0:
+                return surge, yaw_rate
+            surge *= 0.5
+        self._shield_slowdowns += 1
+        return 0.0, yaw_rate
 
     _last_cmd: tuple[float, float] = (0.0, 0.0)
 
@@ -760,6 +786,7 @@ class PlannerNode(Node):
             'goals_rejected': self._goals_rejected,
             'pose_source': self._pose_source,
             'track_unsafe_points': self._unsafe_track_points,
+            'shield_stops': self._shield_slowdowns,
         }
         if self.terrain is not None and self._model_placed:
             ms = self.model.state
