@@ -27,7 +27,7 @@ import numpy as np
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor']
+__all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor', 'norm2']
 
 
 @dataclass(frozen=True)
@@ -103,6 +103,17 @@ def prepare_grid(terrain: Terrain, endpoints: Sequence[tuple[str, Sequence[float
                       tuple(relaxed))
 
 
+@njit(cache=True, nogil=True, inline='always')
+def norm2(dx, dy):
+    """sqrt(dx^2 + dy^2) for the compiled loops.
+
+    libm's ``hypot`` guards against overflow and underflow and costs several times more; grid
+    distances (< 1e7 cells) need no such guard, and in the line-of-sight trace the difference
+    was a quarter of the run time.
+    """
+    return math.sqrt(dx * dx + dy * dy)
+
+
 @njit(cache=True, nogil=True)
 def segment_risk_factor(elevation, risk_weight, x0, y0, x1, y1):
     """``1 + w * mean Z`` along the segment, Z at the nearest cells of evenly spaced samples.
@@ -112,7 +123,7 @@ def segment_risk_factor(elevation, risk_weight, x0, y0, x1, y1):
     """
     if risk_weight <= 0.0:
         return 1.0
-    length = math.hypot(x1 - x0, y1 - y0)
+    length = norm2(x1 - x0, y1 - y0)
     n = max(1, int(length + 0.5))
     h, w = elevation.shape
     total = 0.0

@@ -49,7 +49,7 @@ from scipy import ndimage
 from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
-from ._grid import GridOptions, prepare_grid, segment_risk_factor
+from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
 from .base import BasePlanner, failure
 from .grid_search import grid_path
 
@@ -69,7 +69,7 @@ _N, _GOAL, _ITER, _SOLVED_AT, _REWIRES = 0, 1, 2, 3, 4
 
 @njit(cache=True, nogil=True)
 def _edge_cost(elevation, risk_weight, x0, y0, x1, y1):
-    return math.hypot(x1 - x0, y1 - y0) * segment_risk_factor(elevation, risk_weight, x0, y0,
+    return norm2(x1 - x0, y1 - y0) * segment_risk_factor(elevation, risk_weight, x0, y0,
                                                               x1, y1)
 
 
@@ -265,7 +265,7 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
         near_i = _nearest(fnode, inode, head, bucket_size, nbx, nby, qx, qy)
         nx0 = fnode[near_i, _X]
         ny0 = fnode[near_i, _Y]
-        d = math.hypot(qx - nx0, qy - ny0)
+        d = norm2(qx - nx0, qy - ny0)
         if d < 1e-9 or d > fnode[near_i, _DOMAIN]:
             continue
         if d > max_edge:
@@ -331,7 +331,7 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
                     state[_REWIRES] += 1
         # ---- connect to the goal
         g = state[_GOAL]
-        dg = math.hypot(gx - qx, gy - qy)
+        dg = norm2(gx - qx, gy - qy)
         if dg <= max_edge:
             e = _edge_cost(elevation, risk_weight, qx, qy, gx, gy)
             if (g < 0 or pcost + e < fnode[g, _COST] - 1e-9) and \
@@ -494,6 +494,25 @@ def tighten(blocked: np.ndarray, path: np.ndarray, *, sweeps: int = 30, tol: flo
     return _tighten(blocked, z, float(risk_weight), p, int(sweeps), float(tol))
 
 
+_warm = False
+
+
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once per process, on a tiny problem.
+
+    Otherwise the first plan of a process would spend its time budget compiling, and stop
+    early with a different tree than the iteration budget gives.
+    """
+    global _warm
+    if _warm:
+        return
+    _warm = True
+    tiny = Terrain(np.zeros((8, 8)))
+    for guide in ('astar', 'none'):
+        RRTStarPlanner(guide=guide, max_iterations=8, time_limit=3600.0).plan(
+            tiny, (1.0, 1.0), (6.0, 6.0))
+
+
 class RRTStarPlanner(BasePlanner):
     """RRT* with goal bias, informed sampling and path tightening on the shared line of sight."""
 
@@ -530,6 +549,7 @@ class RRTStarPlanner(BasePlanner):
 
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
+        _warm_up()
         t0 = time.perf_counter()
         cfg = self.config
         grid = prepare_grid(terrain, (('start', start), ('goal', goal)),

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..geometry import first_blocked_segment, segment_is_free, shortcut
 from ..terrain import Terrain
-from ._grid import GridOptions, prepare_grid, segment_risk_factor
+from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
 
@@ -42,7 +42,7 @@ _DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
 
 @njit(cache=True, nogil=True)
 def _cost(elevation, risk_weight, ax, ay, bx, by):
-    return math.hypot(bx - ax, by - ay) * segment_risk_factor(elevation, risk_weight, ax, ay,
+    return norm2(bx - ax, by - ay) * segment_risk_factor(elevation, risk_weight, ax, ay,
                                                               bx, by)
 
 
@@ -66,7 +66,7 @@ def line_of_sight(blocked, radius, x0, y0, x1, y1):
     """
     dx = x1 - x0
     dy = y1 - y0
-    length = math.hypot(dx, dy)
+    length = norm2(dx, dy)
     if length == 0.0:
         return segment_is_free(blocked, x0, y0, x1, y1)
     h, w = blocked.shape
@@ -80,7 +80,7 @@ def line_of_sight(blocked, radius, x0, y0, x1, y1):
         c = int(math.floor(x + 0.5))
         if r < 0 or c < 0 or r >= h or c >= w:
             return False
-        jump = radius[r, c] - math.hypot(x - c, y - r)
+        jump = radius[r, c] - norm2(x - c, y - r)
         if jump > _EXACT_CHUNK:
             t += jump
             if t >= length:
@@ -184,7 +184,7 @@ def _expand(blocked, radius, elevation, risk_weight, source, target, g, parent, 
             if gv < g[v]:
                 g[v] = gv
                 parent[v] = p
-                f = gv + math.hypot(vx - tx, vy - ty)
+                f = gv + norm2(vx - tx, vy - ty)
                 size = heap_push(keys, nodes, size, f, v)
     return size, False
 
