@@ -77,9 +77,9 @@ _SQRT2 = math.sqrt(2.0)
 class HybridConfig:
     """Parameters of the hybrid law (paper §3.3-3.4) and of the safety shield (ours)."""
 
-    w1: float = param(0.6, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
+    w1: float = param(0.7, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.3, 'w2: weight of the learned direction d_learned', low=0.0)
+    w2: float = param(0.2, 'w2: weight of the learned direction d_learned', low=0.0)
     w3: float = param(0.1, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
     lambda_rep: float = param(50.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell; the '
@@ -112,7 +112,7 @@ class HybridConfig:
                          '(False = the paper\'s method as written)')
     shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
                                 low=0.5, high=90.0)
-    lookahead: float = param(96.0, 'carrot look-ahead along the navigation path, cells',
+    lookahead: float = param(128.0, 'carrot look-ahead along the navigation path, cells',
                              low=1.0)
     nav_cells: int = param(256, 'the coarse navigation field has at most this many cells per '
                            'side', low=16)
@@ -334,10 +334,10 @@ class NavigationField:
         """
         r, c = self.terrain.nearest_cell(p)
         if self.fine is None and math.hypot(self.goal[0] - p[0],
-                                            self.goal[1] - p[1]) <= 2.0 * lookahead:
+                                            self.goal[1] - p[1]) <= lookahead:
             # Near the goal the coarse cells are at their least faithful (the goal's own cell
             # is forced free): a full-resolution field to the goal on a crop decides.
-            got = self._local_carrot(p, self.goal, lookahead)
+            got = self._local_carrot(p, self.goal, lookahead, margin=24)
             if got is not None:
                 return got
         if self.fine is None:
@@ -397,10 +397,16 @@ class NavigationField:
         self._prev = None
         if len(chain) < 2:
             return None  # a coarse dead end: the full field decides
-        return self._local_carrot(p, pts[-1], lookahead)
+        # First a small crop to a guide point two coarse cells on (well under a millisecond),
+        # then a larger one to the farthest point of the chain.
+        near = pts[min(2, len(pts) - 1)]
+        got = self._local_carrot(p, near, lookahead, margin=12)
+        if got is None:
+            got = self._local_carrot(p, pts[-1], lookahead, margin=max(16, int(lookahead / 2)))
+        return got
 
-    def _local_carrot(self, p: np.ndarray, target: np.ndarray,
-                      lookahead: float) -> np.ndarray | None:
+    def _local_carrot(self, p: np.ndarray, target: np.ndarray, lookahead: float, *,
+                      margin: int) -> np.ndarray | None:
         """No coarse guide point in sight: a full-resolution field toward the farthest one,
         on a crop around the vehicle and that point only (a few ms), cached while in use."""
         if self._local is not None:
@@ -408,9 +414,9 @@ class NavigationField:
             got = self._local_descent(p, lookahead)
             if got is not None:
                 return got
-        key = (float(target[0]), float(target[1]))
+        key = (float(target[0]), float(target[1]), margin)
         if self._local is None or self._local[0] != key:
-            m = max(16, int(lookahead / 2))
+            m = margin
             h, w = self.terrain.shape
             x0 = max(0, int(min(p[0], target[0])) - m)
             y0 = max(0, int(min(p[1], target[1])) - m)
@@ -425,7 +431,7 @@ class NavigationField:
     def _local_descent(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
         assert self._local is not None
         key, field, blocked, x0, y0 = self._local
-        target = np.array(key)
+        target = np.array(key[:2])
         r, c = self.terrain.nearest_cell(p)
         r -= y0
         c -= x0
@@ -719,7 +725,8 @@ class HybridStepper:
         if self.config.shield:
             nav = self._nav
             out.update({'shield_turns': self._shield_turns, 'recoveries': self._recoveries,
-                        'stalls': self._stalls,
+                        'stalls': self._stalls, 'local_fields': nav.local_fields
+                        if nav and nav.factor > 1 else 0,
                         'nav_factor': nav.factor if nav else 0,
                         'fine_field': nav.fine_reason if nav else ''})
         else:
