@@ -841,8 +841,8 @@ class PathEvaluator:
 
         With ``inflate > 0``, cells within ``inflate`` of unsafe ground count too, except near
         the start and goal (within ``endpoint_radius``, where narrow approach channels must stay
-        open): a gap too narrow to pass with that clearance then looks closed, so the search does
-        not settle on a path that clips its corners. The returned path is always judged on the
+        open): a gap too narrow then looks closed, so the search does not settle on a path that
+        clips its corners. The returned path is always judged on the
         true unsafe mask.
         """
         if self.inflate <= 0:
@@ -1137,7 +1137,9 @@ class MetaheuristicConfig:
                                'only if it improves the fitness', low=0)
     unblock_rounds: int = param(12, 'waypoint decoder: rounds of the final local search that '
                                 'moves waypoints near a remaining collision', low=0)
-    unblock_batch: int = param(24, 'candidates per unblocking round', low=1)
+    unblock_batch: int = param(16, 'random candidates per unblocking round', low=1)
+    unblock_radii: list = param([12.0, 24.0, 48.0, 96.0], 'ring radii (cells) of the unblocking '
+                                'candidates around the waypoint nearest a collision')
     unblock_sigma: float = param(12.0, 'first unblocking step (cells); it doubles each round, '
                                  'cycling over four sizes', low=0.1)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
@@ -1223,14 +1225,19 @@ class EncodedPlanner(BasePlanner):
 
     def _unblock(self, genome: np.ndarray, fitness: float, ev: PathEvaluator,
                  rng: np.random.Generator, deadline: float) -> tuple[np.ndarray, float]:
-        """Random local search on the waypoints next to the best path's unsafe samples.
+        """Local search on the waypoints next to the best path's remaining collisions.
 
-        Rounds of ``unblock_batch`` candidates move the waypoint nearest to each collision
-        and its neighbours by Gaussian steps of growing size; a candidate is kept when it
-        scores better. It stops as soon as the path is collision-free, or at the deadline.
+        Each round takes the waypoint nearest to a collision and tries it on rings of
+        ``unblock_radii`` (16 directions each) around its place, and in a batch of random
+        moves of it and its neighbours; the best candidate is kept when it scores better, else
+        the next nearest waypoint is tried (three at most). It stops once the path is
+        collision-free, when a round brings nothing, or at the deadline.
         """
         cfg = self.config
         enc = ev.encoding
+        ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+        ring = np.concatenate([r * np.stack([np.cos(ang), np.sin(ang)], 1)
+                               for r in cfg.unblock_radii])
         for rnd in range(cfg.unblock_rounds):
             if time.perf_counter() > deadline:
                 break
@@ -1240,17 +1247,24 @@ class EncodedPlanner(BasePlanner):
             if len(bad) == 0:
                 break
             pts = enc.to_points(genome[None])[0]
-            near = np.unique(np.argmin(np.hypot(*(pts[:, None] - bad[None]).transpose(2, 0, 1)),
-                                       axis=0))
-            idx = np.unique(np.clip(np.concatenate([near - 1, near, near + 1]), 0, enc.k - 1))
-            sigma = cfg.unblock_sigma * (2.0 ** (rnd % 4))
-            cand = np.repeat(pts[None], cfg.unblock_batch, axis=0)
-            cand[:, idx] += rng.normal(0.0, sigma, (cfg.unblock_batch, len(idx), 2))
-            g = enc.clip(enc.from_points(cand))
-            f = ev.score(g).fitness
-            i = int(np.argmin(f))
-            if f[i] < fitness:
-                genome, fitness = g[i], float(f[i])
+            dist = np.hypot(*(pts[:, None] - bad[None]).transpose(2, 0, 1)).min(axis=1)
+            improved = False
+            for j in np.argsort(dist, kind='stable')[:3]:
+                cand = np.repeat(pts[None], len(ring) + cfg.unblock_batch, axis=0)
+                cand[:len(ring), j] += ring
+                lo, hi = max(j - 1, 0), min(j + 2, enc.k)
+                sigma = cfg.unblock_sigma * (2.0 ** (rnd % 4))
+                cand[len(ring):, lo:hi] += rng.normal(0.0, sigma,
+                                                      (cfg.unblock_batch, hi - lo, 2))
+                g = enc.clip(enc.from_points(cand))
+                f = ev.score(g).fitness
+                i = int(np.argmin(f))
+                if f[i] < fitness:
+                    genome, fitness = g[i], float(f[i])
+                    improved = True
+                    break
+            if not improved:
+                break
         return genome, fitness
 
     def _polish(self, genome: np.ndarray, fitness: float,
