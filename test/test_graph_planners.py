@@ -389,8 +389,8 @@ def test_rrt_star_options():
     blocked[0:40, 28:32] = True
     walled = Terrain.from_occupancy(blocked)
     for guide in ('none', 'astar'):
-        res = make_planner('rrt_star', clearance=4.0, guide=guide).plan(walled, (10.0, 10.0),
-                                                                         (50.0, 10.0))
+        planner = make_planner('rrt_star', clearance=4.0, guide=guide)
+        res = planner.plan(walled, (10.0, 10.0), (50.0, 10.0))
         assert res.success
         assert evaluate_path(walled, res.path, (50.0, 10.0)).min_clearance >= 4.0
 

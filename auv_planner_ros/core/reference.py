@@ -18,12 +18,12 @@ import argparse
 from dataclasses import dataclass
 import hashlib
 import os
-import platform
 from pathlib import Path
+import platform
 import shutil
 import subprocess
-import tempfile
 import sys
+import tempfile
 from typing import Sequence
 
 import numpy as np

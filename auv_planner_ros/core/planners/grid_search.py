@@ -25,10 +25,10 @@ from typing import ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from ..terrain import Terrain
 from ._grid import GridOptions, prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, check_endpoints, failure
+from ..terrain import Terrain
 
 __all__ = ['AStarPlanner', 'DijkstraPlanner', 'GridSearchResult', 'grid_path',
            'distance_field', 'octile_distance']

@@ -46,12 +46,12 @@ from numba import njit
 import numpy as np
 from scipy import ndimage
 
-from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
-from ..params import param
-from ..terrain import Terrain
 from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
 from .base import BasePlanner, failure
 from .grid_search import grid_path
+from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
+from ..params import param
+from ..terrain import Terrain
 
 __all__ = ['RRTStarPlanner', 'tighten']
 
@@ -69,8 +69,8 @@ _N, _GOAL, _ITER, _SOLVED_AT, _REWIRES = 0, 1, 2, 3, 4
 
 @njit(cache=True, nogil=True)
 def _edge_cost(elevation, risk_weight, x0, y0, x1, y1):
-    return norm2(x1 - x0, y1 - y0) * segment_risk_factor(elevation, risk_weight, x0, y0,
-                                                              x1, y1)
+    factor = segment_risk_factor(elevation, risk_weight, x0, y0, x1, y1)
+    return norm2(x1 - x0, y1 - y0) * factor
 
 
 @njit(cache=True, nogil=True)

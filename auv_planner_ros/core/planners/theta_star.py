@@ -27,11 +27,11 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
-from ..geometry import first_blocked_segment, segment_is_free, shortcut
-from ..terrain import Terrain
 from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
+from ..geometry import first_blocked_segment, segment_is_free, shortcut
+from ..terrain import Terrain
 
 __all__ = ['ThetaStarPlanner', 'line_of_sight', 'free_radius']
 
@@ -42,8 +42,8 @@ _DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
 
 @njit(cache=True, nogil=True)
 def _cost(elevation, risk_weight, ax, ay, bx, by):
-    return norm2(bx - ax, by - ay) * segment_risk_factor(elevation, risk_weight, ax, ay,
-                                                              bx, by)
+    factor = segment_risk_factor(elevation, risk_weight, ax, ay, bx, by)
+    return norm2(bx - ax, by - ay) * factor
 
 
 # Cells traversed exactly where the clearance allows no longer jump: one jump (a scattered read
