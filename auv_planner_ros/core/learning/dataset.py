@@ -16,8 +16,8 @@ pairs with no path are skipped. Each path of n waypoints gives n - 1 samples: th
 the last ``window`` waypoints (front-padded) -> the next waypoint. A fraction ``noise_frac``
 of samples also gets a copy whose current position is displaced by Gaussian noise
 (``noise_std`` cells, kept only if safe, in line of sight of the target and within the
-output range), with the same target: this teaches the model to steer back onto the expert path, which matters because at run
-time it is fed its own (imperfect) trajectory.
+output range), with the same target: this teaches the model to steer back onto the expert
+path, which matters because at run time it is fed its own (imperfect) trajectory.
 
 Everything is drawn from ``numpy.random.default_rng(seed)``: the same arguments give the same
 arrays, bit for bit.

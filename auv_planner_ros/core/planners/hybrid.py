@@ -26,27 +26,41 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
 2. *Navigation field.* At reset a Dijkstra cost-to-go from the goal is computed
    (:func:`.grid_search.distance_field`) on the terrain coarsened so that its longer side has
    at most ``nav_cells`` cells (a coarse cell is blocked when more than ``nav_block_fraction``
-   of its cells are unsafe): a 992 x 992 field costs ~0.5 s, the 248 x 248 one ~20 ms. The full
-   resolution field is computed lazily, only when the coarse one fails to guide (no visible
-   guide point, a stagnation, no safe heading, or an unreachable start), and is then used for
-   the rest of the episode. Following the full field's descent always makes progress, so every
-   goal reachable from the start is reached (given the step budget).
+   of its cells are unsafe; its guide point is its safe cell nearest the block centre): on
+   992 x 992 the full field costs 0.4-1 s here, the 248 x 248 one ~10-20 ms. Where the coarse
+   guide is not faithful, full-resolution fields on small crops take over: within
+   ``lookahead`` of the goal, one to the goal itself; where no coarse guide point is in sight,
+   one to a guide point two coarse cells on (margin 12 cells, well under a millisecond), then
+   one to the farthest (larger crop). The full field is computed lazily, only as the last
+   resort (no crop helps, a second stagnation, no safe heading, ``stall_steps`` steps without
+   a lower cost-to-go, or an unreachable start) and is then used for the rest of the episode.
+   Following the full field's descent always makes progress, so every goal reachable from the
+   start is reached (given the step budget); a start cut off from the goal reports STUCK.
 3. *Carrot.* The attraction aims at the farthest point along the field's descent path (up to
    ``lookahead`` cells) that is in line of sight, instead of at the raw goal. This string-pulls
    the field's grid path toward an any-angle one, which is what gets the length close to
-   Theta*'s. The long-scenario gain still scales the attraction while ``|g - p| > d_th``.
+   Theta*'s. A visible, unreached carrot is kept rather than traded for one with a higher
+   cost-to-go (neighbouring coarse cells may descend on different sides of an obstacle). The
+   long-scenario gain still scales the attraction while ``|g - p| > d_th``.
 4. *Balanced terms.* F_APF and d_learned are normalised to unit length before weighting
    (the paper's raw ``g - p`` is hundreds of cells long and would make w2, w3 irrelevant),
-   and a step is at least ``min_speed * eta`` long.
+   and a step is at least ``min_speed * eta`` long. Repulsion is lighter than the standalone
+   APF's (``lambda_rep`` 50): the shield, not the gradient, keeps the vehicle safe, and a
+   strong gradient term only lengthens the path.
 5. *Escape.* A stagnation makes the vehicle follow the carrot alone (no momentum, no other
    term) for ``escape_steps`` steps, instead of a random kick; a second one also switches to
    the full-resolution field.
+6. *Arrival.* Within ``arrive_radius`` of a visible goal the vehicle heads straight for it
+   and lands exactly on it.
+
+The model runs every ``model_every`` steps (default 2; its direction is held in between),
+which keeps an episode on the default seabed near 0.15 s of CPU.
 
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
 reachable safe cell (``info['recoveries']``). A successful episode ends exactly at the goal.
-Per step: one model inference over a bounded window, one APF evaluation, a carrot search and
-the heading test -- independent of the trajectory length.
+Per step: at most one model inference over a bounded window, one APF evaluation, a carrot
+search and the heading test -- independent of the trajectory length.
 """
 from __future__ import annotations
 

@@ -11,11 +11,12 @@ direction below ``backward_cos``, default 0.5: more than 60 degrees off), or -- 
 ``fallback_on_unsafe`` -- when the step would enter (end in or cross) an unsafe cell; a step
 that leads out of unsafe terrain the vehicle is already in is kept.
 
-With the default threshold the untrained model's predictions are all rejected, so
-``untrained=True`` follows the straight line to the goal exactly, which is what the paper's
-row shows (its smoothness ~1e-14 is a straight line); the trained model's predictions mostly
-pass, and it steers around the terrain it sees. The fallback itself is *not* checked (that is the paper's
-method: no safety shield), so this planner can collide; ``info['fallbacks']`` counts them.
+With the default threshold nearly all of the untrained model's predictions are rejected
+(99.8 % on the held-out seabeds), so ``untrained=True`` follows the straight line to the goal,
+which is what the paper's row shows (its smoothness ~1e-14 is a straight line); the trained
+model's predictions mostly pass, and it steers around the terrain it sees. The fallback itself
+is *not* checked (that is the paper's method: no safety shield), so this planner can collide;
+``info['fallbacks']`` counts them.
 
 ``untrained=True`` uses the module's initialisation under ``torch.manual_seed(untrained_seed)``,
 the paper's configuration; by default the shipped trained weights are loaded (``weights``
