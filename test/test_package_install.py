@@ -94,3 +94,40 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
                            text=True, timeout=60, cwd=workspace)
     assert where.returncode == 0, where.stderr
     assert str(site) in where.stdout, 'the installed copy, not the source tree, was imported'
+
+
+def test_installed_planner_node_answers_like_the_console_script(workspace: Path,
+                                                                 tmp_path: Path) -> None:
+    """``ros2 run auv_planner_ros astar_planner`` = the installed executable: it must come up,
+    take a map and a goal, and publish a plan that reaches the goal (ROS domain 90)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from node_harness import obstacle_terrain, plan_points, Probe
+    from auv_planner_ros.core.metrics import evaluate_path
+
+    site = next((workspace / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, ROS_DOMAIN_ID='90', PYTHONUNBUFFERED='1', PYTHONPATH=str(site),
+               AMENT_PREFIX_PATH=str(workspace))
+    exe = workspace / 'lib' / PKG / 'astar_planner'
+    log = open(tmp_path / 'astar_planner.log', 'w')
+    proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'start:=[3.0, 3.0]', '-p',
+                             'time_scale:=8.0', '-p', 'max_surge:=2.0'],
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
+    probe = Probe(90, 'astar_planner')
+    try:
+        assert probe.wait_for_target(40.0), (tmp_path / 'astar_planner.log').read_text()
+        terrain = obstacle_terrain()
+        probe.publish_map(terrain)
+        probe.spin_for(0.2)
+        probe.send_goal(35.0, 35.0)
+        assert probe.wait_status(lambda s: s.get('state') == 'reached', 60.0), probe.status()
+        m = evaluate_path(terrain, plan_points(probe.plans[-1]), (35.0, 35.0))
+        assert m.success and m.collision_rate == 0.0, m
+        assert proc.poll() is None, 'the node exited'
+    finally:
+        probe.close()
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
