@@ -54,7 +54,10 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    and lands exactly on it.
 
 The model runs every ``model_every`` steps (default 2; its direction is held in between),
-which keeps an episode on the default seabed near 0.15 s of CPU.
+which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
+with the carrot in the APF term, the learned direction (which sees only +-42 cells) mostly
+adds small heading changes -- on the default seabed w = (0.7, 0.2, 0.1) gives paths 1.03 x
+Theta*'s with ~35 rad of total turning, (0.8, 0.15, 0.05) 1.02 x with ~25 rad.
 
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
@@ -91,10 +94,10 @@ _SQRT2 = math.sqrt(2.0)
 class HybridConfig:
     """Parameters of the hybrid law (paper §3.3-3.4) and of the safety shield (ours)."""
 
-    w1: float = param(0.7, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
+    w1: float = param(0.8, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.2, 'w2: weight of the learned direction d_learned', low=0.0)
-    w3: float = param(0.1, 'w3: weight of the goal direction d_goal', low=0.0)
+    w2: float = param(0.15, 'w2: weight of the learned direction d_learned', low=0.0)
+    w3: float = param(0.05, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
     lambda_rep: float = param(50.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell; the '
                               'shield, not repulsion, keeps the vehicle safe)', low=0.0)
