@@ -111,8 +111,10 @@ def free_radius(terrain: Terrain, clearance: float = 0.0) -> np.ndarray:
     whole cells and stored as uint8 (capped at 255): a trace reads it at scattered cells, and
     a one-byte field stays in cache where a float64 one (8 bytes a cell) does not.
     """
-    d = terrain.clearance - float(clearance) - math.sqrt(0.5)
-    return np.ascontiguousarray(np.clip(np.floor(d), 0, 255).astype(np.uint8))
+    d = terrain.clearance - (float(clearance) + math.sqrt(0.5))
+    np.floor(d, out=d)  # in place: on large grids each float64 temporary is 8 B a cell
+    np.clip(d, 0.0, 255.0, out=d)
+    return d.astype(np.uint8)
 
 
 @njit(cache=True, nogil=True)
