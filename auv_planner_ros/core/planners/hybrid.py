@@ -290,6 +290,7 @@ class NavigationField:
         h, w = terrain.shape
         self.factor = max(1, int(math.ceil(max(h, w) / nav_cells)))
         self.fine: np.ndarray | None = None
+        self.version = 0  # bumped whenever the cost-to-go changes (repair, full field)
         self.fine_reason = ''
         self.fine_computations = 0
         if self.factor == 1:
@@ -318,6 +319,8 @@ class NavigationField:
             self._local: tuple | None = None
             self._prev: tuple | None = None
             self.local_fields = 0
+            self.repairs = 0
+            self.max_repairs = 12
             gr, gc = terrain.nearest_cell(goal)
             ct = Terrain.from_occupancy(cb)
             self.coarse = distance_field(ct, (float(gc // f), float(gr // f)))
@@ -329,6 +332,7 @@ class NavigationField:
 
     def _use_fine(self, why: str = '') -> None:
         if self.fine is None:
+            self.version += 1
             self.fine_reason = why
             self.fine = distance_field(self.terrain, self.goal)
             self.fine_computations += 1
@@ -350,6 +354,22 @@ class NavigationField:
         A None from the coarse field switches to the full one and retries there.
         """
         r, c = self.terrain.nearest_cell(p)
+        if self.fine is None and self._local is not None:
+            # A local field in use is followed to its target unless the coarse guide offers a
+            # visible point farther on (lower cost-to-go): switching back and forth between
+            # the guides of two neighbouring coarse cells could otherwise cycle.
+            seen = self._coarse_carrot(p, r, c, lookahead, visible_only=True)
+            key = self._local[0]
+            f = self.factor
+            target_value = float(self.coarse[int(round(key[1])) // f, int(round(key[0])) // f])
+            if seen is not None and seen[1] < target_value:
+                self._local = None
+                self._prev = (seen[0].copy(), seen[1])
+                return seen[0]
+            got = self._local_descent(p, lookahead)
+            if got is not None:
+                return got
+            self._local = None
         if self.fine is None and math.hypot(self.goal[0] - p[0],
                                             self.goal[1] - p[1]) <= lookahead:
             # Near the goal the coarse cells are at their least faithful (the goal's own cell
@@ -373,8 +393,8 @@ class NavigationField:
         i = _farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
         return None if i < 0 else pts[i]
 
-    def _coarse_carrot(self, p: np.ndarray, r: int, c: int,
-                       lookahead: float) -> np.ndarray | None:
+    def _coarse_carrot(self, p: np.ndarray, r: int, c: int, lookahead: float,
+                       depth: int = 0, visible_only: bool = False) -> Any:
         f = self.factor
         cr, cc = r // f, c // f
         nav = self.coarse
@@ -394,6 +414,10 @@ class NavigationField:
         if chain[-1, 0] == self.goal_coarse[0] and chain[-1, 1] == self.goal_coarse[1]:
             pts[-1] = self.goal
         i = _farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        if visible_only:
+            if i >= 1 or (i == 0 and len(pts) == 1):
+                return pts[i], float(nav[chain[i, 0], chain[i, 1]])
+            return None
         prev = self._prev
         if prev is not None and math.hypot(prev[0][0] - p[0], prev[0][1] - p[1]) <= 1.5:
             prev = self._prev = None  # reached: it no longer holds the vehicle
@@ -416,11 +440,30 @@ class NavigationField:
             return None  # a coarse dead end: the full field decides
         # First a small crop to a guide point two coarse cells on (well under a millisecond),
         # then a larger one to the farthest point of the chain.
-        near = pts[min(2, len(pts) - 1)]
-        got = self._local_carrot(p, near, lookahead, margin=12)
+        k = min(2, len(pts) - 1)
+        got = self._local_carrot(p, pts[k], lookahead, margin=12)
         if got is None:
             got = self._local_carrot(p, pts[-1], lookahead, margin=max(16, int(lookahead / 2)))
+        if got is None and depth < 3 and self.repairs < self.max_repairs:
+            # The coarse field shows a passage the full grid does not have: close the coarse
+            # cell that leads into it and re-plan the coarse field (~10-20 ms) before resorting
+            # to the full-resolution one (0.4-1 s).
+            cell = (int(chain[k, 0]), int(chain[k, 1]))
+            if cell != self.goal_coarse:
+                self._block_coarse(cell)
+                return self._coarse_carrot(p, r, c, lookahead, depth + 1)
         return got
+
+    def _block_coarse(self, cell: tuple[int, int]) -> None:
+        self.repairs += 1
+        self.version += 1
+        cb = self.coarse_blocked.copy()
+        cb[cell] = 1
+        self.coarse_blocked = cb
+        gr, gc = self.goal_coarse
+        self.coarse = distance_field(Terrain.from_occupancy(cb), (float(gc), float(gr)))
+        self._prev = None
+        self._local = None
 
     def _local_carrot(self, p: np.ndarray, target: np.ndarray, lookahead: float, *,
                       margin: int) -> np.ndarray | None:
@@ -500,6 +543,7 @@ class HybridStepper:
         self._shield_turns = self._recoveries = self._escape_left = self._stalls = 0
         self._best_value = math.inf
         self._since_progress = 0
+        self._nav_version = 0
         self._inferences = 0
         self._learned_last: np.ndarray | None = None
 
@@ -670,6 +714,10 @@ class HybridStepper:
             self._shield_turns += 1
         new = np.array((p[0] + wx, p[1] + wy))
         value = nav.value(new)
+        if nav.version != self._nav_version:
+            # A re-planned field measures progress on a new scale.
+            self._nav_version = nav.version
+            self._best_value = math.inf
         if value < self._best_value - 1e-9:
             self._best_value = value
             self._since_progress = 0
@@ -744,6 +792,7 @@ class HybridStepper:
             out.update({'shield_turns': self._shield_turns, 'recoveries': self._recoveries,
                         'stalls': self._stalls, 'local_fields': nav.local_fields
                         if nav and nav.factor > 1 else 0,
+                        'coarse_repairs': nav.repairs if nav and nav.factor > 1 else 0,
                         'nav_factor': nav.factor if nav else 0,
                         'fine_field': nav.fine_reason if nav else ''})
         else:
