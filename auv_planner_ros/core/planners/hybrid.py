@@ -31,9 +31,13 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    guide is not faithful, full-resolution fields on small crops take over: within
    ``lookahead`` of the goal, one to the goal itself; where no coarse guide point is in sight,
    one to a guide point two coarse cells on (margin 12 cells, well under a millisecond), then
-   one to the farthest (larger crop). The full field is computed lazily, only as the last
-   resort (no crop helps, a second stagnation, no safe heading, ``stall_steps`` steps without
-   a lower cost-to-go, or an unreachable start) and is then used for the rest of the episode.
+   one to the farthest (larger crop); a local field in use is followed to its target unless
+   the coarse guide shows a visible point farther on. Where no crop connects, the coarse field
+   shows a passage the grid does not have: that coarse cell is closed and the coarse field
+   re-planned (~10-20 ms, at most 12 times). The full field is computed lazily, only as the
+   last resort (repairs exhausted, a second stagnation, no safe heading, ``stall_steps`` steps
+   without a lower cost-to-go, or an unreachable start) and is then used for the rest of the
+   episode: on the held-out seabeds in about one episode in six.
    Following the full field's descent always makes progress, so every goal reachable from the
    start is reached (given the step budget); a start cut off from the goal reports STUCK.
 3. *Carrot.* The attraction aims at the farthest point along the field's descent path (up to
