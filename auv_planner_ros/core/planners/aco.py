@@ -45,8 +45,8 @@ _OFFSETS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1)
 
 @dataclass(frozen=True)
 class ACOConfig:
-    ants: int = param(10, 'ants per iteration', low=1, high=1000)
-    iterations: int = param(40, 'iteration budget', low=1)
+    ants: int = param(30, 'ants per iteration', low=1, high=1000)
+    iterations: int = param(20, 'iteration budget', low=1)
     time_budget_s: float = param(0.9, 'wall-time budget in seconds; 0 = iterations only '
                                  '(results are seed-deterministic unless this budget stops '
                                  'the search)', low=0.0)
@@ -55,9 +55,9 @@ class ACOConfig:
     attach_radius: float = param(30.0, 'start and goal join visible nodes within this radius',
                                  low=1.0)
     alpha: float = param(1.0, 'pheromone exponent', low=0.0, high=10.0)
-    beta: float = param(2.0, 'heuristic weight: a move is favoured by exp(beta * its '
+    beta: float = param(0.7, 'heuristic weight: a move is favoured by exp(beta * its '
                                  'progress towards the goal in lattice steps)', low=0.0, high=20.0)
-    rho: float = param(0.1, 'evaporation rate per iteration', low=0.0, high=1.0)
+    rho: float = param(0.2, 'evaporation rate per iteration', low=0.0, high=1.0)
     q: float = param(100.0, 'deposit scale: an ant deposits q / length', low=0.0)
     tau_ratio: float = param(50.0, 'tau_max / tau_min (MAX-MIN bounds)', low=1.0)
     best_every: int = param(5, 'every this many iterations the best-so-far ant deposits '

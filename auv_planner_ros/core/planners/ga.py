@@ -27,9 +27,9 @@ class GAConfig(MetaheuristicConfig):
                                   high=1.0)
     sbx_eta: float = param(10.0, 'SBX distribution index (larger: children nearer parents)',
                            low=0.0, high=500.0)
-    mutation_rate: float = param(0.25, 'per-gene probability of Gaussian mutation', low=0.0,
+    mutation_rate: float = param(0.1, 'per-gene probability of Gaussian mutation', low=0.0,
                                  high=1.0)
-    mutation_sigma: float = param(0.05, 'initial mutation step as a share of each gene range',
+    mutation_sigma: float = param(0.15, 'initial mutation step as a share of each gene range',
                                   low=0.0, high=1.0)
     mutation_sigma_final: float = param(0.004, 'mutation step at the end of the budget',
                                         low=0.0, high=1.0)

@@ -965,12 +965,15 @@ class PathEvaluator:
         poly[-1] = enc.goal
         blocked = self.terrain.unsafe_u8
         rounded = round_corners(blocked, poly, fillet=fillet)
-        for cand in (resample(rounded, spacing), rounded):
+        even = resample(rounded, spacing)
+        for cand in (even, rounded):
             cand[0] = enc.start
             cand[-1] = enc.goal
             if first_blocked_segment(blocked, np.ascontiguousarray(cand)) < 0:
                 return cand
-        return poly
+        # Still blocked somewhere: return it evenly resampled all the same (the collision is
+        # reported by the caller and measured by the metrics, not hidden).
+        return even
 
     def repair(self, genomes: np.ndarray, steps: int = 1) -> np.ndarray:
         """Push control points out of the clearance deficit (``steps`` gradient passes).

@@ -2,9 +2,11 @@
 
 Kennedy & Eberhart, "Particle swarm optimization", ICNN 1995, with the linearly decreasing
 inertia weight of Shi & Eberhart, "A modified particle swarm optimizer", ICEC 1998
-(w: 0.9 -> 0.4) and per-gene velocity clamping to a share of each gene's range (Eberhart & Shi,
-CEC 2000). Candidates, fitness and decoding are the shared ones of :mod:`.path_encoding`; the
-memetic write-back improves personal bests, never positions, so the swarm dynamics stay PSO's.
+(w: 0.9 -> 0.4), per-gene velocity clamping to a share of each gene's range (Eberhart & Shi,
+CEC 2000), and by default the ring (local-best) topology of Kennedy & Mendes (CEC 2002), which
+keeps several routes alive longer than the global best does. Candidates, fitness and decoding
+are the shared ones of :mod:`.path_encoding`; the memetic write-back improves personal bests,
+never positions, so the swarm dynamics stay PSO's.
 """
 from __future__ import annotations
 
@@ -30,6 +32,10 @@ class PSOConfig(MetaheuristicConfig):
     social: float = param(1.5, 'acceleration towards the swarm best (c2)', low=0.0, high=4.0)
     velocity_clamp: float = param(0.1, 'largest per-gene speed as a share of the gene range',
                                   low=0.0, high=1.0)
+    topology: str = param('ring', "social attractor: 'global' (the swarm best) or 'ring' "
+                          "(the best of each particle and its two ring neighbours, a local "
+                          "best that keeps the swarm exploring several routes longer)",
+                          choices=('global', 'ring'))
     initial_velocity: float = param(0.02, 'initial per-gene speed spread (share of range)',
                                     low=0.0, high=1.0)
 
@@ -81,8 +87,15 @@ class PSOPlanner(EncodedPlanner):
         r1 = rng.random(state.x.shape)
         r2 = rng.random(state.x.shape)
         vmax = cfg.velocity_clamp * enc.range
+        if cfg.topology == 'ring':
+            n = len(state.pbest_f)
+            trio = np.stack([np.roll(np.arange(n), 1), np.arange(n), np.roll(np.arange(n), -1)])
+            lead = trio[np.argmin(state.pbest_f[trio], axis=0), np.arange(n)]
+            social = state.pbest[lead]
+        else:
+            social = state.best_genome[None]
         v = (w * state.v + cfg.cognitive * r1 * (state.pbest - state.x)
-             + cfg.social * r2 * (state.best_genome - state.x))
+             + cfg.social * r2 * (social - state.x))
         v = np.clip(v, -vmax, vmax)
         x = enc.clip(state.x + v)
         # A particle stopped by a bound loses the speed that pushed it there.
