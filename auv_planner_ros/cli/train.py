@@ -55,26 +55,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.epochs < 1 or args.maps < 1:
         raise ValueError('--epochs and --maps must be at least 1')
-    progress = None
-    if not args.quiet:
-        from tqdm import tqdm
-
-        def progress(desc: str, total: int):
-            return tqdm(total=total, desc=desc, unit='it', leave=False, dynamic_ncols=True)
-
-    heldout = None
-    if args.eval_seeds > 0:
-        from ..core.learning.evaluate import default_configs, evaluate_planners
-
-        def heldout(weights: Path) -> dict:
-            bar = progress('held-out seabeds', args.eval_seeds) if progress else None
-            res = evaluate_planners(default_configs(str(weights)),
-                                    seeds=tuple(range(1, args.eval_seeds + 1)),
-                                    size=args.eval_size,
-                                    progress=bar.update if bar else None)
-            if bar is not None:
-                bar.close()
-            return res
+    progress = None if args.quiet else _tqdm_factory
+    heldout = _heldout_evaluator(args, progress) if args.eval_seeds > 0 else None
 
     if args.eval_only:
         return _eval_only(args, heldout)
@@ -91,10 +73,35 @@ def run(args: argparse.Namespace) -> int:
           f"{card['parameters']} parameters, final train loss {last['train_loss']:.5f}, "
           f"val loss {last['val_loss']:.5f}, {card['train_seconds']:.0f} s training")
     if 'heldout' in card:
-        print(json.dumps({k: {m: v[m] for m in ('success_rate', 'collision_rate_mean',
-                                                 'fallbacks_per_episode')}
-                          for k, v in card['heldout']['results'].items()}, indent=2))
+        _print_heldout(card['heldout'])
     return 0
+
+
+def _tqdm_factory(desc: str, total: int):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit='it', leave=False, dynamic_ncols=True)
+
+
+def _heldout_evaluator(args: argparse.Namespace, progress):
+    from ..core.learning.evaluate import default_configs, evaluate_planners
+
+    def heldout(weights: Path) -> dict:
+        bar = progress('held-out seabeds', args.eval_seeds) if progress else None
+        res = evaluate_planners(default_configs(str(weights)),
+                                seeds=tuple(range(1, args.eval_seeds + 1)),
+                                size=args.eval_size, progress=bar.update if bar else None)
+        if bar is not None:
+            bar.close()
+        return res
+
+    return heldout
+
+
+def _print_heldout(heldout: dict) -> None:
+    keys = ('success_rate', 'collision_rate_mean', 'fallbacks_per_episode', 'length_mean')
+    print(json.dumps({name: {k: r[k] for k in keys} for name, r in heldout['results'].items()},
+                     indent=2))
 
 
 def _eval_only(args: argparse.Namespace, heldout) -> int:
@@ -110,7 +117,5 @@ def _eval_only(args: argparse.Namespace, heldout) -> int:
         raise ValueError(f'{card_path} does not describe {weights} (sha256 differs)')
     card['heldout'] = heldout(weights)
     write_card(card_path, card)
-    print(json.dumps({k: {m: v[m] for m in ('success_rate', 'collision_rate_mean',
-                                             'fallbacks_per_episode', 'length_mean')}
-                      for k, v in card['heldout']['results'].items()}, indent=2))
+    _print_heldout(card['heldout'])
     return 0

@@ -30,12 +30,12 @@ from typing import Callable
 
 import numpy as np
 
+from .model import encode_inputs, ModelConfig, patch_offsets
 from ..geometry import resample, segment_is_free, shortcut
 from ..planners.grid_search import grid_path
-from ..scenarios import SCENARIOS, scaled_scenario
+from ..scenarios import scaled_scenario, SCENARIOS
 from ..seabed import generate_seabed
 from ..terrain import Terrain
-from .model import encode_inputs, ModelConfig, patch_offsets
 
 __all__ = ['TRAIN_SEED_BASE', 'EVAL_SEEDS', 'DatasetSpec', 'Samples', 'expert_path',
            'path_samples', 'build_dataset']

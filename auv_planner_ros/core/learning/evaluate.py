@@ -14,7 +14,7 @@ import numpy as np
 
 from ..metrics import evaluate_path
 from ..planners import make_planner
-from ..scenarios import SCENARIOS, scaled_scenario
+from ..scenarios import scaled_scenario, SCENARIOS
 from ..seabed import generate_seabed
 
 __all__ = ['HELDOUT_SEEDS', 'evaluate_planners', 'default_configs']

@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from .weights import make_predictor
 from ..metrics import evaluate_path
 from ..planners import make_planner
 from ..scenarios import SCENARIOS
 from ..seabed import generate_seabed
-from .weights import make_predictor
 
 __all__ = ['measure', 'main']
 

@@ -18,9 +18,9 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from ..terrain import Terrain
 from .fast import CompiledSTTransformer
 from .model import encode_inputs, ModelConfig, patch_offsets, STTransformer
+from ..terrain import Terrain
 
 __all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
            'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',

@@ -78,15 +78,15 @@ from typing import Any, Sequence
 from numba import njit
 import numpy as np
 
+from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
+from .base import StepOutcome, StepperPlanner, StepStatus
+from .grid_search import distance_field
+from .st_transformer import prediction_ok, TrajectoryWindow
 from ..errors import ParameterError
 from ..geometry import segment_is_free
 from ..learning.weights import make_predictor, Predictor
 from ..params import param
 from ..terrain import Terrain
-from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
-from .base import StepOutcome, StepperPlanner, StepStatus
-from .grid_search import distance_field
-from .st_transformer import prediction_ok, TrajectoryWindow
 
 __all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'NavigationField',
            'shield_step']
@@ -124,13 +124,13 @@ class HybridConfig:
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
     backward_cos: float = param(0.5, 'the model falls back to the goal direction when its '
-                                'direction\'s cosine with the goal direction is below this',
+                                "direction's cosine with the goal direction is below this",
                                 low=-1.0, high=1.0)
     model_every: int = param(2, 'run the model every this many steps (the learned direction '
                              'is held in between: a 2-cell step changes it little)',
                              low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
-                         '(False = the paper\'s method as written)')
+                         "(False = the paper's method as written)")
     shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
                                 low=0.5, high=90.0)
     lookahead: float = param(128.0, 'carrot look-ahead along the navigation path, cells',

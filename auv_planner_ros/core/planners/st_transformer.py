@@ -30,11 +30,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .base import StepOutcome, StepperPlanner, StepStatus
 from ..geometry import segment_is_free
 from ..learning.weights import make_predictor, Predictor
 from ..params import param
 from ..terrain import Terrain
-from .base import StepOutcome, StepperPlanner, StepStatus
 
 __all__ = ['STTransformerConfig', 'STTransformerStepper', 'STTransformerPlanner',
            'TrajectoryWindow']
@@ -44,7 +44,7 @@ __all__ = ['STTransformerConfig', 'STTransformerStepper', 'STTransformerPlanner'
 class STTransformerConfig:
     weights: str = param('', 'weights file (.pt, see learning.weights); empty = the shipped '
                          'trained model')
-    untrained: bool = param(False, 'use the untrained model (fixed torch seed): the paper\'s row')
+    untrained: bool = param(False, "use the untrained model (fixed torch seed): the paper's row")
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
     eta: float = param(2.0, 'step size in cells (the shipped model was trained at 2 cells)',
                        low=0.1, high=20.0)
