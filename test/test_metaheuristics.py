@@ -11,7 +11,8 @@ from auv_planner_ros.core.geometry import first_blocked_segment
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.path_encoding import (
-    PathEncoding, PathEvaluator, bspline_basis, initial_population, round_corners)
+    PathEncoding, PathEvaluator, bspline_basis, initial_population, round_corners,
+    tighten_polyline)
 from auv_planner_ros.core.terrain import Terrain
 
 METAHEURISTICS = ('ga', 'pso', 'bco', 'aco')
@@ -129,6 +130,21 @@ def test_round_corners_keeps_a_free_path_free_and_smooth():
     assert first_blocked_segment(t.unsafe_u8, out) < 0
     assert np.array_equal(out[0], poly[0]) and np.array_equal(out[-1], poly[-1])
     assert evaluate_path(t, out, poly[-1]).max_turn < evaluate_path(t, poly, poly[-1]).max_turn
+
+
+def test_tighten_polyline_shortens_and_stays_free():
+    t = disc_terrain()
+    zig = np.array([[5.0, 50.0], [20.0, 80.0], [40.0, 95.0], [60.0, 90.0], [75.0, 60.0],
+                    [94.0, 49.0]])
+    assert first_blocked_segment(t.unsafe_u8, zig) < 0
+    out = tighten_polyline(t.unsafe_u8, zig)
+    assert first_blocked_segment(t.unsafe_u8, out) < 0
+    assert np.array_equal(out[0], zig[0]) and np.array_equal(out[-1], zig[-1])
+    before = evaluate_path(t, zig, zig[-1]).length
+    after = evaluate_path(t, out, zig[-1]).length
+    assert after < before - 5.0
+    # Around the 18-cell disc from (5, 50) to (94, 49) the taut path is about 103 cells.
+    assert after < 1.1 * 103.0
 
 
 # ------------------------------------------------------------------ the planners

@@ -14,8 +14,9 @@ move, in lattice steps), and
 backtracks out of dead ends (its path stays loop-free). Nothing here uses another planner's
 solution.
 
-The best route is string-pulled (:func:`core.geometry.shortcut`) and its corners rounded with the
-shared free-space fillets of :mod:`.path_encoding`, then resampled every ``output_spacing``
+The best route is string-pulled (:func:`core.geometry.shortcut`), pulled taut by the shared
+vertex relaxation and its corners rounded with the shared free-space fillets of
+:mod:`.path_encoding`, then resampled every ``output_spacing``
 cells; every step keeps the path collision-free.
 """
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from .base import BasePlanner, failure
-from .path_encoding import round_corners
+from .path_encoding import round_corners, tighten_polyline
 from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
@@ -305,7 +306,7 @@ class ACOPlanner(BasePlanner):
         if best_path is None:
             return failure(start, 'no ant reached the goal', **info)
         route = np.vstack([start[None], graph.nodes[best_path], goal[None]])
-        taut = shortcut(blocked, route)
+        taut = tighten_polyline(blocked, shortcut(blocked, route))
         rounded = round_corners(blocked, taut, fillet=cfg.fillet)
         path = taut
         for cand in (resample(rounded, cfg.output_spacing), rounded):

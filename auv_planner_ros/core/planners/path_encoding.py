@@ -68,13 +68,15 @@ from scipy import ndimage
 from scipy.interpolate import BSpline
 
 from .base import BasePlanner
-from ..geometry import _shortcut, first_blocked_segment, resample, segment_is_free
+from ..geometry import (_shortcut, first_blocked_segment, resample, segment_is_free,
+                        shortcut)
 from ..metrics import COLLISION_STEP
 from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['spline_degree', 'clamped_knots', 'bspline_basis', 'compact_basis', 'PathEncoding',
            'BatchScore', 'PathEvaluator', 'score_polylines', 'snap_fields', 'round_corners',
+           'tighten_polyline',
            'straight_line_crossings', 'adaptive_control_points', 'initial_population',
            'MetaheuristicConfig', 'SearchState', 'EncodedPlanner', 'DECODERS']
 
@@ -740,6 +742,49 @@ def snap_fields(terrain: Terrain, clearance: float) -> tuple[np.ndarray, np.ndar
     return hit
 
 
+@njit(cache=True, nogil=True)
+def _tighten_polyline(blocked, path, rounds, pull):
+    """In place: slide each interior vertex towards the chord of its neighbours while both of
+    its legs stay free; returns how many moves were made."""
+    n = path.shape[0]
+    moves = 0
+    for _ in range(rounds):
+        moved = False
+        for i in range(1, n - 1):
+            x = path[i, 0] + pull * (0.5 * (path[i - 1, 0] + path[i + 1, 0]) - path[i, 0])
+            y = path[i, 1] + pull * (0.5 * (path[i - 1, 1] + path[i + 1, 1]) - path[i, 1])
+            if abs(x - path[i, 0]) + abs(y - path[i, 1]) < 1e-3:
+                continue
+            if (segment_is_free(blocked, path[i - 1, 0], path[i - 1, 1], x, y)
+                    and segment_is_free(blocked, x, y, path[i + 1, 0], path[i + 1, 1])):
+                path[i, 0] = x
+                path[i, 1] = y
+                moved = True
+                moves += 1
+        if not moved:
+            break
+    return moves
+
+
+def tighten_polyline(blocked: np.ndarray, path: np.ndarray, *, rounds: int = 30,
+                     pull: float = 0.5) -> np.ndarray:
+    """A free polyline pulled taut: vertex relaxation towards the neighbours' chord, then the
+    shared string pulling, alternately. Every move keeps both legs of the vertex free, and
+    moving a vertex towards the chord of its neighbours never lengthens the path, so a free
+    input stays free and gets no longer. Greedy string pulling alone leaves the zigzags of a
+    route that hugs a rough shore; this removes most of them.
+    """
+    p = np.array(path, dtype=np.float64)
+    if len(p) < 3:
+        return p
+    for _ in range(3):
+        moved = _tighten_polyline(blocked, p, int(rounds), float(pull))
+        p = shortcut(blocked, p)
+        if moved == 0 or len(p) < 3:
+            break
+    return p
+
+
 def round_corners(blocked: np.ndarray, path: np.ndarray, *, fillet: float = 12.0,
                   step: float = 1.0) -> np.ndarray:
     """Replace each corner of a free polyline by a quadratic Bezier fillet that stays free.
@@ -940,15 +985,18 @@ class PathEvaluator:
     def writeback(self, genomes: np.ndarray) -> np.ndarray:
         """Genomes whose waypoints lie on their own decoded polylines (Lamarckian repair).
 
-        Each decoded polyline is sampled at K evenly spaced interior arc lengths; the decoder
-        maps the result back to (nearly) the same free, taut polyline, so what was repaired is
-        inherited.
+        Each decoded polyline (pulled taut first when it is free) is sampled at K evenly spaced
+        interior arc lengths; the decoder maps the result back to (nearly) the same free, taut
+        polyline, so what was repaired is inherited.
         """
         enc = self.encoding
         g = np.asarray(genomes, dtype=np.float64).reshape(-1, enc.dim)
         out = np.empty_like(g)
         frac = np.arange(1, enc.k + 1) / (enc.k + 1)
+        blocked = self.terrain.unsafe_u8
         for i, poly in enumerate(self.polylines(g)):
+            if len(poly) > 2 and first_blocked_segment(blocked, poly) < 0:
+                poly = tighten_polyline(blocked, poly, rounds=10)
             cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
             s = frac * cum[-1]
             pts = np.stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])], 1)
@@ -964,6 +1012,8 @@ class PathEvaluator:
         poly[0] = enc.start
         poly[-1] = enc.goal
         blocked = self.terrain.unsafe_u8
+        if first_blocked_segment(blocked, np.ascontiguousarray(poly)) < 0:
+            poly = tighten_polyline(blocked, poly)
         rounded = round_corners(blocked, poly, fillet=fillet)
         even = resample(rounded, spacing)
         for cand in (even, rounded):
