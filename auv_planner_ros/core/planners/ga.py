@@ -1,11 +1,14 @@
-"""Real-coded genetic algorithm over B-spline control points.
+"""Real-coded genetic algorithm over path waypoints.
 
 Holland, *Adaptation in Natural and Artificial Systems* (1975), in its real-coded form:
 tournament selection (Goldberg & Deb, "A comparative analysis of selection schemes", FOGA 1991),
 simulated binary crossover SBX (Deb & Agrawal, Complex Systems 9, 1995), Gaussian mutation with a
-step that shrinks over the run, and elitism. Candidates, decoding, fitness and repair are the
-shared ones of :mod:`.path_encoding`; offspring pass the repair operator before they are scored
-(Lamarckian: the repaired genome is what is inherited).
+step that shrinks over the run, and elitism -- by default through restricted tournament
+replacement (Harik, "Finding multimodal solutions using restricted tournament selection",
+ICGA 1995), which never loses the best and keeps niches: here, routes through different gaps.
+Candidates, decoding, fitness and repair are the shared ones of :mod:`.path_encoding`;
+offspring pass the repair operator before they are scored (Lamarckian: the repaired genome is
+what is inherited).
 """
 from __future__ import annotations
 
@@ -33,8 +36,14 @@ class GAConfig(MetaheuristicConfig):
                                   low=0.0, high=1.0)
     mutation_sigma_final: float = param(0.004, 'mutation step at the end of the budget',
                                         low=0.0, high=1.0)
-    elite: int = param(2, 'best candidates copied unchanged into the next generation', low=0,
-                       high=1000)
+    elite: int = param(2, 'best candidates copied unchanged into the next generation '
+                       '(generational replacement)', low=0, high=1000)
+    replacement: str = param('crowding', "'crowding' (restricted tournament replacement, "
+                             "Harik 1995: a child replaces its nearest of a few random members "
+                             "if fitter) or 'generational' (children replace all but the "
+                             "elite)", choices=('crowding', 'generational'))
+    crowding_window: int = param(15, 'members a child is compared with (crowding)', low=1,
+                                 high=1000)
 
 
 @dataclass
@@ -100,7 +109,25 @@ class GAPlanner(EncodedPlanner):
         children = children + mutate * rng.normal(0.0, 1.0, children.shape) * (sigma * enc.range)
         children = evaluator.repair(enc.clip(children), cfg.repair_steps)
         child_fit = evaluator.score(children).fitness
-        order = np.argsort(fit, kind='stable')[:n_elite]
-        state.genomes = np.concatenate([pop[order], children])
-        state.fitness = np.concatenate([fit[order], child_fit])
+        if cfg.replacement == 'crowding':
+            self._crowd(state, children, child_fit, enc.range, rng)
+        else:
+            order = np.argsort(fit, kind='stable')[:n_elite]
+            state.genomes = np.concatenate([pop[order], children])
+            state.fitness = np.concatenate([fit[order], child_fit])
         state.offer_best(state.genomes, state.fitness)
+
+    def _crowd(self, state: GAState, children: np.ndarray, child_fit: np.ndarray,
+               scale: np.ndarray, rng: np.random.Generator) -> None:
+        """Restricted tournament replacement: each child meets ``crowding_window`` random
+        members and replaces the one nearest to it (in range-scaled genome space) if it is
+        fitter, so routes through different gaps survive side by side (niches)."""
+        n = len(state.fitness)
+        w = min(self.config.crowding_window, n)
+        pool = rng.integers(0, n, size=(len(children), w))
+        for c, members in enumerate(pool):
+            d = np.abs((state.genomes[members] - children[c]) / scale).sum(axis=1)
+            j = members[int(np.argmin(d))]
+            if child_fit[c] < state.fitness[j]:
+                state.genomes[j] = children[c]
+                state.fitness[j] = child_fit[c]
