@@ -176,3 +176,21 @@ def test_st_transformer_falls_back_to_the_goal_direction():
     assert res.success and res.info['fallbacks'] > 0
     np.testing.assert_array_equal(res.path[-1], (37.0, 20.0))
     assert res.info['fallbacks'] <= res.info['steps']
+
+
+def test_trained_hybrid_on_a_procedural_seabed():
+    """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
+    five scaled scenarios: every one reached, exactly, without a collision."""
+    from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
+    from auv_planner_ros.core.seabed import generate_seabed
+
+    terrain = generate_seabed(192, 3)
+    planner = make_planner('hybrid_apf_st', nav_cells=64)
+    for sc in SCENARIOS.values():
+        s = scaled_scenario(sc, terrain.shape)
+        res = planner.plan(terrain, s.start, s.goal)
+        m = evaluate_path(terrain, res.path, s.goal, start=s.start)
+        assert res.success and m.success, (sc.name, res.info)
+        assert m.collision_rate == 0.0
+        np.testing.assert_array_equal(res.path[-1], s.goal)
+        assert m.length < 1.5 * grid_path(terrain, s.start, s.goal).cost
