@@ -1169,8 +1169,9 @@ class MetaheuristicConfig:
     inflate: float = param(0.0, 'while searching, cells this close to unsafe ground count as '
                            'collisions (narrow pinches look closed); 0 = the true mask only',
                            low=0.0, high=50.0)
-    endpoint_radius: float = param(40.0, 'no inflation within this distance of start and goal '
-                                   '(their approach channels stay open)', low=0.0)
+    endpoint_radius: float = param(40.0, 'within this distance of start and goal the search '
+                                   'keeps narrow approach channels open (no inflation; split '
+                                   'points may use any safe cell)', low=0.0)
     proximity_weight: float = param(1.0, 'fitness weight of the clearance deficit', low=0.0)
     turning_weight: float = param(2.0, 'fitness weight of the control polygon turning (cells '
                                   'per radian)', low=0.0)
@@ -1191,8 +1192,9 @@ class MetaheuristicConfig:
     unblock_rounds: int = param(12, 'waypoint decoder: rounds of the final local search that '
                                 'moves waypoints near a remaining collision', low=0)
     unblock_batch: int = param(16, 'random candidates per unblocking round', low=1)
-    unblock_radii: list = param([12.0, 24.0, 48.0, 96.0], 'ring radii (cells) of the unblocking '
-                                'candidates around the waypoint nearest a collision')
+    unblock_ring: float = param(96.0, 'largest ring radius (cells) of the unblocking '
+                                'candidates around the waypoint nearest a collision; rings at '
+                                '1/8, 1/4, 1/2 and 1 of it', low=1.0)
     unblock_sigma: float = param(12.0, 'first unblocking step (cells); it doubles each round, '
                                  'cycling over four sizes', low=0.1)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
@@ -1281,7 +1283,7 @@ class EncodedPlanner(BasePlanner):
         """Local search on the waypoints next to the best path's remaining collisions.
 
         Each round takes the waypoint nearest to a collision and tries it on rings of
-        ``unblock_radii`` (16 directions each) around its place, and in a batch of random
+        ``unblock_ring`` (16 directions each) around its place, and in a batch of random
         moves of it and its neighbours; the best candidate is kept when it scores better, else
         the next nearest waypoint is tried (three at most). It stops once the path is
         collision-free, when a round brings nothing, or at the deadline.
@@ -1289,8 +1291,8 @@ class EncodedPlanner(BasePlanner):
         cfg = self.config
         enc = ev.encoding
         ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
-        ring = np.concatenate([r * np.stack([np.cos(ang), np.sin(ang)], 1)
-                               for r in cfg.unblock_radii])
+        ring = np.concatenate([cfg.unblock_ring * f * np.stack([np.cos(ang), np.sin(ang)], 1)
+                               for f in (0.125, 0.25, 0.5, 1.0)])
         for rnd in range(cfg.unblock_rounds):
             if time.perf_counter() > deadline:
                 break
