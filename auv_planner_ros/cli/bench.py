@@ -26,7 +26,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         'bench', help='benchmark planners x scenarios x seeds; tables and figures vs the paper',
         description='Run planners x scenarios x seeds on one terrain and write results.csv, '
-                    'results.json, paths.npz, report.md (the paper\'s Tables 1 and 2 with its '
+                    "results.json, paths.npz, report.md (the paper's Tables 1 and 2 with its "
                     'values beside ours) and figures/ into --out.')
     p.add_argument('--planners', default='all',
                    help='"all" (the 13, default) or a comma list of registry names')

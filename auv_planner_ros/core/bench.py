@@ -385,8 +385,8 @@ def machine_info() -> dict[str, Any]:
         'ram_gb': round(ram_gb, 1),
         'os': f'{platform.system()} {platform.release()}',
         'python': platform.python_version(),
-        'versions': {d: _version(d) for d in ('auv_planner_ros', 'numpy', 'scipy', 'numba',
-                                               'torch', 'matplotlib')},
+        'versions': {d: _version(d) for d in (
+            'auv_planner_ros', 'numpy', 'scipy', 'numba', 'torch', 'matplotlib')},
     }
 
 

@@ -248,7 +248,7 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
     all_five = scen == list(SCENARIOS)
     m = meta.get('machine', {})
     L: list[str] = []
-    L.append('# Benchmark: the paper\'s Tables 1 and 2, re-measured')
+    L.append("# Benchmark: the paper's Tables 1 and 2, re-measured")
     L.append('')
     shape = meta.get('shape', ['?', '?'])
     L.append(f'Terrain `{meta.get("terrain", "?")}` ({shape[1]} x {shape[0]} cells, '
@@ -265,10 +265,10 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
             f'`{p}` ' + ', '.join(f'{k}={v!r}' for k, v in kv.items())
             for p, kv in meta['planner_params'].items() if kv) + '.')
         L.append('')
-    L.append('The paper\'s terrain is not published, nor its machine or implementation: the '
-             'scenarios\' start and goal points (and so their straight-line bounds) are the '
+    L.append("The paper's terrain is not published, nor its machine or implementation: the "
+             "scenarios' start and goal points (and so their straight-line bounds) are the "
              'same, but lengths, collisions and times are measured on a different map and '
-             'computer, so the paper\'s column is context, not a like-for-like baseline.')
+             "computer, so the paper's column is context, not a like-for-like baseline.")
     L.append('')
 
     # ---- Table 1
@@ -301,7 +301,7 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
              for p, c in table1_rows(results) if math.isfinite(_paper_table1(paper, p, 'time_s'))]
     if beats:
         slower = [_name(p) for p, b in beats if not b]
-        L.append(f'Time: ours is below the paper\'s for {sum(b for _, b in beats)} of '
+        L.append(f"Time: ours is below the paper's for {sum(b for _, b in beats)} of "
                  f'{len(beats)} planners' + (f' (not for {", ".join(slower)})' if slower else '')
                  + '. Collision-free (rate 0 on every run): '
                  + (', '.join(_name(p) for p, c in table1_rows(results)
@@ -313,8 +313,8 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
     L.append('')
     L.append('### Table 1, continued: what the paper did not report')
     L.append('')
-    L.append('Optimality = length / the scenario\'s shortest safe length: *octile* is A*\'s '
-             'optimum on the 8-connected grid, *any-angle* is Theta*\'s length (the tighter '
+    L.append("Optimality = length / the scenario's shortest safe length: *octile* is A*'s "
+             "optimum on the 8-connected grid, *any-angle* is Theta*'s length (the tighter "
              'practical bound). Turning = total heading change (rad) after resampling at 1 '
              'cell, independent of how densely a path is sampled (the smoothness column is '
              'not). Warm-up = first construction + plan in a fresh process, excluded from '
@@ -411,8 +411,8 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
     L.append('## Lower bounds')
     L.append('')
     L.append('Per scenario as run here: the straight line (no path that reaches the goal is '
-             'shorter, up to the goal tolerance), A*\'s octile optimum (the shortest safe '
-             '8-connected path) and Theta*\'s any-angle length (shortest safe path found with '
+             "shorter, up to the goal tolerance), A*'s octile optimum (the shortest safe "
+             "8-connected path) and Theta*'s any-angle length (shortest safe path found with "
              'any-angle moves; the true any-angle optimum lies between it and the straight '
              'line).')
     L.append('')
@@ -420,8 +420,8 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
             'Octile / Euclidean']
     body = []
     for sc in results.scenarios:
-        ref = results.references.get(sc.name) or ReferenceLengths(sc.name, sc.euclid,
-                                                                   math.nan, math.nan)
+        ref = results.references.get(sc.name) or ReferenceLengths(
+            sc.name, sc.euclid, math.nan, math.nan)
         body.append([sc.name, _pt(sc.start), _pt(sc.goal), _f_len(ref.euclid),
                      _f_len(ref.octile), _f_len(ref.any_angle),
                      _f_num(ref.octile / ref.euclid if ref.euclid else math.nan)])
@@ -490,7 +490,7 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
     L.append('')
     L.append('- Each planner x scenario is planned once per seed 0..N-1: stochastic planners '
              'draw a new run per seed, deterministic ones repeat the same plan (timing '
-             'repeats). A cell\'s time is the median of its runs; Table 1 averages the cells.')
+             "repeats). A cell's time is the median of its runs; Table 1 averages the cells.")
     L.append('- Length, smoothness, turning and optimality average the successful runs; '
              'collision rate averages all runs; minimum clearance is the worst run.')
     L.append('- Metrics are `core.metrics.evaluate_path` (definitions in the README); '
@@ -662,4 +662,3 @@ def load_terrain_of(out_dir: Path | str, results: BenchResults) -> Terrain:
                            resolution=float(z['resolution']), origin=tuple(z['origin']))
     from .bench import build_terrain
     return build_terrain(str(results.meta.get('terrain', 'seabed')))
-
