@@ -230,13 +230,8 @@ def demo_page() -> str:
         param_table(param_specs(DemoConfig)), ''])
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog='gen_docs', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--root', default='.', help='package root (holds config/ and msg_docs/)')
-    a = ap.parse_args(argv)
-    root = Path(a.root)
-    (root / 'config').mkdir(exist_ok=True)
-    (root / 'msg_docs').mkdir(exist_ok=True)
+def render_all(root: Path) -> dict[Path, str]:
+    """Every generated file under ``root`` and its text."""
     files: dict[Path, str] = {}
     files[root / 'config' / 'hybrid_planner.yaml'] = planner_yaml('hybrid_planner',
                                                                   'hybrid_apf_st')
@@ -262,8 +257,28 @@ def main(argv: list[str] | None = None) -> int:
         [(f'{n}_planner', n) for n in BASELINES])
     files[root / 'msg_docs' / 'map_publisher.md'] = map_publisher_page()
     files[root / 'msg_docs' / 'demo.md'] = demo_page()
+    return {p: t if t.endswith('\n') else t + '\n' for p, t in files.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='gen_docs', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--root', default='.', help='package root (holds config/ and msg_docs/)')
+    ap.add_argument('--check', action='store_true',
+                    help='write nothing; exit 1 naming every file that is out of date')
+    a = ap.parse_args(argv)
+    root = Path(a.root)
+    files = render_all(root)
+    if a.check:
+        stale = [p for p, t in files.items()
+                 if not p.is_file() or p.read_text(encoding='utf-8') != t]
+        for p in stale:
+            print(f'out of date: {p} (run python -m auv_planner_ros.ros.gen_docs)',
+                  file=sys.stderr)
+        return 1 if stale else 0
+    (root / 'config').mkdir(exist_ok=True)
+    (root / 'msg_docs').mkdir(exist_ok=True)
     for path, text in files.items():
-        path.write_text(text if text.endswith('\n') else text + '\n', encoding='utf-8')
+        path.write_text(text, encoding='utf-8')
         print(path)
     return 0
 
