@@ -11,7 +11,7 @@ from auv_planner_ros.core.geometry import first_blocked_segment
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.path_encoding import (
-    PathEncoding, PathEvaluator, bspline_basis, initial_population, round_corners,
+    PathEncoding, PathEvaluator, bspline_basis, densify, initial_population, round_corners,
     tighten_polyline)
 from auv_planner_ros.core.terrain import Terrain
 
@@ -130,6 +130,15 @@ def test_round_corners_keeps_a_free_path_free_and_smooth():
     assert first_blocked_segment(t.unsafe_u8, out) < 0
     assert np.array_equal(out[0], poly[0]) and np.array_equal(out[-1], poly[-1])
     assert evaluate_path(t, out, poly[-1]).max_turn < evaluate_path(t, poly, poly[-1]).max_turn
+
+
+def test_densify_keeps_vertices_and_bounds_segments():
+    poly = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 7.5], [3.0, 3.0]])
+    out = densify(poly, 1.0)
+    assert all(any(np.allclose(v, q) for q in out) for v in poly)
+    assert np.hypot(*np.diff(out, axis=0).T).max() <= 1.0 + 1e-12
+    assert evaluate_path(disc_terrain(), out, poly[-1]).length == pytest.approx(
+        evaluate_path(disc_terrain(), poly, poly[-1]).length)
 
 
 def test_tighten_polyline_shortens_and_stays_free():

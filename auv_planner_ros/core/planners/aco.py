@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from .base import BasePlanner, failure
-from .path_encoding import round_corners, tighten_polyline
+from .path_encoding import densify, round_corners, tighten_polyline
 from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
@@ -309,7 +309,7 @@ class ACOPlanner(BasePlanner):
         taut = tighten_polyline(blocked, shortcut(blocked, route))
         rounded = round_corners(blocked, taut, fillet=cfg.fillet)
         path = taut
-        for cand in (resample(rounded, cfg.output_spacing), rounded):
+        for cand in (resample(rounded, cfg.output_spacing), densify(rounded, cfg.output_spacing)):
             cand[0] = start
             cand[-1] = goal
             if first_blocked_segment(blocked, np.ascontiguousarray(cand)) < 0:

@@ -76,7 +76,7 @@ from ..terrain import Terrain
 
 __all__ = ['spline_degree', 'clamped_knots', 'bspline_basis', 'compact_basis', 'PathEncoding',
            'BatchScore', 'PathEvaluator', 'score_polylines', 'snap_fields', 'round_corners',
-           'tighten_polyline',
+           'tighten_polyline', 'densify',
            'straight_line_crossings', 'adaptive_control_points', 'initial_population',
            'MetaheuristicConfig', 'SearchState', 'EncodedPlanner', 'DECODERS']
 
@@ -785,6 +785,22 @@ def tighten_polyline(blocked: np.ndarray, path: np.ndarray, *, rounds: int = 30,
     return p
 
 
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """The polyline with points inserted so that no segment is longer than ``step``.
+
+    Unlike arc-length resampling it keeps every vertex, so each new segment is a piece of an old
+    one: a free polyline stays free.
+    """
+    p = np.asarray(path, dtype=np.float64)
+    if len(p) < 2:
+        return p.copy()
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    n = np.maximum(1, np.ceil(seg / step - 1e-9).astype(np.intp))
+    parts = [p[i] + (p[i + 1] - p[i]) * (np.arange(n[i])[:, None] / n[i])
+             for i in range(len(p) - 1)]
+    return np.vstack(parts + [p[-1:]])
+
+
 def round_corners(blocked: np.ndarray, path: np.ndarray, *, fillet: float = 12.0,
                   step: float = 1.0) -> np.ndarray:
     """Replace each corner of a free polyline by a quadratic Bezier fillet that stays free.
@@ -1016,7 +1032,7 @@ class PathEvaluator:
             poly = tighten_polyline(blocked, poly)
         rounded = round_corners(blocked, poly, fillet=fillet)
         even = resample(rounded, spacing)
-        for cand in (even, rounded):
+        for cand in (even, densify(rounded, spacing)):
             cand[0] = enc.start
             cand[-1] = enc.goal
             if first_blocked_segment(blocked, np.ascontiguousarray(cand)) < 0:
