@@ -27,7 +27,29 @@ import numpy as np
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor', 'norm2']
+__all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor', 'norm2',
+           'MOVE_DX', 'MOVE_DY', 'move_target']
+
+# Move k: (dx, dy); 0-3 straight, 4-7 diagonal (the reference implementation's order).
+MOVE_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
+MOVE_DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def move_target(b, h, w, ux, uy, k):
+    """Flat index of the cell that move ``k`` reaches from cell (ux, uy), or -1 when the move
+    leaves the grid, enters a blocked cell or cuts a blocked corner (a diagonal move needs both
+    orthogonal neighbours free: the MovingAI rule). ``b``: flat uint8 blocked mask."""
+    vx = ux + MOVE_DX[k]
+    vy = uy + MOVE_DY[k]
+    if vx < 0 or vy < 0 or vx >= w or vy >= h:
+        return -1
+    v = vy * w + vx
+    if b[v] != 0:
+        return -1
+    if k >= 4 and (b[uy * w + vx] != 0 or b[vy * w + ux] != 0):
+        return -1
+    return v
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from typing import ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, prepare_grid, SearchGrid
+from ._grid import GridOptions, move_target, MOVE_DX, MOVE_DY, prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, check_endpoints, failure
 from ..terrain import Terrain
@@ -34,9 +34,8 @@ __all__ = ['AStarPlanner', 'DijkstraPlanner', 'GridSearchResult', 'grid_path',
            'distance_field', 'octile_distance']
 
 _SQRT2 = math.sqrt(2.0)
-# Move k: (dx, dy); 0-3 straight, 4-7 diagonal (the reference implementation's order).
-_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
-_DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
+_DX = MOVE_DX
+_DY = MOVE_DY
 
 
 def octile_distance(a: Sequence[float], b: Sequence[float]) -> float:
@@ -73,19 +72,12 @@ def _expand(b, z, risk_weight, w, h, target, use_heuristic, g, came, closed, key
         ux = u - uy * w
         gu = g[u]
         for k in range(8):
+            v = move_target(b, h, w, ux, uy, k)
+            if v < 0 or closed[v] != 0:
+                continue
             vx = ux + _DX[k]
             vy = uy + _DY[k]
-            if vx < 0 or vy < 0 or vx >= w or vy >= h:
-                continue
-            v = vy * w + vx
-            if b[v] != 0 or closed[v] != 0:
-                continue
-            if k >= 4:
-                if b[uy * w + vx] != 0 or b[vy * w + ux] != 0:
-                    continue
-                cost = _SQRT2
-            else:
-                cost = 1.0
+            cost = _SQRT2 if k >= 4 else 1.0
             if risk_weight > 0.0:
                 cost *= 1.0 + risk_weight * 0.5 * (z[u] + z[v])
             gv = gu + cost

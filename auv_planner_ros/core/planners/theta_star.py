@@ -27,7 +27,8 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
+from ._grid import GridOptions, move_target, MOVE_DX, MOVE_DY, norm2, prepare_grid, \
+    segment_risk_factor
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
 from ..geometry import first_blocked_segment, segment_is_free, shortcut
@@ -36,8 +37,8 @@ from ..terrain import Terrain
 __all__ = ['ThetaStarPlanner', 'line_of_sight', 'free_radius']
 
 _SQRT2 = math.sqrt(2.0)
-_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
-_DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
+_DX = MOVE_DX
+_DY = MOVE_DY
 
 
 @njit(cache=True, nogil=True)
@@ -149,15 +150,11 @@ def _expand(blocked, radius, elevation, risk_weight, source, target, g, parent, 
                 best = np.inf
                 best_v = -1
                 for k in range(8):
+                    v = move_target(b, h, w, ux, uy, k)
+                    if v < 0 or closed[v] == 0:
+                        continue
                     vx = ux + _DX[k]
                     vy = uy + _DY[k]
-                    if vx < 0 or vy < 0 or vx >= w or vy >= h:
-                        continue
-                    v = vy * w + vx
-                    if closed[v] == 0:
-                        continue
-                    if k >= 4 and (b[uy * w + vx] != 0 or b[vy * w + ux] != 0):
-                        continue
                     c = g[v] + _cost(elevation, risk_weight, vx, vy, ux, uy)
                     if c < best:
                         best = c
@@ -173,15 +170,11 @@ def _expand(blocked, radius, elevation, risk_weight, source, target, g, parent, 
         px = p - py * w
         gp = g[p]
         for k in range(8):
+            v = move_target(b, h, w, ux, uy, k)
+            if v < 0 or closed[v] != 0:
+                continue
             vx = ux + _DX[k]
             vy = uy + _DY[k]
-            if vx < 0 or vy < 0 or vx >= w or vy >= h:
-                continue
-            v = vy * w + vx
-            if b[v] != 0 or closed[v] != 0:
-                continue
-            if k >= 4 and (b[uy * w + vx] != 0 or b[vy * w + ux] != 0):
-                continue
             gv = gp + _cost(elevation, risk_weight, px, py, vx, vy)
             if gv < g[v]:
                 g[v] = gv
