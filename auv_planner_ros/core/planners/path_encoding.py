@@ -1298,11 +1298,12 @@ class EncodedPlanner(BasePlanner):
                  rng: np.random.Generator, deadline: float) -> tuple[np.ndarray, float]:
         """Local search on the waypoints next to the best path's remaining collisions.
 
-        Each round takes the waypoint nearest to a collision and tries it on rings of
-        ``unblock_ring`` (16 directions each) around its place, and in a batch of random
-        moves of it and its neighbours; the best candidate is kept when it scores better, else
-        the next nearest waypoint is tried (three at most). It stops once the path is
-        collision-free, when a round brings nothing, or at the deadline.
+        Each round takes the waypoint nearest to a collision and tries it, and it with either
+        neighbour, shifted along rings up to ``unblock_ring`` (16 directions each), and a
+        batch of random moves of it and its neighbours; the best candidate is kept when it
+        scores better, else the next nearest waypoint is tried (three at most). It stops once
+        the path is collision-free, when a round brings nothing, or at the deadline. It runs
+        on the best at the end of the coarse stage and once more at the end.
         """
         cfg = self.config
         enc = ev.encoding
@@ -1321,12 +1322,16 @@ class EncodedPlanner(BasePlanner):
             dist = np.hypot(*(pts[:, None] - bad[None]).transpose(2, 0, 1)).min(axis=1)
             improved = False
             for j in np.argsort(dist, kind='stable')[:3]:
-                cand = np.repeat(pts[None], len(ring) + cfg.unblock_batch, axis=0)
-                cand[:len(ring), j] += ring
+                nr = len(ring)
+                cand = np.repeat(pts[None], 3 * nr + cfg.unblock_batch, axis=0)
+                cand[:nr, j] += ring                      # the waypoint alone
+                cand[nr:2 * nr, j] += ring                # with its neighbours: a shifted pair
+                cand[nr:2 * nr, max(j - 1, 0)] += ring
+                cand[2 * nr:3 * nr, j] += ring
+                cand[2 * nr:3 * nr, min(j + 1, enc.k - 1)] += ring
                 lo, hi = max(j - 1, 0), min(j + 2, enc.k)
                 sigma = cfg.unblock_sigma * (2.0 ** (rnd % 4))
-                cand[len(ring):, lo:hi] += rng.normal(0.0, sigma,
-                                                      (cfg.unblock_batch, hi - lo, 2))
+                cand[3 * nr:, lo:hi] += rng.normal(0.0, sigma, (cfg.unblock_batch, hi - lo, 2))
                 g = enc.clip(enc.from_points(cand))
                 f = ev.score(g).fitness
                 i = int(np.argmin(f))
@@ -1391,6 +1396,11 @@ class EncodedPlanner(BasePlanner):
         done = 0
         for stage, (k, budget) in enumerate(zip(schedule, budgets)):
             if stage > 0:
+                if cfg.decoder == 'waypoints' and state.best_fitness >= ev.penalty:
+                    # Start the fine stage from a collision-free route if one is near.
+                    g, f = self._unblock(state.best_genome, float(state.best_fitness), ev, rng,
+                                         deadline)
+                    state.offer_best(g[None], np.array([f]))
                 # Keep the coarse stage's best: re-encoding may lose a little of it.
                 kept = (float(state.best_fitness), enc, state.best_genome.copy())
                 new_enc = PathEncoding(start, goal, k, terrain.shape,
