@@ -24,7 +24,7 @@ from ..terrain import Terrain
 
 __all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
            'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',
-           'make_predictor']
+           'make_predictor', 'predictor_for']
 
 FORMAT = 'auv_planner_ros.st_transformer/1'
 DATA_DIR = Path(__file__).resolve().parents[2] / 'data'
@@ -107,6 +107,12 @@ class Predictor:
 
 
 _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
+
+
+def predictor_for(config: Any) -> 'Predictor':
+    """The predictor a planner config names (its ``weights``, ``untrained``, ``untrained_seed``)."""
+    return make_predictor(weights=config.weights, untrained=config.untrained,
+                          untrained_seed=config.untrained_seed)
 
 
 def make_predictor(*, weights: str = '', untrained: bool = False,

@@ -81,10 +81,10 @@ import numpy as np
 from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
 from .base import StepOutcome, StepperPlanner, StepStatus
 from .grid_search import distance_field
-from .st_transformer import prediction_ok, TrajectoryWindow
+from .st_transformer import ModelStepperPlanner, prediction_ok, TrajectoryWindow
 from ..errors import ParameterError
 from ..geometry import segment_is_free
-from ..learning.weights import make_predictor, Predictor
+from ..learning.weights import Predictor, predictor_for
 from ..params import param
 from ..terrain import Terrain
 
@@ -527,8 +527,7 @@ class HybridStepper:
     def __init__(self, config: HybridConfig | None = None,
                  predictor: Predictor | None = None) -> None:
         self.config = cfg = config if config is not None else HybridConfig()
-        self.predictor = predictor if predictor is not None else make_predictor(
-            weights=cfg.weights, untrained=cfg.untrained, untrained_seed=cfg.untrained_seed)
+        self.predictor = predictor if predictor is not None else predictor_for(cfg)
         self.step_size = float(cfg.eta)
         self._window = TrajectoryWindow(self.predictor.cfg.window)
         self._stag = StagnationDetector(cfg.stagnation_window, cfg.stagnation_var)
@@ -804,17 +803,9 @@ class HybridStepper:
         return out
 
 
-class HybridAPFSTPlanner(StepperPlanner):
+class HybridAPFSTPlanner(ModelStepperPlanner):
     """``hybrid_apf_st``: a rollout of :class:`HybridStepper`."""
 
     name = 'hybrid_apf_st'
     Config = HybridConfig
-
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        cfg = self.config
-        self._predictor = make_predictor(weights=cfg.weights, untrained=cfg.untrained,
-                                         untrained_seed=cfg.untrained_seed)
-
-    def make_stepper(self) -> HybridStepper:
-        return HybridStepper(self.config, self._predictor)
+    stepper_type = HybridStepper

@@ -26,18 +26,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
 from .base import StepOutcome, StepperPlanner, StepStatus
 from ..geometry import segment_is_free
-from ..learning.weights import make_predictor, Predictor
+from ..learning.weights import Predictor, predictor_for
 from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['STTransformerConfig', 'STTransformerStepper', 'STTransformerPlanner',
-           'TrajectoryWindow']
+           'TrajectoryWindow', 'ModelStepperPlanner']
 
 
 @dataclass(frozen=True)
@@ -115,8 +115,7 @@ class STTransformerStepper:
     def __init__(self, config: STTransformerConfig | None = None,
                  predictor: Predictor | None = None) -> None:
         self.config = cfg = config if config is not None else STTransformerConfig()
-        self.predictor = predictor if predictor is not None else make_predictor(
-            weights=cfg.weights, untrained=cfg.untrained, untrained_seed=cfg.untrained_seed)
+        self.predictor = predictor if predictor is not None else predictor_for(cfg)
         self.step_size = float(cfg.eta)
         self._window = TrajectoryWindow(self.predictor.cfg.window)
         self._terrain: Terrain | None = None
@@ -214,18 +213,23 @@ class STTransformerStepper:
                 'fallback_rate': self._fallbacks / self._steps if self._steps else 0.0}
 
 
-class STTransformerPlanner(StepperPlanner):
+class ModelStepperPlanner(StepperPlanner):
+    """A reactive planner whose stepper consults the ST-Transformer: the model is loaded once
+    per planner (not per ``plan()``), and a missing weights file fails here, clearly."""
+
+    stepper_type: ClassVar[type]
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._predictor = predictor_for(self.config)
+
+    def make_stepper(self) -> Any:
+        return self.stepper_type(self.config, self._predictor)
+
+
+class STTransformerPlanner(ModelStepperPlanner):
     """``st_transformer``: a rollout of :class:`STTransformerStepper` (no safety shield)."""
 
     name = 'st_transformer'
     Config = STTransformerConfig
-
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        cfg = self.config
-        # Load once per planner (not per plan()); a missing weights file fails here, clearly.
-        self._predictor = make_predictor(weights=cfg.weights, untrained=cfg.untrained,
-                                         untrained_seed=cfg.untrained_seed)
-
-    def make_stepper(self) -> STTransformerStepper:
-        return STTransformerStepper(self.config, self._predictor)
+    stepper_type = STTransformerStepper
