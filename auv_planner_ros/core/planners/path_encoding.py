@@ -68,6 +68,7 @@ from scipy import ndimage
 from scipy.interpolate import BSpline
 
 from .base import BasePlanner
+from ..errors import ParameterError
 from ..geometry import (_shortcut, first_blocked_segment, resample, segment_is_free,
                         shortcut)
 from ..metrics import COLLISION_STEP
@@ -1189,21 +1190,25 @@ class MetaheuristicConfig:
                                    'keeps narrow approach channels open (no inflation; split '
                                    'points may use any safe cell)', low=0.0)
     proximity_weight: float = param(1.0, 'fitness weight of the clearance deficit', low=0.0)
-    turning_weight: float = param(2.0, 'fitness weight of the control polygon turning (cells '
-                                  'per radian)', low=0.0)
-    eval_spacing: float = param(1.0, 'curve sample spacing (cells) while scoring', low=0.05,
-                                high=10.0)
-    repair_steps: int = param(1, 'repair passes applied to each new candidate', low=0,
-                              high=50)
-    repair_gain: float = param(1.5, 'repair step amplification', low=0.0, high=10.0)
-    repair_spacing: float = param(2.0, 'curve sample spacing (cells) while repairing',
-                                  low=0.1, high=20.0)
+    turning_weight: float = param(2.0, 'fitness weight of turning (cells per radian): of the '
+                                  'decoded polyline, or of the spline control polygon',
+                                  low=0.0)
+    eval_spacing: float = param(1.0, 'spline decoder: curve sample spacing (cells) while '
+                                'scoring', low=0.05, high=10.0)
+    repair_steps: int = param(1, 'spline decoder: repair passes applied to each new '
+                              'candidate', low=0, high=50)
+    repair_gain: float = param(1.5, 'spline decoder: repair step amplification', low=0.0,
+                               high=10.0)
+    repair_spacing: float = param(2.0, 'spline decoder: curve sample spacing (cells) while '
+                                  'repairing', low=0.1, high=20.0)
     local_every: int = param(5, 'memetic step every this many iterations (0 = never)', low=0)
-    local_count: int = param(3, 'best candidates tightened by each memetic step', low=1)
-    local_steps: int = param(8, 'shrink-and-repair rounds of one memetic step', low=1)
-    local_shrink: float = param(0.3, 'Laplacian shrink of one tightening round', low=0.0,
-                                high=1.0)
-    polish_rounds: int = param(30, 'final tightening rounds on the best candidate, each kept '
+    local_count: int = param(3, 'best candidates improved by each memetic step (waypoint '
+                             'decoder: write-back of the taut decoded path)', low=1)
+    local_steps: int = param(8, 'spline decoder: shrink-and-repair rounds of one memetic '
+                             'step', low=1)
+    local_shrink: float = param(0.3, 'spline decoder: Laplacian shrink of one tightening '
+                                'round', low=0.0, high=1.0)
+    polish_rounds: int = param(30, 'final memetic rounds on the best candidate, each kept '
                                'only if it improves the fitness', low=0)
     unblock_rounds: int = param(12, 'waypoint decoder: rounds of the final local search that '
                                 'moves waypoints near a remaining collision', low=0)
@@ -1217,7 +1222,6 @@ class MetaheuristicConfig:
                                   low=0.05, high=10.0)
 
     def check(self) -> None:
-        from ..errors import ParameterError
         if self.min_control_points > self.max_control_points:
             raise ParameterError('min_control_points must not exceed max_control_points')
         if self.inflate >= self.clearance_margin and self.inflate > 0:
