@@ -1347,12 +1347,14 @@ class EncodedPlanner(BasePlanner):
                 break
         return genome, fitness
 
-    def _polish(self, genome: np.ndarray, fitness: float,
-                ev: PathEvaluator) -> tuple[np.ndarray, float, int]:
+    def _polish(self, genome: np.ndarray, fitness: float, ev: PathEvaluator,
+                deadline: float) -> tuple[np.ndarray, float, int]:
         cfg = self.config
         rounds = 0
         shrink = cfg.local_shrink
         for _ in range(cfg.polish_rounds):
+            if time.perf_counter() > deadline:
+                break
             g = ev.tighten(genome[None], cfg.local_steps, shrink)
             f = float(ev.score(g).fitness[0])
             if f < fitness - 1e-9:
@@ -1442,7 +1444,7 @@ class EncodedPlanner(BasePlanner):
         best, best_f = state.best_genome, float(state.best_fitness)
         if cfg.decoder == 'waypoints' and best_f >= ev.penalty:
             best, best_f = self._unblock(best, best_f, ev, rng, hard)
-        best, best_f, polished = self._polish(best, best_f, ev)
+        best, best_f, polished = self._polish(best, best_f, ev, hard)
         if kept is not None and kept[0] < best_f:
             best_f, enc, best = kept
             ev.set_encoding(enc)
