@@ -728,14 +728,17 @@ _SNAP_CACHE: 'weakref.WeakKeyDictionary[Terrain, dict]' = weakref.WeakKeyDiction
 
 
 def snap_fields(terrain: Terrain, clearance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(clear_ok, rows, cols): cells with clearance >= ``clearance``, and for every cell the
-    nearest such cell (an EDT feature transform), cached per terrain."""
+    """(clear_ok, rows, cols): cells with clearance >= ``clearance`` (every safe cell when fewer
+    than a quarter of them have it), and for every cell the nearest such cell (an EDT feature
+    transform), cached per terrain."""
     per = _SNAP_CACHE.setdefault(terrain, {})
     hit = per.get(clearance)
     if hit is None:
         ok = terrain.clearance >= clearance
-        if not ok.any():
-            ok = ~terrain.unsafe
+        safe = ~terrain.unsafe
+        if np.count_nonzero(ok) < 0.25 * np.count_nonzero(safe):
+            # Clutter without open water (e.g. random obstacles): any safe cell will do.
+            ok = safe
         _, idx = ndimage.distance_transform_edt(~ok, return_distances=True, return_indices=True)
         hit = (np.ascontiguousarray(ok), np.ascontiguousarray(idx[0], dtype=np.int32),
                np.ascontiguousarray(idx[1], dtype=np.int32))
