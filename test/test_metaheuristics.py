@@ -11,7 +11,7 @@ from auv_planner_ros.core.geometry import first_blocked_segment
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.path_encoding import (
-    PathEncoding, PathEvaluator, bspline_basis, densify, initial_population, round_corners,
+    bspline_basis, densify, initial_population, PathEncoding, PathEvaluator, round_corners,
     tighten_polyline)
 from auv_planner_ros.core.terrain import Terrain
 

@@ -27,8 +27,8 @@ import time
 from typing import Any, ClassVar
 import weakref
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 from .base import BasePlanner, failure
 from .path_encoding import densify, round_corners, tighten_polyline
@@ -57,7 +57,7 @@ class ACOConfig:
                                  low=1.0)
     alpha: float = param(1.0, 'pheromone exponent', low=0.0, high=10.0)
     beta: float = param(0.7, 'heuristic weight: a move is favoured by exp(beta * its '
-                                 'progress towards the goal in lattice steps)', low=0.0, high=20.0)
+                        'progress towards the goal in lattice steps)', low=0.0, high=20.0)
     rho: float = param(0.2, 'evaporation rate per iteration', low=0.0, high=1.0)
     q: float = param(100.0, 'deposit scale: an ant deposits q / length', low=0.0)
     tau_ratio: float = param(50.0, 'tau_max / tau_min (MAX-MIN bounds)', low=1.0)

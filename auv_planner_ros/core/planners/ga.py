@@ -38,10 +38,10 @@ class GAConfig(MetaheuristicConfig):
                                         low=0.0, high=1.0)
     elite: int = param(2, 'best candidates copied unchanged into the next generation '
                        '(generational replacement)', low=0, high=1000)
-    replacement: str = param('crowding', "'crowding' (restricted tournament replacement, "
-                             "Harik 1995: a child replaces its nearest of a few random members "
-                             "if fitter) or 'generational' (children replace all but the "
-                             "elite)", choices=('crowding', 'generational'))
+    replacement: str = param('crowding', 'crowding (restricted tournament replacement, Harik '
+                             '1995: a child replaces the nearest of a few random members if '
+                             'fitter) or generational (children replace all but the elite)',
+                             choices=('crowding', 'generational'))
     crowding_window: int = param(15, 'members a child is compared with (crowding)', low=1,
                                  high=1000)
 

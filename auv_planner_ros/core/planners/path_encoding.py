@@ -62,8 +62,8 @@ import time
 from typing import Any, ClassVar
 import weakref
 
-import numpy as np
 from numba import njit
+import numpy as np
 from scipy import ndimage
 from scipy.interpolate import BSpline
 
@@ -1070,7 +1070,6 @@ class PathEvaluator:
                       int(steps), enc.grid_max[0], enc.grid_max[1])
         return enc.clip(enc.from_points(ctrl[:, 1:-1]))
 
-
     def tighten(self, genomes: np.ndarray, steps: int, shrink: float = 0.3) -> np.ndarray:
         """Local improvement: ``steps`` rounds of shrink-then-repair (an elastic band).
 
@@ -1177,9 +1176,9 @@ class MetaheuristicConfig:
                                   'distance', low=0.01, high=5.0)
     clearance_margin: float = param(3.0, 'clearance (cells) below which the path pays a '
                                     'deficit and repair pushes it out', low=0.0, high=100.0)
-    decoder: str = param('waypoints', "genome to path: 'waypoints' (polyline through the "
-                         "points, blocked legs split at snapped midpoints, string-pulled, "
-                         "corners rounded) or 'spline' (clamped cubic B-spline)",
+    decoder: str = param('waypoints', 'genome to path: waypoints (polyline through the '
+                         'points, blocked legs split at snapped midpoints, string-pulled, '
+                         'corners rounded) or spline (clamped cubic B-spline)',
                          choices=('waypoints', 'spline'))
     snap_clearance: float = param(2.0, 'waypoint decoder: points move to the nearest cell with '
                                   'at least this clearance', low=0.0, high=50.0)

@@ -32,9 +32,9 @@ class PSOConfig(MetaheuristicConfig):
     social: float = param(1.5, 'acceleration towards the swarm best (c2)', low=0.0, high=4.0)
     velocity_clamp: float = param(0.1, 'largest per-gene speed as a share of the gene range',
                                   low=0.0, high=1.0)
-    topology: str = param('ring', "social attractor: 'global' (the swarm best) or 'ring' "
-                          "(the best of each particle and its two ring neighbours, a local "
-                          "best that keeps the swarm exploring several routes longer)",
+    topology: str = param('ring', 'social attractor: global (the swarm best) or ring (the '
+                          'best of each particle and its two ring neighbours, a local best '
+                          'that keeps the swarm exploring several routes longer)',
                           choices=('global', 'ring'))
     initial_velocity: float = param(0.02, 'initial per-gene speed spread (share of range)',
                                     low=0.0, high=1.0)
