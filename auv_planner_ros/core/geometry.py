@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ['segment_is_free', 'path_is_free', 'first_blocked_segment', 'path_length',
-           'arc_lengths', 'resample', 'point_at', 'shortcut', 'as_path']
+           'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask', 'as_path']
 
 _EPS = 1e-12
 
@@ -187,7 +187,8 @@ def resample(path: np.ndarray, step: float) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _shortcut(blocked, path):
+def shortcut_mask(blocked, path):
+    """bool mask of the vertices greedy string pulling keeps (compiled; see :func:`shortcut`)."""
     n = path.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     keep[0] = True
@@ -212,4 +213,4 @@ def shortcut(blocked: np.ndarray, path: np.ndarray) -> np.ndarray:
     p = as_path(path)
     if len(p) < 3:
         return p.copy()
-    return p[_shortcut(blocked, p)]
+    return p[shortcut_mask(blocked, p)]

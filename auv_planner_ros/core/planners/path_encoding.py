@@ -69,8 +69,8 @@ from scipy.interpolate import BSpline
 
 from .base import BasePlanner
 from ..errors import ParameterError
-from ..geometry import (_shortcut, first_blocked_segment, resample, segment_is_free,
-                        shortcut)
+from ..geometry import (first_blocked_segment, resample, segment_is_free, shortcut,
+                        shortcut_mask)
 from ..metrics import COLLISION_STEP
 from ..params import param
 from ..terrain import Terrain
@@ -699,7 +699,7 @@ def _decode_waypoints(ctrl, blocked, clear_ok, snap_r, snap_c, safe_ok, safe_r, 
         out[1, 0] = ctrl[n - 1, 0]
         out[1, 1] = ctrl[n - 1, 1]
         cnt = 2
-    keep = _shortcut(blocked, out[:cnt])
+    keep = shortcut_mask(blocked, out[:cnt])
     j = 0
     for i in range(cnt):
         if keep[i]:
