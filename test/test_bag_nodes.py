@@ -26,7 +26,7 @@ from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.writer import BagWriter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from node_harness import NodeProcess, obstacle_terrain  # noqa: E402
+from node_harness import NodeProcess, obstacle_terrain  # noqa: E402, I100
 
 BIN = Path(sys.executable).parent
 SHARED_BAGS = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'rosbag2'

@@ -96,8 +96,8 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
     assert str(site) in where.stdout, 'the installed copy, not the source tree, was imported'
 
 
-def test_installed_planner_node_answers_like_the_console_script(workspace: Path,
-                                                                 tmp_path: Path) -> None:
+def test_installed_planner_node_answers_like_the_console_script(
+        workspace: Path, tmp_path: Path) -> None:
     """``ros2 run auv_planner_ros astar_planner`` = the installed executable: it must come up,
     take a map and a goal, and publish a plan that reaches the goal (ROS domain 90)."""
     sys.path.insert(0, str(Path(__file__).parent))

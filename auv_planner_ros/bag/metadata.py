@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import BagReadError
-from .qos import QosDict, metadata_profiles, parse_profiles
+from .qos import metadata_profiles, parse_profiles, QosDict
 
 __all__ = ['METADATA_FILENAME', 'METADATA_VERSION', 'TIME_MAX', 'TopicMetadata', 'TopicInfo',
            'FileInfo', 'BagMetadata']

@@ -139,7 +139,6 @@ def metadata_profiles(profiles: Iterable[Mapping[str, Any]], version: int = 9
     return dump_profiles(profiles, version)
 
 
-
 def is_reliable(profile: Mapping[str, Any]) -> bool:
     """Whether a stored profile offers reliable delivery."""
     return normalize_profile(profile)['reliability'] == 'reliable'

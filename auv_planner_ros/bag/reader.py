@@ -196,7 +196,6 @@ def index_file(path: str | os.PathLike[str]) -> FileIndex:
     return idx
 
 
-
 class BagReader:
     """Read a bag directory, a bare ``.mcap`` or a split bag.
 

@@ -78,7 +78,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         'plan', help='run one planner on a scenario or start/goal and print its metrics',
-        description='Plan with one of the thirteen planners and report the paper\'s metrics '
+        description="Plan with one of the thirteen planners and report the paper's metrics "
                     '(length, smoothness, collision rate, success) plus turning, clearance '
                     'and time.')
     p.add_argument('--planner', required=True, choices=PLANNERS, metavar='NAME',

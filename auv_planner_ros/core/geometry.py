@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 __all__ = ['segment_is_free', 'path_is_free', 'first_blocked_segment', 'path_length',
            'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask', 'as_path']

@@ -89,8 +89,8 @@ class Terrain:
         lo, hi = float(z.min()), float(z.max())
         if not lo < level < hi:
             raise TerrainError(
-                f'safety level {level:.1f} m lies outside the seabed range [{lo:.1f}, {hi:.1f}] m: '
-                'the tile would be all safe or all unsafe at this depth')
+                f'safety level {level:.1f} m lies outside the seabed range '
+                f'[{lo:.1f}, {hi:.1f}] m: the tile would be all safe or all unsafe at this depth')
         elev = (z - lo) / (hi - lo)
         tau = (level - lo) / (hi - lo)
         # Cells exactly at the level are safe (the rule is "rises above"): keep them <= tau.

@@ -110,7 +110,7 @@ _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
 
 
 def predictor_for(config: Any) -> 'Predictor':
-    """The predictor a planner config names (its ``weights``, ``untrained``, ``untrained_seed``)."""
+    """The predictor a planner config names (``weights``, ``untrained``, ``untrained_seed``)."""
     return make_predictor(weights=config.weights, untrained=config.untrained,
                           untrained_seed=config.untrained_seed)
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from .base import BasePlanner, Planner, PlanResult, StepOutcome, Stepper, StepStatus
 from ..errors import PlannerNotAvailable
-from .base import BasePlanner, Planner, PlanResult, Stepper, StepOutcome, StepStatus
 
 __all__ = ['PLANNERS', 'make_planner', 'planner_class', 'available_planners', 'PlanResult',
            'Planner', 'BasePlanner', 'Stepper', 'StepOutcome', 'StepStatus', 'DISPLAY_NAMES']

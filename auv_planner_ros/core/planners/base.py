@@ -11,7 +11,7 @@ import abc
 from dataclasses import dataclass, field
 import enum
 import time
-from typing import Any, ClassVar, Protocol, Sequence, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable, Sequence
 
 import numpy as np
 
@@ -58,8 +58,8 @@ def check_endpoints(terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> st
 
 def failure(start: np.ndarray, reason: str, **info: Any) -> tuple[np.ndarray, bool, dict]:
     """What ``_plan`` returns when it finds no path: the start alone, and why."""
-    return np.asarray(start, dtype=np.float64).reshape(1, 2).copy(), False, {'reason': reason,
-                                                                              **info}
+    path = np.asarray(start, dtype=np.float64).reshape(1, 2).copy()
+    return path, False, {'reason': reason, **info}
 
 
 class BasePlanner(abc.ABC):

@@ -25,7 +25,7 @@ from typing import ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, move_target, MOVE_DX, MOVE_DY, prepare_grid, SearchGrid
+from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, check_endpoints, failure
 from ..terrain import Terrain

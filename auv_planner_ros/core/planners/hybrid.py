@@ -79,7 +79,7 @@ from numba import njit
 import numpy as np
 
 from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
-from .base import StepOutcome, StepperPlanner, StepStatus
+from .base import StepOutcome, StepStatus
 from .grid_search import distance_field
 from .st_transformer import ModelStepperPlanner, prediction_ok, TrajectoryWindow
 from ..errors import ParameterError

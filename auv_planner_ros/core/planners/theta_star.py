@@ -27,7 +27,7 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, move_target, MOVE_DX, MOVE_DY, norm2, prepare_grid, \
+from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, norm2, prepare_grid, \
     segment_risk_factor
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
