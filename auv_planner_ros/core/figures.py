@@ -122,7 +122,7 @@ def fig1(results: BenchResults, terrain: Terrain, out: Path) -> Path:
     draw_terrain, draw_path, draw_endpoints = _drawers()
     scen = results.scenarios
     fig, axes = plt.subplots(len(FIG1_PLANNERS), len(scen), squeeze=False,
-                             figsize=(3.1 * len(scen), 3.3 * len(FIG1_PLANNERS)))
+                             figsize=(3.1 * len(scen), 3.75 * len(FIG1_PLANNERS)))
     for i, p in enumerate(FIG1_PLANNERS):
         for j, sc in enumerate(scen):
             ax = axes[i][j]
