@@ -24,4 +24,5 @@ st_transformer_planner:
     seed: 0
     frame_id: map
     planner: {weights: '', untrained: false, untrained_seed: 0, eta: 2.0, goal_reach: 1.0,
-      backward_cos: 0.5, min_displacement: 0.001, fallback_on_unsafe: true, max_steps: 20000}
+      backward_cos: 0.5, min_displacement: 0.001, fallback_on_unsafe: true, model_every: 1,
+      max_steps: 20000}

@@ -57,6 +57,9 @@ class STTransformerConfig:
                                     low=0.0)
     fallback_on_unsafe: bool = param(True, 'fallback when the predicted step would end in or '
                                      'cross an unsafe cell')
+    model_every: int = param(1, 'run the model every this many steps; in between, the last '
+                             'accepted prediction (as a displacement) is held, and still '
+                             'checked like a fresh one', low=1, high=100)
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
 
@@ -137,7 +140,8 @@ class STTransformerStepper:
         self._p = self._start.copy()
         self._v = np.zeros(2)
         self._window.reset(self._p)
-        self._steps = self._fallbacks = 0
+        self._steps = self._fallbacks = self._inferences = 0
+        self._held: np.ndarray | None = None
         self._forces = {}
         self._status = (StepStatus.REACHED if np.hypot(*(self._goal - self._p))
                         <= self.config.goal_reach else StepStatus.RUNNING)
@@ -163,11 +167,18 @@ class STTransformerStepper:
             d_learned = d_goal
             used = d_goal
         else:
-            p_hat = self.predictor.predict(self._window.view(), self._start, g)
+            every = cfg.model_every
+            if every > 1 and self._held is not None and self._steps % every:
+                p_hat = p + self._held
+            else:
+                self._inferences += 1
+                p_hat = self.predictor.predict(self._window.view(), self._start, g)
             d_learned = p_hat - p
+            self._held = None
             ok = prediction_ok(p, p_hat, g, min_disp=cfg.min_displacement,
                                backward_cos=cfg.backward_cos)
             if ok:
+                self._held = d_learned
                 used = d_learned / math.hypot(d_learned[0], d_learned[1])
                 new = p + cfg.eta * used
                 if cfg.fallback_on_unsafe and not segment_is_free(
@@ -176,6 +187,7 @@ class STTransformerStepper:
                     # predicted step that ends on a safe cell is the way out, so it is kept.
                     ok = self._terrain.is_safe_point(new) and not self._terrain.is_safe_point(p)
             if not ok:
+                self._held = None
                 self._fallbacks += 1
                 used = d_goal
                 new = p + cfg.eta * used
@@ -210,6 +222,7 @@ class STTransformerStepper:
 
     def stats(self) -> dict[str, Any]:
         return {'fallbacks': self._fallbacks, 'model_steps': self._steps,
+                'inferences': self._inferences,
                 'fallback_rate': self._fallbacks / self._steps if self._steps else 0.0}
 
 
