@@ -29,7 +29,7 @@ demo: setup
 
 bench: setup
 	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 \
-	    --out bench_out --docs docs
+	    --out bench_out --docs docs --reference
 
 contract: setup
 	$(PY) ../shared/checks/contract.py
