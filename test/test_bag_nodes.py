@@ -341,3 +341,30 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
         executor.shutdown()
         listener.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('name,domain', [('cdr_test', 60), ('test_bag_for_seek', 61),
+                                         ('bag_with_topics_and_service_events', 62)])
+def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, tmp_path, name,
+                                                                 domain):
+    """rosbag2's own test bags of test_msgs messages and service events replay whole (topics
+    with no recorded messages, e.g. rosbag2's split events, need no subscriber)."""
+    from auv_planner_ros.bag.errors import MessageDefinitionNotFound
+    from auv_planner_ros.bag.msgdefs import import_message_type
+    path = SHARED_BAGS / name
+    if not path.is_dir():
+        pytest.skip('../shared/data/rosbag2 is not present')
+    reader = BagReader(path)
+    expected = {t: n for t, n in reader.counts.items() if n > 0}
+    graph = graph_factory(domain)
+    boxes = {}
+    for topic in expected:
+        try:
+            cls = import_message_type(reader.topics[topic].type)
+        except MessageDefinitionNotFound as e:
+            pytest.skip(f'interface package not installed: {e}')
+        boxes[topic] = graph.listen(topic if topic.startswith('/') else '/' + topic, cls)
+    run_replay(graph, tmp_path, domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
+                                         'delay': 0.2},
+               lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
+    assert {t: len(b) for t, b in boxes.items()} == expected
