@@ -215,6 +215,11 @@ class CompiledSTTransformer:
             a('norm.weight'), a('norm.bias'), a('head.weight', True), a('head.bias'))
         self._no_patch = np.zeros((1, 1, 1))
 
+    @property
+    def weights(self) -> tuple:
+        """The weight arrays in :func:`_forward`'s argument order (31 of them)."""
+        return self._w
+
     def __call__(self, traj: np.ndarray, ctx: np.ndarray,
                  patch: np.ndarray | None = None) -> np.ndarray:
         use = self.cfg.use_terrain

@@ -15,11 +15,12 @@ import hashlib
 from pathlib import Path
 from typing import Any, Mapping
 
+from numba import njit
 import numpy as np
 import torch
 
-from .fast import CompiledSTTransformer
-from .model import encode_inputs, ModelConfig, patch_offsets, STTransformer
+from .fast import _forward, CompiledSTTransformer
+from .model import _encode, encode_inputs, ModelConfig, patch_offsets, STTransformer
 from ..terrain import Terrain
 
 __all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
@@ -79,6 +80,23 @@ def load_model(path: str | Path | None = None) -> STTransformer:
     return model.eval()
 
 
+@njit(cache=True, nogil=True)
+def _predict(window, n_window, start, goal, elevation, tau, offsets, pos_scale, ctx_scale,
+             patch_side, out_scale, n_heads, w):
+    """:meth:`Predictor.predict` with terrain, compiled end to end (``w``: the weight tuple)."""
+    traj, ctx, patch, rot = _encode(window, n_window, start, goal, elevation, tau, offsets,
+                                    pos_scale, ctx_scale, True, patch_side)
+    y = _forward(traj, ctx, patch, True, n_heads, w[0], w[1], w[2], w[3], w[4], w[5], w[6],
+                 w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15], w[16], w[17],
+                 w[18], w[19], w[20], w[21], w[22], w[23], w[24], w[25], w[26], w[27], w[28],
+                 w[29], w[30])
+    k = window.shape[0] - 1
+    out = np.empty(2)
+    out[0] = window[k, 0] + out_scale * (rot[0, 0] * y[0] + rot[0, 1] * y[1])
+    out[1] = window[k, 1] + out_scale * (rot[1, 0] * y[0] + rot[1, 1] * y[1])
+    return out
+
+
 class Predictor:
     """Next-waypoint queries on one terrain: features + compiled forward, bounded cost.
 
@@ -99,11 +117,18 @@ class Predictor:
         self._tau = float(terrain.tau)
 
     def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        traj, ctx, patch, rot = encode_inputs(self.cfg, window, start, goal, self._elevation,
-                                              self._tau, self._offsets)
-        y = self.forward(traj, ctx, patch)
-        p = window[-1]
-        return p + self.cfg.out_scale * (rot @ y)
+        cfg = self.cfg
+        use = bool(cfg.use_terrain and self._elevation is not None)
+        if not use:
+            traj, ctx, patch, rot = encode_inputs(cfg, window, start, goal, None, self._tau)
+            return window[-1] + cfg.out_scale * (rot @ self.forward(traj, ctx, patch))
+        w = np.asarray(window, dtype=np.float64).reshape(-1, 2)[-cfg.window:]
+        # One compiled call for features, forward and decoding: the control loop pays one
+        # dispatch per step instead of several Python hops.
+        return _predict(np.ascontiguousarray(w), cfg.window, np.asarray(start, dtype=np.float64),
+                        np.asarray(goal, dtype=np.float64), self._elevation, self._tau,
+                        self._offsets, float(cfg.pos_scale), float(cfg.ctx_scale), cfg.patch,
+                        float(cfg.out_scale), cfg.n_heads, self.forward.weights)
 
 
 _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
