@@ -157,30 +157,27 @@ def path_key(planner: str, scenario: str, seed: int) -> str:
 
 
 # --------------------------------------------------------------------------- selection
-def resolve_planners(spec: str | Sequence[str] | None) -> list[str]:
-    """``all`` / None, or a comma list / sequence of registry names, in table order."""
+def _resolve(spec: str | Sequence[str] | None, known: Sequence[str], kind: str) -> list[str]:
+    """``all`` / None, or a comma list / sequence of names from ``known``, in its order."""
     if spec is None or spec == 'all':
-        return list(PLANNERS)
+        return list(known)
     names = [s.strip() for s in spec.split(',')] if isinstance(spec, str) else list(spec)
     names = [n for n in names if n]
-    unknown = [n for n in names if n not in PLANNERS]
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise ValueError(f'unknown planner(s) {", ".join(unknown)}; '
-                         f'known: all, {", ".join(PLANNERS)}')
-    return [p for p in PLANNERS if p in names]
+        raise ValueError(f'unknown {kind}(s) {", ".join(unknown)}; '
+                         f'known: all, {", ".join(known)}')
+    return [k for k in known if k in names]
+
+
+def resolve_planners(spec: str | Sequence[str] | None) -> list[str]:
+    """``all`` / None, or a comma list / sequence of registry names, in table order."""
+    return _resolve(spec, PLANNERS, 'planner')
 
 
 def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
     """``all`` / None, or a comma list / sequence of scenario names, in the paper's order."""
-    if spec is None or spec == 'all':
-        return list(SCENARIOS)
-    names = [s.strip() for s in spec.split(',')] if isinstance(spec, str) else list(spec)
-    names = [n for n in names if n]
-    unknown = [n for n in names if n not in SCENARIOS]
-    if unknown:
-        raise ValueError(f'unknown scenario(s) {", ".join(unknown)}; '
-                         f'known: all, {", ".join(SCENARIOS)}')
-    return [s for s in SCENARIOS if s in names]
+    return _resolve(spec, list(SCENARIOS), 'scenario')
 
 
 # --------------------------------------------------------------------------- terrain
