@@ -39,6 +39,16 @@ def ros_value(v: Any) -> str:
     return str(v)
 
 
+def spin_until(executor: Any, pred: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``executor`` until ``pred()`` holds or ``timeout`` seconds pass; the final verdict."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return pred()
+
+
 class NodeProcess:
     """A console script run as a subprocess with ``--ros-args -p`` overrides."""
 
@@ -98,12 +108,7 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.02)
 
     def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return pred()
+        return spin_until(self.executor, pred, timeout)
 
     def wait_for_target(self, timeout: float = 20.0) -> bool:
         """Until the node under test subscribes to goal_pose (it is up and discovered)."""

@@ -26,7 +26,7 @@ from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.writer import BagWriter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from node_harness import NodeProcess, obstacle_terrain  # noqa: E402, I100
+from node_harness import NodeProcess, obstacle_terrain, spin_until  # noqa: E402, I100
 
 BIN = Path(sys.executable).parent
 SHARED_BAGS = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'rosbag2'
@@ -55,12 +55,7 @@ class Graph:
         return box
 
     def spin_until(self, pred: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return pred()
+        return spin_until(self.executor, pred, timeout)
 
     def close(self) -> None:
         self.executor.shutdown()
