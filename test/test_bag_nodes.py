@@ -340,8 +340,8 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
 
 @pytest.mark.parametrize('name,domain', [('cdr_test', 60), ('test_bag_for_seek', 61),
                                          ('bag_with_topics_and_service_events', 62)])
-def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, tmp_path, name,
-                                                                 domain):
+def test_replay_delivers_every_message_of_the_other_shared_bags(
+        graph_factory, tmp_path, name, domain):
     """rosbag2's own test bags of test_msgs messages and service events replay whole (topics
     with no recorded messages, e.g. rosbag2's split events, need no subscriber)."""
     from auv_planner_ros.bag.errors import MessageDefinitionNotFound
