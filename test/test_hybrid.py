@@ -178,6 +178,44 @@ def test_st_transformer_falls_back_to_the_goal_direction():
     assert res.info['fallbacks'] <= res.info['steps']
 
 
+@pytest.mark.parametrize('params', [{}, {'model_every': 3}, {'untrained': True}])
+def test_st_transformer_compiled_rollout_is_the_stepper_stepped(params):
+    """plan() runs the step kernel in a compiled loop; stepping the same stepper from Python
+    (the node's way) gives the same path, fallbacks and inferences, exactly."""
+    from auv_planner_ros.core.planners.base import rollout
+    from auv_planner_ros.core.seabed import generate_seabed
+
+    terrain = generate_seabed(160, 4)
+    planner = make_planner('st_transformer', **params)
+    start, goal = np.array([10.0, 12.0]), np.array([150.0, 140.0])
+    res = planner.plan(terrain, start, goal)
+    path, ok, info = rollout(planner.make_stepper(), terrain, start, goal, seed=0,
+                             max_steps=planner.config.max_steps)
+    np.testing.assert_array_equal(res.path, path)
+    assert res.success == ok and res.info['steps'] == info['steps'] > 10
+    for key in ('fallbacks', 'inferences', 'model_steps'):
+        assert res.info[key] == info[key]
+    if params.get('model_every'):
+        assert info['inferences'] < info['model_steps']
+
+
+def test_st_transformer_steps_from_a_supplied_pose():
+    terrain = Terrain(np.zeros((40, 40)), tau=0.5)
+    st = make_planner('st_transformer', untrained=True).make_stepper()
+    st.reset(terrain, (2.0, 20.0), (37.0, 20.0))
+    out = st.step(position=(10.0, 20.0))
+    assert out.status is StepStatus.RUNNING
+    np.testing.assert_allclose(np.hypot(*(out.position - (10.0, 20.0))), 2.0)
+    np.testing.assert_allclose(out.velocity, out.position - (10.0, 20.0))
+    assert set(out.forces) == {'d_learned', 'd_goal', 'direction'}
+    np.testing.assert_allclose(out.forces['d_goal'], [1.0, 0.0])
+    for _ in range(20):
+        out = st.step()
+    assert out.status is StepStatus.REACHED and st.status is StepStatus.REACHED
+    assert np.hypot(*(out.position - (37.0, 20.0))) <= st.config.goal_reach
+    assert st.step().status is StepStatus.REACHED  # no motion once there
+
+
 def test_trained_hybrid_on_a_procedural_seabed():
     """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
     five scaled scenarios: every one reached, exactly, without a collision."""

@@ -16,7 +16,7 @@ import math
 from numba import njit
 import numpy as np
 
-__all__ = ['segment_is_free', 'path_is_free', 'first_blocked_segment', 'path_length',
+__all__ = ['segment_is_free', 'point_is_free', 'path_is_free', 'first_blocked_segment', 'path_length',
            'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask', 'as_path']
 
 _EPS = 1e-12
@@ -36,6 +36,12 @@ def _cell_blocked(blocked, r, c):
     if r < 0 or c < 0 or r >= h or c >= w:
         return True
     return blocked[r, c] != 0
+
+
+@njit(cache=True, nogil=True)
+def point_is_free(blocked, x, y):
+    """True when (x, y) lies on the grid and its nearest cell is not blocked."""
+    return not _cell_blocked(blocked, int(math.floor(y + 0.5)), int(math.floor(x + 0.5)))
 
 
 @njit(cache=True, nogil=True)

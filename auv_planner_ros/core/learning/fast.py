@@ -3,8 +3,10 @@
 Why not torch at run time: a torch forward of even this small model costs ~1.5 ms on one core
 here (hundreds of tiny kernel launches), over the 1 ms step budget. The same weights, copied
 from the ``state_dict`` into float64 arrays, run here as one compiled function of BLAS
-matrix products and short loops in a few tens of microseconds; :func:`CompiledSTTransformer`
-is checked against the torch module in the tests (agreement to ~1e-6).
+matrix products and short loops in about 0.1 ms; :func:`CompiledSTTransformer` is checked
+against the torch module in the tests (agreement to ~1e-6). Only the last token reaches the
+head, so the last layer computes queries, attention and feed-forward for that row alone (keys
+and values for all): exact, and about a third less work.
 
 Layer semantics copied exactly from torch: pre-norm ``nn.TransformerEncoderLayer``
 (``x + SA(LN1(x))``, ``x + FF(LN2(x))``, LayerNorm eps 1e-5, exact erf GELU), multi-head
@@ -28,14 +30,13 @@ _LN_EPS = 1e-5
 
 
 @njit(cache=True, nogil=True)
-def _gelu(x):
-    out = np.empty_like(x)
-    f = out.ravel()
-    xf = x.ravel()
-    for i in range(xf.shape[0]):
-        v = xf[i]
-        f[i] = 0.5 * v * (1.0 + math.erf(v / math.sqrt(2.0)))
-    return out
+def _gelu_(x):
+    """Exact-erf GELU, in place on a 2-D array (returned)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            v = x[i, j]
+            x[i, j] = 0.5 * v * (1.0 + math.erf(v * 0.7071067811865476))
+    return x
 
 
 @njit(cache=True, nogil=True)
@@ -58,6 +59,16 @@ def _layer_norm(x, g, b):
 
 
 @njit(cache=True, nogil=True)
+def _affine(x, w, b):
+    """``x @ w + b`` (b broadcast over rows)."""
+    out = np.dot(x, w)
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] += b[j]
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _conv(inp, idx, w, b):
     """im2col convolution: inp (Hin*Win, Cin), idx (Hout*Wout, 9) input rows (-1 = padding),
     w (Cin*9, Cout) -> (Hout*Wout, Cout)."""
@@ -70,18 +81,14 @@ def _conv(inp, idx, w, b):
             if r >= 0:
                 for c in range(cin):
                     cols[o, c * 9 + k] = inp[r, c]
-    out = np.dot(cols, w)
-    for o in range(n_out):
-        for c in range(out.shape[1]):
-            out[o, c] += b[c]
-    return out
+    return _affine(cols, w, b)
 
 
 @njit(cache=True, nogil=True)
 def _forward(traj, ctx, patch, use_terrain, n_heads,
              pos, pe_w, pe_b, c0_w, c0_b, c2_w, c2_b,
              k1_idx, k1_w, k1_b, k2_idx, k2_w, k2_b, tp_w, tp_b,
-             ln1_g, ln1_b, qkv_w, qkv_b, o_w, o_b, ln2_g, ln2_b, f1_w, f1_b, f2_w, f2_b,
+             ln1_g, ln1_b, q_w, q_b, kv_w, kv_b, o_w, o_b, ln2_g, ln2_b, f1_w, f1_b, f2_w, f2_b,
              nf_g, nf_b, h_w, h_b):
     d = pe_w.shape[1]
     n_w = traj.shape[0]
@@ -95,39 +102,42 @@ def _forward(traj, ctx, patch, use_terrain, n_heads,
     if use_terrain:
         p_in = np.ascontiguousarray(
             patch.reshape(patch.shape[0], patch.shape[1] * patch.shape[2]).T)
-        f1 = _gelu(_conv(p_in, k1_idx, k1_w, k1_b))
-        f2 = _gelu(_conv(f1, k2_idx, k2_w, k2_b))
+        f1 = _gelu_(_conv(p_in, k1_idx, k1_w, k1_b))
+        f2 = _gelu_(_conv(f1, k2_idx, k2_w, k2_b))
         # torch's Flatten of (C, H, W): channel-major.
         flat = np.ascontiguousarray(f2.T).reshape(1, f2.shape[0] * f2.shape[1])
-        tok = np.dot(flat, tp_w)
+        tok = _affine(flat, tp_w, tp_b)
         for j in range(d):
-            x[0, j] = tok[0, j] + tp_b[j]
-    c1 = _gelu(np.dot(ctx.reshape(1, ctx.shape[0]), c0_w) + c0_b.reshape(1, d))
-    cvec = np.dot(c1, c2_w)
+            x[0, j] = tok[0, j]
+    c1 = _gelu_(_affine(ctx.reshape(1, ctx.shape[0]), c0_w, c0_b))
+    cvec = _affine(c1, c2_w, c2_b)
     for i in range(t):
         for j in range(d):
-            x[i, j] += pos[i, j] + cvec[0, j] + c2_b[j]
+            x[i, j] += pos[i, j] + cvec[0, j]
     hd = d // n_heads
     scale = 1.0 / math.sqrt(hd)
-    n_layers = qkv_w.shape[0]
+    n_layers = q_w.shape[0]
     scores = np.empty(t)
     for layer in range(n_layers):
+        # Only the last token reaches the head, so the last layer needs queries, attention and
+        # feed-forward for that one row (keys and values still for every token): exact, and
+        # a third of the work.
+        i0 = t - 1 if layer == n_layers - 1 else 0
         y = _layer_norm(x, ln1_g[layer], ln1_b[layer])
-        qkv = np.dot(y, qkv_w[layer])
-        for i in range(t):
-            for j in range(3 * d):
-                qkv[i, j] += qkv_b[layer, j]
-        att = np.zeros((t, d))
+        kv = _affine(y, kv_w[layer], kv_b[layer])
+        q = _affine(y[i0:], q_w[layer], q_b[layer])
+        nq = t - i0
+        att = np.zeros((nq, d))
         for h in range(n_heads):
             q0 = h * hd
-            k0 = d + h * hd
-            v0 = 2 * d + h * hd
-            for i in range(t):
+            k0 = h * hd
+            v0 = d + h * hd
+            for i in range(nq):
                 mx = -1e300
                 for j in range(t):
                     s = 0.0
                     for k in range(hd):
-                        s += qkv[i, q0 + k] * qkv[j, k0 + k]
+                        s += q[i, q0 + k] * kv[j, k0 + k]
                     s *= scale
                     scores[j] = s
                     if s > mx:
@@ -136,15 +146,16 @@ def _forward(traj, ctx, patch, use_terrain, n_heads,
                 for j in range(t):
                     scores[j] = math.exp(scores[j] - mx)
                     tot += scores[j]
+                inv = 1.0 / tot
                 for j in range(t):
-                    a = scores[j] / tot
+                    a = scores[j] * inv
                     for k in range(hd):
-                        att[i, q0 + k] += a * qkv[j, v0 + k]
-        x = x + np.dot(att, o_w[layer]) + o_b[layer].reshape(1, d)
-        y = _layer_norm(x, ln2_g[layer], ln2_b[layer])
-        hid = _gelu(np.dot(y, f1_w[layer]) + f1_b[layer].reshape(1, f1_b.shape[1]))
-        x = x + np.dot(hid, f2_w[layer]) + f2_b[layer].reshape(1, d)
-    last = _layer_norm(x[t - 1:t].copy(), nf_g, nf_b)
+                        att[i, q0 + k] += a * kv[j, v0 + k]
+        x = x[i0:] + _affine(att, o_w[layer], o_b[layer])
+        hid = _gelu_(_affine(_layer_norm(x, ln2_g[layer], ln2_b[layer]), f1_w[layer],
+                             f1_b[layer]))
+        x = x + _affine(hid, f2_w[layer], f2_b[layer])
+    last = _layer_norm(x[x.shape[0] - 1:], nf_g, nf_b)
     out = np.dot(last, h_w)
     res = np.empty(2)
     for j in range(2):
@@ -201,13 +212,17 @@ class CompiledSTTransformer:
             z = np.zeros(1)
             terrain = (z1, z2, z, z1, z2, z, np.zeros((1, d)), np.zeros(d))
         L = 'encoder.layers.{}.'
+        # torch packs [q; k; v] in in_proj; split into queries and keys+values (see _forward).
+        qkv_w = stack(L + 'self_attn.in_proj_weight', True)
+        qkv_b = stack(L + 'self_attn.in_proj_bias')
         self._w = (
             a('pos_embed')[0], a('point_embed.weight', True), a('point_embed.bias'),
             a('ctx_embed.0.weight', True), a('ctx_embed.0.bias'),
             a('ctx_embed.2.weight', True), a('ctx_embed.2.bias'),
             *terrain,
             stack(L + 'norm1.weight'), stack(L + 'norm1.bias'),
-            stack(L + 'self_attn.in_proj_weight', True), stack(L + 'self_attn.in_proj_bias'),
+            qkv_w[:, :, :d].copy(), qkv_b[:, :d].copy(), qkv_w[:, :, d:].copy(),
+            qkv_b[:, d:].copy(),
             stack(L + 'self_attn.out_proj.weight', True), stack(L + 'self_attn.out_proj.bias'),
             stack(L + 'norm2.weight'), stack(L + 'norm2.bias'),
             stack(L + 'linear1.weight', True), stack(L + 'linear1.bias'),
@@ -217,7 +232,7 @@ class CompiledSTTransformer:
 
     @property
     def weights(self) -> tuple:
-        """The weight arrays in :func:`_forward`'s argument order (31 of them)."""
+        """The weight arrays in :func:`_forward`'s argument order (33 of them)."""
         return self._w
 
     def __call__(self, traj: np.ndarray, ctx: np.ndarray,

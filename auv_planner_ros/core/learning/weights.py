@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from .fast import _forward, CompiledSTTransformer
-from .model import _encode, encode_inputs, ModelConfig, patch_offsets, STTransformer
+from .model import _encode, ModelConfig, patch_offsets, STTransformer
 from ..terrain import Terrain
 
 __all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
@@ -81,20 +81,29 @@ def load_model(path: str | Path | None = None) -> STTransformer:
 
 
 @njit(cache=True, nogil=True)
-def _predict(window, n_window, start, goal, elevation, tau, offsets, pos_scale, ctx_scale,
-             patch_side, out_scale, n_heads, w):
-    """:meth:`Predictor.predict` with terrain, compiled end to end (``w``: the weight tuple)."""
-    traj, ctx, patch, rot = _encode(window, n_window, start, goal, elevation, tau, offsets,
-                                    pos_scale, ctx_scale, True, patch_side)
-    y = _forward(traj, ctx, patch, True, n_heads, w[0], w[1], w[2], w[3], w[4], w[5], w[6],
-                 w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15], w[16], w[17],
+def _predict(window, start, goal, args):
+    """:meth:`Predictor.predict` compiled end to end: features, forward and decoding.
+
+    ``args`` is :attr:`Predictor.kernel_args`; only the last ``n_window`` rows of ``window`` are
+    read. Compiled callers (the ST-Transformer's step kernel) call this directly.
+    """
+    (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
+     out_scale, n_heads, w) = args
+    k = window.shape[0]
+    win = window[max(0, k - n_window):]
+    traj, ctx, patch, rot = _encode(win, n_window, start, goal, elevation, tau, offsets,
+                                    pos_scale, ctx_scale, use_terrain, patch_side)
+    y = _forward(traj, ctx, patch, use_terrain, n_heads, w[0], w[1], w[2], w[3], w[4], w[5],
+                 w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15], w[16], w[17],
                  w[18], w[19], w[20], w[21], w[22], w[23], w[24], w[25], w[26], w[27], w[28],
-                 w[29], w[30])
-    k = window.shape[0] - 1
+                 w[29], w[30], w[31], w[32])
     out = np.empty(2)
-    out[0] = window[k, 0] + out_scale * (rot[0, 0] * y[0] + rot[0, 1] * y[1])
-    out[1] = window[k, 1] + out_scale * (rot[1, 0] * y[0] + rot[1, 1] * y[1])
+    out[0] = window[k - 1, 0] + out_scale * (rot[0, 0] * y[0] + rot[0, 1] * y[1])
+    out[1] = window[k - 1, 1] + out_scale * (rot[1, 0] * y[0] + rot[1, 1] * y[1])
     return out
+
+
+_NO_ELEVATION = np.zeros((1, 1))
 
 
 class Predictor:
@@ -102,33 +111,41 @@ class Predictor:
 
     ``predict(window, start, goal)`` -> the predicted next waypoint ``p_hat`` (world cells);
     ``window`` is the recent trajectory, oldest first, last = current position (only the last
-    ``cfg.window`` points are read, so the cost does not grow with the trajectory).
+    ``cfg.window`` points are read, so the cost does not grow with the trajectory). A model
+    that reads terrain (``cfg.use_terrain``) must be bound to one first (:meth:`bind`).
     """
 
     def __init__(self, cfg: ModelConfig, state_dict: Mapping[str, torch.Tensor]) -> None:
         self.cfg = cfg
         self.forward = CompiledSTTransformer(cfg, state_dict)
         self._offsets = np.ascontiguousarray(patch_offsets(cfg), dtype=np.float64)
-        self._elevation: np.ndarray | None = None
-        self._tau = 0.5
+        self._args: tuple | None = None if cfg.use_terrain else self._make_args(
+            _NO_ELEVATION, 0.5)
+
+    def _make_args(self, elevation: np.ndarray, tau: float) -> tuple:
+        cfg = self.cfg
+        offsets = self._offsets if cfg.use_terrain else self._offsets[:0]
+        return (int(cfg.window), elevation, float(tau), offsets, float(cfg.pos_scale),
+                float(cfg.ctx_scale), bool(cfg.use_terrain), int(cfg.patch),
+                float(cfg.out_scale), int(cfg.n_heads), self.forward.weights)
 
     def bind(self, terrain: Terrain) -> None:
-        self._elevation = np.ascontiguousarray(terrain.elevation, dtype=np.float64)
-        self._tau = float(terrain.tau)
+        self._args = self._make_args(
+            np.ascontiguousarray(terrain.elevation, dtype=np.float64), terrain.tau)
+
+    @property
+    def kernel_args(self) -> tuple:
+        """Everything :func:`_predict` needs besides the query (after :meth:`bind`)."""
+        if self._args is None:
+            raise RuntimeError('this model reads terrain: Predictor.bind(terrain) first')
+        return self._args
 
     def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        cfg = self.cfg
-        use = bool(cfg.use_terrain and self._elevation is not None)
-        if not use:
-            traj, ctx, patch, rot = encode_inputs(cfg, window, start, goal, None, self._tau)
-            return window[-1] + cfg.out_scale * (rot @ self.forward(traj, ctx, patch))
-        w = np.asarray(window, dtype=np.float64).reshape(-1, 2)[-cfg.window:]
         # One compiled call for features, forward and decoding: the control loop pays one
         # dispatch per step instead of several Python hops.
-        return _predict(np.ascontiguousarray(w), cfg.window, np.asarray(start, dtype=np.float64),
-                        np.asarray(goal, dtype=np.float64), self._elevation, self._tau,
-                        self._offsets, float(cfg.pos_scale), float(cfg.ctx_scale), cfg.patch,
-                        float(cfg.out_scale), cfg.n_heads, self.forward.weights)
+        return _predict(np.ascontiguousarray(window, dtype=np.float64).reshape(-1, 2),
+                        np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
+                        self.kernel_args)
 
 
 _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}

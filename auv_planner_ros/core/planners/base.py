@@ -19,7 +19,8 @@ from ..params import build_config, param, param_specs
 from ..terrain import Terrain
 
 __all__ = ['PlanResult', 'Planner', 'BasePlanner', 'StepStatus', 'StepOutcome', 'Stepper',
-           'StepperPlanner', 'RolloutConfig', 'rollout', 'check_endpoints', 'failure']
+           'StepperPlanner', 'RolloutConfig', 'rollout', 'finish_rollout', 'check_endpoints',
+           'failure']
 
 
 @dataclass
@@ -176,6 +177,13 @@ def rollout(stepper: Stepper, terrain: Terrain, start: np.ndarray, goal: np.ndar
         status = out.status
         if status is not StepStatus.RUNNING:
             break
+    return finish_rollout(stepper, points, n, status, goal, max_steps)
+
+
+def finish_rollout(stepper: Stepper, points: np.ndarray, n: int, status: StepStatus,
+                   goal: np.ndarray, max_steps: int) -> tuple[np.ndarray, bool, dict]:
+    """``_plan``'s result from the first ``n`` rollout points (room for one more in ``points``):
+    the goal appended on arrival, and the stepper's stats with the reason it stopped."""
     if status is StepStatus.REACHED and np.any(points[n - 1] != goal):
         points[n] = goal
         n += 1

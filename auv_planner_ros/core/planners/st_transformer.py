@@ -28,11 +28,12 @@ from dataclasses import dataclass
 import math
 from typing import Any, ClassVar, Sequence
 
+from numba import njit
 import numpy as np
 
-from .base import StepOutcome, StepperPlanner, StepStatus
-from ..geometry import segment_is_free
-from ..learning.weights import Predictor, predictor_for
+from .base import finish_rollout, StepOutcome, StepperPlanner, StepStatus
+from ..geometry import point_is_free, segment_is_free
+from ..learning.weights import _predict, Predictor, predictor_for
 from ..params import param
 from ..terrain import Terrain
 
@@ -63,26 +64,41 @@ class STTransformerConfig:
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
 
-class TrajectoryWindow:
-    """The last ``size`` positions, oldest first: a fixed buffer, O(size) per push."""
+@njit(cache=True, nogil=True)
+def _window_push(buf, fill, x, y):
+    size = buf.shape[0]
+    for i in range(size - 1):
+        buf[i, 0] = buf[i + 1, 0]
+        buf[i, 1] = buf[i + 1, 1]
+    buf[size - 1, 0] = x
+    buf[size - 1, 1] = y
+    fill[0] = min(fill[0] + 1, size)
 
-    __slots__ = ('buf', 'n', 'size')
+
+class TrajectoryWindow:
+    """The last ``size`` positions, oldest first: a fixed buffer, O(size) per push.
+
+    ``buf`` and the one-element ``fill`` are what compiled code reads and pushes to
+    (:func:`_window_push`); the valid rows are ``buf[size - fill[0]:]``.
+    """
+
+    __slots__ = ('buf', 'fill', 'size')
 
     def __init__(self, size: int) -> None:
         self.size = int(size)
         self.buf = np.zeros((self.size, 2))
-        self.n = 0
+        self.fill = np.zeros(1, dtype=np.int64)
+
+    @property
+    def n(self) -> int:
+        return int(self.fill[0])
 
     def reset(self, p: Sequence[float]) -> None:
-        self.n = 0
+        self.fill[0] = 0
         self.push(p)
 
     def push(self, p: Sequence[float]) -> None:
-        b = self.buf
-        b[:-1] = b[1:]
-        b[-1, 0] = p[0]
-        b[-1, 1] = p[1]
-        self.n = min(self.n + 1, self.size)
+        _window_push(self.buf, self.fill, float(p[0]), float(p[1]))
 
     def replace_last(self, p: Sequence[float]) -> None:
         self.buf[-1, 0] = p[0]
@@ -92,27 +108,115 @@ class TrajectoryWindow:
         return self.buf[self.size - self.n:]
 
 
-def prediction_ok(p: np.ndarray, p_hat: np.ndarray, goal: np.ndarray, *, min_disp: float,
-                  backward_cos: float) -> bool:
+@njit(cache=True, nogil=True)
+def prediction_ok(p, p_hat, goal, min_disp, backward_cos):
     """The paper's validity test of a prediction: finite, not ~zero, not pointing backwards."""
-    dx = float(p_hat[0] - p[0])
-    dy = float(p_hat[1] - p[1])
+    dx = p_hat[0] - p[0]
+    dy = p_hat[1] - p[1]
     if not (math.isfinite(dx) and math.isfinite(dy)):
         return False
     n = math.hypot(dx, dy)
     if n <= min_disp or n == 0.0:
         return False
-    gx = float(goal[0] - p[0])
-    gy = float(goal[1] - p[1])
+    gx = goal[0] - p[0]
+    gy = goal[1] - p[1]
     gn = math.hypot(gx, gy)
     return gn == 0.0 or (dx * gx + dy * gy) / (n * gn) >= backward_cos
+
+
+# The step kernel's state, in arrays so that compiled and Python callers share it:
+# ``ist`` (int64): [steps, fallbacks, inferences, reached];
+# ``fst`` (float64): [x, y, vx, vy, held dx, held dy, held?];
+# ``forces`` (3, 2): d_learned, d_goal, direction.
+_STEPS, _FALLBACKS, _INFERENCES, _REACHED = range(4)
+
+
+@njit(cache=True, nogil=True)
+def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal_reach,
+             backward_cos, min_disp, fallback_on_unsafe, model_every):
+    """One step of :class:`STTransformerStepper`, in place on its state (see above)."""
+    p = fst[0:2].copy()
+    gx = goal[0] - p[0]
+    gy = goal[1] - p[1]
+    dist = math.hypot(gx, gy)
+    dgx = gx / dist if dist > 0 else 0.0
+    dgy = gy / dist if dist > 0 else 0.0
+    if dist <= eta:
+        nx, ny = goal[0], goal[1]
+        lx, ly, ux, uy = dgx, dgy, dgx, dgy
+    else:
+        if model_every > 1 and fst[6] != 0.0 and ist[_STEPS] % model_every:
+            p_hat = p + fst[4:6]
+        else:
+            ist[_INFERENCES] += 1
+            p_hat = _predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
+        lx = p_hat[0] - p[0]
+        ly = p_hat[1] - p[1]
+        fst[6] = 0.0
+        ok = prediction_ok(p, p_hat, goal, min_disp, backward_cos)
+        ux = uy = nx = ny = 0.0
+        if ok:
+            fst[4] = lx
+            fst[5] = ly
+            fst[6] = 1.0
+            nl = math.hypot(lx, ly)
+            ux = lx / nl
+            uy = ly / nl
+            nx = p[0] + eta * ux
+            ny = p[1] + eta * uy
+            if fallback_on_unsafe and not segment_is_free(blocked, p[0], p[1], nx, ny):
+                # Entering unsafe terrain is refused; once inside (after a fallback), a
+                # predicted step that ends on a safe cell is the way out, so it is kept.
+                ok = point_is_free(blocked, nx, ny) and not point_is_free(blocked, p[0], p[1])
+        if not ok:
+            fst[6] = 0.0
+            ist[_FALLBACKS] += 1
+            ux = dgx
+            uy = dgy
+            nx = p[0] + eta * ux
+            ny = p[1] + eta * uy
+    nx = min(max(nx, 0.0), blocked.shape[1] - 1.0)
+    ny = min(max(ny, 0.0), blocked.shape[0] - 1.0)
+    fst[0] = nx
+    fst[1] = ny
+    fst[2] = nx - p[0]
+    fst[3] = ny - p[1]
+    _window_push(buf, fill, nx, ny)
+    ist[_STEPS] += 1
+    if math.hypot(goal[0] - nx, goal[1] - ny) <= goal_reach:
+        ist[_REACHED] = 1
+    forces[0, 0] = lx
+    forces[0, 1] = ly
+    forces[1, 0] = dgx
+    forces[1, 1] = dgy
+    forces[2, 0] = ux
+    forces[2, 1] = uy
+
+
+@njit(cache=True, nogil=True)
+def _st_rollout(points, buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta,
+                goal_reach, backward_cos, min_disp, fallback_on_unsafe, model_every, max_steps):
+    """:func:`_st_step` until the goal is reached or ``max_steps``; the number of points."""
+    n = 1
+    for _ in range(max_steps):
+        _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal_reach,
+                 backward_cos, min_disp, fallback_on_unsafe, model_every)
+        points[n, 0] = fst[0]
+        points[n, 1] = fst[1]
+        n += 1
+        if ist[_REACHED]:
+            break
+    return n
 
 
 class STTransformerStepper:
     """Follows the model's predicted direction with step ``eta`` (the Stepper protocol).
 
     State: position and velocity (the last step's displacement, cells/step). A supplied
-    ``position`` replaces the current one (closed loop on a measured pose).
+    ``position`` replaces the current one (closed loop on a measured pose). Each step is one
+    compiled call (:func:`_st_step`: features, forward, validity test, fallback), and
+    :meth:`run` is the same kernel in a compiled loop: a ``plan()`` rollout pays no Python per
+    step.
     """
 
     def __init__(self, config: STTransformerConfig | None = None,
@@ -122,98 +226,79 @@ class STTransformerStepper:
         self.step_size = float(cfg.eta)
         self._window = TrajectoryWindow(self.predictor.cfg.window)
         self._terrain: Terrain | None = None
-        self._status = StepStatus.RUNNING
-        self._p = np.zeros(2)
-        self._v = np.zeros(2)
+        self._ist = np.zeros(4, dtype=np.int64)
+        self._fst = np.zeros(7)
+        self._f = np.zeros((3, 2))
         self._start = np.zeros(2)
         self._goal = np.zeros(2)
         self._forces: dict[str, np.ndarray] = {}
-        self._steps = self._fallbacks = 0
 
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0) -> None:
         self._terrain = terrain
         self._blocked = terrain.unsafe_u8
         self.predictor.bind(terrain)
+        self._pargs = self.predictor.kernel_args
         self._start = np.array(start, dtype=np.float64).reshape(2)
         self._goal = np.array(goal, dtype=np.float64).reshape(2)
-        self._p = self._start.copy()
-        self._v = np.zeros(2)
-        self._window.reset(self._p)
-        self._steps = self._fallbacks = self._inferences = 0
-        self._held: np.ndarray | None = None
+        self._fst[:] = 0.0
+        self._fst[0:2] = self._start
+        self._ist[:] = 0
+        self._window.reset(self._start)
         self._forces = {}
-        self._status = (StepStatus.REACHED if np.hypot(*(self._goal - self._p))
-                        <= self.config.goal_reach else StepStatus.RUNNING)
+        if math.hypot(*(self._goal - self._start)) <= self.config.goal_reach:
+            self._ist[_REACHED] = 1
+
+    def _kernel_args(self) -> tuple:
+        cfg = self.config
+        w = self._window
+        return (w.buf, w.fill, self._ist, self._fst, self._f, self._start, self._goal,
+                self._blocked, self._pargs, float(cfg.eta), float(cfg.goal_reach),
+                float(cfg.backward_cos), float(cfg.min_displacement),
+                bool(cfg.fallback_on_unsafe), int(cfg.model_every))
 
     def step(self, position: Sequence[float] | None = None,
              velocity: Sequence[float] | None = None) -> StepOutcome:
         if self._terrain is None:
             raise RuntimeError('STTransformerStepper.step() called before reset()')
         if position is not None:
-            self._p = np.array(position, dtype=np.float64).reshape(2)
-            self._window.replace_last(self._p)
+            self._fst[0:2] = np.asarray(position, dtype=np.float64).reshape(2)
+            self._window.replace_last(self._fst[0:2])
         if velocity is not None:
-            self._v = np.array(velocity, dtype=np.float64).reshape(2)
-        if self._status is not StepStatus.RUNNING:
-            return StepOutcome(self._p.copy(), self._v.copy(), self._status, self._forces)
-        cfg = self.config
-        p, g = self._p, self._goal
-        to_goal = g - p
-        dist = math.hypot(to_goal[0], to_goal[1])
-        d_goal = to_goal / dist if dist > 0 else np.zeros(2)
-        if dist <= cfg.eta:
-            new = g.copy()
-            d_learned = d_goal
-            used = d_goal
-        else:
-            every = cfg.model_every
-            if every > 1 and self._held is not None and self._steps % every:
-                p_hat = p + self._held
-            else:
-                self._inferences += 1
-                p_hat = self.predictor.predict(self._window.view(), self._start, g)
-            d_learned = p_hat - p
-            self._held = None
-            ok = prediction_ok(p, p_hat, g, min_disp=cfg.min_displacement,
-                               backward_cos=cfg.backward_cos)
-            if ok:
-                self._held = d_learned
-                used = d_learned / math.hypot(d_learned[0], d_learned[1])
-                new = p + cfg.eta * used
-                if cfg.fallback_on_unsafe and not segment_is_free(
-                        self._blocked, p[0], p[1], new[0], new[1]):
-                    # Entering unsafe terrain is refused; once inside (after a fallback), a
-                    # predicted step that ends on a safe cell is the way out, so it is kept.
-                    ok = self._terrain.is_safe_point(new) and not self._terrain.is_safe_point(p)
-            if not ok:
-                self._held = None
-                self._fallbacks += 1
-                used = d_goal
-                new = p + cfg.eta * used
-        new[0] = min(max(new[0], 0.0), self._terrain.width - 1.0)
-        new[1] = min(max(new[1], 0.0), self._terrain.height - 1.0)
-        self._v = new - p
-        self._p = new
-        self._window.push(new)
-        self._steps += 1
-        if math.hypot(g[0] - new[0], g[1] - new[1]) <= cfg.goal_reach:
-            self._status = StepStatus.REACHED
-        self._forces = {'d_learned': np.asarray(d_learned, dtype=np.float64), 'd_goal': d_goal,
-                        'direction': used}
-        return StepOutcome(new.copy(), self._v.copy(), self._status, self._forces)
+            self._fst[2:4] = np.asarray(velocity, dtype=np.float64).reshape(2)
+        if self.status is StepStatus.RUNNING:
+            _st_step(*self._kernel_args())
+            f = self._f
+            self._forces = {'d_learned': f[0].copy(), 'd_goal': f[1].copy(),
+                            'direction': f[2].copy()}
+        return StepOutcome(self.position, self.velocity, self.status, self._forces)
+
+    def run(self, max_steps: int) -> tuple[np.ndarray, int]:
+        """Step until the goal is reached or ``max_steps``, in one compiled loop (after
+        :meth:`reset`): (points with room for one more, number of points)."""
+        if self._terrain is None:
+            raise RuntimeError('STTransformerStepper.run() called before reset()')
+        points = np.empty((max_steps + 2, 2))
+        points[0] = self._fst[0:2]
+        if self.status is not StepStatus.RUNNING:
+            return points, 1
+        n = _st_rollout(points, *self._kernel_args(), int(max_steps))
+        f = self._f
+        self._forces = {'d_learned': f[0].copy(), 'd_goal': f[1].copy(),
+                        'direction': f[2].copy()}
+        return points, n
 
     @property
     def status(self) -> StepStatus:
-        return self._status
+        return StepStatus.REACHED if self._ist[_REACHED] else StepStatus.RUNNING
 
     @property
     def position(self) -> np.ndarray:
-        return self._p.copy()
+        return self._fst[0:2].copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        return self._v.copy()
+        return self._fst[2:4].copy()
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
@@ -221,9 +306,9 @@ class STTransformerStepper:
         return self._forces
 
     def stats(self) -> dict[str, Any]:
-        return {'fallbacks': self._fallbacks, 'model_steps': self._steps,
-                'inferences': self._inferences,
-                'fallback_rate': self._fallbacks / self._steps if self._steps else 0.0}
+        steps, fallbacks, inferences = (int(v) for v in self._ist[:3])
+        return {'fallbacks': fallbacks, 'model_steps': steps, 'inferences': inferences,
+                'fallback_rate': fallbacks / steps if steps else 0.0}
 
 
 class ModelStepperPlanner(StepperPlanner):
@@ -246,3 +331,12 @@ class STTransformerPlanner(ModelStepperPlanner):
     name = 'st_transformer'
     Config = STTransformerConfig
     stepper_type = STTransformerStepper
+
+    def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
+              seed: int) -> tuple[np.ndarray, bool, dict]:
+        # The generic rollout() of the same stepper gives the same path (tested); this one
+        # runs the loop compiled.
+        stepper = self.make_stepper()
+        stepper.reset(terrain, start, goal, seed=seed)
+        points, n = stepper.run(self.config.max_steps)
+        return finish_rollout(stepper, points, n, stepper.status, goal, self.config.max_steps)
