@@ -30,5 +30,5 @@ bco_planner:
       proximity_weight: 1.0, turning_weight: 2.0, eval_spacing: 1.0, repair_steps: 1,
       repair_gain: 1.5, repair_spacing: 2.0, local_every: 5, local_count: 3, local_steps: 8,
       local_shrink: 0.3, polish_rounds: 30, unblock_rounds: 12, unblock_batch: 16,
-      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, limit: 15, modification_rate: 0.2,
-      scout_amplitude: 0.5}
+      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, restarts: 2, return_colliding: false,
+      limit: 15, modification_rate: 0.2, scout_amplitude: 0.5}

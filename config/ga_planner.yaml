@@ -30,6 +30,7 @@ ga_planner:
       proximity_weight: 1.0, turning_weight: 2.0, eval_spacing: 1.0, repair_steps: 1,
       repair_gain: 1.5, repair_spacing: 2.0, local_every: 5, local_count: 3, local_steps: 8,
       local_shrink: 0.3, polish_rounds: 30, unblock_rounds: 12, unblock_batch: 16,
-      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, tournament_size: 3,
-      crossover_rate: 0.9, sbx_eta: 10.0, mutation_rate: 0.1, mutation_sigma: 0.15,
-      mutation_sigma_final: 0.004, elite: 2, replacement: crowding, crowding_window: 15}
+      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, restarts: 2, return_colliding: false,
+      tournament_size: 3, crossover_rate: 0.9, sbx_eta: 10.0, mutation_rate: 0.1,
+      mutation_sigma: 0.15, mutation_sigma_final: 0.004, elite: 2, replacement: crowding,
+      crowding_window: 15}

@@ -30,6 +30,6 @@ pso_planner:
       proximity_weight: 1.0, turning_weight: 2.0, eval_spacing: 1.0, repair_steps: 1,
       repair_gain: 1.5, repair_spacing: 2.0, local_every: 5, local_count: 3, local_steps: 8,
       local_shrink: 0.3, polish_rounds: 30, unblock_rounds: 12, unblock_batch: 16,
-      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, inertia_start: 0.9,
-      inertia_end: 0.4, cognitive: 1.5, social: 1.5, velocity_clamp: 0.1, topology: ring,
-      initial_velocity: 0.02}
+      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, restarts: 2, return_colliding: false,
+      inertia_start: 0.9, inertia_end: 0.4, cognitive: 1.5, social: 1.5, velocity_clamp: 0.1,
+      topology: ring, initial_velocity: 0.02}

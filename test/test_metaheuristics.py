@@ -194,6 +194,25 @@ def test_improves_its_best_fitness_on_a_small_map(name):
 
 
 @pytest.mark.parametrize('name', ['ga', 'pso', 'bco'])
+def test_a_path_that_still_collides_is_a_failure_unless_asked_for(name):
+    """A wall cuts the goal off: every search's best collides, so after its restarts the
+    planner fails and says why; ``return_colliding`` hands back that path (the paper's way)."""
+    z = np.zeros((60, 60))
+    z[:, 30:33] = 1.0
+    t = Terrain(z, tau=0.5)
+    start, goal = (5.0, 30.0), (55.0, 30.0)
+    fast = dict(FAST[name], max_iterations=6, unblock_rounds=2, polish_rounds=2)
+    r = make_planner(name, restarts=1, **fast).plan(t, start, goal, seed=0)
+    assert not r.success and 'collision-free' in r.reason
+    assert r.info['attempts'] == 2 and not r.info['collision_free']
+    np.testing.assert_array_equal(r.path, [start])
+    r = make_planner(name, restarts=0, return_colliding=True, **fast).plan(t, start, goal, seed=0)
+    assert r.success and r.info['attempts'] == 1 and not r.info['collision_free']
+    np.testing.assert_array_equal(r.path[-1], goal)
+    assert evaluate_path(t, r.path, goal).collision_rate > 0
+
+
+@pytest.mark.parametrize('name', ['ga', 'pso', 'bco'])
 def test_spline_decoder_still_plans(name):
     t = disc_terrain()
     r = make_planner(name, decoder='spline', **FAST[name]).plan(t, (5, 50), (94, 49), seed=0)

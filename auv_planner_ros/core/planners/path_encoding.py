@@ -51,7 +51,12 @@ the population re-encoded with ``K`` by a least-squares refit), applies a memeti
 best few every ``local_every`` iterations (waypoint decoder: write each decoded path back into
 its genome; spline decoder: the elastic band) and polishes the best at the end. The initial
 population is the straight line, lateral bows and S-shapes of spread amplitudes, and random
-points (:func:`initial_population`); it never uses another planner's solution.
+points (:func:`initial_population`); it never uses another planner's solution. When the best
+path of a search still touches unsafe ground (the supercover test of
+:func:`core.geometry.first_blocked_segment`, or a collision sample), the search starts again
+from a fresh population (``restarts``, continuing the seed's random stream); if every search
+ends that way the planner fails and says why, rather than return a path it knows collides
+(``return_colliding=True`` returns it, as the paper did).
 """
 from __future__ import annotations
 
@@ -67,7 +72,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.interpolate import BSpline
 
-from .base import BasePlanner
+from .base import BasePlanner, failure
 from ..errors import ParameterError
 from ..geometry import (first_blocked_segment, resample, segment_is_free, shortcut,
                         shortcut_mask)
@@ -1160,7 +1165,8 @@ class MetaheuristicConfig:
     population: int = param(30, 'candidates per generation (swarm / colony size)', low=4,
                             high=2000)
     max_iterations: int = param(150, 'iteration budget over all coarse-to-fine stages', low=1)
-    time_budget_s: float = param(0.9, 'wall-time budget in seconds; 0 = iterations only '
+    time_budget_s: float = param(0.9, 'wall-time budget of one search in seconds (a restart gets '
+                                 'its own); 0 = iterations only '
                                  '(results are seed-deterministic unless this budget stops '
                                  'the search)', low=0.0)
     patience: int = param(40, 'stop a stage after this many iterations without improvement',
@@ -1222,6 +1228,12 @@ class MetaheuristicConfig:
                                  'cycling over four sizes', low=0.1)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
                                   low=0.05, high=10.0)
+    restarts: int = param(2, 'fresh searches (a new initial population, the same seed\'s random '
+                          'stream, the full budgets again) while the best path still touches '
+                          'unsafe ground', low=0, high=20)
+    return_colliding: bool = param(False, 'when every search\'s best path still touches unsafe '
+                                   'ground, return it as a success (the paper\'s protocol: its '
+                                   'metaheuristic rows collide) instead of failing')
 
     def check(self) -> None:
         if self.min_control_points > self.max_control_points:
@@ -1371,11 +1383,28 @@ class EncodedPlanner(BasePlanner):
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
         cfg = self.config
+        rng = np.random.default_rng(seed)
+        for attempt in range(1, cfg.restarts + 2):
+            path, info = self._search(terrain, start, goal, rng)
+            if info['collision_free']:
+                break
+        info['attempts'] = attempt
+        if info['collision_free'] or cfg.return_colliding:
+            # The path ends at the goal by construction: success is by goal tolerance; with
+            # return_colliding, a collision left is reported in info and by the metrics.
+            return path, True, info
+        return failure(start, f'no collision-free path in {attempt} search(es): the best '
+                       f'touches unsafe ground (segment {info["first_blocked_segment"]})',
+                       **info)
+
+    def _search(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
+                rng: np.random.Generator) -> tuple[np.ndarray, dict]:
+        """One search from a fresh initial population: its path (start to goal) and info."""
+        cfg = self.config
         t0 = time.perf_counter()
         # The search stops at 85 % of the budget, leaving the rest for the final unblocking.
         hard = t0 + cfg.time_budget_s if cfg.time_budget_s > 0 else math.inf
         deadline = t0 + 0.85 * cfg.time_budget_s if cfg.time_budget_s > 0 else math.inf
-        rng = np.random.default_rng(seed)
         schedule = self._schedule(terrain, start, goal)
         if len(schedule) > 1:
             budgets = [max(1, int(round(cfg.coarse_share * cfg.max_iterations)))]
@@ -1466,6 +1495,4 @@ class EncodedPlanner(BasePlanner):
             'first_blocked_segment': blocked,
             'control_polygon': enc.control_polygons(best[None])[0].tolist(),
         })
-        # The curve ends at the goal by construction: success is by goal tolerance; any
-        # collision left is reported above and measured by the metrics, not hidden.
-        return path, True, info
+        return path, info
