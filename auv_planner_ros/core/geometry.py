@@ -16,8 +16,9 @@ import math
 from numba import njit
 import numpy as np
 
-__all__ = ['segment_is_free', 'point_is_free', 'path_is_free', 'first_blocked_segment', 'path_length',
-           'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask', 'as_path']
+__all__ = ['segment_is_free', 'point_is_free', 'path_is_free', 'first_blocked_segment',
+           'path_length', 'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask',
+           'as_path']
 
 _EPS = 1e-12
 

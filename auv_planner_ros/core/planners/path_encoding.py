@@ -1228,12 +1228,12 @@ class MetaheuristicConfig:
                                  'cycling over four sizes', low=0.1)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
                                   low=0.05, high=10.0)
-    restarts: int = param(2, 'fresh searches (a new initial population, the same seed\'s random '
-                          'stream, the full budgets again) while the best path still touches '
-                          'unsafe ground', low=0, high=20)
-    return_colliding: bool = param(False, 'when every search\'s best path still touches unsafe '
-                                   'ground, return it as a success (the paper\'s protocol: its '
-                                   'metaheuristic rows collide) instead of failing')
+    restarts: int = param(2, 'fresh searches (a new initial population, the same seed stream, '
+                          'the full budgets again) while the best path still touches unsafe '
+                          'ground', low=0, high=20)
+    return_colliding: bool = param(False, 'when the best path of every search still touches '
+                                   'unsafe ground, return it as a success (the protocol of the '
+                                   'paper, whose metaheuristic rows collide) instead of failing')
 
     def check(self) -> None:
         if self.min_control_points > self.max_control_points:
