@@ -26,7 +26,7 @@ Architecture (what the paper describes, plus a local terrain token):
 
 Default size: d_model 32, 2 layers, 4 heads, feed-forward 64, window 12, a 15 x 15 patch:
 28.5 k parameters (~0.12 MB of float32). The size is set by the control loop: one forward is
-~0.2 M multiply-adds, which the compiled forward of :mod:`.fast` runs in well under 0.1 ms on
+~0.2 M multiply-adds, which the compiled forward of :mod:`.fast` runs in about 0.1 ms on
 one core (d_model 64 / window 16 costs ~6x more). The feature assembly lives in
 :func:`encode_inputs` (compiled, shared by the dataset, so training and inference see
 identical features).
