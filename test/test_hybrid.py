@@ -216,6 +216,32 @@ def test_st_transformer_steps_from_a_supplied_pose():
     assert st.step().status is StepStatus.REACHED  # no motion once there
 
 
+def test_prepare_computes_the_full_field_ahead_and_changes_no_step():
+    """The node's episode worker resets through SteppedReference, which runs the stepper's
+    prepare(): the full-resolution field is computed then, not in a control tick, and the path
+    is the one plan() gives."""
+    import math
+
+    from auv_planner_ros.core.follower import SteppedReference
+    from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
+    from auv_planner_ros.core.seabed import generate_seabed
+
+    terrain = generate_seabed(192, 3)
+    s = scaled_scenario(SCENARIOS['medium'], terrain.shape)
+    planner = make_planner('hybrid_apf_st', nav_cells=32)
+    ref = planner.plan(terrain, s.start, s.goal)
+    assert ref.success and ref.info['fine_field']  # this episode needs the full field
+    follow = SteppedReference(planner.make_stepper(), max_steps=planner.config.max_steps)
+    follow.reset(terrain, s.start, s.goal)
+    nav = follow.stepper._nav
+    assert nav.fine_computations == 1 and not nav.using_fine  # ready, not yet in use
+    follow.advance(progress=0.0, trail_length=0.0, lead=math.inf, max_steps=10 ** 6,
+                   time_budget=math.inf)
+    assert follow.status is StepStatus.REACHED
+    assert nav.using_fine and nav.fine_computations == 1
+    np.testing.assert_array_equal(follow.points, ref.path)
+
+
 def test_trained_hybrid_on_a_procedural_seabed():
     """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
     five scaled scenarios: every one reached, exactly, without a collision."""

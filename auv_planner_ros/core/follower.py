@@ -206,7 +206,9 @@ class SteppedReference:
     """A reactive planner's stepper rolled out ahead of the vehicle, a few steps per tick.
 
     ``reset`` may be expensive (a planner can build fields over the whole grid): call it off
-    the control thread. ``advance`` then costs at most its step and time budget per call.
+    the control thread. It also runs the stepper's optional ``prepare()`` (work a later step
+    might otherwise do on the spot, such as the hybrid's full-resolution navigation field), so
+    ``advance`` then costs at most its step and time budget per call.
     """
 
     def __init__(self, stepper: Stepper, *, max_steps: int) -> None:
@@ -226,6 +228,9 @@ class SteppedReference:
         s = np.asarray(start, dtype=np.float64).reshape(2)
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
         self.stepper.reset(terrain, s, self.goal, seed=seed)
+        prepare = getattr(self.stepper, 'prepare', None)
+        if prepare is not None:
+            prepare()
         self._points = [s.copy()]
         self.steps = 0
         self.reanchors = 0

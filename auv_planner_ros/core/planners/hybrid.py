@@ -24,22 +24,23 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    is taken; the velocity becomes the step actually taken. So no step ever touches an unsafe
    cell, and the path's ``collision_rate`` is exactly 0.
 2. *Navigation field.* At reset a Dijkstra cost-to-go from the goal is computed
-   (:func:`.grid_search.distance_field`) on the terrain coarsened so that its longer side has
-   at most ``nav_cells`` cells (a coarse cell is blocked when more than ``nav_block_fraction``
-   of its cells are unsafe; its guide point is its safe cell nearest the block centre): on
-   992 x 992 the full field costs 0.4-1 s here, the 248 x 248 one ~10-20 ms. Where the coarse
-   guide is not faithful, full-resolution fields on small crops take over: within
-   ``lookahead`` of the goal, one to the goal itself; where no coarse guide point is in sight,
-   one to a guide point two coarse cells on (margin 12 cells, well under a millisecond), then
-   one to the farthest (larger crop); a local field in use is followed to its target unless
-   the coarse guide shows a visible point farther on. Where no crop connects, the coarse field
-   shows a passage the grid does not have: that coarse cell is closed and the coarse field
-   re-planned (~10-20 ms, at most 12 times). The full field is computed lazily, only as the
-   last resort (repairs exhausted, a second stagnation, no safe heading, ``stall_steps`` steps
-   without a lower cost-to-go, or an unreachable start) and is then used for the rest of the
-   episode: on the held-out seabeds in about one episode in six.
-   Following the full field's descent always makes progress, so every goal reachable from the
-   start is reached (given the step budget); a start cut off from the goal reports STUCK.
+   (:func:`.grid_search.distance_field`) on the terrain coarsened so that its longer side has at
+   most ``nav_cells`` cells (a coarse cell is blocked when more than ``nav_block_fraction`` of its
+   cells are unsafe; its guide point is its safe cell nearest the block centre): on 992 x 992 the
+   full field costs ~0.2 s here (more under load), the 248 x 248 one ~10-20 ms. Where the coarse
+   guide is not faithful, full-resolution fields on small crops take over: within ``lookahead`` of
+   the goal, one to the goal itself; where no coarse guide point is in sight, one to a guide point
+   two coarse cells on (margin 12 cells, well under a millisecond), then one to the farthest
+   (larger crop); a local field in use is followed to its target unless the coarse guide shows a
+   visible point farther on. Where no crop connects, the coarse field shows a passage the grid does
+   not have: that coarse cell is closed and the coarse field re-planned (~10-20 ms, at most 12
+   times). The full field is computed lazily, only as the last resort (repairs exhausted, a second
+   stagnation, no safe heading, ``stall_steps`` steps without a lower cost-to-go, or an unreachable
+   start) and is then used for the rest of the episode: on the held-out seabeds in about one
+   episode in six. The node computes it ahead, off the control thread
+   (:meth:`HybridStepper.prepare`), so that no control tick pays it. Following the full field's
+   descent always makes progress, so every goal reachable from the start is reached (given the step
+   budget); a start cut off from the goal reports STUCK.
 3. *Carrot.* The attraction aims at the farthest point along the field's descent path (up to
    ``lookahead`` cells) that is in line of sight, instead of at the raw goal. This string-pulls
    the field's grid path toward an any-angle one, which is what gets the length close to
@@ -294,6 +295,7 @@ class NavigationField:
         h, w = terrain.shape
         self.factor = max(1, int(math.ceil(max(h, w) / nav_cells)))
         self.fine: np.ndarray | None = None
+        self._fine_ready: np.ndarray | None = None
         self.version = 0  # bumped whenever the cost-to-go changes (repair, full field)
         self.fine_reason = ''
         self.fine_computations = 0
@@ -338,8 +340,15 @@ class NavigationField:
         if self.fine is None:
             self.version += 1
             self.fine_reason = why
-            self.fine = distance_field(self.terrain, self.goal)
+            self.fine = self.prepare_fine()
+
+    def prepare_fine(self) -> np.ndarray:
+        """The full-resolution field, computed once (~0.2 s on 992 x 992) and kept, without
+        switching to it: what the episode's last resort needs, done ahead when asked."""
+        if self._fine_ready is None:
+            self._fine_ready = distance_field(self.terrain, self.goal)
             self.fine_computations += 1
+        return self._fine_ready
 
     def switch_to_fine(self, why: str) -> None:
         self._use_fine(why)
@@ -451,7 +460,7 @@ class NavigationField:
         if got is None and depth < 3 and self.repairs < self.max_repairs:
             # The coarse field shows a passage the full grid does not have: close the coarse
             # cell that leads into it and re-plan the coarse field (~10-20 ms) before resorting
-            # to the full-resolution one (0.4-1 s).
+            # to the full-resolution one (~0.2 s on 992 x 992).
             cell = (int(chain[k, 0]), int(chain[k, 1]))
             if cell != self.goal_coarse:
                 self._block_coarse(cell)
@@ -540,6 +549,14 @@ class HybridStepper:
         self._goal = np.zeros(2)
         self._forces: dict[str, np.ndarray] = {}
         self._reset_counters()
+
+    def prepare(self) -> None:
+        """After :meth:`reset`: compute now what a later step might otherwise compute on the
+        spot -- the full-resolution navigation field, the shield's last resort -- so that no
+        step pays it. Optional (the same path either way); the node's episode worker calls it
+        (:class:`..follower.SteppedReference`), ``plan()`` does not."""
+        if self._nav is not None:
+            self._nav.prepare_fine()
 
     def _reset_counters(self) -> None:
         self._steps = self._fallbacks = self._kicks = self._stagnations = 0
