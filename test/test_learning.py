@@ -12,8 +12,8 @@ from auv_planner_ros.core.learning.fast import CompiledSTTransformer
 from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
 from auv_planner_ros.core.learning.train import _loss, _tensors, fit, train_model, TrainSpec
 from auv_planner_ros.core.learning.weights import (
-    load_model, load_weights, save_weights, sha256_file, SHIPPED_CARD, SHIPPED_WEIGHTS,
-    untrained_model)
+    load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
+    SHIPPED_WEIGHTS, untrained_model)
 
 TINY_DATA = DatasetSpec(n_maps=1, sizes=(64,), pairs_per_map=3, seed=0)
 
@@ -48,6 +48,22 @@ def test_compiled_forward_matches_torch(use_terrain):
     for i in range(3):
         got = fast(traj[i].numpy(), ctx[i].numpy(), patch[i].numpy() if use_terrain else None)
         np.testing.assert_allclose(got, ref[i], atol=2e-5)
+
+
+def test_predictor_decodes_the_model_output_into_the_world():
+    """Predictor.predict (one compiled call) = torch's output rotated back and scaled; a
+    terrain model must be bound to a terrain first."""
+    window = np.cumsum(np.ones((5, 2)), axis=0) + 10.0
+    start, goal = np.zeros(2), np.array([50.0, 20.0])
+    cfg = ModelConfig(use_terrain=False)
+    model = untrained_model(3, cfg)
+    traj, ctx, _, rot = encode_inputs(cfg, window, start, goal, None)
+    with torch.no_grad():
+        y = model(torch.tensor(traj[None]).float(), torch.tensor(ctx[None]).float()).numpy()[0]
+    got = Predictor(cfg, model.state_dict()).predict(window, start, goal)
+    np.testing.assert_allclose(got, window[-1] + cfg.out_scale * rot @ y, atol=1e-5)
+    with pytest.raises(RuntimeError, match='bind'):
+        Predictor(ModelConfig(), untrained_model(3).state_dict()).predict(window, start, goal)
 
 
 def test_features_are_goal_aligned_and_bounded_window():
