@@ -212,6 +212,28 @@ def test_a_path_that_still_collides_is_a_failure_unless_asked_for(name):
     assert evaluate_path(t, r.path, goal).collision_rate > 0
 
 
+def test_aco_refines_its_lattice_through_a_narrow_gap_and_says_when_none_connects():
+    """A wall with a 2-cell gap: the 6-cell lattice has no node in it, so ACO rebuilds the
+    lattice finer until start and goal connect; without any gap it fails at once, saying why."""
+    z = np.zeros((60, 60))
+    z[:, 29:32] = 1.0
+    z[40:42, 29:32] = 0.0
+    t = Terrain(z, tau=0.5)
+    start, goal = (5.0, 10.0), (55.0, 10.0)
+    r = make_planner('aco', **FAST['aco']).plan(t, start, goal, seed=0)
+    m = evaluate_path(t, r.path, goal, start=start)
+    assert r.success and m.success and m.collision_rate == 0.0
+    assert r.info['lattice_step'] < 6
+    assert m.length < 1.2 * (np.hypot(25, 30.5) + np.hypot(25, 30.5))  # through the gap
+    r = make_planner('aco', min_lattice_step=6, **FAST['aco']).plan(t, start, goal, seed=0)
+    assert not r.success and 'not connected on the lattice (spacing 6 cells)' in r.reason
+    walled = np.zeros((60, 60))
+    walled[:, 29:32] = 1.0
+    r = make_planner('aco', **FAST['aco']).plan(Terrain(walled, tau=0.5), start, goal, seed=0)
+    assert not r.success
+    assert r.reason == 'start and goal are not connected on the lattice (spacing 6, 4, 2 cells)'
+
+
 @pytest.mark.parametrize('name', ['ga', 'pso', 'bco'])
 def test_spline_decoder_still_plans(name):
     t = disc_terrain()

@@ -5,19 +5,20 @@ update of Stutzle & Hoos, "MAX-MIN Ant System", Future Gener. Comput. Syst. 16, 
 iteration-best (and periodically the best-so-far) ant deposits ``q / length``, every edge
 evaporates by ``rho``, and trails stay within ``[tau_min, tau_max]``.
 
-Graph: lattice points every ``lattice_step`` cells on safe ground with at least
-``node_clearance``, joined to their 16 neighbours (the 8 king moves and the 8 knight moves, for
-more headings) when :func:`core.geometry.segment_is_free` passes; start and goal join every
-visible node within ``attach_radius``. An ant walks from the start choosing among unvisited
-neighbours with probability ``tau^alpha * exp(beta * progress)`` (progress towards the goal of the
-move, in lattice steps), and
-backtracks out of dead ends (its path stays loop-free). Nothing here uses another planner's
-solution.
+Graph: lattice points every ``lattice_step`` cells on safe ground with at least ``node_clearance``,
+joined to their 16 neighbours (the 8 king moves and the 8 knight moves, for more headings) when
+:func:`core.geometry.segment_is_free` passes; start and goal join every visible node within
+``attach_radius``. A passage narrower than the spacing can leave start and goal unconnected (the
+shipped ETOPO tile's 6-cell lattice does): the lattice is then rebuilt at 2/3 of the spacing, down
+to ``min_lattice_step``, and with no connected one the planner fails at once, saying so, instead of
+sending ants that cannot arrive. An ant walks from the start choosing among unvisited neighbours
+with probability ``tau^alpha * exp(beta * progress)`` (progress towards the goal of the move, in
+lattice steps), and backtracks out of dead ends (its path stays loop-free). Nothing here uses
+another planner's solution.
 
-The best route is string-pulled (:func:`core.geometry.shortcut`), pulled taut by the shared
-vertex relaxation and its corners rounded with the shared free-space fillets of
-:mod:`.path_encoding`, then resampled every ``output_spacing``
-cells; every step keeps the path collision-free.
+The best route is string-pulled (:func:`core.geometry.shortcut`), pulled taut by the shared vertex
+relaxation and its corners rounded with the shared free-space fillets of :mod:`.path_encoding`,
+then resampled every ``output_spacing`` cells; every step keeps the path collision-free.
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ from ..geometry import first_blocked_segment, path_length, resample, segment_is_
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['ACOPlanner', 'ACOConfig', 'LatticeGraph', 'build_lattice']
+__all__ = ['ACOPlanner', 'ACOConfig', 'LatticeGraph', 'build_lattice', 'connected_lattice']
 
 # King moves then knight moves, in lattice units.
 _OFFSETS = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1),
@@ -51,7 +52,10 @@ class ACOConfig:
     time_budget_s: float = param(0.9, 'wall-time budget in seconds; 0 = iterations only '
                                  '(results are seed-deterministic unless this budget stops '
                                  'the search)', low=0.0)
-    lattice_step: int = param(6, 'lattice spacing in cells', low=1, high=200)
+    lattice_step: int = param(6, 'lattice spacing in cells (the first tried)', low=1, high=200)
+    min_lattice_step: int = param(2, 'while the lattice does not connect start and goal (a '
+                                  'passage narrower than its spacing), it is rebuilt at 2/3 of '
+                                  'the spacing, down to this', low=1, high=200)
     node_clearance: float = param(1.0, 'smallest clearance (cells) of a lattice node', low=0.0)
     attach_radius: float = param(30.0, 'start and goal join visible nodes within this radius',
                                  low=1.0)
@@ -63,8 +67,8 @@ class ACOConfig:
     tau_ratio: float = param(50.0, 'tau_max / tau_min (MAX-MIN bounds)', low=1.0)
     best_every: int = param(5, 'every this many iterations the best-so-far ant deposits '
                             'instead of the iteration best', low=1)
-    max_steps: int = param(6000, 'step budget of one ant walk (moves plus backtracks)',
-                           low=10)
+    max_steps: int = param(6000, 'step budget of one ant walk (moves plus backtracks) on the '
+                           'first lattice; a finer one scales it by the node count', low=10)
     fillet: float = param(12.0, 'corner rounding reach (cells)', low=0.0)
     output_spacing: float = param(1.0, 'arc-length spacing (cells) of the returned path',
                                   low=0.05, high=10.0)
@@ -136,6 +140,55 @@ def _attach(terrain: Terrain, graph: LatticeGraph, point: np.ndarray,
     return np.array([i for i in near if segment_is_free(blocked, point[0], point[1],
                                                         graph.nodes[i, 0], graph.nodes[i, 1])],
                     dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _reachable(nbr, sources):
+    """Nodes connected to any of ``sources`` by lattice edges (which are symmetric)."""
+    seen = np.zeros(nbr.shape[0], dtype=np.bool_)
+    stack = np.empty(nbr.shape[0], dtype=np.int64)
+    top = 0
+    for s in sources:
+        if not seen[s]:
+            seen[s] = True
+            stack[top] = s
+            top += 1
+    while top > 0:
+        top -= 1
+        i = stack[top]
+        for k in range(nbr.shape[1]):
+            j = nbr[i, k]
+            if j >= 0 and not seen[j]:
+                seen[j] = True
+                stack[top] = j
+                top += 1
+    return seen
+
+
+def connected_lattice(terrain: Terrain, start: np.ndarray, goal: np.ndarray, *, step: int,
+                      min_step: int, node_clearance: float, attach_radius: float
+                      ) -> tuple[LatticeGraph | None, np.ndarray, np.ndarray, int, str]:
+    """The coarsest lattice (``step``, then 2/3 of it, ... down to ``min_step``) on which the
+    start's and the goal's attached nodes are connected: (graph, start nodes, goal nodes, its
+    step, '') or (None, ..., why not)."""
+    tried = []
+    while True:
+        graph = build_lattice(terrain, step, node_clearance)
+        starts = _attach(terrain, graph, start, attach_radius)
+        goals = _attach(terrain, graph, goal, attach_radius)
+        tried.append(step)
+        if len(starts) and len(goals) and _reachable(graph.nbr, starts)[goals].any():
+            return graph, starts, goals, step, ''
+        if step <= min_step:
+            break
+        step = max(min_step, (2 * step) // 3)
+    if len(starts) == 0 or len(goals) == 0:
+        which = 'start' if len(starts) == 0 else 'goal'
+        why = f'no lattice node visible within {attach_radius} cells of the {which}'
+    else:
+        why = 'start and goal are not connected on the lattice'
+    spacing = ', '.join(str(s) for s in tried)
+    return None, starts, goals, step, f'{why} (spacing {spacing} cells)'
 
 
 @njit(cache=True, nogil=True)
@@ -240,14 +293,15 @@ class ACOPlanner(BasePlanner):
             return path, True, {'iterations': 0, 'generations': 0, 'evaluations': 0,
                                 'history': [], 'best_fitness': path_length(path),
                                 'straight_line': True}
-        graph = build_lattice(terrain, cfg.lattice_step, cfg.node_clearance)
-        starts = _attach(terrain, graph, start, cfg.attach_radius)
-        goals = _attach(terrain, graph, goal, cfg.attach_radius)
-        if len(starts) == 0 or len(goals) == 0:
-            which = 'start' if len(starts) == 0 else 'goal'
-            return failure(start, f'no lattice node visible within {cfg.attach_radius} cells '
-                           f'of the {which}')
+        graph, starts, goals, step, why = connected_lattice(
+            terrain, start, goal, step=cfg.lattice_step, min_step=min(cfg.min_lattice_step,
+                                                                      cfg.lattice_step),
+            node_clearance=cfg.node_clearance, attach_radius=cfg.attach_radius)
+        if graph is None:
+            return failure(start, why, lattice_step=step)
         n = len(graph.nodes)
+        # A finer lattice has more nodes on the way: the walk budget grows with them.
+        walk_steps = int(cfg.max_steps * (cfg.lattice_step / step) ** 2)
         goal_flag = np.zeros(n, dtype=np.bool_)
         goal_flag[goals] = True
         d_goal = np.hypot(*(graph.nodes - goal).T)
@@ -276,8 +330,8 @@ class ACOPlanner(BasePlanner):
                 stamp += 1
                 u = rng.random(4096)
                 count, ln = _walk(graph.nbr, graph.length, tau, eta, d_goal, cfg.beta,
-                                  float(cfg.lattice_step), starts, goal_flag, cfg.alpha,
-                                  cfg.max_steps, u, visited, stamp, buf)
+                                  float(step), starts, goal_flag, cfg.alpha, walk_steps, u,
+                                  visited, stamp, buf)
                 walks += 1
                 if count and ln < it_len:
                     it_len = ln
@@ -302,7 +356,8 @@ class ACOPlanner(BasePlanner):
                 break
         info: dict[str, Any] = {'iterations': iterations, 'generations': iterations,
                                 'evaluations': walks, 'history': history,
-                                'stopped_by': stopped_by, 'lattice_nodes': n}
+                                'stopped_by': stopped_by, 'lattice_nodes': n,
+                                'lattice_step': step}
         if best_path is None:
             return failure(start, 'no ant reached the goal', **info)
         route = np.vstack([start[None], graph.nodes[best_path], goal[None]])
