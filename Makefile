@@ -7,7 +7,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 STAMP := $(VENV)/.stamp-setup
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench contract colcon clean
+.PHONY: setup test demo bench bench-etopo contract colcon clean
 
 setup: $(STAMP)
 
@@ -31,8 +31,13 @@ bench: setup
 	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 \
 	    --out bench_out --docs docs --reference
 
+# The same protocol on the shipped real bathymetry tile (NOAA ETOPO), tables only.
+bench-etopo: setup
+	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 --terrain etopo \
+	    --out bench_out_etopo --docs docs/etopo --no-figures
+
 contract: setup
 	$(PY) ../shared/checks/contract.py
 
 clean:
-	rm -rf build install log bench_out .pytest_cache *.egg-info
+	rm -rf build install log bench_out bench_out_etopo .pytest_cache *.egg-info
