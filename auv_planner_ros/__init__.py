@@ -4,3 +4,7 @@
 rclpy nodes over it; `bag/` reads and writes rosbag2-layout MCAP bags.
 """
 __version__ = '0.1.0'
+
+from . import _numba_cache  # noqa: E402
+
+_numba_cache.refresh()
