@@ -1,0 +1,116 @@
+"""``greedy_heading``: the non-learned reactive baseline the ST-Transformer is measured against.
+
+Each step moves ``eta`` cells along the *safe heading closest to the goal*: the goal direction
+rotated by 0, +-``angle_step``, +-2 ``angle_step``, ... as long as the heading stays within the
+ST-Transformer's own validity cone (its cosine with the goal direction at least
+``backward_cos``), taking the first whose step passes the shared line-of-sight test
+(:func:`..geometry.segment_is_free`). When none does it falls back to the raw goal direction,
+unchecked -- the ST-Transformer's fallback (:mod:`.st_transformer`), so the two planners differ
+only in where the candidate heading comes from: a learned prediction there, a fixed search
+order here. Like the ST-Transformer it has no memory and no map beyond the step it tests, so it
+can collide and can oscillate in front of a concave obstacle; ``info['fallbacks']`` counts the
+unchecked steps.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, ClassVar
+
+from numba import njit
+import numpy as np
+
+from .base import StepperPlanner, StepStatus
+from .stepping import SteppingLaw
+from ..geometry import point_is_free, segment_is_free
+from ..params import param
+from ..terrain import Terrain
+
+__all__ = ['GreedyHeadingConfig', 'GreedyHeadingStepper', 'GreedyHeadingPlanner',
+           'greedy_step']
+
+
+@dataclass(frozen=True)
+class GreedyHeadingConfig:
+    eta: float = param(2.0, "step size in cells (the ST-Transformer's)", low=0.1, high=20.0)
+    goal_reach: float = param(1.0, 'distance (cells) to the goal at which the stepper reports '
+                              'REACHED (the path then ends exactly at the goal)', low=1e-3)
+    angle_step: float = param(10.0, 'heading increment (degrees) of the search', low=0.5,
+                              high=90.0)
+    backward_cos: float = param(0.5, 'headings whose cosine with the goal direction is below '
+                                "this are not tried (the ST-Transformer's validity cone)",
+                                low=-1.0, high=1.0)
+    max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
+
+
+@njit(cache=True, nogil=True)
+def greedy_step(blocked, px, py, gx, gy, eta, angle_step, backward_cos):
+    """(nx, ny, fallback): the next position of the greedy rule from (px, py) toward (gx, gy)."""
+    dx = gx - px
+    dy = gy - py
+    dist = math.hypot(dx, dy)
+    if dist <= eta:
+        return gx, gy, False
+    ux = dx / dist
+    uy = dy / dist
+    inside = not point_is_free(blocked, px, py)
+    k_max = int(math.floor(math.acos(max(-1.0, min(1.0, backward_cos))) / angle_step + 1e-9))
+    for k in range(k_max + 1):
+        for sgn in (1.0, -1.0):
+            if k == 0 and sgn < 0:
+                continue
+            a = sgn * k * angle_step
+            ca = math.cos(a)
+            sa = math.sin(a)
+            nx = px + eta * (ux * ca - uy * sa)
+            ny = py + eta * (ux * sa + uy * ca)
+            # As the ST-Transformer's test: entering unsafe terrain is refused; once inside, a
+            # step that ends on a safe cell is the way out.
+            if segment_is_free(blocked, px, py, nx, ny) or (
+                    inside and point_is_free(blocked, nx, ny)):
+                return nx, ny, False
+    return px + eta * ux, py + eta * uy, True
+
+
+class GreedyHeadingStepper(SteppingLaw):
+    """The greedy rule one step at a time (the Stepper protocol)."""
+
+    def __init__(self, config: GreedyHeadingConfig | None = None) -> None:
+        super().__init__()
+        self.config = cfg = config if config is not None else GreedyHeadingConfig()
+        self.step_size = float(cfg.eta)
+        self._steps = self._fallbacks = 0
+
+    def _begin(self, terrain: Terrain, seed: int) -> None:
+        self._blocked = terrain.unsafe_u8
+        self._steps = self._fallbacks = 0
+        if math.hypot(*(self._goal - self._p)) <= self.config.goal_reach:
+            self._status = StepStatus.REACHED
+
+    def _advance(self) -> None:
+        cfg = self.config
+        nx, ny, fb = greedy_step(self._blocked, self._p[0], self._p[1], self._goal[0],
+                                 self._goal[1], cfg.eta, math.radians(cfg.angle_step),
+                                 cfg.backward_cos)
+        new = self.clamp(np.array((nx, ny)))
+        self._v = new - self._p
+        self._p = new
+        self._steps += 1
+        self._fallbacks += int(fb)
+        self._forces = {'direction': self._v / max(1e-12, math.hypot(*self._v))}
+        if math.hypot(*(self._goal - new)) <= cfg.goal_reach:
+            self._status = StepStatus.REACHED
+
+    def stats(self) -> dict[str, Any]:
+        return {'fallbacks': self._fallbacks, 'model_steps': self._steps,
+                'fallback_rate': self._fallbacks / self._steps if self._steps else 0.0}
+
+
+class GreedyHeadingPlanner(StepperPlanner):
+    """``greedy_heading``: a rollout of :class:`GreedyHeadingStepper` (no safety shield)."""
+
+    name: ClassVar[str] = 'greedy_heading'
+    Config = GreedyHeadingConfig
+
+    def make_stepper(self) -> GreedyHeadingStepper:
+        return GreedyHeadingStepper(self.config)
