@@ -40,7 +40,8 @@ def register(subparsers) -> None:
                    help=f'worker processes (0 = in this process); default {DEFAULT_WORKERS}')
     p.add_argument('--terrain', default='seabed',
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
-                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.yaml/.map)')
+                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.nc/.tif/'
+                        '.yaml/.map); a georeferenced one also gets paths.geojson')
     p.add_argument('--out', type=Path, default=Path('bench_out'),
                    help='results directory (default bench_out)')
     p.add_argument('--docs', type=Path, default=None,
@@ -114,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
         figures = write_figures(results, results.terrain, args.out / 'figures')
     results.meta['wall_s'] = time.perf_counter() - t0
     write_results(results, args.out)
+    from .plan import write_bench_geojson  # paths.geojson when the terrain has a CRS
+    write_bench_geojson(results, args.out / 'paths.geojson')
     report = write_report(results, args.out, figures=[f.name for f in figures])
     if args.docs is not None:
         args.docs.mkdir(parents=True, exist_ok=True)

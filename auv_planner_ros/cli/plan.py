@@ -1,7 +1,9 @@
 """`auv-planner plan`: run one planner on one start/goal and print the metrics.
 
 The same objects the benchmark uses, end to end: ``load_terrain`` -> ``make_planner`` ->
-``plan`` -> ``evaluate_path`` (-> ``render_terrain`` with ``--out``).
+``plan`` -> ``evaluate_path`` (-> ``render_terrain`` with ``--out``). On a georeferenced
+terrain (NetCDF, GeoTIFF, ETOPO) ``--geojson`` writes the path as a WGS84 LineString and
+``--waypoints`` as ``lat,lon,depth`` rows; ``--lonlat`` takes the start and goal in degrees.
 """
 from __future__ import annotations
 
@@ -15,7 +17,8 @@ import yaml
 
 from .terrain import add_terrain_arguments, terrain_options, terrain_summary
 
-__all__ = ['register', 'run', 'parse_params', 'resolve_endpoints']
+__all__ = ['register', 'run', 'parse_params', 'resolve_endpoints', 'add_geo_output_arguments',
+           'write_geo_outputs', 'write_bench_geojson']
 
 
 def parse_params(items: Sequence[str]) -> dict[str, Any]:
@@ -47,6 +50,11 @@ def resolve_endpoints(terrain, args: argparse.Namespace) -> tuple[str, tuple, tu
     if args.start is None or args.goal is None:
         raise ValueError('need --scenario NAME, or both --start X Y and --goal X Y')
     start, goal = tuple(args.start), tuple(args.goal)
+    if getattr(args, 'lonlat', False):
+        if args.world:
+            raise ValueError('give either --world or --lonlat, not both')
+        start = tuple(float(v) for v in terrain.from_geographic(start))
+        goal = tuple(float(v) for v in terrain.from_geographic(goal))
     if args.world:
         start = tuple(float(v) for v in terrain.to_grid(start))
         goal = tuple(float(v) for v in terrain.to_grid(goal))
@@ -72,6 +80,68 @@ def _json_safe(value: Any) -> Any:
     return str(value)
 
 
+def add_geo_output_arguments(p: argparse.ArgumentParser) -> None:
+    """--geojson / --waypoints / --speed / --depth (shared with replay-eval)."""
+    g = p.add_argument_group('geographic output (georeferenced terrains)')
+    g.add_argument('--geojson', type=Path, default=None, metavar='FILE',
+                   help='write the path(s) as GeoJSON LineStrings in WGS84 (lon, lat) with '
+                        'planner, success, length_m and duration_s in the properties')
+    g.add_argument('--waypoints', type=Path, default=None, metavar='CSV',
+                   help='write the path as lat,lon,depth rows (degrees, metres down)')
+    g.add_argument('--speed', type=float, default=None, metavar='M/S',
+                   help='cruise speed for duration_s (default 1.0, the vehicle model\'s '
+                        'largest surge)')
+    g.add_argument('--depth', type=float, default=None, metavar='M',
+                   help="waypoint depth below the surface (default: the terrain's operating "
+                        'depth)')
+
+
+def write_geo_outputs(args: argparse.Namespace, terrain, plans: Sequence[dict[str, Any]]) -> \
+        list[Path]:
+    """The --geojson / --waypoints files of ``plans`` (dicts: path, planner, success, ...).
+
+    A plan may carry its own ``terrain`` (replay-eval: one per recorded map). Waypoints are
+    written for the first plan only (one vehicle, one route).
+    """
+    from ..core.georef import DEFAULT_SPEED, plan_feature, write_geojson, write_waypoints
+
+    out: list[Path] = []
+    if args.geojson is None and args.waypoints is None:
+        return out
+    if not all(d.get('terrain', terrain).georeferenced for d in plans) or \
+            not terrain.georeferenced:
+        raise ValueError(f'terrain {terrain.name or "(unnamed)"} has no CRS: --geojson and '
+                         '--waypoints need a georeferenced terrain (NetCDF, GeoTIFF, ETOPO)')
+    speed = DEFAULT_SPEED if args.speed is None else args.speed
+    if args.geojson is not None:
+        feats = [plan_feature(d.get('terrain', terrain), d['path'], speed=speed,
+                              **{k: v for k, v in d.items() if k not in ('path', 'terrain')})
+                 for d in plans]
+        out.append(write_geojson(args.geojson, feats, terrain=terrain.name, crs=terrain.crs))
+    if args.waypoints is not None and plans:
+        first = plans[0].get('terrain', terrain)
+        depth = args.depth if args.depth is not None else first.operating_depth
+        if depth is None:
+            raise ValueError('--waypoints needs --depth: the terrain states no operating depth')
+        out.append(write_waypoints(args.waypoints, first, plans[0]['path'], depth))
+    return out
+
+
+def write_bench_geojson(results, path: Path) -> Path | None:
+    """``paths.geojson`` of a benchmark on a georeferenced terrain (every run's path)."""
+    from ..core.bench import path_key
+    from ..core.georef import plan_feature, write_geojson
+
+    t = results.terrain
+    if t is None or not t.georeferenced:
+        return None
+    feats = [plan_feature(t, results.paths[key], planner=r.planner, success=r.success,
+                          scenario=r.scenario, seed=r.seed, plan_time_s=r.time_s)
+             for r in results.rows
+             if (key := path_key(r.planner, r.scenario, r.seed)) in results.paths]
+    return write_geojson(path, feats, terrain=t.name, crs=t.crs)
+
+
 def register(subparsers) -> None:
     from ..core.planners import PLANNERS
     from ..core.scenarios import SCENARIOS
@@ -93,6 +163,9 @@ def register(subparsers) -> None:
                    help='goal point, cells')
     p.add_argument('--world', action='store_true',
                    help='--start/--goal are map-frame metres instead of cells')
+    p.add_argument('--lonlat', action='store_true',
+                   help='--start/--goal are longitude latitude degrees (WGS84; georeferenced '
+                        'terrains)')
     p.add_argument('--seed', type=int, default=0, help='random seed of the planner (default 0)')
     p.add_argument('--param', action='append', default=[], metavar='KEY=VALUE',
                    help='planner parameter (repeatable), e.g. --param max_steps=5000')
@@ -105,6 +178,7 @@ def register(subparsers) -> None:
     p.add_argument('--save-path', type=Path, default=None, metavar='CSV',
                    help='write the path as x,y rows (cells)')
     add_terrain_arguments(p)
+    add_geo_output_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -138,6 +212,9 @@ def run(args: argparse.Namespace) -> int:
     if args.save_path is not None:
         np.savetxt(args.save_path, result.path, delimiter=',', header='x,y', comments='',
                    fmt='%.6f')
+    geo_files = write_geo_outputs(args, terrain, [{
+        'path': result.path, 'planner': args.planner, 'success': result.success,
+        'plan_time_s': result.time_s, 'scenario': label}])
     if args.out is not None:
         from ..core.render import render_terrain
         title = (f'{DISPLAY_NAMES.get(args.planner, args.planner)} on {terrain.name or "terrain"}'
@@ -154,6 +231,8 @@ def run(args: argparse.Namespace) -> int:
         }
         if args.out is not None:
             doc['png'] = str(args.out)
+        if geo_files:
+            doc['geo_files'] = [str(f) for f in geo_files]
         print(json.dumps(_json_safe(doc), indent=2))
     else:
         name = DISPLAY_NAMES.get(args.planner, args.planner)
@@ -171,4 +250,6 @@ def run(args: argparse.Namespace) -> int:
             print(f'  {"reason":<24}{result.reason}')
         if args.out is not None:
             print(f'  {"figure":<24}{args.out}')
+        for f in geo_files:
+            print(f'  {"wrote":<24}{f}')
     return 0 if result.success else 3

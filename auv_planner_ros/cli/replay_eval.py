@@ -12,6 +12,10 @@ offline and live see the same grid.
 Writes ``metrics.csv``, ``metrics.md`` (a markdown table) and ``map_<i>.png`` (terrain with every
 planner's path) to ``--out``. Metrics are ``core.metrics.evaluate_path``'s; optimality is
 relative to the A* length when ``astar`` is among the planners.
+
+``--crs`` (a CRS string, or a georeferenced terrain file/name to take it from) says which
+projected CRS the recorded map frame is (map_publisher publishes a NetCDF/GeoTIFF terrain in
+its CRS); then ``--geojson`` / ``--waypoints`` write the planned paths in latitude/longitude.
 """
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ import sys
 from typing import Any, Sequence
 
 import numpy as np
+
+from .plan import add_geo_output_arguments, write_geo_outputs
 
 __all__ = ['register', 'run', 'MapCase', 'collect_cases', 'DEFAULT_PLANNERS']
 
@@ -124,6 +130,9 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise ValueError(f'unknown planner(s) {", ".join(unknown)}; known: {", ".join(PLANNERS)}')
     cases = collect_cases(args.bag, start_m=args.start, tau=args.tau)
+    if args.crs is not None:
+        _georeference(cases, args.crs)
+    geo_plans: list[dict[str, Any]] = []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -172,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
                 rows.append(row)
                 label = name if len(case.goals) == 1 else f'{name} #{gi}'
                 drawn.append((label, res.path))
+                geo_plans.append({'path': res.path, 'terrain': case.terrain, 'planner': name,
+                                  'success': row['success'], 'map': case.index, 'goal': gi})
         png = out / f'map_{case.index}.png'
         render_terrain(case.terrain, png, drawn, title=f'{Path(args.bag).name}: map '
                        f'{case.index} ({case.terrain.width} x {case.terrain.height}), '
@@ -189,7 +200,30 @@ def run(args: argparse.Namespace) -> int:
     (out / 'metrics.md').write_text(f'# replay-eval of {args.bag}\n\n' + table)
     print(table, end='')
     print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
+    if geo_plans:
+        for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):
+            print(f'wrote {f}')
     return 0
+
+
+def _georeference(cases: list[MapCase], crs: str) -> None:
+    """Give each recorded map the CRS its frame is in (cell (0, 0) at the map origin)."""
+    from ..core.georef import local_crs
+    from ..core.terrain import Terrain
+
+    if any(c in crs for c in ':+') or crs.upper().startswith(('PROJCS', 'PROJCRS')):
+        text = local_crs(0.0, 0.0, crs)
+    else:
+        from ..core.maps import load_terrain
+        src = load_terrain(crs)
+        if not src.georeferenced:
+            raise ValueError(f'--crs {crs}: that terrain has no CRS')
+        text = src.crs
+    for case in cases:
+        t = case.terrain
+        gt = (t.resolution, 0.0, t.origin[0], 0.0, t.resolution, t.origin[1])
+        case.terrain = Terrain(t.elevation, tau=t.tau, resolution=t.resolution,
+                               origin=t.origin, name=t.name, crs=text, geotransform=gt)
 
 
 def register(subparsers: Any) -> None:
@@ -210,4 +244,9 @@ def register(subparsers: Any) -> None:
     p.add_argument('--goal-tolerance', type=float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
+    p.add_argument('--crs', default=None, metavar='CRS_OR_TERRAIN',
+                   help='the projected CRS of the recorded map frame (EPSG:..., a PROJ string, '
+                        'or a georeferenced terrain file/name such as etopo to take it from); '
+                        'needed by --geojson/--waypoints')
+    add_geo_output_arguments(p)
     p.set_defaults(func=run)

@@ -22,8 +22,20 @@ def add_terrain_arguments(p: argparse.ArgumentParser) -> None:
                         '0.6 for seabed/npy, 0.5 for occupancy maps)')
     g.add_argument('--operating-depth', type=float, default=None, metavar='M',
                    help='bathymetry: vehicle depth below the surface, metres')
-    g.add_argument('--margin', type=float, default=None, metavar='M',
-                   help='bathymetry: clearance kept above the seabed, metres')
+    g.add_argument('--margin', '--clearance', dest='margin', type=float, default=None,
+                   metavar='M', help='bathymetry: clearance kept above the seabed, metres')
+    g.add_argument('--resolution', type=float, default=None, metavar='M',
+                   help='bathymetry: cell size of the metric grid, metres (default: the '
+                        "finest metric spacing of the source); .npy/.npz: the file's cell size")
+    g.add_argument('--projection', default=None, metavar='NAME',
+                   help='bathymetry: local metric projection of a longitude/latitude tile: '
+                        'aeqd (default, azimuthal equidistant at the tile centre), tmerc, '
+                        'utm, or a CRS string such as EPSG:32725')
+    g.add_argument('--variable', default=None, metavar='NAME',
+                   help='NetCDF: the height variable (default: z, elevation, Band1, ...)')
+    g.add_argument('--max-cells', type=int, default=None, metavar='N',
+                   help='refuse files that declare more cells than this (default '
+                        '16777216 = 4096 x 4096)')
     g.add_argument('--size', type=int, default=None,
                    help='seabed: grid size in cells (default 992)')
     g.add_argument('--unknown', choices=('unsafe', 'free'), default=None,
@@ -32,12 +44,13 @@ def add_terrain_arguments(p: argparse.ArgumentParser) -> None:
 
 def terrain_options(args: argparse.Namespace) -> dict[str, Any]:
     keys = {'tau': 'tau', 'operating_depth': 'operating_depth', 'margin': 'margin',
-            'size': 'size', 'unknown': 'unknown'}
+            'size': 'size', 'unknown': 'unknown', 'resolution': 'resolution',
+            'projection': 'projection', 'variable': 'variable', 'max_cells': 'max_cells'}
     return {k: getattr(args, a) for a, k in keys.items() if getattr(args, a, None) is not None}
 
 
 def terrain_summary(terrain) -> dict[str, Any]:
-    return {
+    out = {
         'name': terrain.name,
         'height': terrain.height,
         'width': terrain.width,
@@ -46,14 +59,19 @@ def terrain_summary(terrain) -> dict[str, Any]:
         'origin_m': list(terrain.origin),
         'unsafe_fraction': float(terrain.unsafe.mean()),
     }
+    if terrain.georeferenced:
+        lon, lat = (float(v) for v in terrain.to_geographic([0.0, 0.0]))
+        out.update(crs=terrain.crs, origin_lat_lon=[lat, lon],
+                   operating_depth_m=terrain.operating_depth)
+    return out
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'terrain', help='render a terrain or map file to a hillshaded PNG',
-        description='Load a terrain (.npy, .npz incl. ETOPO bathymetry, map_server .yaml, '
-                    'MovingAI .map, .pgm/.png, or a built-in name: seabed, seabed:SEED, etopo) '
-                    'and render it with unsafe cells tinted red.')
+        description='Load a terrain (.npy, .npz incl. ETOPO bathymetry, NetCDF .nc, GeoTIFF '
+                    '.tif, map_server .yaml, MovingAI .map, .pgm/.png, or a built-in name: '
+                    'seabed, seabed:SEED, etopo) and render it with unsafe cells tinted red.')
     p.add_argument('terrain', metavar='FILE_OR_NAME', help='map file or built-in terrain name')
     p.add_argument('--out', type=Path, default=None,
                    help='PNG to write (default: <name>.png in the current directory)')
@@ -95,6 +113,9 @@ def run(args: argparse.Namespace) -> int:
         print(f'{label}: {terrain.width} x {terrain.height} cells, '
               f'{terrain.resolution:g} m/cell, tau {terrain.tau:.3f}, '
               f'unsafe {terrain.unsafe.mean():.1%} -> {out}')
+        if terrain.georeferenced:
+            lat, lon = summary['origin_lat_lon']
+            print(f'CRS {terrain.crs}; cell (0, 0) at {lat:.6f}, {lon:.6f} (lat, lon)')
         if args.save_yaml is not None:
             print(f"map_server files: {summary['yaml']} + {summary['pgm']}")
     return 0

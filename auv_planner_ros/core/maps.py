@@ -4,9 +4,11 @@ Formats, chosen by extension (or a built-in name):
 
 - ``.npy``: a 2-D elevation array in [0, 1] (options ``tau``, ``resolution``, ``origin``).
 - ``.npz``: either ``elevation`` (+ optional ``tau``, ``resolution``, ``origin``), or the ETOPO
-  bathymetry layout (``z`` int16, ``scale_factor``, ``lat``/``lon``, ``fill_value``; row 0 is
-  the southern edge because ``lat`` ascends, which is also our row 0 = ``y = 0``). Bathymetry
-  becomes a Terrain with :meth:`Terrain.from_bathymetry` at an operating depth.
+  bathymetry layout (``z`` int16, ``scale_factor``, ``lat``/``lon``, ``fill_value``).
+- ``.nc`` (CF NetCDF: GEBCO, ETOPO, GMT grids, GDAL exports) and ``.tif``/``.tiff`` (GeoTIFF):
+  bathymetry. Bathymetry of any of these formats is read by ``core.bathymetry``: reprojected to
+  a local metric projection on square cells (``resolution``, ``projection``) and made a
+  georeferenced Terrain at an operating depth and clearance (``operating_depth``, ``margin``).
 - ``.yaml``: a Nav2 ``map_server`` map (YAML + PGM/PNG), decoded with the exact semantics of
   ``nav2_map_server/src/map_io.cpp`` ``loadMapFromFile`` (navigation2, Apache-2.0): the shade is
   the mean of R, G, B (plus alpha in trinary mode when the image has one) over the maximum
@@ -22,7 +24,14 @@ Formats, chosen by extension (or a built-in name):
   unchanged. :func:`read_scen` reads the matching ``.scen`` files.
 - Built-in names: ``seabed`` / ``seabed:SEED`` / ``seabed:SEED:SIZE`` (the procedural
   generator; ``size`` may also be an option) and
-  ``etopo`` (the shipped ETOPO2 tile of the Mid-Atlantic Ridge at its stored operating depth).
+  ``etopo`` (the shipped ETOPO2 tile of the Mid-Atlantic Ridge, ``data/etopo_depth_pixel.nc``,
+  reprojected, at its stored operating depth).
+
+Sizes: every loader reads the size a file declares (``.npy``/``.npz`` headers, image and
+MovingAI dimensions, NetCDF/GeoTIFF dimensions, the reprojected grid) and refuses more than
+``max_cells`` cells (default :data:`MAX_CELLS`) before allocating anything that size. Complex
+arrays are refused (their imaginary part would be lost), as are MovingAI maps of any ``type``
+but ``octile``.
 
 Occupancy values to elevation: a value v in 0..100 is elevation ``v / 100``; unknown (-1) cells
 are treated as unsafe (elevation 1.0) because an AUV must not plan through unsurveyed seabed;
@@ -43,29 +52,33 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
+import zipfile
+
 import numpy as np
-from scipy import ndimage
 import yaml
 
-from .errors import MapFormatError, TerrainError
+from .bathymetry import GEOTIFF_SUFFIXES, load_bathymetry, NETCDF_SUFFIXES
+from .errors import MapFormatError
+from .georef import check_cells, MAX_CELLS
+from .movingai import read_movingai_map, read_scen, ScenQuery
 from .terrain import Terrain
 
 __all__ = ['load_terrain', 'load_bathymetry', 'read_map_server', 'MapServerMap',
            'save_map_server', 'read_image', 'read_pgm', 'write_pgm', 'decode_map_server',
            'read_movingai_map', 'read_scen', 'ScenQuery', 'terrain_occupancy',
-           'occupancy_terrain', 'BUILTIN_TERRAINS', 'DATA_DIR', 'ETOPO_TILE',
-           'OCC_FREE', 'OCC_OCCUPIED', 'OCC_UNKNOWN']
+           'occupancy_terrain', 'read_npz', 'BUILTIN_TERRAINS', 'DATA_DIR', 'ETOPO_TILE',
+           'ETOPO_NPZ', 'MAX_CELLS', 'OCC_FREE', 'OCC_OCCUPIED', 'OCC_UNKNOWN']
 
 OCC_FREE = 0
 OCC_OCCUPIED = 100
 OCC_UNKNOWN = -1
 
 DATA_DIR = Path(__file__).resolve().parents[1] / 'data'
-ETOPO_TILE = DATA_DIR / 'etopo_depth_pixel_992.npz'
+# The NetCDF original of the built-in tile, and its older 992 x 992 resampled .npz copy.
+ETOPO_TILE = DATA_DIR / 'etopo_depth_pixel.nc'
+ETOPO_NPZ = DATA_DIR / 'etopo_depth_pixel_992.npz'
 BUILTIN_TERRAINS = ('seabed', 'seabed:SEED', 'seabed:SEED:SIZE', 'etopo')
 
-_MOVINGAI_PASSABLE = frozenset('.G')
-_DEFAULT_UNSAFE_FRACTION = 0.27
 
 
 # ---------------------------------------------------------------------- occupancy <-> terrain
@@ -129,7 +142,8 @@ def _tokens(buf: bytes, pos: int, count: int) -> tuple[list[bytes], int]:
     return out, pos
 
 
-def read_pgm(path: str | os.PathLike) -> tuple[np.ndarray, int]:
+def read_pgm(path: str | os.PathLike, *,
+             max_cells: int = MAX_CELLS) -> tuple[np.ndarray, int]:
     """A PGM image (binary P5 8/16-bit, or ASCII P2) as ``(pixels (H, W) uint16, maxval)``.
 
     Image row 0 is the top row, as in the file.
@@ -146,6 +160,7 @@ def read_pgm(path: str | os.PathLike) -> tuple[np.ndarray, int]:
         raise MapFormatError(f'{p}: malformed PGM header: {e}') from None
     if width <= 0 or height <= 0 or not 0 < maxval < 65536:
         raise MapFormatError(f'{p}: bad PGM size {width}x{height} or maxval {maxval}')
+    check_cells(p, (height, width), max_cells, 'image')
     count = width * height
     if magic == b'P2':
         try:
@@ -182,7 +197,8 @@ def write_pgm(path: str | os.PathLike, pixels: np.ndarray, comment: str = '') ->
         f.write(np.ascontiguousarray(img, dtype=np.uint8).tobytes())
 
 
-def read_image(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, int]:
+def read_image(path: str | os.PathLike, *,
+               max_cells: int = MAX_CELLS) -> tuple[np.ndarray, np.ndarray | None, int]:
     """Any map image as ``(gray (H, W), alpha (H, W) or None, maxval)``, row 0 on top.
 
     ``gray`` is the mean of the colour channels, as map_server's shade is (float64, in
@@ -190,7 +206,7 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
     """
     p = Path(path)
     if p.suffix.lower() == '.pgm':
-        img, maxval = read_pgm(p)
+        img, maxval = read_pgm(p, max_cells=max_cells)
         return img.astype(np.float64), None, maxval
     if not p.is_file():
         raise MapFormatError(f'image file not found: {p}')
@@ -200,6 +216,7 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
         raise MapFormatError(f'{p}: reading this image format needs Pillow ({e})') from None
     try:
         with Image.open(p) as im:
+            check_cells(p, (im.height, im.width), max_cells, 'image')
             im.load()
             mode = im.mode
             if mode == 'P':
@@ -214,7 +231,7 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None, 
             else:
                 arr = np.asarray(im.convert('RGBA'), dtype=np.float64)
                 maxval = 255
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, SyntaxError) as e:
         raise MapFormatError(f'{p}: cannot decode image: {e}') from None
     alpha = None
     if arr.ndim == 3:
@@ -288,7 +305,8 @@ def _yaml_number(doc: dict, key: str, path: Path, default: float | None = None) 
     return v
 
 
-def read_map_server(yaml_path: str | os.PathLike) -> MapServerMap:
+def read_map_server(yaml_path: str | os.PathLike, *,
+                    max_cells: int = MAX_CELLS) -> MapServerMap:
     """Decode a map_server YAML + image exactly as Nav2's map_server would serve it.
 
     Required keys: ``image``, ``resolution``, ``origin`` ([x, y, yaw]). ``negate`` (0),
@@ -327,7 +345,7 @@ def read_map_server(yaml_path: str | os.PathLike) -> MapServerMap:
         raise MapFormatError(f'{p}: need 0 <= free_thresh < occupied_thresh <= 1, '
                              f'got {free_t} and {occ_t}')
     tau = _yaml_number(doc, 'tau', p, -1.0)
-    gray, alpha, maxval = read_image(image_path)
+    gray, alpha, maxval = read_image(image_path, max_cells=max_cells)
     data = decode_map_server(gray, alpha, maxval, mode=mode, negate=bool(negate),
                              occupied_thresh=occ_t, free_thresh=free_t)
     return MapServerMap(data=data, resolution=resolution, origin=(ox, oy, yaw), mode=mode,
@@ -365,8 +383,8 @@ def save_map_server(terrain: Terrain, yaml_path: str | os.PathLike) -> Path:
 
 
 def _load_map_server(path: Path, *, tau: float | None = None, unknown: str = 'unsafe',
-                     **_: Any) -> Terrain:
-    m = read_map_server(path)
+                     max_cells: int = MAX_CELLS, **_: Any) -> Terrain:
+    m = read_map_server(path, max_cells=max_cells)
     t = tau if tau is not None else (m.tau if m.tau is not None else 0.5)
     return occupancy_terrain(m.data, tau=t, resolution=m.resolution, origin=m.origin[:2],
                              unknown=unknown, name=path.stem)
@@ -375,8 +393,8 @@ def _load_map_server(path: Path, *, tau: float | None = None, unknown: str = 'un
 def _load_image(path: Path, *, tau: float = 0.5, unknown: str = 'unsafe', mode: str = 'trinary',
                 negate: bool = False, occupied_thresh: float = 0.65, free_thresh: float = 0.196,
                 resolution: float = 1.0, origin: Sequence[float] = (0.0, 0.0),
-                **_: Any) -> Terrain:
-    gray, alpha, maxval = read_image(path)
+                max_cells: int = MAX_CELLS, **_: Any) -> Terrain:
+    gray, alpha, maxval = read_image(path, max_cells=max_cells)
     data = decode_map_server(gray, alpha, maxval, mode=mode, negate=negate,
                              occupied_thresh=occupied_thresh, free_thresh=free_thresh)
     return occupancy_terrain(data, tau=tau, resolution=resolution, origin=origin,
@@ -384,176 +402,69 @@ def _load_image(path: Path, *, tau: float = 0.5, unknown: str = 'unsafe', mode: 
 
 
 # ---------------------------------------------------------------------- MovingAI
-@dataclass(frozen=True)
-class ScenQuery:
-    """One MovingAI scenario row: x = column, y = row; octile optimum, no corner cutting."""
-
-    bucket: int
-    map: str
-    width: int
-    height: int
-    start: tuple[float, float]
-    goal: tuple[float, float]
-    optimal_length: float
+def _load_movingai(path: Path, *, max_cells: int = MAX_CELLS, **_: Any) -> Terrain:
+    return Terrain.from_occupancy(read_movingai_map(path, max_cells=max_cells), name=path.stem)
 
 
-def read_movingai_map(path: str | os.PathLike) -> np.ndarray:
-    """bool (H, W) blocked mask of a MovingAI ``.map``; first map line is row 0."""
-    p = Path(path)
-    lines = _read_bytes(p).decode('ascii', 'replace').splitlines()
-    header: dict[str, str] = {}
-    i = 0
-    while i < len(lines):
-        line = lines[i].strip()
-        i += 1
-        if not line:
-            continue
-        if line.lower() == 'map':
-            break
-        key, _, value = line.partition(' ')
-        header[key.lower()] = value.strip()
-    else:
-        raise MapFormatError(f'{p}: MovingAI header has no "map" line')
+# ---------------------------------------------------------------------- npy / npz
+_REAL_KINDS = frozenset('biuf')
+
+
+def _check_npy_header(f: Any, where: str, max_cells: int) -> None:
+    """Read a .npy header from ``f`` and refuse it before its array is allocated."""
+    fmt = np.lib.format
     try:
-        h, w = int(header['height']), int(header['width'])
-    except (KeyError, ValueError):
-        raise MapFormatError(f'{p}: MovingAI header needs integer height and width, '
-                             f'got {header}') from None
-    if h <= 0 or w <= 0:
-        raise MapFormatError(f'{p}: bad MovingAI size {w}x{h}')
-    rows = [ln.rstrip('\r\n') for ln in lines[i:i + h]]
-    if len(rows) < h:
-        raise MapFormatError(f'{p}: truncated: {len(rows)} of {h} map rows')
-    short = [k for k, r in enumerate(rows) if len(r) < w]
-    if short:
-        raise MapFormatError(f'{p}: map row {short[0]} has {len(rows[short[0]])} of {w} cells')
-    grid = np.frombuffer(''.join(r[:w] for r in rows).encode('ascii', 'replace'),
-                         dtype=np.uint8).reshape(h, w)
-    passable = np.zeros(256, dtype=bool)
-    for ch in _MOVINGAI_PASSABLE:
-        passable[ord(ch)] = True
-    return ~passable[grid]
-
-
-def read_scen(path: str | os.PathLike) -> list[ScenQuery]:
-    """Rows of a MovingAI ``.scen`` (``version 1`` / ``1.0``, tab- or space-separated, CRLF)."""
-    p = Path(path)
-    out = []
-    for k, line in enumerate(_read_bytes(p).decode('utf-8', 'replace').splitlines()):
-        parts = line.split()
-        if not parts or parts[0].lower() == 'version':
-            continue
-        if len(parts) != 9:
-            raise MapFormatError(f'{p}:{k + 1}: a scen row has 9 fields, got {len(parts)}')
-        try:
-            b, mp, w, h, sx, sy, gx, gy, opt = parts
-            out.append(ScenQuery(int(b), mp, int(w), int(h), (float(sx), float(sy)),
-                                 (float(gx), float(gy)), float(opt)))
-        except ValueError:
-            raise MapFormatError(f'{p}:{k + 1}: malformed scen row {line!r}') from None
-    return out
-
-
-def _load_movingai(path: Path, **_: Any) -> Terrain:
-    return Terrain.from_occupancy(read_movingai_map(path), name=path.stem)
-
-
-# ---------------------------------------------------------------------- npy / npz / bathymetry
-def _default_level(seabed_m: np.ndarray, unsafe_fraction: float) -> float:
-    """The height (m) above which ``unsafe_fraction`` of the tile lies, rounded to 10 m.
-
-    Never above -100 m: on a tile that is mostly land the vehicle still needs water to run in.
-    """
-    q = float(np.round(np.quantile(seabed_m, 1.0 - unsafe_fraction) / 10.0) * 10.0)
-    return min(q, -100.0)
-
-
-def load_bathymetry(path: str | os.PathLike, *, operating_depth: float | None = None,
-                    margin: float | None = None, units: str = 'auto',
-                    resolution: float | None = None, origin: Sequence[float] = (0.0, 0.0),
-                    tau: float | None = None, **_: Any) -> Terrain:
-    """An ETOPO-layout ``.npz`` (``z`` * ``scale_factor``, ``lat`` ascending) as a Terrain.
-
-    ``units``: ``'m'``, ``'km'`` or ``'auto'`` (km when the scaled values all lie within
-    +-15, as in the 5' Hawaii cut, since no seabed is deeper than 11 km). ``operating_depth`` /
-    ``margin`` default to the values stored in the file, else a margin of 50 m and the depth
-    at which about 27 % of the tile is unsafe. Fill values are replaced by their nearest valid
-    neighbour. ``resolution`` defaults to the latitude spacing in metres (1' = 1852 m).
-    ``tau`` is refused: on bathymetry it follows from the depth (``Terrain.with_tau`` exists
-    for a deliberate override).
-    """
-    p = Path(path)
-    if tau is not None:
-        raise ValueError(f'{p}: bathymetry takes operating_depth/margin, not tau (tau follows '
-                         'from the depth)')
-    d = _load_npz(p)
-    if 'z' not in d:
-        raise MapFormatError(f'{p}: bathymetry npz needs a "z" array')
-    raw = np.asarray(d['z'])
-    if raw.ndim != 2:
-        raise MapFormatError(f'{p}: "z" must be 2-D, got shape {raw.shape}')
-    valid = np.ones(raw.shape, dtype=bool)
-    if 'fill_value' in d:
-        valid &= raw != np.asarray(d['fill_value']).item()
-    z = raw.astype(np.float64) * float(np.asarray(d.get('scale_factor', 1.0)))
-    valid &= np.isfinite(z)
-    if not valid.any():
-        raise MapFormatError(f'{p}: every bathymetry cell is a fill value')
-    if units == 'auto':
-        units = 'km' if float(np.abs(z[valid]).max()) <= 15.0 else 'm'
-    if units not in ('m', 'km'):
-        raise ValueError(f"units must be 'm', 'km' or 'auto', got {units!r}")
-    if units == 'km':
-        z = z * 1000.0
-    if not valid.all():
-        _, (ir, ic) = ndimage.distance_transform_edt(~valid, return_indices=True)
-        z = z[ir, ic]
-    if 'lat' in d and np.asarray(d['lat']).size == raw.shape[0] and raw.shape[0] > 1:
-        lat = np.asarray(d['lat'], dtype=np.float64)
-        if lat[-1] < lat[0]:  # north-up storage: flip so row 0 is the southern edge
-            z = z[::-1]
-            lat = lat[::-1]
-        if resolution is None:
-            resolution = float(abs(lat[1] - lat[0]) * 60.0 * 1852.0)
-    if resolution is None:
-        resolution = float(np.asarray(d['resolution'])) if 'resolution' in d else 1.0
-    if margin is None:
-        margin = float(np.asarray(d['margin'])) if 'margin' in d else 50.0
-    if operating_depth is None:
-        if 'operating_depth' in d:
-            operating_depth = float(np.asarray(d['operating_depth']))
+        version = fmt.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = fmt.read_array_header_1_0(f)
+        elif version in ((2, 0), (3, 0)):
+            shape, _, dtype = fmt.read_array_header_2_0(f)
         else:
-            operating_depth = -_default_level(z, _DEFAULT_UNSAFE_FRACTION) + margin
-    try:
-        return Terrain.from_bathymetry(z, operating_depth=operating_depth, margin=margin,
-                                       resolution=resolution, origin=origin, name=p.stem)
-    except TerrainError as e:
-        raise TerrainError(f'{p}: {e}') from None
+            raise ValueError(f'unknown .npy format version {version}')
+    except (ValueError, EOFError, OSError) as e:
+        raise MapFormatError(f'{where}: not a readable .npy array: {e}') from None
+    if dtype.kind not in _REAL_KINDS:
+        raise MapFormatError(f'{where}: array dtype {dtype} is not a real number type '
+                             '(complex and object arrays are refused)')
+    check_cells(where, shape, max_cells, 'array')
 
 
-def _load_npz(p: Path) -> dict[str, np.ndarray]:
+def read_npz(p: Path, *, max_cells: int = MAX_CELLS) -> dict[str, np.ndarray]:
+    """The arrays of a ``.npz``, each member's header checked against ``max_cells`` first."""
     if not p.is_file():
         raise MapFormatError(f'map file not found: {p}')
     try:
+        with zipfile.ZipFile(p) as zf:
+            for info in zf.infolist():
+                if info.filename.endswith('.npy'):
+                    with zf.open(info) as f:
+                        _check_npy_header(f, f'{p}:{info.filename}', max_cells)
         with np.load(p, allow_pickle=False) as f:
             return {k: f[k] for k in f.files}
-    except (OSError, ValueError, EOFError) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        if isinstance(e, MapFormatError):
+            raise
         raise MapFormatError(f'{p}: not a readable .npz archive: {e}') from None
 
 
 def _load_npy(p: Path, *, tau: float = 0.6, resolution: float = 1.0,
-              origin: Sequence[float] = (0.0, 0.0), **_: Any) -> Terrain:
+              origin: Sequence[float] = (0.0, 0.0), max_cells: int = MAX_CELLS,
+              **_: Any) -> Terrain:
     if not p.is_file():
         raise MapFormatError(f'map file not found: {p}')
     try:
+        with open(p, 'rb') as f:
+            _check_npy_header(f, str(p), max_cells)
         z = np.load(p, allow_pickle=False)
     except (OSError, ValueError, EOFError) as e:
+        if isinstance(e, MapFormatError):
+            raise
         raise MapFormatError(f'{p}: not a readable .npy array: {e}') from None
     return Terrain(z, tau=tau, resolution=resolution, origin=origin, name=p.stem)
 
 
 def _load_npz_any(p: Path, **options: Any) -> Terrain:
-    d = _load_npz(p)
+    d = read_npz(p, max_cells=options.get('max_cells', MAX_CELLS))
     if 'elevation' in d:
         def opt(key: str, default: Any) -> Any:
             if options.get(key) is not None:
@@ -597,7 +508,8 @@ def _builtin(name: str, options: dict[str, Any]) -> Terrain | None:
             raise MapFormatError(f'the built-in ETOPO tile is missing: {ETOPO_TILE}')
         t = load_bathymetry(ETOPO_TILE, **options)
         return Terrain(t.elevation, tau=t.tau, resolution=t.resolution, origin=t.origin,
-                       name='etopo')
+                       name='etopo', crs=t.crs, geotransform=t.geotransform,
+                       operating_depth=t.operating_depth)
     return None
 
 
@@ -610,6 +522,7 @@ _LOADERS = {
     '.pgm': _load_image,
     '.png': _load_image,
     '.bmp': _load_image,
+    **{suffix: load_bathymetry for suffix in NETCDF_SUFFIXES + GEOTIFF_SUFFIXES},
 }
 
 
@@ -617,8 +530,10 @@ def load_terrain(path: str | os.PathLike, **options: Any) -> Terrain:
     """Load a terrain from a file (format by extension) or a built-in name.
 
     Options by format: ``tau``/``resolution``/``origin`` (npy, npz), ``operating_depth``/
-    ``margin``/``units`` (bathymetry npz, ``etopo``), ``tau``/``unknown`` (map_server yaml and
-    images), ``seed``/``size``/``tau`` (``seabed``). Options a format does not use are ignored.
+    ``margin``/``units``/``resolution``/``projection``/``origin``/``variable`` (bathymetry:
+    nc, tif, ETOPO npz, ``etopo``), ``tau``/``unknown`` (map_server yaml and images),
+    ``seed``/``size``/``tau`` (``seabed``), ``max_cells`` (every file). Options a format does
+    not use are ignored.
     """
     name = os.fspath(path)
     if not Path(name).suffix or name.startswith(('seabed:', 'etopo')):

@@ -4,6 +4,14 @@ Coordinates (the package contract): a grid point is ``(x, y)`` in cell units, x 
 y = row; cell ``(row, col)`` has its centre at ``x = col, y = row``; the nearest cell of a point
 is ``(floor(y + 0.5), floor(x + 0.5))``. Arrays are indexed ``elevation[row, col]``, row 0 first,
 like ``nav_msgs/OccupancyGrid.data``. World metres: ``world = origin + resolution * (x, y)``.
+
+Georeferenced terrains (read from NetCDF, GeoTIFF or the ETOPO layout, see ``core.bathymetry``)
+also carry ``crs`` (a coordinate reference system string pyproj reads, metric and
+east/north) and ``geotransform``: the affine ``(a, b, c, d, e, f)`` from a grid point to CRS
+coordinates, ``E = a x + b y + c``, ``N = d x + e y + f`` (cell centres, as above). The map
+frame of such a terrain is the CRS itself unless its ``origin`` was moved: the loaders set
+``origin`` to the CRS coordinates of cell (0, 0). :meth:`Terrain.to_geographic` /
+:meth:`Terrain.from_geographic` convert grid points to and from WGS84 longitude/latitude.
 """
 from __future__ import annotations
 
@@ -26,7 +34,11 @@ class Terrain:
     """
 
     def __init__(self, elevation: np.ndarray, tau: float = 0.6, resolution: float = 1.0,
-                 origin: Sequence[float] = (0.0, 0.0), *, name: str = '') -> None:
+                 origin: Sequence[float] = (0.0, 0.0), *, name: str = '',
+                 crs: str | None = None, geotransform: Sequence[float] | None = None,
+                 operating_depth: float | None = None) -> None:
+        if np.iscomplexobj(elevation):
+            raise TerrainError('elevation must be real; got a complex array')
         z = np.asarray(elevation, dtype=np.float64)
         if z.ndim != 2:
             raise TerrainError(f'elevation must be a 2-D (H, W) array, got shape {z.shape}')
@@ -54,6 +66,17 @@ class Terrain:
         self.resolution = resolution
         self.origin = (ox, oy)
         self.name = name
+        if (crs is None) != (geotransform is None):
+            raise TerrainError('crs and geotransform come together (both or neither)')
+        gt = None
+        if geotransform is not None:
+            gt = tuple(float(v) for v in geotransform)
+            if len(gt) != 6 or not all(np.isfinite(gt)) or gt[0] * gt[4] - gt[1] * gt[3] == 0:
+                raise TerrainError(f'geotransform must be 6 finite numbers of an invertible '
+                                   f'affine (a, b, c, d, e, f), got {geotransform}')
+        self.crs = crs
+        self.geotransform = gt
+        self.operating_depth = None if operating_depth is None else float(operating_depth)
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -69,13 +92,15 @@ class Terrain:
     @classmethod
     def from_bathymetry(cls, seabed_m: np.ndarray, *, operating_depth: float, margin: float = 0.0,
                         resolution: float = 1.0, origin: Sequence[float] = (0.0, 0.0),
-                        name: str = '') -> 'Terrain':
+                        name: str = '', crs: str | None = None,
+                        geotransform: Sequence[float] | None = None) -> 'Terrain':
         """Metric bathymetry (metres, up positive, sea level 0) for a vehicle at a depth.
 
         A vehicle holding ``operating_depth`` metres below the surface must keep ``margin``
         metres above the seabed, so a cell is unsafe where the seabed rises above
         ``-(operating_depth - margin)``. Elevation is normalised linearly over the tile's range
-        and ``tau`` placed at that level, so ``unsafe`` is exactly that set.
+        and ``tau`` placed at that level, so ``unsafe`` is exactly that set. The terrain
+        remembers ``operating_depth`` (waypoint files give it as each waypoint's depth).
         """
         z = np.asarray(seabed_m, dtype=np.float64)
         if z.ndim != 2:
@@ -94,7 +119,8 @@ class Terrain:
         elev = (z - lo) / (hi - lo)
         tau = (level - lo) / (hi - lo)
         # Cells exactly at the level are safe (the rule is "rises above"): keep them <= tau.
-        return cls(elev, tau=tau, resolution=resolution, origin=origin, name=name)
+        return cls(elev, tau=tau, resolution=resolution, origin=origin, name=name, crs=crs,
+                   geotransform=geotransform, operating_depth=operating_depth)
 
     # ----------------------------------------------------------------- basic fields
     @property
@@ -220,12 +246,56 @@ class Terrain:
         p = np.asarray(points, dtype=np.float64)
         return (p - np.asarray(self.origin)) / self.resolution
 
+    @property
+    def georeferenced(self) -> bool:
+        """True when the terrain knows its CRS (and so its place on the Earth)."""
+        return self.crs is not None
+
+    def _geo(self) -> tuple[float, ...]:
+        if self.geotransform is None:
+            raise TerrainError(f'terrain {self.name or "(unnamed)"} is not georeferenced: it '
+                               'has no CRS (load it from NetCDF, GeoTIFF or an ETOPO .npz)')
+        return self.geotransform
+
+    def to_crs(self, points: np.ndarray) -> np.ndarray:
+        """Grid (x, y) cell units to (easting, northing) in the terrain's CRS."""
+        a, b, c, d, e, f = self._geo()
+        p = np.asarray(points, dtype=np.float64)
+        x, y = p[..., 0], p[..., 1]
+        return np.stack([a * x + b * y + c, d * x + e * y + f], axis=-1)
+
+    def from_crs(self, points: np.ndarray) -> np.ndarray:
+        """(easting, northing) in the terrain's CRS to grid (x, y) cell units."""
+        a, b, c, d, e, f = self._geo()
+        p = np.asarray(points, dtype=np.float64)
+        u, v = p[..., 0] - c, p[..., 1] - f
+        det = a * e - b * d
+        return np.stack([(e * u - b * v) / det, (a * v - d * u) / det], axis=-1)
+
+    def to_geographic(self, points: np.ndarray) -> np.ndarray:
+        """Grid (x, y) to WGS84 ``(longitude, latitude)`` degrees (GeoJSON's axis order)."""
+        from .georef import transformer
+        en = self.to_crs(points)
+        lon, lat = transformer(self.crs, 'EPSG:4326').transform(en[..., 0], en[..., 1])
+        return np.stack([np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)],
+                        axis=-1)
+
+    def from_geographic(self, lonlat: np.ndarray) -> np.ndarray:
+        """WGS84 ``(longitude, latitude)`` degrees to grid (x, y) cell units."""
+        from .georef import transformer
+        self._geo()
+        q = np.asarray(lonlat, dtype=np.float64)
+        e, n = transformer('EPSG:4326', self.crs).transform(q[..., 0], q[..., 1])
+        return self.from_crs(np.stack([np.asarray(e, dtype=np.float64),
+                                       np.asarray(n, dtype=np.float64)], axis=-1))
+
     def with_tau(self, tau: float) -> 'Terrain':
-        """The same elevation with another unsafe threshold."""
+        """The same elevation with another unsafe threshold (no longer tied to a depth)."""
         return Terrain(self.elevation, tau=tau, resolution=self.resolution, origin=self.origin,
-                       name=self.name)
+                       name=self.name, crs=self.crs, geotransform=self.geotransform)
 
     def __repr__(self) -> str:
         name = f' {self.name!r}' if self.name else ''
         return (f'Terrain{name}({self.height}x{self.width}, tau={self.tau:.3f}, '
-                f'resolution={self.resolution:g}, unsafe={self.unsafe.mean():.1%})')
+                f'resolution={self.resolution:g}, unsafe={self.unsafe.mean():.1%}'
+                + (f', crs={self.crs!r})' if self.crs else ')'))
