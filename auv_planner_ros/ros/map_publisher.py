@@ -2,9 +2,16 @@
 
 Publishes with Nav2 map_server's QoS (reliable, transient_local, depth 1), so a planner that
 starts later still receives the map. ``terrain`` is any path ``core.maps.load_terrain`` reads
-(``.npy``/``.npz``, map_server ``.yaml``, MovingAI ``.map``, images) or a built-in name:
-``seabed``, ``seabed:SEED``, ``etopo``. ``resolution`` / ``origin`` override the file's when set
-(> 0 / non-empty); ``tau`` re-thresholds the terrain (``-1`` keeps the file's). Cell values are
+(``.npy``/``.npz``, NetCDF ``.nc``, GeoTIFF ``.tif``, map_server ``.yaml``, MovingAI ``.map``,
+images) or a built-in name: ``seabed``, ``seabed:SEED``, ``etopo``. Bathymetry (NetCDF,
+GeoTIFF, ETOPO) is reprojected onto square metric cells of ``resolution`` metres (0: the
+finest spacing of the source) and made unsafe above ``-(operating_depth - clearance)``; its
+map frame is the projected CRS, which ``diagnostics`` states with the latitude/longitude of
+cell (0, 0). For other formats ``resolution`` overrides the file's cell size; ``origin``
+moves the map frame (non-empty); ``tau`` re-thresholds the terrain (``-1`` keeps the file's).
+A file declaring more than ``max_cells`` cells is refused before it is read; any failure to
+load is logged and reported on ``diagnostics`` (level ERROR, or WARN while an older map is
+still served) and the node keeps running. Cell values are
 elevation x 100, nudged so the unsafe mask at the terrain's tau survives the rounding; give the
 planner nodes the same ``tau``. ``publish_period`` 0 publishes once (latched); > 0 republishes
 with a fresh stamp every that many seconds. See ``msg_docs/map_publisher.md``.
@@ -15,13 +22,14 @@ from dataclasses import dataclass
 import sys
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 
 from .conversions import occupancy_grid_from_terrain
 from .params import ParameterTable
 from .planner_node import MAP_QOS, run_node
-from ..core.errors import AuvPlannerError
+from ..core.georef import MAX_CELLS
 from ..core.maps import load_terrain
 from ..core.params import param, param_specs
 from ..core.terrain import Terrain
@@ -31,17 +39,29 @@ __all__ = ['MapPublisherNode', 'MapPublisherConfig', 'main']
 
 @dataclass(frozen=True)
 class MapPublisherConfig:
-    terrain: str = param('seabed', 'terrain file (npy, npz, map_server yaml, MovingAI map, '
-                         'pgm/png) or built-in name: seabed, seabed:SEED, etopo')
+    terrain: str = param('seabed', 'terrain file (npy, npz, NetCDF nc, GeoTIFF tif, map_server '
+                         'yaml, MovingAI map, pgm/png) or built-in name: seabed, seabed:SEED, '
+                         'etopo')
     frame_id: str = param('map', 'frame of the published map')
-    resolution: float = param(0.0, "cell size (m); 0 keeps the terrain's own", low=0.0,
-                              high=1e6)
+    resolution: float = param(0.0, 'cell size (m): bathymetry is resampled to it (0: the '
+                              "finest spacing of the source), other maps take it (0 keeps "
+                              "the file's)", low=0.0, high=1e6)
     origin: list = param([], '[x, y] world position (m) of cell (0, 0); empty keeps the '
                          "terrain's own")
     tau: float = param(-1.0, 'unsafe threshold to apply to the terrain; -1 keeps its own',
                        low=-1.0, high=0.999)
     size: int = param(0, "grid size of the built-in seabed (cells); 0 = the paper's 992",
                       low=0, high=8192)
+    operating_depth: float = param(0.0, 'bathymetry: vehicle depth below the surface (m); 0 '
+                                   "takes the file's (else the depth leaving ~27 % unsafe)",
+                                   low=0.0, high=12000.0)
+    clearance: float = param(-1.0, 'bathymetry: clearance kept above the seabed (m); -1 takes '
+                             "the file's (else 50)", low=-1.0, high=12000.0)
+    projection: str = param('aeqd', 'bathymetry: local metric projection of a '
+                            'longitude/latitude tile: aeqd (azimuthal equidistant at the tile '
+                            'centre), tmerc, utm, or a CRS string (EPSG:32725)')
+    max_cells: int = param(MAX_CELLS, 'largest grid a file may declare (cells); larger files '
+                           'are refused before they are read', low=4, high=2**31 - 1)
     publish_period: float = param(0.0, 'seconds between republications; 0 publishes once '
                                   '(latched)', low=0.0, high=86400.0)
 
@@ -60,35 +80,97 @@ class MapPublisherNode(Node):
                               'must be -1 (keep) or in (0, 1)')
         self.params.on_change(self._on_change)
         self.pub = self.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.terrain: Terrain | None = None
         self.msg: OccupancyGrid | None = None
         self.publications = 0
+        self.loads = 0
+        self.load_failures = 0
+        self.last_error = ''
         self._timer = None
         self._given = terrain
         self._load()
         self._schedule()
+        self.create_timer(1.0, self.publish_diagnostics)
+
+    def _read(self, cfg: dict[str, Any]) -> Terrain:
+        if self._given is not None:
+            return self._given
+        opts: dict[str, Any] = {'max_cells': cfg['max_cells'], 'projection': cfg['projection']}
+        if cfg['size']:
+            opts['size'] = cfg['size']
+        if cfg['resolution'] > 0:
+            opts['resolution'] = cfg['resolution']
+        if cfg['operating_depth'] > 0:
+            opts['operating_depth'] = cfg['operating_depth']
+        if cfg['clearance'] >= 0:
+            opts['margin'] = cfg['clearance']
+        return load_terrain(cfg['terrain'], **opts)
 
     def _load(self) -> None:
         cfg = self.params.values()
         try:
-            if self._given is not None:
-                t = self._given
-            else:
-                opts = {'size': cfg['size']} if cfg['size'] else {}
-                t = load_terrain(cfg['terrain'], **opts)
+            t = self._read(cfg)
             if cfg['tau'] > 0:
                 t = t.with_tau(cfg['tau'])
-            if cfg['resolution'] > 0 or cfg['origin']:
-                t = Terrain(t.elevation, tau=t.tau,
-                            resolution=cfg['resolution'] or t.resolution,
-                            origin=cfg['origin'] or t.origin, name=t.name)
-        except (AuvPlannerError, ValueError, OSError) as e:
-            self.get_logger().error(f'cannot load terrain {cfg["terrain"]!r}: {e}')
+            res = t.resolution if t.georeferenced else (cfg['resolution'] or t.resolution)
+            if res != t.resolution or cfg['origin']:
+                t = Terrain(t.elevation, tau=t.tau, resolution=res,
+                            origin=cfg['origin'] or t.origin, name=t.name, crs=t.crs,
+                            geotransform=t.geotransform, operating_depth=t.operating_depth)
+            msg = occupancy_grid_from_terrain(t, frame_id=cfg['frame_id'])
+        except Exception as e:  # noqa: BLE001 - a node keeps serving whatever the file did
+            self.load_failures += 1
+            self.last_error = f'cannot load terrain {cfg["terrain"]!r}: {type(e).__name__}: {e}'
+            if self.terrain is not None:
+                self.last_error += ' (still serving the previous map)'
+            self.get_logger().error(self.last_error)
+            self.publish_diagnostics()
             return
         self.terrain = t
-        self.msg = occupancy_grid_from_terrain(t, frame_id=cfg['frame_id'])
+        self.msg = msg
+        self.loads += 1
+        self.last_error = ''
         self.get_logger().info(f'terrain {t!r} ready on {self.pub.topic_name}')
         self.publish()
+        self.publish_diagnostics()
+
+    def diagnostics_values(self) -> dict[str, str]:
+        vals: dict[str, Any] = {'terrain': self.params.get('terrain'),
+                                'last_error': self.last_error, 'loads': self.loads,
+                                'load_failures': self.load_failures,
+                                'publications': self.publications}
+        t = self.terrain
+        if t is not None:
+            vals['map'] = f'{t.width}x{t.height} @ {t.resolution:g} m, tau {t.tau:g}'
+            vals['origin_m'] = f'{t.origin[0]:.3f} {t.origin[1]:.3f}'
+            vals['crs'] = t.crs or 'none (not georeferenced)'
+            if t.georeferenced:
+                lon, lat = t.to_geographic([0.0, 0.0])
+                vals['origin_lat_lon'] = f'{lat:.7f} {lon:.7f}'
+                vals['frame_to_crs'] = ('identity' if t.to_crs([0.0, 0.0]).tolist()
+                                        == list(t.origin) else 'shifted by origin')
+            if t.operating_depth is not None:
+                vals['operating_depth_m'] = f'{t.operating_depth:g}'
+        return {k: str(v) for k, v in vals.items()}
+
+    def publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = f'{self.get_name()}: map'
+        st.hardware_id = 'map_publisher'
+        if self.terrain is None:
+            st.level = DiagnosticStatus.ERROR
+        elif self.last_error:
+            st.level = DiagnosticStatus.WARN
+        else:
+            st.level = DiagnosticStatus.OK
+        state = 'serving' if self.terrain is not None else 'no map'
+        st.message = state + (f': {self.last_error}' if self.last_error else '')
+        st.values = [KeyValue(key=k, value=v) for k, v in self.diagnostics_values().items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.diag_pub.publish(arr)
 
     def publish(self) -> None:
         if self.msg is None:
