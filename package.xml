@@ -29,6 +29,10 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-xarray</exec_depend>
+  <exec_depend>python3-netcdf4</exec_depend>
+  <exec_depend>python3-rasterio</exec_depend>
+  <exec_depend>python3-pyproj</exec_depend>
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

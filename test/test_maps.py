@@ -4,18 +4,23 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pyproj import Geod
 import pytest
 from scipy import ndimage
 
+from auv_planner_ros.cli import main
+from auv_planner_ros.core.bathymetry import read_bathymetry
+from auv_planner_ros.core.bench import place_scenarios
 from auv_planner_ros.core.errors import MapFormatError
 from auv_planner_ros.core.geometry import segment_is_free
-from auv_planner_ros.core.maps import (decode_map_server, ETOPO_TILE, load_terrain,
-                                       occupancy_terrain, read_map_server, read_movingai_map,
-                                       read_pgm, read_scen, save_map_server, terrain_occupancy)
+from auv_planner_ros.core.maps import (decode_map_server, load_terrain, occupancy_terrain,
+                                       read_map_server, read_movingai_map, read_pgm, read_scen,
+                                       save_map_server, terrain_occupancy)
 from auv_planner_ros.core.scenarios import SCENARIOS
 from auv_planner_ros.core.terrain import Terrain
 
 DATA = Path(__file__).resolve().parent / 'data'
+GEOD = Geod(ellps='WGS84')
 SHARED = Path(__file__).resolve().parents[2] / 'shared'
 
 
@@ -258,48 +263,50 @@ def test_bathymetry_npz_fill_values_and_units(tmp_path):
     lat = np.array([10.0, 10.5])
     np.savez(tmp_path / 'b.npz', z=z, lat=lat, lon=np.arange(3.0), fill_value=np.int16(-32768),
              scale_factor=1.0)
+    g = read_bathymetry(tmp_path / 'b.npz')
+    assert np.isnan(g.values[0, 2]) and np.isnan(g.values).sum() == 1
     t = load_terrain(tmp_path / 'b.npz', operating_depth=2500.0, margin=0.0)
-    assert t.resolution == pytest.approx(0.5 * 60 * 1852)
-    # the fill cell takes its nearest valid neighbour (-3000 m or -500 m), both known depths
-    assert t.unsafe.tolist() == [[False, False, t.unsafe[0, 2]], [True, True, True]]
+    # square metric cells of the finest spacing: half a degree of latitude
+    assert t.resolution == pytest.approx(GEOD.inv(0.0, 10.0, 0.0, 10.5)[2], rel=1e-9)
+    assert t.georeferenced and t.unsafe.any() and not t.unsafe.all()
     # the same integers with scale_factor 0.001 are kilometres (as in HI_topo_02)
-    np.savez(tmp_path / 'k.npz', z=z, lat=lat, fill_value=np.int16(-32768), scale_factor=0.001)
+    np.savez(tmp_path / 'k.npz', z=z, lat=lat, lon=np.arange(3.0),
+             fill_value=np.int16(-32768), scale_factor=0.001)
     k = load_terrain(tmp_path / 'k.npz', operating_depth=2500.0, margin=0.0)
     np.testing.assert_array_equal(k.unsafe, t.unsafe)  # km detected and converted
+    # without lat/lon the cells are taken as given (metric, square)
+    np.savez(tmp_path / 'm.npz', z=z, fill_value=np.int16(-32768), resolution=50.0)
+    m = load_terrain(tmp_path / 'm.npz', operating_depth=2500.0, margin=0.0)
+    assert m.resolution == 50.0 and not m.georeferenced
+    assert m.unsafe.tolist() == [[False, False, m.unsafe[0, 2]], [True, True, True]]
 
 
 def test_shared_bathymetry_tiles(shared):
-    hi = np.load(shared / 'bathymetry' / 'HI_topo_02.npz')
-    t = load_terrain(shared / 'bathymetry' / 'HI_topo_02.npz', operating_depth=1000.0,
-                     margin=0.0)
-    # stored in km (scale 0.001): the level -1000 m is z * 0.001 km > -1 km
-    np.testing.assert_array_equal(t.unsafe, hi['z'] * float(hi['scale_factor']) > -1.0)
-    dp = np.load(shared / 'bathymetry' / 'depth_pixel.npz')
-    t = load_terrain(shared / 'bathymetry' / 'depth_pixel.npz', operating_depth=3100.0,
-                     margin=100.0)
-    np.testing.assert_array_equal(t.unsafe, dp['z'] > -3000)
     for name in ('FR_IT', 'HI_topo_02', 'depth_pixel'):  # defaults work on every tile
         d = load_terrain(shared / 'bathymetry' / f'{name}.npz')
-        assert 0.05 < d.unsafe.mean() < 0.95
+        assert 0.05 < d.unsafe.mean() < 0.95 and d.georeferenced
+    # HI_topo_02 spans 159.8 E to 220.2 E (continuous longitudes across the antimeridian)
+    hi = load_terrain(shared / 'bathymetry' / 'HI_topo_02.nc', resolution=20000.0)
+    lon, lat = hi.to_geographic(hi.from_crs([0.0, 0.0]))  # the projection's centre
+    assert lon == pytest.approx(-170.0) and lat == pytest.approx((3.125 + 47.625) / 2)
+    assert hi.from_geographic([155.0, 20.0]) == pytest.approx(  # Hawaii lies on the grid,
+        hi.from_geographic([-205.0, 20.0]))                     # either longitude convention
+    assert hi.in_bounds(hi.from_geographic([-155.5, 19.5]))
 
 
 def test_builtin_etopo_tile():
-    assert ETOPO_TILE.is_file() and ETOPO_TILE.stat().st_size < 2_000_000
-    assert (ETOPO_TILE.parent / 'LICENSE-etopo.txt').is_file()
     t = load_terrain('etopo')
-    assert t.name == 'etopo' and t.shape == (992, 992)
-    assert 0.15 < t.unsafe.mean() < 0.35
+    assert t.name == 'etopo' and t.georeferenced
+    placed, _ = place_scenarios(t, list(SCENARIOS))
     labels, _ = ndimage.label(~t.unsafe)
     ids = set()
     crossing = 0
-    for sc in SCENARIOS.values():
+    for sc in placed:
         for x, y in (sc.start, sc.goal):
-            ids.add(int(labels[int(y), int(x)]))
+            ids.add(int(labels[t.nearest_cell((x, y))]))
         crossing += not segment_is_free(t.unsafe_u8, *sc.start, *sc.goal)
     assert 0 not in ids and len(ids) == 1  # all ten endpoints safe, one component
     assert crossing >= 3
-    deeper = load_terrain('etopo', operating_depth=4500.0)
-    assert deeper.unsafe.mean() > t.unsafe.mean()
 
 
 # ----------------------------------------------------------------------------- errors
@@ -309,7 +316,7 @@ def test_error_cases(tmp_path):
     with pytest.raises(MapFormatError, match='not found'):
         load_terrain(tmp_path / 'missing.map')
     with pytest.raises(MapFormatError, match='unknown extension'):
-        load_terrain(tmp_path / 'x.tif')
+        load_terrain(tmp_path / 'x.xyz')
     (tmp_path / 'bad.pgm').write_bytes(b'P5\n10 ten\n255\n' + bytes(100))
     with pytest.raises(MapFormatError, match='header'):
         read_pgm(tmp_path / 'bad.pgm')
@@ -356,3 +363,92 @@ def test_error_cases(tmp_path):
     with pytest.raises(MapFormatError):
         decode_map_server(np.zeros((2, 2)), None, 255, mode='weird', negate=False,
                           occupied_thresh=0.65, free_thresh=0.2)
+
+
+# ----------------------------------------------------------------------------- declared sizes
+def huge_npy(path: Path, shape=(100000, 100000), descr: str = '<f8') -> Path:
+    """A .npy of a few hundred bytes whose header claims a grid of ``shape``."""
+    header = f"{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}"
+    header = header.ljust(117) + '\n'
+    path.write_bytes(b'\x93NUMPY\x01\x00' + len(header).to_bytes(2, 'little')
+                     + header.encode() + bytes(17))
+    return path
+
+
+def test_declared_sizes_are_checked_before_loading(tmp_path):
+    npy = huge_npy(tmp_path / 'huge.npy')
+    assert npy.stat().st_size == 145
+    with pytest.raises(MapFormatError, match=r'100000 x 100000 = 10000000000 cells exceeds'):
+        load_terrain(npy)
+    with open(npy, 'rb') as f:  # numpy reads the same claim from the header
+        np.lib.format.read_magic(f)
+        assert np.lib.format.read_array_header_1_0(f)[0] == (100000, 100000)
+    import zipfile
+    with zipfile.ZipFile(tmp_path / 'huge.npz', 'w') as zf:
+        zf.write(npy, 'elevation.npy')
+    with pytest.raises(MapFormatError, match='huge.npz:elevation.npy: array of 100000'):
+        load_terrain(tmp_path / 'huge.npz')
+    (tmp_path / 'huge.pgm').write_bytes(b'P5\n100000 100000\n255\n' + bytes(10))
+    with pytest.raises(MapFormatError, match='image of 100000 x 100000'):
+        load_terrain(tmp_path / 'huge.pgm')
+    (tmp_path / 'big.map').write_text('type octile\nheight 3000\nwidth 3000\nmap\n')
+    with pytest.raises(MapFormatError, match='exceeds the limit of 1000000'):
+        load_terrain(tmp_path / 'big.map', max_cells=1_000_000)
+    # the limit is a parameter: small files pass under a small limit, and fail above it
+    np.save(tmp_path / 'ok.npy', np.zeros((20, 30)))
+    assert load_terrain(tmp_path / 'ok.npy', max_cells=600).shape == (20, 30)
+    with pytest.raises(MapFormatError, match='exceeds the limit of 599'):
+        load_terrain(tmp_path / 'ok.npy', max_cells=599)
+    from PIL import Image
+    Image.fromarray(np.zeros((20, 30), dtype=np.uint8)).save(tmp_path / 'ok.png')
+    with pytest.raises(MapFormatError, match='image of 20 x 30'):
+        load_terrain(tmp_path / 'ok.png', max_cells=100)
+
+
+def test_declared_sizes_of_georeferenced_files(tmp_path):
+    xr = pytest.importorskip('xarray')
+    rasterio = pytest.importorskip('rasterio')
+    from rasterio.transform import from_origin
+    z = np.linspace(-3000.0, -100.0, 200).reshape(10, 20)
+    xr.Dataset({'z': (('lat', 'lon'), z)},
+               coords={'lat': 40.0 + np.arange(10) / 60, 'lon': 10.0 + np.arange(20) / 60}
+               ).to_netcdf(tmp_path / 'g.nc')
+    with pytest.raises(MapFormatError, match="variable 'z' of 10 x 20 = 200 cells exceeds"):
+        load_terrain(tmp_path / 'g.nc', max_cells=199)
+    with pytest.raises(MapFormatError, match='metric grid at 5 m'):
+        load_terrain(tmp_path / 'g.nc', resolution=5.0)  # 28 km x 18.5 km at 5 m: 21 M cells
+    with rasterio.open(tmp_path / 'g.tif', 'w', driver='GTiff', height=10, width=20, count=1,
+                       dtype='float64', crs='EPSG:4326',
+                       transform=from_origin(10.0, 40.2, 1 / 60, 1 / 60)) as dst:
+        dst.write(z, 1)
+    with pytest.raises(MapFormatError, match='raster of 10 x 20 = 200 cells exceeds'):
+        load_terrain(tmp_path / 'g.tif', max_cells=100)
+
+
+def test_complex_arrays_and_hex_maps_are_refused(tmp_path):
+    np.save(tmp_path / 'c.npy', np.full((4, 4), 0.5 + 0.25j))
+    with pytest.raises(MapFormatError, match='complex128 is not a real number type'):
+        load_terrain(tmp_path / 'c.npy')
+    np.savez(tmp_path / 'c.npz', elevation=np.full((4, 4), 0.5 + 0.25j))
+    with pytest.raises(MapFormatError, match='not a real number type'):
+        load_terrain(tmp_path / 'c.npz')
+    with pytest.raises(ValueError, match='complex'):
+        Terrain(np.full((4, 4), 0.5 + 0j))
+    (tmp_path / 'hex.map').write_text('type hex\nheight 2\nwidth 2\nmap\n..\n..\n')
+    with pytest.raises(MapFormatError, match="type 'hex' is not supported"):
+        load_terrain(tmp_path / 'hex.map')
+    (tmp_path / 'oct.map').write_text('type octile\nheight 2\nwidth 2\nmap\n..\n.@\n')
+    assert load_terrain(tmp_path / 'oct.map').unsafe.tolist() == [[False, False],
+                                                                  [False, True]]
+
+
+def test_cli_refuses_bad_sizes_in_one_line(tmp_path, capsys):
+    npy = huge_npy(tmp_path / 'huge.npy')
+    np.save(tmp_path / 'c.npy', np.full((4, 4), 0.5 + 0.25j))
+    (tmp_path / 'hex.map').write_text('type hex\nheight 2\nwidth 2\nmap\n..\n..\n')
+    for path, words in ((npy, 'exceeds the limit'), (tmp_path / 'c.npy', 'complex'),
+                        (tmp_path / 'hex.map', 'hex')):
+        rc = main(['plan', '--planner', 'astar', '--terrain', str(path), '--start', '0', '0',
+                   '--goal', '1', '1'])
+        err = capsys.readouterr().err.strip()
+        assert rc == 1 and len(err.splitlines()) == 1 and words in err and str(path) in err
