@@ -87,10 +87,9 @@ def test_distances_match_the_geodesic_across_the_tile(etopo):
     assert max(abs(e) for e in errors.values()) < 0.005, errors
     assert abs(errors['EW -17.5']) < 1e-4 and abs(errors['NS -12.5']) < 1e-4
     # along the tile's edges, 1330 km off the centre, the azimuthal scale error is larger
-    edge = [_grid_metres(etopo, (-24.5, -29.5), (-0.5, -29.5)) / _geod((-24.5, -29.5),
-                                                                     (-0.5, -29.5)) - 1,
-            _grid_metres(etopo, (-24.5, -29.5), (-24.5, -5.5)) / _geod((-24.5, -29.5),
-                                                                     (-24.5, -5.5)) - 1]
+    sw, se, nw = (-24.5, -29.5), (-0.5, -29.5), (-24.5, -5.5)
+    edge = [_grid_metres(etopo, sw, se) / _geod(sw, se) - 1,
+            _grid_metres(etopo, sw, nw) / _geod(sw, nw) - 1]
     assert max(abs(e) for e in edge) < 0.0085, edge
 
 
@@ -209,12 +208,11 @@ def test_geotiff_written_by_rasterio_loads_to_the_same_mask(tmp_path):
     dlon, _, lon0, _, dlat, lat0 = g.transform
     tif = tmp_path / 'etopo.tif'
     north_up = g.values[::-1]
+    north_edge = lat0 + dlat * (g.values.shape[0] - 0.5)
     with rasterio.open(tif, 'w', driver='GTiff', height=north_up.shape[0],
                        width=north_up.shape[1], count=1, dtype='int16', crs='EPSG:4326',
                        nodata=-32768,
-                       transform=from_origin(lon0 - dlon / 2, lat0 + dlat * (g.values.shape[0]
-                                                                               - 0.5),
-                                             dlon, dlat)) as dst:
+                       transform=from_origin(lon0 - dlon / 2, north_edge, dlon, dlat)) as dst:
         dst.write(north_up.astype(np.int16), 1)
         dst.update_tags(operating_depth=3750.0, margin=100.0)
     t = load_terrain(tif)

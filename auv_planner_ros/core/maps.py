@@ -51,7 +51,6 @@ import math
 import os
 from pathlib import Path
 from typing import Any, Sequence
-
 import zipfile
 
 import numpy as np
@@ -78,7 +77,6 @@ DATA_DIR = Path(__file__).resolve().parents[1] / 'data'
 ETOPO_TILE = DATA_DIR / 'etopo_depth_pixel.nc'
 ETOPO_NPZ = DATA_DIR / 'etopo_depth_pixel_992.npz'
 BUILTIN_TERRAINS = ('seabed', 'seabed:SEED', 'seabed:SEED:SIZE', 'etopo')
-
 
 
 # ---------------------------------------------------------------------- occupancy <-> terrain

@@ -104,6 +104,7 @@ error. Values (all strings):
 | `state` | `waiting for map`, `waiting for goal`, `planning`, `running`, `reached`, `stuck`, \
 `error` |
 | `planner`, `map`, `rate_hz` | what runs, on which grid (`WxH @ res m, tau`), at which rate |
+| `map_origin_m` | the map's `info.origin` (cell (0, 0), map frame; map_publisher states its CRS) |
 | `last_error`, `errors` | the last refusal or failure, in words, and how many so far |
 | `maps_received`, `maps_rejected` | map messages, and those refused (bad size, resolution, \
 values) |
@@ -198,16 +199,30 @@ def map_publisher_page() -> str:
         '`ros2 run auv_planner_ros map_publisher --ros-args -p terrain:=seabed:3`', '',
         'Publishes a terrain as `nav_msgs/msg/OccupancyGrid` on `map` with the map_server QoS',
         '(reliable, transient_local, keep last 1), so planners started later still get it.',
-        '`terrain` is any file `core.maps.load_terrain` reads (`.npy`/`.npz`, map_server `.yaml`,',
-        'MovingAI `.map`, `.pgm`/`.png`) or a built-in name (`seabed`, `seabed:SEED`, `etopo`).',
+        '`terrain` is any file `core.maps.load_terrain` reads (`.npy`/`.npz`, NetCDF `.nc`,',
+        'GeoTIFF `.tif`, map_server `.yaml`, MovingAI `.map`, `.pgm`/`.png`) or a built-in name',
+        '(`seabed`, `seabed:SEED`, `etopo`). Bathymetry (NetCDF, GeoTIFF, ETOPO) is reprojected',
+        'onto square cells of `resolution` m (0: the finest spacing of the source) in a local',
+        'metric projection (`projection`) and is unsafe where the seabed rises above',
+        '`-(operating_depth - clearance)` or the tile has no data; its map frame is that CRS.',
         "Cell values are elevation x 100, nudged so the unsafe mask at the terrain's `tau` is",
         'exact after rounding: give the planner nodes the same `tau`. `info.origin` is the world',
-        'position of cell (0, 0). A terrain that fails to load is logged and the previous map is',
-        'kept. Setting `terrain`, `tau`, `resolution`, `origin` or `size` reloads and',
+        'position of cell (0, 0). A file declaring more than `max_cells` cells is refused before',
+        'it is read; a terrain that fails to load is logged and reported on `diagnostics` and the',
+        'previous map is kept. Setting any parameter but `publish_period` reloads and',
         'republishes.',
         '', '## Topics', '',
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
+        '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
+        'depth 10 |',
+        '', '## Diagnostics', '',
+        'One status `map_publisher: map`, at 1 Hz and on every load: ERROR with no map, WARN when',
+        'the last load failed (the older map is still served), else OK. Values: `terrain`, `map`',
+        '(`WxH @ res m, tau`), `origin_m`, `crs` (the map frame\'s CRS, as a PROJ/EPSG string),',
+        '`origin_lat_lon` (cell (0, 0), WGS84 degrees), `frame_to_crs` (`identity` unless',
+        '`origin` moved the frame), `operating_depth_m`, `last_error`, `loads`, `load_failures`,',
+        '`publications`.',
         '', '## Parameters', '', param_table(param_specs(MapPublisherConfig)), ''])
 
 

@@ -795,6 +795,7 @@ class PlannerNode(Node):
         if self.terrain is not None:
             vals['map'] = (f'{self.terrain.width}x{self.terrain.height} @ '
                            f'{self.terrain.resolution:g} m, tau {self.terrain.tau:g}')
+            vals['map_origin_m'] = '{:.3f} {:.3f}'.format(*self.terrain.origin)
         if ep is not None:
             res = self.terrain.resolution if self.terrain is not None else 1.0
             vals['goal_m'] = ' '.join(f'{v:.2f}' for v in self.terrain.to_world(ep.goal)) \
