@@ -1,4 +1,4 @@
-"""GA, PSO, BCO and ACO, and the shared encoding they search (core.planners.path_encoding)."""
+"""GA, PSO, BCO and ACO, and the shared encoding they search (core.planners.encoded)."""
 from __future__ import annotations
 
 import math
@@ -10,9 +10,9 @@ from auv_planner_ros.core.errors import ParameterError
 from auv_planner_ros.core.geometry import first_blocked_segment
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner
-from auv_planner_ros.core.planners.path_encoding import (
-    bspline_basis, densify, initial_population, PathEncoding, PathEvaluator, round_corners,
-    tighten_polyline)
+from auv_planner_ros.core.planners.encoded import (
+    bspline_basis, initial_population, PathEncoding, PathEvaluator)
+from auv_planner_ros.core.smoothing import densify, round_corners, tighten_polyline
 from auv_planner_ros.core.terrain import Terrain
 
 METAHEURISTICS = ('ga', 'pso', 'bco', 'aco')
@@ -249,3 +249,15 @@ def test_parameters_are_validated():
         make_planner('pso', decoder='bezier')
     with pytest.raises(ParameterError):
         make_planner('aco', rho=1.5)
+
+
+def test_decoder_options_are_flat_parameters_held_by_their_decoder():
+    planner = make_planner('ga', decoder='spline', repair_gain=2.5, snap_clearance=1.0)
+    cfg = planner.config
+    assert cfg.spline.repair_gain == 2.5 and cfg.waypoints.snap_clearance == 1.0
+    assert cfg.decoder_options is cfg.spline
+    names = [s.name for s in planner.param_specs()]
+    assert {'repair_gain', 'snap_clearance', 'unblock_ring', 'local_shrink'} <= set(names)
+    assert 'spline' not in names and 'waypoints' not in names
+    with pytest.raises(ParameterError, match='above its maximum'):
+        make_planner('pso', max_depth=11)

@@ -3,6 +3,11 @@
 A planner's options are a frozen dataclass whose fields are made with :func:`param`; each
 carries a description and an optional closed range. The ROS nodes turn these same fields into
 declared parameters with descriptors, so a constant is documented and range-checked once.
+
+A config may nest option groups (:func:`options`: a field holding another such dataclass, e.g.
+one decoder's options). A group's fields stay flat public parameters of the config -- the
+names users pass to ``make_planner`` and set as ROS parameters do not change -- while the code
+reads them from the group object, so each part of a planner sees only its own options.
 """
 from __future__ import annotations
 
@@ -12,7 +17,7 @@ from typing import Any, Mapping, TypeVar
 
 from .errors import ParameterError
 
-__all__ = ['param', 'ParamSpec', 'param_specs', 'build_config', 'validate_value']
+__all__ = ['param', 'options', 'ParamSpec', 'param_specs', 'build_config', 'validate_value']
 
 T = TypeVar('T')
 
@@ -36,10 +41,20 @@ def param(default: Any, description: str, *, low: float | None = None,
     return dataclasses.field(default=default, metadata=meta)
 
 
+def options(group: type) -> Any:
+    """A dataclass field holding a nested option group (a dataclass of :func:`param` fields)."""
+    return dataclasses.field(default_factory=group, metadata={'group': group})
+
+
 def param_specs(config_type: type) -> list[ParamSpec]:
-    """The specs of every field of a config dataclass, in declaration order."""
-    specs = []
+    """The specs of every field of a config dataclass, in declaration order; the fields of a
+    nested option group take the group's place, under their own (flat) names."""
+    specs: list[ParamSpec] = []
     for f in dataclasses.fields(config_type):
+        group = f.metadata.get('group')
+        if group is not None:
+            specs.extend(param_specs(group))
+            continue
         if f.default is not dataclasses.MISSING:
             default = f.default
         elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
@@ -49,6 +64,9 @@ def param_specs(config_type: type) -> list[ParamSpec]:
         md = f.metadata
         specs.append(ParamSpec(f.name, default, md.get('description', ''), md.get('low'),
                                md.get('high'), md.get('choices')))
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise TypeError(f'{config_type.__name__}: a parameter name is declared twice')
     return specs
 
 
@@ -91,7 +109,19 @@ def build_config(config_type: type[T], params: Mapping[str, Any], *, owner: str 
         raise ParameterError(f'{who}unknown parameter(s) {", ".join(unknown)}; '
                              f'known: {", ".join(specs)}')
     values = {k: validate_value(specs[k], v) for k, v in params.items()}
-    cfg = config_type(**values)
+    return _instantiate(config_type, values)
+
+
+def _instantiate(config_type: type[T], values: Mapping[str, Any]) -> T:
+    """The config with each nested group built from its own share of the flat values."""
+    kwargs = {}
+    for f in dataclasses.fields(config_type):
+        group = f.metadata.get('group')
+        if group is not None:
+            kwargs[f.name] = _instantiate(group, values)
+        elif f.name in values:
+            kwargs[f.name] = values[f.name]
+    cfg = config_type(**kwargs)
     check = getattr(cfg, 'check', None)
     if check is not None:
         check()

@@ -17,7 +17,7 @@ lattice steps), and backtracks out of dead ends (its path stays loop-free). Noth
 another planner's solution.
 
 The best route is string-pulled (:func:`core.geometry.shortcut`), pulled taut by the shared vertex
-relaxation and its corners rounded with the shared free-space fillets of :mod:`.path_encoding`,
+relaxation and its corners rounded with the shared free-space fillets of :mod:`core.smoothing`,
 then resampled every ``output_spacing`` cells; every step keeps the path collision-free.
 """
 from __future__ import annotations
@@ -26,15 +26,15 @@ from dataclasses import dataclass
 import math
 import time
 from typing import Any, ClassVar
-import weakref
 
 from numba import njit
 import numpy as np
 
 from .base import BasePlanner, failure
-from .path_encoding import densify, round_corners, tighten_polyline
+from ..derived import derived
 from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
+from ..smoothing import free_resampled, round_corners, tighten_polyline
 from ..terrain import Terrain
 
 __all__ = ['ACOPlanner', 'ACOConfig', 'LatticeGraph', 'build_lattice', 'connected_lattice']
@@ -106,15 +106,9 @@ def _lattice_edges(blocked, nodes, index, step, offsets, nbr, length):
                 length[i, s] = math.hypot(x1 - x0, y1 - y0)
 
 
-_LATTICE_CACHE: 'weakref.WeakKeyDictionary[Terrain, dict]' = weakref.WeakKeyDictionary()
-
-
 def build_lattice(terrain: Terrain, step: int, node_clearance: float) -> LatticeGraph:
     """The free lattice graph of a terrain (cached per terrain and parameters)."""
-    per = _LATTICE_CACHE.setdefault(terrain, {})
-    key = (int(step), float(node_clearance))
-    hit = per.get(key)
-    if hit is None:
+    def build() -> LatticeGraph:
         h, w = terrain.shape
         rows = np.arange(0, h, step)
         cols = np.arange(0, w, step)
@@ -126,8 +120,8 @@ def build_lattice(terrain: Terrain, step: int, node_clearance: float) -> Lattice
         nbr = np.empty((len(nodes), len(_OFFSETS)), dtype=np.int64)
         length = np.zeros((len(nodes), len(_OFFSETS)))
         _lattice_edges(terrain.unsafe_u8, nodes, index, int(step), _OFFSETS, nbr, length)
-        hit = per[key] = LatticeGraph(nodes, nbr, length)
-    return hit
+        return LatticeGraph(nodes, nbr, length)
+    return derived(terrain, ('lattice', int(step), float(node_clearance)), build)
 
 
 def _attach(terrain: Terrain, graph: LatticeGraph, point: np.ndarray,
@@ -307,10 +301,7 @@ class ACOPlanner(BasePlanner):
         d_goal = np.hypot(*(graph.nodes - goal).T)
         eta = (1.0 / (1.0 + d_goal)) ** cfg.beta
         eta /= eta.max()
-        ref = float(np.hypot(*(goal - start)))
-        tau_max = cfg.q / (cfg.rho * ref) if cfg.rho > 0 else 1.0
-        tau_min = tau_max / cfg.tau_ratio
-        tau = np.full(graph.nbr.shape, tau_max)
+        tau, tau_min, tau_max = self._trails(graph, float(np.hypot(*(goal - start))))
         visited = np.zeros(n, dtype=np.int64)
         buf = np.empty(n + 1, dtype=np.int64)
         best_path: np.ndarray | None = None
@@ -360,16 +351,24 @@ class ACOPlanner(BasePlanner):
                                 'lattice_step': step}
         if best_path is None:
             return failure(start, 'no ant reached the goal', **info)
-        route = np.vstack([start[None], graph.nodes[best_path], goal[None]])
-        taut = tighten_polyline(blocked, shortcut(blocked, route))
-        rounded = round_corners(blocked, taut, fillet=cfg.fillet)
-        path = taut
-        for cand in (resample(rounded, cfg.output_spacing), densify(rounded, cfg.output_spacing)):
-            cand[0] = start
-            cand[-1] = goal
-            if first_blocked_segment(blocked, np.ascontiguousarray(cand)) < 0:
-                path = cand
-                break
+        path = self._smooth(blocked, np.vstack([start[None], graph.nodes[best_path], goal[None]]))
         info.update({'best_fitness': best_taut, 'lattice_length': best_len,
                      'collision_free': bool(first_blocked_segment(blocked, path) < 0)})
         return path, True, info
+
+    def _trails(self, graph: LatticeGraph, ref: float) -> tuple[np.ndarray, float, float]:
+        """The MAX-MIN trail bounds (``tau_max`` from the straight-line length) and the
+        trails, all at ``tau_max`` to start."""
+        cfg = self.config
+        tau_max = cfg.q / (cfg.rho * ref) if cfg.rho > 0 else 1.0
+        return np.full(graph.nbr.shape, tau_max), tau_max / cfg.tau_ratio, tau_max
+
+    def _smooth(self, blocked: np.ndarray, route: np.ndarray) -> np.ndarray:
+        """The lattice route string-pulled, pulled taut, its corners rounded and resampled;
+        the taut route itself where the rounded one cannot be resampled free."""
+        cfg = self.config
+        taut = tighten_polyline(blocked, shortcut(blocked, route))
+        rounded = round_corners(blocked, taut, fillet=cfg.fillet)
+        smooth, free = free_resampled(blocked, rounded, route[0], route[-1],
+                                      spacing=cfg.output_spacing)
+        return smooth if free else taut

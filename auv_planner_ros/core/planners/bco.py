@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from .encoded import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
 from ..params import param
 
 __all__ = ['BCOPlanner', 'BCOConfig', 'BCOState']
@@ -85,7 +85,7 @@ class BCOPlanner(EncodedPlanner):
         phi = rng.uniform(-1.0, 1.0, (len(idx), dim))
         x = state.foods[idx]
         v = np.where(mask, x + phi * (x - state.foods[partner]), x)
-        v = evaluator.repair(evaluator.encoding.clip(v), cfg.repair_steps)
+        v = evaluator.repair(evaluator.encoding.clip(v))
         return v, evaluator.score(v).fitness
 
     def _greedy(self, state: BCOState, idx: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
@@ -119,7 +119,7 @@ class BCOPlanner(EncodedPlanner):
             amp = rng.uniform(-1.0, 1.0) * cfg.scout_amplitude * enc.upper[1]
             g = enc.straight_line(amp * np.sin(np.pi * t))
             g = g + rng.normal(0.0, 0.03, g.shape) * enc.range
-            g = evaluator.repair(enc.clip(g), cfg.repair_steps)
+            g = evaluator.repair(enc.clip(g))
             state.foods[worst] = g[0]
             state.fitness[worst] = evaluator.score(g).fitness[0]
             state.trials[worst] = 0

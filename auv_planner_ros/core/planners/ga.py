@@ -6,7 +6,7 @@ simulated binary crossover SBX (Deb & Agrawal, Complex Systems 9, 1995), Gaussia
 step that shrinks over the run, and elitism -- by default through restricted tournament
 replacement (Harik, "Finding multimodal solutions using restricted tournament selection",
 ICGA 1995), which never loses the best and keeps niches: here, routes through different gaps.
-Candidates, decoding, fitness and repair are the shared ones of :mod:`.path_encoding`;
+Candidates, decoding, fitness and repair are the shared ones of :mod:`.encoded`;
 offspring pass the repair operator before they are scored (Lamarckian: the repaired genome is
 what is inherited).
 """
@@ -17,7 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from .encoded import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
 from ..params import param
 
 __all__ = ['GAPlanner', 'GAConfig', 'GAState']
@@ -107,7 +107,7 @@ class GAPlanner(EncodedPlanner):
         sigma = s0 * (s1 / s0) ** progress if s0 > 0 else 0.0
         mutate = rng.random(children.shape) < cfg.mutation_rate
         children = children + mutate * rng.normal(0.0, 1.0, children.shape) * (sigma * enc.range)
-        children = evaluator.repair(enc.clip(children), cfg.repair_steps)
+        children = evaluator.repair(enc.clip(children))
         child_fit = evaluator.score(children).fitness
         if cfg.replacement == 'crowding':
             self._crowd(state, children, child_fit, enc.range, rng)

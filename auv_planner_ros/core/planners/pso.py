@@ -5,7 +5,7 @@ inertia weight of Shi & Eberhart, "A modified particle swarm optimizer", ICEC 19
 (w: 0.9 -> 0.4), per-gene velocity clamping to a share of each gene's range (Eberhart & Shi,
 CEC 2000), and by default the ring (local-best) topology of Kennedy & Mendes (CEC 2002), which
 keeps several routes alive longer than the global best does. Candidates, fitness and decoding
-are the shared ones of :mod:`.path_encoding`; the memetic write-back improves personal bests,
+are the shared ones of :mod:`.encoded`; the memetic write-back improves personal bests,
 never positions, so the swarm dynamics stay PSO's.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from .encoded import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
 from ..params import param
 
 __all__ = ['PSOPlanner', 'PSOConfig', 'PSOState']
@@ -100,7 +100,7 @@ class PSOPlanner(EncodedPlanner):
         x = enc.clip(state.x + v)
         # A particle stopped by a bound loses the speed that pushed it there.
         v = np.where(np.abs(x - (state.x + v)) > 1e-9, 0.0, v)
-        x = evaluator.repair(x, cfg.repair_steps)
+        x = evaluator.repair(x)
         f = evaluator.score(x).fitness
         better = f < state.pbest_f
         state.pbest[better] = x[better]
