@@ -64,7 +64,7 @@ def test_shipped_tile_is_the_netcdf_original(shared_dir):
 
 
 def test_etopo_builtin_is_metric_and_georeferenced(etopo):
-    assert etopo.name == 'etopo' and etopo.crs.startswith('+proj=aeqd')
+    assert etopo.name == 'etopo' and etopo.crs.startswith('+proj=laea')
     assert etopo.operating_depth == 3750.0
     # the finest spacing of the 2' source: a minute of longitude at the southern row
     lat = -30.0 + 1.0 / 60
@@ -76,21 +76,23 @@ def test_etopo_builtin_is_metric_and_georeferenced(etopo):
 
 
 def test_distances_match_the_geodesic_across_the_tile(etopo):
-    """E-W and N-S lines across the tile against pyproj's geodesic on WGS84."""
+    """E-W, N-S and diagonal lines across the whole tile against pyproj's WGS84 geodesic."""
     errors = {}
-    for lat in (-23.5, -17.5, -11.5):           # the central half of the tile, N-S
+    for lat in (-29.5, -26.5, -23.5, -17.5, -11.5, -8.5, -5.5):
         a, b = (-24.5, lat), (-0.5, lat)
         errors[f'EW {lat}'] = _grid_metres(etopo, a, b) / _geod(a, b) - 1
-    for lon in (-18.5, -12.5, -6.5):
+    for lon in (-24.5, -18.5, -12.5, -6.5, -0.5):
         a, b = (lon, -29.5), (lon, -5.5)
         errors[f'NS {lon}'] = _grid_metres(etopo, a, b) / _geod(a, b) - 1
+    for a, b in (((-24.5, -29.5), (-0.5, -5.5)), ((-24.5, -5.5), (-0.5, -29.5))):
+        errors[f'diagonal {a}'] = _grid_metres(etopo, a, b) / _geod(a, b) - 1
     assert max(abs(e) for e in errors.values()) < 0.005, errors
-    assert abs(errors['EW -17.5']) < 1e-4 and abs(errors['NS -12.5']) < 1e-4
-    # along the tile's edges, 1330 km off the centre, the azimuthal scale error is larger
-    sw, se, nw = (-24.5, -29.5), (-0.5, -29.5), (-24.5, -5.5)
-    edge = [_grid_metres(etopo, sw, se) / _geod(sw, se) - 1,
-            _grid_metres(etopo, sw, nw) / _geod(sw, nw) - 1]
-    assert max(abs(e) for e in edge) < 0.0085, edge
+    # the azimuthal equidistant alternative is exact through the centre, 0.8 % at the edges
+    aeqd = load_terrain('etopo', projection='aeqd', resolution=10000.0)
+    a, b = (-24.5, -17.5), (-0.5, -17.5)
+    assert abs(_grid_metres(aeqd, a, b) / _geod(a, b) - 1) < 1e-4
+    a, b = (-24.5, -29.5), (-0.5, -29.5)
+    assert 0.007 < _grid_metres(aeqd, a, b) / _geod(a, b) - 1 < 0.0085
 
 
 def test_round_trip_lat_lon_grid(etopo):

@@ -29,8 +29,8 @@ def add_terrain_arguments(p: argparse.ArgumentParser) -> None:
                         "finest metric spacing of the source); .npy/.npz: the file's cell size")
     g.add_argument('--projection', default=None, metavar='NAME',
                    help='bathymetry: local metric projection of a longitude/latitude tile: '
-                        'aeqd (default, azimuthal equidistant at the tile centre), tmerc, '
-                        'utm, or a CRS string such as EPSG:32725')
+                        'laea (default, Lambert azimuthal equal-area at the tile centre), '
+                        'aeqd, tmerc, utm, or a CRS string such as EPSG:32725')
     g.add_argument('--variable', default=None, metavar='NAME',
                    help='NetCDF: the height variable (default: z, elevation, Band1, ...)')
     g.add_argument('--max-cells', type=int, default=None, metavar='N',

@@ -304,7 +304,7 @@ def bathymetry_terrain(z: np.ndarray, *, source: str, operating_depth: float | N
 
 def load_bathymetry(path: str | os.PathLike, *, operating_depth: float | None = None,
                     margin: float | None = None, units: str = 'auto',
-                    resolution: float | None = None, projection: str = 'aeqd',
+                    resolution: float | None = None, projection: str = 'laea',
                     origin: Sequence[float] | None = None, tau: float | None = None,
                     variable: str | None = None, max_cells: int = MAX_CELLS,
                     **_: Any) -> Terrain:
@@ -314,7 +314,8 @@ def load_bathymetry(path: str | os.PathLike, *, operating_depth: float | None = 
     values stored in the file, else a margin of 50 m and the depth at which about 27 % of the
     tile is unsafe. ``resolution`` is the cell size of the metric grid (default: the finest
     metric spacing of the source); ``projection`` the local projection of geographic tiles
-    (``aeqd``, ``tmerc``, ``utm`` or a CRS string); ``origin`` moves the map frame off the CRS.
+    (``laea``, ``aeqd``, ``tmerc``, ``utm`` or a CRS string); ``origin`` moves the map frame
+    off the CRS.
     ``tau`` is refused: on bathymetry it follows from the depth.
     """
     p = Path(path)

@@ -6,11 +6,15 @@ index ``(col, row)`` (cell centres) to CRS coordinates. :func:`to_metric` turns 
 square-celled metric grid the planners need:
 
 - a geographic source (longitude/latitude degrees) is reprojected with pyproj to a local
-  projection centred on the tile (``projection``): ``'aeqd'`` (default) the azimuthal
-  equidistant projection at the tile centre, whose distances from the centre are exact and
-  whose scale error grows as (r / R)^2 / 6 off-centre (0.2 % at 700 km); ``'tmerc'`` a
-  transverse Mercator on the centre meridian (scale 1 there); ``'utm'`` the UTM zone of the
-  centre (EPSG 326xx/327xx); or any CRS string pyproj reads, e.g. ``'EPSG:32725'``;
+  projection centred on the tile (``projection``): ``'laea'`` (default) the Lambert azimuthal
+  equal-area projection at the tile centre: areas are exact (so unsafe fractions are true
+  shares of seabed) and its radial scale ``1 - (r/R)^2/8`` and tangential scale
+  ``1 + (r/R)^2/8`` partly cancel along any line, so straight-line lengths across the whole
+  shipped 25 x 25 degree tile stay within 0.5 % of the geodesic (``docs/etopo/distances.py``);
+  ``'aeqd'`` the azimuthal equidistant projection (distances from the centre exact, tangential
+  scale ``1 + (r/R)^2/6``: 0.8 % along the shipped tile's edges); ``'tmerc'`` a transverse
+  Mercator on the centre meridian; ``'utm'`` the UTM zone of the centre (EPSG 326xx/327xx); or
+  any CRS string pyproj reads, e.g. ``'EPSG:32725'``;
 - a projected source keeps its CRS, and is only resampled when its cells are not square and
   north-up or another ``resolution`` is asked for;
 - the target grid covers the whole source tile (the bounding box of its projected outline)
@@ -50,7 +54,7 @@ __all__ = ['GeoGrid', 'MetricGrid', 'PROJECTIONS', 'WGS84', 'MAX_CELLS', 'transf
 DEFAULT_SPEED = 1.0
 
 WGS84 = 'EPSG:4326'
-PROJECTIONS = ('aeqd', 'tmerc', 'utm')
+PROJECTIONS = ('laea', 'aeqd', 'tmerc', 'utm')
 # Largest grid any loader builds (cells): 4096 x 4096 float64 fields are 128 MB each, and a
 # terrain holds several (elevation, gradient x/y, clearance). Loaders take ``max_cells``.
 MAX_CELLS = 4096 * 4096
@@ -123,8 +127,10 @@ def describe_crs(crs: str) -> str:
 
 
 # ------------------------------------------------------------------------ the local projection
-def local_crs(lon: float, lat: float, projection: str = 'aeqd') -> str:
+def local_crs(lon: float, lat: float, projection: str = 'laea') -> str:
     """The CRS string of the local metric projection centred at ``(lon, lat)`` degrees."""
+    if projection == 'laea':
+        return f'+proj=laea +lat_0={lat:.10g} +lon_0={lon:.10g} +datum=WGS84 +units=m +no_defs'
     if projection == 'aeqd':
         return f'+proj=aeqd +lat_0={lat:.10g} +lon_0={lon:.10g} +datum=WGS84 +units=m +no_defs'
     if projection == 'tmerc':
@@ -209,7 +215,7 @@ def _fill_holes(values: np.ndarray) -> np.ndarray:
     return values[ir, ic]
 
 
-def to_metric(grid: GeoGrid, *, resolution: float | None = None, projection: str = 'aeqd',
+def to_metric(grid: GeoGrid, *, resolution: float | None = None, projection: str = 'laea',
               max_cells: int = MAX_CELLS) -> MetricGrid:
     """The grid on square metric cells (see the module docstring for the rules)."""
     h, w = grid.values.shape

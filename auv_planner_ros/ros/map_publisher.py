@@ -57,9 +57,9 @@ class MapPublisherConfig:
                                    low=0.0, high=12000.0)
     clearance: float = param(-1.0, 'bathymetry: clearance kept above the seabed (m); -1 takes '
                              "the file's (else 50)", low=-1.0, high=12000.0)
-    projection: str = param('aeqd', 'bathymetry: local metric projection of a '
-                            'longitude/latitude tile: aeqd (azimuthal equidistant at the tile '
-                            'centre), tmerc, utm, or a CRS string (EPSG:32725)')
+    projection: str = param('laea', 'bathymetry: local metric projection of a '
+                            'longitude/latitude tile: laea (Lambert azimuthal equal-area at the '
+                            'tile centre), aeqd, tmerc, utm, or a CRS string (EPSG:32725)')
     max_cells: int = param(MAX_CELLS, 'largest grid a file may declare (cells); larger files '
                            'are refused before they are read', low=4, high=2**31 - 1)
     publish_period: float = param(0.0, 'seconds between republications; 0 publishes once '
