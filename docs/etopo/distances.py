@@ -4,9 +4,9 @@
 
 For E-W lines (longitude 24.5 W to 0.5 W at five latitudes), N-S lines (29.5 S to 5.5 S at
 five longitudes) and the two diagonals across the shipped tile, prints the geodesic length and
-the relative error of the straight line on two grids: the metric grid ``load_terrain('etopo')`` builds (the tile
-reprojected to square cells) and the former reading of the 992 x 992 ``.npz`` copy, which took
-the latitude spacing (1' = 1852 m) as the size of square cells.
+the relative error of the straight line on two grids: the metric grid ``load_terrain('etopo')``
+builds (the tile reprojected to square cells) and the former reading of the 992 x 992 ``.npz``
+copy, which took the latitude spacing (1' = 1852 m) as the size of square cells.
 """
 from __future__ import annotations
 
