@@ -283,3 +283,55 @@ def test_bad_georeferenced_input_is_one_line_naming_file_and_problem(tmp_path, c
         assert str(path) in err and problem in err, err
     with pytest.raises(MapFormatError, match='no CRS'):
         load_terrain(tmp_path / 'nocrs.tif')
+
+
+def test_replay_eval_writes_geojson_of_recorded_bathymetry(tmp_path, capsys):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    from auv_planner_ros.bag.writer import BagWriter
+    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+
+    t = load_terrain('etopo', resolution=25000.0)
+    start_m, goal_m = t.to_world(t.from_geographic([[-20.0, -25.0], [-22.0, -8.0]]))
+    bag, t0 = tmp_path / 'mission', 1_700_000_000_000_000_000
+    with BagWriter(bag) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid')
+        w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
+        w.add_topic('/odom', 'nav_msgs/msg/Odometry')
+        odom, goal = Odometry(), PoseStamped()
+        odom.pose.pose.position.x, odom.pose.pose.position.y = (float(v) for v in start_m)
+        goal.pose.position.x, goal.pose.position.y = (float(v) for v in goal_m)
+        odom.pose.pose.orientation.w = goal.pose.orientation.w = 1.0
+        w.write('/map', serialize_message(occupancy_grid_from_terrain(t)), t0)
+        w.write('/odom', serialize_message(odom), t0 + 1)
+        w.write('/goal_pose', serialize_message(goal), t0 + 2)
+    gj = tmp_path / 'replay.geojson'
+    assert main(['replay-eval', str(bag), '--planners', 'astar', '--out', str(tmp_path / 'e'),
+                 '--tau', f'{t.tau}', '--crs', 'etopo', '--geojson', str(gj)]) == 0
+    (feat,) = json.loads(gj.read_text())['features']
+    assert feat['properties']['planner'] == 'astar' and feat['properties']['success']
+    line = np.asarray(feat['geometry']['coordinates'])
+    np.testing.assert_allclose(line[[0, -1]], [[-20.0, -25.0], [-22.0, -8.0]], atol=1e-4)
+    # without a CRS the recorded map frame cannot be placed on the Earth: one line, rc 1
+    assert main(['replay-eval', str(bag), '--planners', 'astar', '--out', str(tmp_path / 'f'),
+                 '--geojson', str(gj)]) == 1
+    assert 'no CRS' in capsys.readouterr().err
+
+
+def test_bench_on_a_netcdf_terrain_writes_paths_geojson(tmp_path, base_tile, capsys):
+    z, lat, lon, _ = base_tile
+    nc = tmp_path / 'tile.nc'
+    _dataset(z, lat, lon).to_netcdf(nc)
+    out = tmp_path / 'bench'
+    assert main(['bench', '--planners', 'astar', '--scenarios', 'medium', '--seeds', '1',
+                 '--workers', '0', '--terrain', str(nc), '--out', str(out), '--no-figures',
+                 '--no-progress']) == 0
+    t = load_terrain(nc)
+    (feat,) = json.loads((out / 'paths.geojson').read_text())['features']
+    assert feat['properties']['planner'] == 'astar'
+    assert feat['properties']['scenario'] == 'medium'
+    paths = np.load(out / 'paths.npz')
+    np.testing.assert_allclose(t.from_geographic(np.asarray(feat['geometry']['coordinates'])),
+                               paths['astar__medium__0'], atol=1e-5)

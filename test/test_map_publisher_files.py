@@ -6,6 +6,7 @@ from __future__ import annotations
 from nav_msgs.msg import OccupancyGrid
 from node_harness import NodeProcess, Probe
 import numpy as np
+from test_maps import huge_npy
 
 from auv_planner_ros.core.maps import ETOPO_TILE, load_terrain
 from auv_planner_ros.ros.conversions import terrain_from_occupancy_grid
@@ -14,14 +15,6 @@ from auv_planner_ros.ros.planner_node import MAP_QOS
 DOMAIN = 46
 EXE = 'map_publisher'
 ERROR, WARN, OK = '2', '1', '0'
-
-
-def huge_npy(path):
-    header = "{'descr': '<f8', 'fortran_order': False, 'shape': (100000, 100000), }"
-    header = header.ljust(117) + '\n'
-    path.write_bytes(b'\x93NUMPY\x01\x00' + len(header).to_bytes(2, 'little')
-                     + header.encode() + bytes(17))
-    return path
 
 
 def test_map_publisher_serves_bathymetry_and_survives_huge_headers(tmp_path):

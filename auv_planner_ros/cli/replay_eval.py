@@ -189,6 +189,16 @@ def run(args: argparse.Namespace) -> int:
                        f'{len(case.goals)} goal(s)', start=first_start, goal=first_goal)
     if not rows:
         raise ValueError(f'{args.bag}: no map with a goal to evaluate')
+    _write_tables(out, rows, args.bag)
+    print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
+    if geo_plans:
+        for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):
+            print(f'wrote {f}')
+    return 0
+
+
+def _write_tables(out: Path, rows: list[dict[str, Any]], bag: Path) -> None:
+    """metrics.csv and metrics.md (also printed) of the evaluated rows."""
     with open(out / 'metrics.csv', 'w', newline='') as fh:
         w = csv.DictWriter(fh, fieldnames=_COLUMNS)
         w.writeheader()
@@ -197,13 +207,8 @@ def run(args: argparse.Namespace) -> int:
     lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
     lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
     table = '\n'.join(lines) + '\n'
-    (out / 'metrics.md').write_text(f'# replay-eval of {args.bag}\n\n' + table)
+    (out / 'metrics.md').write_text(f'# replay-eval of {bag}\n\n' + table)
     print(table, end='')
-    print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
-    if geo_plans:
-        for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):
-            print(f'wrote {f}')
-    return 0
 
 
 def _georeference(cases: list[MapCase], crs: str) -> None:
