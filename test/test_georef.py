@@ -321,7 +321,9 @@ def test_replay_eval_writes_geojson_of_recorded_bathymetry(tmp_path, capsys):
 
 
 def test_bench_on_a_netcdf_terrain_writes_paths_geojson(tmp_path, base_tile, capsys):
-    z, lat, lon, _ = base_tile
+    _, lat, lon, _ = base_tile
+    yy, xx = np.meshgrid(lat, lon, indexing='ij')
+    z = -3000.0 + 2000.0 * np.exp(-((xx - 10.6) ** 2 + (yy - 41.5) ** 2) / 0.05)
     nc = tmp_path / 'tile.nc'
     _dataset(z, lat, lon).to_netcdf(nc)
     out = tmp_path / 'bench'
@@ -333,5 +335,6 @@ def test_bench_on_a_netcdf_terrain_writes_paths_geojson(tmp_path, base_tile, cap
     assert feat['properties']['planner'] == 'astar'
     assert feat['properties']['scenario'] == 'medium'
     paths = np.load(out / 'paths.npz')
+    assert len(paths['astar__medium__0']) > 10
     np.testing.assert_allclose(t.from_geographic(np.asarray(feat['geometry']['coordinates'])),
                                paths['astar__medium__0'], atol=1e-5)
