@@ -5,8 +5,8 @@ dispatcher prints them as one line) and from :class:`ValueError` where the conte
 """
 from __future__ import annotations
 
-__all__ = ['BagError', 'BagWriteError', 'BagReadError', 'BagTruncatedWarning',
-           'MessageDefinitionNotFound']
+__all__ = ['BagError', 'BagWriteError', 'BagReadError', 'BagCorruptError',
+           'BagTruncatedWarning', 'MessageDefinitionNotFound']
 
 
 class BagError(OSError):
@@ -23,6 +23,20 @@ class BagWriteError(BagError):
 
 class BagReadError(BagError):
     """A path is not a bag, or a file of it is not MCAP at all."""
+
+
+class BagCorruptError(BagReadError):
+    """A file's bytes fail one of its own checks (chunk, data-section or summary CRC, index
+    ranges): the message names the file, the byte offset and what the damaged part held.
+
+    ``damaged`` lists the :class:`..integrity.DamagedChunk` records found. Read such a bag with
+    ``BagReader(path, skip_damaged=True)`` to get every undamaged message, or rewrite it without
+    the damaged chunks with ``auv-planner bag repair``.
+    """
+
+    def __init__(self, message: str, damaged: list | None = None) -> None:
+        super().__init__(message)
+        self.damaged = list(damaged or [])
 
 
 class BagTruncatedWarning(UserWarning):

@@ -9,7 +9,11 @@ RMWs reported are mapped to ``RMW_DURATION_INFINITE`` as rosbag2_storage's ``qos
 
 The record/replay QoS choices follow rosbag2 as well: the recorder requests reliable (or
 transient_local) only if *every* publisher offers it, so it connects to all of them; replay
-offers the recorded profile when all recorded publishers agreed, else the default.
+offers the recorded profile when all recorded publishers agreed, else the default. Replay also
+reads rosbag2's QoS override files (``ros2 bag play --qos-profile-overrides-path``: a mapping
+of topic name to policies by short name, durations as ``{sec, nsec}``; policies not given take
+rclpy's defaults), and offers an ``OccupancyGrid`` recorded without QoS reliable +
+transient_local, as Nav2's map_server publishes maps, so late subscribers still get it.
 """
 from __future__ import annotations
 
@@ -20,7 +24,8 @@ import yaml
 __all__ = ['QosDict', 'DURATION_INFINITE', 'default_profile', 'normalize_profile',
            'parse_profiles', 'dump_profiles', 'profile_to_dict', 'profile_from_dict',
            'metadata_profiles', 'adapt_request_to_offers', 'adapt_offer_to_recorded',
-           'is_transient_local', 'is_reliable']
+           'is_transient_local', 'is_reliable', 'MAP_SERVER_PROFILE', 'load_qos_overrides',
+           'parse_qos_overrides', 'replay_offer']
 
 QosDict = dict[str, Any]
 
@@ -40,6 +45,12 @@ _POLICIES = {'history': _HISTORY, 'reliability': _RELIABILITY, 'durability': _DU
 _DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
 _ORDER = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
           'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions')
+
+
+# what Nav2's map_server offers on ``map``: the last map, latched for late subscribers
+MAP_SERVER_PROFILE = {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+                      'durability': 'transient_local'}
+_LATCHED_TYPES = ('nav_msgs/msg/OccupancyGrid',)
 
 
 def default_profile(depth: int = 10) -> QosDict:
@@ -244,3 +255,66 @@ def adapt_offer_to_recorded(profiles: Sequence[Mapping[str, Any]], depth: int = 
         keep = p['depth'] if p['history'] == 'keep_last' and p['depth'] > 0 else 1
         return profile_from_dict(p, depth=keep)
     return profile_from_dict(p, depth=max(depth, p['depth']))
+
+
+def parse_qos_overrides(doc: Any, *, source: str = 'QoS overrides') -> dict[str, QosDict]:
+    """rosbag2's override mapping (topic -> policies) -> {absolute topic: stored profile}.
+
+    The checks of ``ros2 bag play``: known keys only, policies by their short names, durations
+    with both ``sec`` and ``nsec``, no negative depth or duration.
+    """
+    if doc is None:
+        return {}
+    if not isinstance(doc, Mapping):
+        raise ValueError(f'{source}: expected a mapping of topic names to QoS policies')
+    out: dict[str, QosDict] = {}
+    for topic, policies in doc.items():
+        where = f'{source}: topic {topic}'
+        if not isinstance(policies, Mapping):
+            raise ValueError(f'{where}: expected a mapping of QoS policies')
+        for key, value in policies.items():
+            if key in _POLICIES:
+                if str(value).lower() not in _POLICIES[key] or str(value).lower() == 'unknown':
+                    raise ValueError(f'{where}: {key} {value!r} is not one of '
+                                     f'{", ".join(n for n in _POLICIES[key] if n != "unknown")}')
+            elif key in _DURATIONS:
+                if not (isinstance(value, Mapping) and 'sec' in value and 'nsec' in value):
+                    raise ValueError(f'{where}: {key} needs both sec and nsec')
+                if int(value['sec']) < 0 or int(value['nsec']) < 0:
+                    raise ValueError(f'{where}: {key} may not be negative')
+            elif key == 'depth':
+                if not isinstance(value, int) or value < 0:
+                    raise ValueError(f'{where}: depth must be an integer >= 0')
+            elif key != 'avoid_ros_namespace_conventions':
+                raise ValueError(f'{where}: unexpected key {key!r} for a QoS profile')
+        name = str(topic) if str(topic).startswith('/') else '/' + str(topic)
+        out[name] = normalize_profile(policies)
+    return out
+
+
+def load_qos_overrides(path: str) -> dict[str, QosDict]:
+    """Read a ``--qos-profile-overrides-path`` file; ValueError naming the file when invalid."""
+    try:
+        with open(path, encoding='utf-8') as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as e:
+        raise ValueError(f'cannot read QoS overrides {path}: {e.strerror or e}') from None
+    except yaml.YAMLError as e:
+        raise ValueError(f'QoS overrides {path} are not valid YAML: {e}') from None
+    return parse_qos_overrides(doc, source=str(path))
+
+
+def replay_offer(msgtype: str, recorded: Sequence[Mapping[str, Any]],
+                 override: Mapping[str, Any] | None = None, depth: int = 1000
+                 ) -> tuple[Any, str]:
+    """The QoS replay offers for a topic, and why: ``override`` (from an overrides file)
+    wins; a map type recorded without QoS is latched like map_server's; otherwise
+    :func:`adapt_offer_to_recorded`."""
+    if override is not None:
+        return profile_from_dict(override), 'from the QoS overrides file'
+    if not recorded and msgtype in _LATCHED_TYPES:
+        return (profile_from_dict(MAP_SERVER_PROFILE),
+                'no QoS recorded; offered reliable + transient_local (depth 1) as map_server '
+                'does, so late subscribers get the map')
+    return adapt_offer_to_recorded(recorded, depth), ('as recorded' if recorded else
+                                                      'no QoS recorded; rclcpp default')

@@ -6,10 +6,17 @@ actually stored), then ``metadata.yaml`` for what a channel lacks (older rosbag2
 QoS empty). A directory without ``metadata.yaml`` (a recorder killed with ``kill -9``) is read
 from its ``*.mcap`` files in split order.
 
-Truncated files are expected after a crash: a file whose footer/summary cannot be read is
-scanned record by record from the start, and the scan stops at the first record that is
-incomplete or corrupt. Everything before that point is yielded; the problem is reported in
-:attr:`BagReader.problems` and as a :class:`BagTruncatedWarning`, never silently.
+Nothing damaged is read silently (:mod:`.integrity`): at open each file's summary CRC, index
+ranges and data-section CRC are checked, and every chunk's CRC and header as it is decoded. A
+failure raises :class:`BagCorruptError` naming the file, the chunk's byte offset, its topics and
+time range; with ``skip_damaged=True`` the damaged chunks are skipped instead and listed in
+:attr:`BagReader.damaged` (and :attr:`BagReader.problems`). :meth:`BagReader.verify` checks every
+chunk up front (what ``bag info --check``, ``repair`` and ``replay`` do).
+
+Truncated files are expected after a crash: a file whose footer/summary is missing is scanned
+record by record from the start, and the scan stops at the first record that is incomplete.
+Everything before that point is yielded; the problem is reported in :attr:`BagReader.problems`
+and as a :class:`BagTruncatedWarning`, never silently.
 """
 from __future__ import annotations
 
@@ -18,23 +25,25 @@ import heapq
 import os
 from pathlib import Path
 import re
-from typing import Any, Iterable, Iterator
+from typing import Any, BinaryIO, Iterable, Iterator
 import warnings
 
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Message, MessageIndex, Metadata,
+                          Schema)
+from mcap.stream_reader import StreamReader
 
-from .errors import BagReadError, BagTruncatedWarning
+from .errors import BagCorruptError, BagReadError, BagTruncatedWarning
+from .integrity import (check_message_indexes, Damage, DamagedChunk, data_section_crc,
+                        decode_chunk, Layout, MAGIC, read_chunk, read_layout,
+                        read_message_indexes)
 from .metadata import (BagMetadata, FileInfo, METADATA_FILENAME, TIME_MAX, TopicInfo,
                        TopicMetadata)
 from .msgdefs import import_message_type
 from .qos import parse_profiles
 
-__all__ = ['BagMessage', 'FileIndex', 'BagReader', 'open_bag_files', 'index_file']
-
-_MAGIC = b'\x89MCAP0\r\n'
+__all__ = ['BagMessage', 'FileIndex', 'BagReader', 'DamagedChunk', 'open_bag_files',
+           'index_file', 'scan_file']
 
 
 @dataclass(frozen=True)
@@ -51,7 +60,7 @@ class BagMessage:
 
 @dataclass
 class FileIndex:
-    """What one MCAP file holds, from its summary or from a linear scan."""
+    """What one MCAP file holds, from its verified summary or from a linear scan."""
 
     path: Path
     complete: bool
@@ -62,6 +71,9 @@ class FileIndex:
     end_ns: int = 0
     problem: str | None = None
     rosbag2_metadata: str | None = None
+    layout: Layout | None = None
+    damaged: list[DamagedChunk] = field(default_factory=list)
+    verified: bool = False  # every chunk decoded and checked (a scan does that as it goes)
 
     @property
     def message_count(self) -> int:
@@ -100,64 +112,112 @@ def open_bag_files(path: str | os.PathLike[str]) -> tuple[list[Path], BagMetadat
     return files, meta
 
 
-def _index_complete(path: Path) -> FileIndex | None:
-    """Index from the summary section; None when the file has no usable footer/summary."""
-    try:
-        with open(path, 'rb') as fh:
-            reader = SeekingReader(fh)
-            summary = reader.get_summary()
-            if summary is None or summary.statistics is None:
-                return None
-            idx = FileIndex(path, True, dict(summary.channels), dict(summary.schemas))
-            st = summary.statistics
-            idx.counts = {cid: int(n) for cid, n in st.channel_message_counts.items()}
-            for cid in idx.channels:
-                idx.counts.setdefault(cid, 0)
-            if st.message_count:
-                idx.start_ns, idx.end_ns = st.message_start_time, st.message_end_time
-            for rec in reader.iter_metadata():
-                if rec.name == 'rosbag2':
-                    idx.rosbag2_metadata = rec.metadata.get('serialized_metadata')
-            return idx
-    except (McapError, OSError, ValueError, EOFError, KeyError, IndexError):
-        return None
-    except Exception:  # noqa: BLE001  any other decoding failure also means "not complete"
-        return None
+def _damage_error(path: Path, damaged: list[DamagedChunk]) -> BagCorruptError:
+    more = f' (and {len(damaged) - 1} more damaged chunks)' if len(damaged) > 1 else ''
+    return BagCorruptError(f'{damaged[0].describe()}{more}; read it with '
+                           'skip_damaged / --skip-damaged-chunks to skip them, or rewrite it '
+                           'without them with `auv-planner bag repair`', damaged)
 
 
-def _scan(path: Path, idx: FileIndex | None = None) -> Iterator[tuple[Channel, Message]]:
-    """Records of a possibly truncated file in file order; fills ``idx`` as it goes."""
+def _record_damage(idx: FileIndex, offset: int, reason: str, tolerant: bool, *,
+                   ci: ChunkIndex | None = None, fh: BinaryIO | None = None,
+                   indexes: list[MessageIndex] | None = None,
+                   times: tuple[int, int] | None = None) -> DamagedChunk:
+    """A damaged chunk: its topics and message count from its message index when readable;
+    raised in strict mode, listed (and its messages uncounted) in tolerant mode."""
+    if any(d.offset == offset for d in idx.damaged):
+        return next(d for d in idx.damaged if d.offset == offset)
+    per_channel: dict[int, int] | None = None
+    if indexes is not None:
+        per_channel = {mi.channel_id: len(mi.records) for mi in indexes}
+    elif ci is not None and fh is not None and ci.message_index_offsets:
+        try:
+            per_channel = {c: len(mi.records) for c, mi in read_message_indexes(fh, ci).items()}
+        except (Damage, OSError, ValueError, KeyError):
+            per_channel = None
+    ids = per_channel or (ci.message_index_offsets if ci is not None else {})
+    topics = tuple(sorted({idx.channels[c].topic for c in ids if c in idx.channels}))
+    if times is None:
+        times = (ci.message_start_time, ci.message_end_time) if ci is not None else (0, 0)
+    d = DamagedChunk(str(idx.path), offset, topics, times[0], times[1],
+                     None if per_channel is None else sum(per_channel.values()), reason)
+    if not tolerant:
+        raise _damage_error(idx.path, [d])
+    idx.damaged.append(d)
+    if idx.complete and per_channel is not None:  # a scan never counted them
+        for c, n in per_channel.items():
+            idx.counts[c] = max(0, idx.counts.get(c, 0) - n)
+    return d
+
+
+def _unlocated(idx: FileIndex, reason: str, tolerant: bool) -> None:
+    """Damage no chunk check explains (index or metadata records): all messages are intact."""
+    text = f'{idx.path.name}: {reason}'
+    if not tolerant:
+        raise BagCorruptError(f'{idx.path}: {reason}')
+    idx.problem = text if idx.problem is None else f'{idx.problem}; {text}'
+
+
+class _PendingDamage:
+    """A damaged chunk met by a scan, completed by the message index records after it."""
+
+    def __init__(self, offset: int, reason: str, chunk: Chunk) -> None:
+        self.offset, self.reason = offset, reason
+        self.times = (chunk.message_start_time, chunk.message_end_time)
+        self.indexes: list[MessageIndex] = []
+
+
+def scan_file(path: Path, *, idx: FileIndex | None = None, tolerant: bool = True
+              ) -> Iterator[tuple[Channel, Message]]:
+    """Messages of a file read front to back (no usable summary), in file order.
+
+    With ``idx`` the index is filled as the scan goes, damaged chunks are recorded (or raised
+    when not ``tolerant``) and the data-section CRC is checked when the DataEnd is reached.
+    The scan stops at the first record that is incomplete (the crash point).
+    """
     with open(path, 'rb') as fh:
-        head = fh.read(len(_MAGIC))
-        if head != _MAGIC:
+        head = fh.read(len(MAGIC))
+        if head != MAGIC:
             raise BagReadError(f'{path}: not an MCAP file (bad magic {head[:8]!r})')
         fh.seek(0)
         records = StreamReader(fh, emit_chunks=True, record_size_limit=1 << 32).records
         channels: dict[int, Channel] = {}
-        good = 0
+        pending: _PendingDamage | None = None
         while True:
+            start = fh.tell()
             try:
                 rec = next(records)
             except StopIteration:
-                return
+                rec = None
             except Exception as e:  # noqa: BLE001  past a crash point every error means "stop"
                 if idx is not None:
-                    idx.problem = (f'{path.name} is truncated or corrupt after byte {good} '
+                    idx.problem = (f'{path.name} is truncated or corrupt after byte {start} '
                                    f'of {path.stat().st_size} ({type(e).__name__}); '
                                    'reading the valid prefix only')
+                rec = None
+            if pending is not None and not isinstance(rec, MessageIndex):
+                if idx is not None:
+                    _record_damage(idx, pending.offset, pending.reason, tolerant,
+                                   indexes=pending.indexes, times=pending.times)
+                pending = None
+            if rec is None:
                 return
-            good = fh.tell()
-            inner: Iterable[Any]
+            inner: Iterable[Any] = (rec,)
             if isinstance(rec, Chunk):
                 try:
-                    inner = breakup_chunk(rec)
-                except Exception as e:  # noqa: BLE001
-                    if idx is not None:
-                        idx.problem = (f'{path.name}: a chunk is corrupt ({type(e).__name__}); '
-                                       'reading the messages before it only')
-                    return
-            else:
-                inner = (rec,)
+                    inner = decode_chunk(rec, start)[1]
+                except Damage as d:
+                    pending = _PendingDamage(start, d.reason, rec)
+                    continue
+            elif isinstance(rec, MessageIndex) and pending is not None:
+                pending.indexes.append(rec)
+            elif isinstance(rec, DataEnd) and idx is not None and rec.data_section_crc:
+                with open(path, 'rb') as other:
+                    crc = data_section_crc(other, start)
+                if crc != rec.data_section_crc and not idx.damaged:
+                    _unlocated(idx, f'data section CRC mismatch (stored '
+                                    f'0x{rec.data_section_crc:08x}, computed 0x{crc:08x}) '
+                                    'outside any chunk', tolerant)
             for r in inner:
                 if isinstance(r, Schema):
                     if idx is not None:
@@ -178,22 +238,145 @@ def _scan(path: Path, idx: FileIndex | None = None) -> Iterator[tuple[Channel, M
                     yield ch, r
                 elif isinstance(r, Metadata) and r.name == 'rosbag2' and idx is not None:
                     idx.rosbag2_metadata = r.metadata.get('serialized_metadata')
-                elif isinstance(r, (DataEnd, Footer)):
-                    pass
 
 
-def index_file(path: str | os.PathLike[str]) -> FileIndex:
-    """Index one MCAP file, falling back to a tolerant scan when its summary is missing."""
-    p = Path(path)
-    idx = _index_complete(p)
-    if idx is not None:
-        return idx
-    idx = FileIndex(p, False)
-    for _ in _scan(p, idx):
+def _index_by_scan(path: Path, tolerant: bool) -> FileIndex:
+    idx = FileIndex(path, False, verified=True)
+    for _ in scan_file(path, idx=idx, tolerant=tolerant):
         pass
-    if idx.problem is None:
-        idx.problem = f'{p.name} has no summary section (not closed cleanly)'
     return idx
+
+
+def _rosbag2_record(fh: BinaryIO, layout: Layout) -> str | None:
+    for mi in layout.metadata_indexes:
+        if mi.name != 'rosbag2':
+            continue
+        try:
+            fh.seek(mi.offset + 9)
+            rec = Metadata.read(ReadDataStream(fh))
+            return rec.metadata.get('serialized_metadata')
+        except Exception:  # noqa: BLE001  an unreadable record is caught by the data CRC
+            return None
+    return None
+
+
+def index_file(path: str | os.PathLike[str], *, tolerant: bool = False) -> FileIndex:
+    """Index one MCAP file from its verified summary, or by a scan when it has none.
+
+    Raises :class:`BagCorruptError` on damage unless ``tolerant`` (then a damaged summary
+    falls back to a scan and damaged chunks are listed in ``damaged``).
+    """
+    p = Path(path)
+    with open(p, 'rb') as fh:
+        head = fh.read(len(MAGIC))
+        if head != MAGIC:
+            raise BagReadError(f'{p}: not an MCAP file (bad magic {head[:8]!r})')
+        size = os.fstat(fh.fileno()).st_size
+        try:
+            layout = read_layout(fh, size)
+        except Damage as d:
+            if not tolerant:
+                raise BagCorruptError(f'{p}: summary section at byte {d.offset} is damaged: '
+                                      f'{d.reason}') from None
+            idx = _index_by_scan(p, tolerant)
+            text = (f'{p.name}: summary section at byte {d.offset} is damaged ({d.reason}); '
+                    'read by scanning the data section')
+            idx.problem = text if idx.problem is None else f'{text}; {idx.problem}'
+            return idx
+        if layout is None or layout.statistics is None or (
+                not layout.chunk_indexes and layout.statistics.message_count):
+            idx = _index_by_scan(p, tolerant)
+            if layout is not None:  # a valid file without the indexes we use: fully scanned
+                idx.complete = True
+            elif idx.problem is None:
+                idx.problem = f'{p.name} has no summary section (not closed cleanly)'
+            return idx
+        idx = FileIndex(p, True, dict(layout.channels), dict(layout.schemas), layout=layout)
+        st = layout.statistics
+        idx.counts = {cid: int(n) for cid, n in st.channel_message_counts.items()}
+        for cid in idx.channels:
+            idx.counts.setdefault(cid, 0)
+        if st.message_count:
+            idx.start_ns, idx.end_ns = st.message_start_time, st.message_end_time
+        idx.rosbag2_metadata = _rosbag2_record(fh, layout)
+        if layout.data_crc:
+            crc = data_section_crc(fh, layout.data_end)
+            if crc != layout.data_crc:
+                reason = (f'data section CRC mismatch (stored 0x{layout.data_crc:08x}, '
+                          f'computed 0x{crc:08x})')
+                _check_chunks(idx, fh)
+                if not idx.damaged:
+                    _unlocated(idx, f'{reason} outside any chunk (index or metadata records)',
+                               tolerant)
+                elif not tolerant:
+                    raise _damage_error(p, idx.damaged)
+    return idx
+
+
+def _check_chunks(idx: FileIndex, fh: BinaryIO) -> None:
+    """Decode and check every chunk of a summarised file (header, CRC, message index)."""
+    assert idx.layout is not None
+    for ci in idx.layout.chunk_indexes:
+        try:
+            chunk = read_chunk(fh, ci)
+            data, _ = decode_chunk(chunk, ci.chunk_start_offset)
+            if ci.message_index_offsets:
+                check_message_indexes(read_message_indexes(fh, ci).values(), data,
+                                      ci.chunk_start_offset)
+        except (Damage, OSError, ValueError, KeyError) as e:
+            reason = e.reason if isinstance(e, Damage) else f'{type(e).__name__}: {e}'
+            _record_damage(idx, ci.chunk_start_offset, reason, True, ci=ci, fh=fh)
+    idx.verified = True
+
+
+def verify_file(idx: FileIndex) -> list[DamagedChunk]:
+    """Check every chunk of an indexed file once; the damaged chunks of the file."""
+    if not idx.verified:
+        with open(idx.path, 'rb') as fh:
+            _check_chunks(idx, fh)
+    return idx.damaged
+
+
+def _summary_messages(idx: FileIndex, channel_ids: set[int] | None, start_ns: int | None,
+                      end_ns: int | None, tolerant: bool) -> Iterator[tuple[Channel, Message]]:
+    """Messages of a summarised file in log-time order (ties: file order), chunks checked."""
+    layout = idx.layout
+    assert layout is not None
+    chunks = [ci for ci in layout.chunk_indexes
+              if (start_ns is None or ci.message_end_time >= start_ns) and
+              (end_ns is None or ci.message_start_time < end_ns) and
+              (channel_ids is None or not ci.message_index_offsets or
+               not channel_ids.isdisjoint(ci.message_index_offsets))]
+    chunks.sort(key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
+    skip = {d.offset for d in idx.damaged}
+    pending: list[tuple[int, int, int, Message]] = []
+    horizon = -1
+    with open(idx.path, 'rb') as fh:
+        for ci in chunks:
+            off = ci.chunk_start_offset
+            if off in skip:
+                continue
+            if pending and ci.message_start_time > horizon:
+                # no later chunk reaches back before this one: what is pending is final
+                pending.sort(key=lambda x: x[:3])
+                for item in pending:
+                    yield layout.channels[item[3].channel_id], item[3]
+                pending = []
+            try:
+                records = decode_chunk(read_chunk(fh, ci), off)[1]
+            except Damage as d:
+                _record_damage(idx, off, d.reason, tolerant, ci=ci, fh=fh)
+                continue
+            for n, r in enumerate(records):
+                if (isinstance(r, Message) and r.channel_id in layout.channels and
+                        (channel_ids is None or r.channel_id in channel_ids) and
+                        (start_ns is None or r.log_time >= start_ns) and
+                        (end_ns is None or r.log_time < end_ns)):
+                    pending.append((r.log_time, off, n, r))
+            horizon = max(horizon, ci.message_end_time)
+        pending.sort(key=lambda x: x[:3])
+        for item in pending:
+            yield layout.channels[item[3].channel_id], item[3]
 
 
 class BagReader:
@@ -204,17 +387,16 @@ class BagReader:
     ...         grid = bag.deserialize(m)
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, warn: bool = True) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, warn: bool = True,
+                 skip_damaged: bool = False) -> None:
         self.path = Path(path)
+        self.skip_damaged = bool(skip_damaged)
         self.files, self.metadata = open_bag_files(self.path)
-        self.indexes = [index_file(f) for f in self.files]
-        self.problems = [i.problem for i in self.indexes if i.problem]
+        self.indexes = [index_file(f, tolerant=self.skip_damaged) for f in self.files]
+        self._missing: list[str] = []
         if self.metadata is not None:
             listed = {self.path / r for r in self.metadata.relative_file_paths}
-            missing = sorted(str(p.name) for p in listed if not p.is_file())
-            if missing:
-                self.problems.append(f'files listed in metadata.yaml are missing: '
-                                     f'{", ".join(missing)}')
+            self._missing = sorted(str(p.name) for p in listed if not p.is_file())
         if warn:
             for problem in self.problems:
                 warnings.warn(f'{self.path}: {problem}', BagTruncatedWarning, stacklevel=2)
@@ -222,6 +404,38 @@ class BagReader:
         self.counts: dict[str, int] = {}
         self.definitions: dict[str, str] = {}
         self._build_topics()
+
+    @property
+    def problems(self) -> list[str]:
+        """Everything not as it should be: truncation, missing files, damaged chunks."""
+        out = [i.problem for i in self.indexes if i.problem]
+        if self._missing:
+            out.append(f'files listed in metadata.yaml are missing: {", ".join(self._missing)}')
+        return out + [d.describe() for d in self.damaged]
+
+    @property
+    def damaged(self) -> list[DamagedChunk]:
+        """Damaged chunks found so far (all of them after :meth:`verify`)."""
+        return [d for i in self.indexes for d in i.damaged]
+
+    @property
+    def dropped_messages(self) -> int:
+        """Messages in the damaged chunks found so far (those whose count is known)."""
+        return sum(d.messages or 0 for d in self.damaged)
+
+    def verify(self) -> list[DamagedChunk]:
+        """Decode and check every chunk of every file now; the damaged chunks.
+
+        Raises :class:`BagCorruptError` listing them unless ``skip_damaged``; afterwards
+        :attr:`counts` and :attr:`message_count` count only what :meth:`messages` delivers.
+        """
+        for idx in self.indexes:
+            verify_file(idx)
+        self._build_topics()
+        damaged = self.damaged
+        if damaged and not self.skip_damaged:
+            raise _damage_error(self.path, damaged)
+        return damaged
 
     def __enter__(self) -> 'BagReader':
         return self
@@ -234,6 +448,7 @@ class BagReader:
 
     # -- summary ---------------------------------------------------------------------------
     def _build_topics(self) -> None:
+        self.topics, self.counts = {}, {}
         stored: dict[str, TopicMetadata] = {}
         if self.metadata is not None:
             stored = {t.topic_metadata.name: t.topic_metadata for t in self.metadata.topics}
@@ -282,12 +497,24 @@ class BagReader:
         """True when every file was closed cleanly and nothing is missing."""
         return not self.problems
 
+    @property
+    def recorded_metadata(self) -> BagMetadata | None:
+        """The bag metadata a file's ``rosbag2`` record holds (the newest file that has one):
+        what a bare ``.mcap`` or a bag without ``metadata.yaml`` says about itself."""
+        for idx in reversed(self.indexes):
+            if idx.rosbag2_metadata:
+                try:
+                    return BagMetadata.from_yaml(idx.rosbag2_metadata)
+                except (BagReadError, ValueError, TypeError, KeyError):
+                    continue
+        return None
+
     def info(self) -> BagMetadata:
         """Metadata computed from the files' content (what ``repair`` writes)."""
         files = [FileInfo(i.path.name, i.start_ns if i.message_count else TIME_MAX,
                           max(0, i.end_ns - i.start_ns) if i.message_count else 0,
                           i.message_count) for i in self.indexes]
-        base = self.metadata
+        base = self.metadata or self.recorded_metadata
         return BagMetadata(
             starting_time_ns=self.start_time_ns if self.message_count else TIME_MAX,
             duration_ns=self.duration_ns, message_count=self.message_count,
@@ -299,19 +526,22 @@ class BagReader:
     # -- messages --------------------------------------------------------------------------
     def _file_messages(self, idx: FileIndex, topics: set[str] | None, start_ns: int | None,
                        end_ns: int | None) -> Iterator[BagMessage]:
+        if idx.layout is not None:
+            ids = None if topics is None else {c for c, ch in idx.layout.channels.items()
+                                               if ch.topic in topics}
+            before = len(idx.damaged)
+            for ch, msg in _summary_messages(idx, ids, start_ns, end_ns, self.skip_damaged):
+                yield self._wrap(ch, msg)
+            if len(idx.damaged) != before:
+                self._build_topics()
+            return
+
         def keep(topic: str, t: int) -> bool:
             return ((topics is None or topic in topics) and
                     (start_ns is None or t >= start_ns) and (end_ns is None or t < end_ns))
 
-        if idx.complete:
-            with open(idx.path, 'rb') as fh:
-                reader = SeekingReader(fh)
-                for _, ch, msg in reader.iter_messages(log_time_order=True):
-                    if keep(ch.topic, msg.log_time):
-                        yield self._wrap(ch, msg)
-            return
-        # truncated: the valid prefix, sorted (chunks may overlap in time)
-        items = [(m.log_time, n, ch, m) for n, (ch, m) in enumerate(_scan(idx.path))
+        # scanned: the valid prefix, sorted (chunks may overlap in time)
+        items = [(m.log_time, n, ch, m) for n, (ch, m) in enumerate(scan_file(idx.path))
                  if keep(ch.topic, m.log_time)]
         items.sort(key=lambda x: (x[0], x[1]))
         for _, _, ch, m in items:

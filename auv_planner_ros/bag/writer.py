@@ -9,6 +9,14 @@ zstd or lz4 per chunk) with message indexes, a Statistics record, summary offset
 This is the layout ``ros2 bag record -s mcap`` produces (rosbag2_storage_mcap,
 ``mcap_storage.cpp``).
 
+Split size: ``max_bag_size`` is the size a file has on disk once closed — compressed chunks,
+message indexes, summary and metadata record included — as rosbag2 splits on the storage
+file's size. Before each message the writer estimates that size (bytes already written, the
+open chunk at the compression ratio seen so far, the summary it would write); when the estimate
+reaches the limit it writes the open chunk out to know the exact size, and starts the next file
+if the message would not fit. Each closed file is then within a message (plus the estimate's
+error on the last chunk) below the limit.
+
 Crash safety: the open chunk is written out and the OS buffer flushed at least every
 ``flush_interval`` seconds, so after ``kill -9`` everything older than that is on disk as
 complete chunks; :mod:`.repair` rebuilds summary and ``metadata.yaml`` from them. A write that
@@ -36,6 +44,13 @@ COMPRESSIONS = {'none': CompressionType.NONE, '': CompressionType.NONE,
                 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 LIBRARY = 'auv_planner_ros bag writer (mcap-python)'
 _RECORD_OVERHEAD = 31  # bytes an MCAP Message record adds to its payload
+_INDEX_ENTRY = 16      # a message's (log time, offset) entry in its chunk's MessageIndex
+_INDEX_RECORD = 15     # a MessageIndex record without entries (one per channel and chunk)
+_CHUNK_RECORD = 53     # a Chunk record without its compression name and data
+_CHUNK_INDEX = 77      # a ChunkIndex record without compression name and channel offsets
+# DataEnd 13, MetadataIndex 36, six SummaryOffsets 156, Footer 29, magic 8, Statistics 55, and
+# the rosbag2 Metadata record's framing around its YAML
+_FIXED_TAIL = 13 + 36 + 156 + 29 + 8 + 55 + 70
 
 
 @dataclass
@@ -53,8 +68,14 @@ class _File:
     mcap: McapWriter
     info: FileInfo
     end_ns: int = 0
-    size: int = 0
     schema_ids: dict[str, int] = field(default_factory=dict)
+    written: int = 0             # stream position after the last completed chunk
+    open_bytes: int = 0          # uncompressed bytes of the open chunk's messages
+    open_messages: int = 0
+    open_channels: set[int] = field(default_factory=set)
+    chunks: int = 0
+    tail: int = _FIXED_TAIL       # what close() adds: summary, metadata record, footer
+    summary_records: int = 0      # schema and channel records, repeated in the summary
 
 
 class BagWriter:
@@ -92,6 +113,8 @@ class BagWriter:
         self._files: list[FileInfo] = []
         self._file: _File | None = None
         self._last_flush = time.monotonic()
+        self._compressed = 0      # of completed chunks: bytes on disk ...
+        self._uncompressed = 0    # ... and before compression, for the ratio estimate
         self._failed: BagWriteError | None = None
         self._opened = False
         self._closed = False
@@ -177,20 +200,24 @@ class BagWriter:
         ts = int(timestamp_ns)
         f = self._file
         assert f is not None
+        payload = bytes(data)
         if f.info.message_count and (
-                (self._max_size and f.size >= self._max_size) or
+                (self._max_size and self._over_size(f, len(payload), t.channel_id)) or
                 (self._max_duration_ns and ts - f.info.starting_time_ns >= self._max_duration_ns)):
             self._guard(self._split)
             f = self._file
             assert f is not None
-        payload = bytes(data)
         self._guard(f.mcap.add_message, t.channel_id, ts, payload,
                     ts if publish_time_ns is None else int(publish_time_ns), t.count)
         t.count += 1
         f.info.message_count += 1
         f.info.starting_time_ns = min(f.info.starting_time_ns, ts)
         f.end_ns = max(f.end_ns, ts)
-        f.size += len(payload) + _RECORD_OVERHEAD
+        f.open_bytes += len(payload) + _RECORD_OVERHEAD
+        f.open_messages += 1
+        f.open_channels.add(t.channel_id)
+        if f.stream.tell() != f.written:
+            self._chunk_done(f)  # the mcap writer closed the chunk at chunk_size
         if time.monotonic() - self._last_flush >= self._flush_interval:
             self.flush()
 
@@ -206,7 +233,8 @@ class BagWriter:
             if self._fsync:
                 os.fsync(f.stream.fileno())
         self._guard(do)
-        f.size = max(f.size, f.stream.tell())
+        if f.stream.tell() != f.written:
+            self._chunk_done(f)
 
     def close(self) -> BagMetadata:
         """Finish the last file (summary, statistics, metadata record) and ``metadata.yaml``.
@@ -261,6 +289,43 @@ class BagWriter:
         if self._failed is not None:
             raise self._failed
 
+    # -- split size ------------------------------------------------------------------------
+    def _ratio(self) -> float:
+        return self._compressed / self._uncompressed if self._uncompressed else 1.0
+
+    def _chunk_done(self, f: _File) -> None:
+        """A chunk and its message indexes reached the stream: learn the compression ratio."""
+        now = f.stream.tell()
+        index = _INDEX_RECORD * len(f.open_channels) + _INDEX_ENTRY * f.open_messages
+        compressed = now - f.written - index - _CHUNK_RECORD
+        if f.open_bytes > 0 and compressed > 0:
+            self._compressed += compressed
+            self._uncompressed += f.open_bytes
+        f.written = now
+        f.chunks += 1
+        f.open_bytes = f.open_messages = 0
+        f.open_channels = set()
+        # the rosbag2 record grows with the bag's counts and files: re-measure it now and then
+        f.tail = _FIXED_TAIL + len(self.metadata.to_yaml(wrapped=False)) + f.summary_records
+
+    def _estimate(self, f: _File, payload: int, channel: int) -> float:
+        """Size on disk of the current file if it were closed after one more message."""
+        channels = len(f.open_channels | {channel})
+        open_chunk = ((f.open_bytes + payload + _RECORD_OVERHEAD) * self._ratio() +
+                      _CHUNK_RECORD + _INDEX_RECORD * channels +
+                      _INDEX_ENTRY * (f.open_messages + 1))
+        chunk_index = _CHUNK_INDEX + 4 + 10 * len(self._topics)
+        return f.stream.tell() + open_chunk + f.tail + chunk_index * (f.chunks + 1)
+
+    def _over_size(self, f: _File, payload: int, channel: int) -> bool:
+        """Whether one more message would take the file past ``max_bag_size``."""
+        if self._estimate(f, payload, channel) <= self._max_size:
+            return False
+        if f.open_messages:  # the open chunk is only estimated: write it to know exactly
+            self._guard(f.mcap.flush)
+            self._chunk_done(f)
+        return self._estimate(f, payload, channel) > self._max_size
+
     def _guard(self, fn: Any, *args: Any) -> Any:
         try:
             return fn(*args)
@@ -279,9 +344,11 @@ class BagWriter:
             stream = open(path, 'xb')
         except OSError as e:
             raise BagWriteError(f'cannot create {path}: {e.strerror or e}') from None
-        mcap = McapWriter(stream, chunk_size=self._chunk_size, compression=self._compression)
+        mcap = McapWriter(stream, chunk_size=self._chunk_size, compression=self._compression,
+                          enable_data_crcs=True)
         self._file = _File(path, stream, mcap, FileInfo(path.name))
         self._guard(mcap.start, 'ros2', LIBRARY)
+        self._file.written = stream.tell()
         for topic in self._topics.values():
             self._guard(self._register, topic)
 
@@ -290,12 +357,19 @@ class BagWriter:
         assert f is not None
         sid = f.schema_ids.get(topic.meta.type)
         if sid is None:
-            sid = f.mcap.register_schema(topic.meta.type, 'ros2msg',
-                                         topic.definition.encode('utf-8'))
+            definition = topic.definition.encode('utf-8')
+            sid = f.mcap.register_schema(topic.meta.type, 'ros2msg', definition)
             f.schema_ids[topic.meta.type] = sid
+            f.summary_records += 34 + len(topic.meta.type) + len(definition)
+            f.open_bytes += 34 + len(topic.meta.type) + len(definition)  # in the open chunk too
         metadata = {'offered_qos_profiles': dump_profiles(topic.meta.offered_qos_profiles)}
         if topic.meta.type_description_hash:
             metadata['topic_type_hash'] = topic.meta.type_description_hash
+        channel_record = 25 + len(topic.meta.name) + len(topic.meta.serialization_format) + sum(
+            8 + len(k) + len(v.encode('utf-8')) for k, v in metadata.items())
+        f.summary_records += channel_record
+        f.open_bytes += channel_record
+        f.tail = _FIXED_TAIL + len(self.metadata.to_yaml(wrapped=False)) + f.summary_records
         topic.channel_id = f.mcap.register_channel(
             topic.meta.name, topic.meta.serialization_format, sid, metadata)
 

@@ -1,8 +1,11 @@
 """`auv-planner bag`: ``info`` (like ``ros2 bag info``) and ``repair`` of rosbag2 MCAP bags.
 
 Thin over :class:`..bag.reader.BagReader` and :func:`..bag.repair.repair_bag`. ``info`` works on
-a bag directory, a bare ``.mcap`` or a split bag, and on truncated files (it says so).
+a bag directory, a bare ``.mcap`` or a split bag, and on truncated or damaged files (it says
+so). ``info --check`` decodes and checks every chunk of every file and prints each file's
+integrity; its exit status is 1 when any file is damaged or incomplete.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,7 +34,7 @@ def _stamp(ns: int) -> str:
 
 def info_dict(reader: Any) -> dict[str, Any]:
     """The facts ``info`` prints, as a JSON-able mapping."""
-    meta = reader.metadata
+    meta = reader.metadata or reader.recorded_metadata
     return {
         'path': str(reader.path),
         'files': [str(f.name) for f in reader.files],
@@ -89,15 +92,45 @@ def format_info(d: dict[str, Any], *, verbose: bool = False) -> str:
     return '\n'.join(lines)
 
 
+def integrity(reader: Any) -> list[dict[str, Any]]:
+    """Per file: ``ok`` and what is wrong with it (after ``reader.verify()``)."""
+    out = []
+    for idx in reader.indexes:
+        issues = ([idx.problem] if idx.problem else []) + [d.describe() for d in idx.damaged]
+        out.append({'file': idx.path.name, 'ok': not issues and idx.complete,
+                    'messages': idx.message_count, 'damaged_chunks': len(idx.damaged),
+                    'issues': issues})
+    return out
+
+
+def format_integrity(rows: list[dict[str, Any]]) -> str:
+    lines = ['Integrity:']
+    for r in rows:
+        state = 'ok' if r['ok'] else ('DAMAGED' if r['damaged_chunks'] else 'INCOMPLETE')
+        lines.append(f'  {r["file"]}: {state} ({r["messages"]} messages readable'
+                     + (f', {r["damaged_chunks"]} damaged chunks)' if r['damaged_chunks']
+                        else ')'))
+        lines += [f'    {issue}' for issue in r['issues']]
+    return '\n'.join(lines)
+
+
 def run_info(args: argparse.Namespace) -> int:
     from ..bag.reader import BagReader
-    reader = BagReader(args.bag, warn=False)
+    reader = BagReader(args.bag, warn=False, skip_damaged=args.check)
+    rows = None
+    if args.check:
+        reader.verify()
+        rows = integrity(reader)
     d = info_dict(reader)
+    if rows is not None:
+        d['integrity'] = rows
     if args.json:
         print(json.dumps(d, indent=2))
     else:
         print(format_info(d, verbose=args.verbose))
-    return 0
+        if rows is not None:
+            print(format_integrity(rows))
+    return 1 if rows is not None and not all(r['ok'] for r in rows) else 0
 
 
 def run_repair(args: argparse.Namespace) -> int:
@@ -109,7 +142,12 @@ def run_repair(args: argparse.Namespace) -> int:
         print(f'rewrote {", ".join(report.rewritten)}'
               + ('' if args.no_backup else ' (originals kept as *.bak)'))
     else:
-        print('all files were closed cleanly')
+        print('all files were closed cleanly and are undamaged')
+    if report.damaged:
+        unknown = sum(1 for d in report.damaged if d.messages is None)
+        print(f'dropped {len(report.damaged)} damaged chunks holding '
+              f'{report.dropped_messages} messages'
+              + (f' (and {unknown} chunks of unknown size)' if unknown else ''))
     print(f'wrote {Path(args.bag) / "metadata.yaml"}: {report.message_count} messages on '
           f'{len(report.metadata.topics) if report.metadata else 0} topics')
     return 0
@@ -124,6 +162,9 @@ def register(subparsers: Any) -> None:
     info.add_argument('bag', type=Path, help='bag directory or .mcap file')
     info.add_argument('--json', action='store_true', help='print JSON instead of text')
     info.add_argument('-v', '--verbose', action='store_true', help='also show offered QoS')
+    info.add_argument('--check', action='store_true',
+                      help='decode and check every chunk (CRCs, indexes) and report each '
+                           "file's integrity; exit status 1 when any file is damaged")
     info.set_defaults(func=run_info)
     rep = sub.add_parser('repair', help='rebuild summary and metadata.yaml after a crash',
                          description='Rewrite files that were not closed cleanly (kill -9, '

@@ -7,7 +7,12 @@ republished maps counted once), with the goals recorded on ``goal_pose``
 (the first one in the bag if none precedes it), is planned by each chosen planner through
 ``core.planners.make_planner`` — the same code the benchmark and the nodes run. The message ->
 terrain conversion is the nodes' own (``ros.conversions.terrain_from_occupancy_grid``), so
-offline and live see the same grid.
+offline and live see the same grid. The figure marks every goal of the map (and every
+distinct start).
+
+A damaged bag is refused (exit status 1, naming the file and chunk) unless
+``--skip-damaged-chunks``; then the damaged chunks are left out and the number of messages
+dropped is printed.
 
 Writes ``metrics.csv``, ``metrics.md`` (a markdown table) and ``map_<i>.png`` (terrain with every
 planner's path) to ``--out``. Metrics are ``core.metrics.evaluate_path``'s; optimality is
@@ -55,12 +60,21 @@ def _map_key(msg: Any) -> str:
 
 
 def collect_cases(bag_path: str | Path, *, start_m: Sequence[float] | None = None,
-                  tau: float = 0.6, goal_topic: str = 'goal_pose') -> list[MapCase]:
-    """Distinct maps of the bag with their goals and starts (grid cells)."""
+                  tau: float = 0.6, goal_topic: str = 'goal_pose',
+                  skip_damaged: bool = False) -> list[MapCase]:
+    """Distinct maps of the bag with their goals and starts (grid cells).
+
+    The bag is checked whole first: :class:`..bag.errors.BagCorruptError` on damage unless
+    ``skip_damaged`` (then the dropped messages are reported on stderr).
+    """
     from ..bag.reader import BagReader
     from ..ros.conversions import odometry_to_grid, pose_to_grid, terrain_from_occupancy_grid
 
-    reader = BagReader(bag_path)
+    reader = BagReader(bag_path, skip_damaged=skip_damaged)
+    damaged = reader.verify()
+    if damaged:
+        print(f'{bag_path}: skipped {len(damaged)} damaged chunk(s), '
+              f'{reader.dropped_messages} messages dropped', file=sys.stderr)
     map_topics = [n for n, t in reader.topics.items() if t.type == 'nav_msgs/msg/OccupancyGrid']
     goal_topics = [n for n, t in reader.topics.items()
                    if t.type == 'geometry_msgs/msg/PoseStamped' and
@@ -123,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
     unknown = [p for p in planners if p not in PLANNERS]
     if unknown:
         raise ValueError(f'unknown planner(s) {", ".join(unknown)}; known: {", ".join(PLANNERS)}')
-    cases = collect_cases(args.bag, start_m=args.start, tau=args.tau)
+    cases = collect_cases(args.bag, start_m=args.start, tau=args.tau,
+                          skip_damaged=args.skip_damaged_chunks)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -134,13 +149,10 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             continue
         drawn: list[tuple[str, np.ndarray]] = []
-        first_start = first_goal = None
         for gi, ((_, goal), start) in enumerate(zip(case.goals, case.starts)):
             if start is None:
                 raise ValueError('the bag has no nav_msgs/Odometry to take a start from; '
                                  'pass --start X Y (metres, map frame)')
-            first_start = start if first_start is None else first_start
-            first_goal = goal if first_goal is None else first_goal
             ref_len: float | None = None
             results = []
             for name in planners:
@@ -175,7 +187,9 @@ def run(args: argparse.Namespace) -> int:
         png = out / f'map_{case.index}.png'
         render_terrain(case.terrain, png, drawn, title=f'{Path(args.bag).name}: map '
                        f'{case.index} ({case.terrain.width} x {case.terrain.height}), '
-                       f'{len(case.goals)} goal(s)', start=first_start, goal=first_goal)
+                       f'{len(case.goals)} goal(s)',
+                       start=np.unique(np.array(case.starts, dtype=float), axis=0),
+                       goal=np.array([g for _, g in case.goals], dtype=float))
     if not rows:
         raise ValueError(f'{args.bag}: no map with a goal to evaluate')
     with open(out / 'metrics.csv', 'w', newline='') as fh:
@@ -210,4 +224,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--goal-tolerance', type=float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
+    p.add_argument('--skip-damaged-chunks', action='store_true',
+                   help='evaluate a damaged bag without its damaged chunks (default: refuse '
+                        'it) and say how many messages were dropped')
     p.set_defaults(func=run)

@@ -71,13 +71,15 @@ def draw_path(ax: Axes, path: np.ndarray, label: str = '', *, colour: str | None
 
 
 def draw_endpoints(ax: Axes, start: Sequence[float] | None, goal: Sequence[float] | None) -> None:
-    """Start (green circle) and goal (red star) markers."""
+    """Start (green circle) and goal (red star) markers; each one point or an (n, 2) array."""
     if start is not None:
-        ax.plot([start[0]], [start[1]], 'o', color='#00e676', markeredgecolor='black',
-                markersize=9, zorder=5, label='start')
+        pts = np.atleast_2d(np.asarray(start, dtype=np.float64))
+        ax.plot(pts[:, 0], pts[:, 1], 'o', color='#00e676', markeredgecolor='black',
+                markersize=9, zorder=5, label='start', linestyle='none')
     if goal is not None:
-        ax.plot([goal[0]], [goal[1]], '*', color='#ff1744', markeredgecolor='black',
-                markersize=14, zorder=5, label='goal')
+        pts = np.atleast_2d(np.asarray(goal, dtype=np.float64))
+        ax.plot(pts[:, 0], pts[:, 1], '*', color='#ff1744', markeredgecolor='black',
+                markersize=14, zorder=5, label='goal', linestyle='none')
 
 
 def render_terrain(terrain: Terrain, out_png: str | os.PathLike,

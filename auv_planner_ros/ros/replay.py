@@ -2,11 +2,19 @@
 
 The counterpart of ``ros2 bag play`` for this package: the stored CDR bytes are published
 unchanged (``Publisher.publish(bytes)``), each topic with the QoS its recorded publishers
-offered (:func:`..bag.qos.adapt_offer_to_recorded`) — so a recorded ``map`` is republished
-reliable + transient_local and a planner node started later still receives it, exactly as from
-Nav2's map_server. Any bag :class:`..bag.reader.BagReader` reads can be played: our recordings,
-bags from ``ros2 bag record``, bags written with ``rosbags``, split bags and the valid prefix of
-a truncated file. Topics whose message type is not installed are skipped with a warning.
+offered (:func:`..bag.qos.replay_offer`) — so a recorded ``map`` is republished reliable +
+transient_local and a planner node started later still receives it, exactly as from Nav2's
+map_server. An ``OccupancyGrid`` recorded without QoS (a bare ``.mcap`` from another writer) is
+offered the same way, and ``qos_profile_overrides_path`` takes the override file ``ros2 bag
+play --qos-profile-overrides-path`` reads.
+
+The bag is checked whole before playback (:meth:`..bag.reader.BagReader.verify`): a damaged
+chunk is refused (exit status 1) unless ``skip_damaged_chunks`` is set, and then the log says how
+many messages were dropped. Any failure during playback also ends the process with status 1.
+
+Any bag :class:`..bag.reader.BagReader` reads can be played: our recordings, bags from ``ros2
+bag record``, bags written with ``rosbags``, split bags and the valid prefix of a truncated
+file. Topics whose message type is not installed are skipped with a warning.
 
 Timing: after ``delay`` seconds (default 1 s, so subscribers discover the new publishers before
 the first message — without it the first messages of a bag go to nobody), message *i* is
@@ -34,7 +42,7 @@ from rclpy.qos import ReliabilityPolicy
 
 from ..bag.errors import BagError, MessageDefinitionNotFound
 from ..bag.msgdefs import import_message_type
-from ..bag.qos import adapt_offer_to_recorded
+from ..bag.qos import load_qos_overrides, replay_offer
 from ..bag.reader import BagReader
 
 __all__ = ['ReplayNode', 'parse_remaps', 'main']
@@ -106,6 +114,11 @@ class ReplayNode(Node):
         self.ack_timeout = float(declare(
             'ack_timeout', 5.0, 'Seconds to wait at the end for reliable subscribers to '
             'acknowledge every message.', floating_point_range=seconds))
+        skip = bool(declare('skip_damaged_chunks', False, 'Play a damaged bag without its '
+                            'damaged chunks (default: refuse it).', read_only=True))
+        overrides_path = str(declare(
+            'qos_profile_overrides_path', '', 'YAML file of QoS overrides per topic, the '
+            'format of ros2 bag play --qos-profile-overrides-path.', read_only=True))
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         if not path:
@@ -119,9 +132,18 @@ class ReplayNode(Node):
         wanted = {_absolute(str(t).strip()) for t in raw_topics if str(t).strip()}
         remaps = parse_remaps([str(r) for r in raw_remap])
 
-        self.reader = BagReader(path, warn=False)
+        overrides = load_qos_overrides(overrides_path) if overrides_path else {}
+        self.reader = BagReader(path, warn=False, skip_damaged=skip)
+        damaged = self.reader.verify()  # BagCorruptError unless skip_damaged_chunks
         for problem in self.reader.problems:
             self.get_logger().warning(f'{path}: {problem}')
+        if damaged:
+            self.get_logger().warning(
+                f'skipping {len(damaged)} damaged chunk(s): {self.reader.dropped_messages} '
+                'messages dropped' + (' (and chunks of unknown size)'
+                                      if any(d.messages is None for d in damaged) else ''))
+        for topic in sorted(set(overrides) - {_absolute(n) for n in self.reader.topics}):
+            self.get_logger().warning(f'QoS override for {topic}: no such topic in the bag')
         self._outputs: dict[str, _Output] = {}
         for name, meta in self.reader.topics.items():
             if wanted and _absolute(name) not in wanted:
@@ -131,13 +153,20 @@ class ReplayNode(Node):
             except MessageDefinitionNotFound as e:
                 self.get_logger().warning(f'not playing {name}: {e}')
                 continue
-            qos = adapt_offer_to_recorded(meta.offered_qos_profiles)
             out = remaps.get(_absolute(name), name)
+            qos, why = replay_offer(meta.type, meta.offered_qos_profiles,
+                                    overrides.get(_absolute(name), overrides.get(
+                                        _absolute(out))))
+            if why != 'as recorded':
+                self.get_logger().info(
+                    f'{out}: {qos.reliability.name.lower()}, {qos.durability.name.lower()}, '
+                    f'{qos.history.name.lower()}({qos.depth}): {why}')
             self._outputs[name] = _Output(out, self.create_publisher(cls, out, qos),
                                           qos.reliability == ReliabilityPolicy.RELIABLE)
         if not self._outputs:
             self.get_logger().warning('no playable topic in the bag')
         self.published = 0
+        self.failed: Exception | None = None
         self.done = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='bag-playback', daemon=True)
@@ -176,6 +205,7 @@ class ReplayNode(Node):
                     o.publisher.wait_for_all_acked(Duration(seconds=self.ack_timeout))
             self.get_logger().info(f'replay finished: {self.published} messages published')
         except Exception as e:  # noqa: BLE001  a playback failure must end the node, visibly
+            self.failed = e
             self.get_logger().error(f'replay failed: {e}')
         finally:
             self.done.set()
@@ -233,6 +263,9 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.close()
+            if node.failed is not None:
+                print(f'replay: error: playback failed: {node.failed}', file=sys.stderr)
+                status = 1
             node.destroy_node()
         rclpy.try_shutdown()
     return status
