@@ -123,7 +123,8 @@ def test_chunk_crc_checked_in_a_file_without_data_section_crc(tmp_path):
     with pytest.raises(BagCorruptError, match='CRC mismatch|decompression failed'):
         BagReader(path).verify()
     tolerant = BagReader(path, skip_damaged=True)
-    assert len(list(tolerant.messages())) == 40 - len(lost) and tolerant.dropped_messages == len(lost)
+    assert len(list(tolerant.messages())) == 40 - len(lost)
+    assert tolerant.dropped_messages == len(lost)
 
 
 def test_info_check_and_repair_list_the_damaged_chunk(tmp_path, capsys):
