@@ -248,6 +248,9 @@ def test_repair_after_crash_recovers_flushed_messages(tmp_path):
         assert [(c.topic, bytes(raw), t) for c, t, raw in r.messages()] == written
         assert r.connections[0].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
     assert BagReader(crashed).complete
+    with open(crashed / 'crashed_0.mcap', 'rb') as fh:  # the record rosbag2 readers look for
+        (record,) = [m for m in make_reader(fh).iter_metadata() if m.name == 'rosbag2']
+    assert BagMetadata.from_yaml(record.metadata['serialized_metadata']).message_count == 300
     w.close()
 
 

@@ -27,6 +27,7 @@ from auv_planner_ros.bag.writer import BagWriter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from node_harness import NodeProcess, obstacle_terrain, spin_until  # noqa: E402, I100
+from test_bag_integrity import check_readable_elsewhere  # noqa: E402
 
 BIN = Path(sys.executable).parent
 SHARED_BAGS = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'rosbag2'
@@ -97,9 +98,11 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tm
     for name in sigs:
         log_dir = tmp_path / f'log_{name}'
         log_dir.mkdir()
-        recs[name] = NodeProcess('recorder', 50, log_dir,
-                                 {'output': str(tmp_path / name), 'topics': ['chatter', 'map'],
-                                  'discovery_period': 0.1, 'flush_interval': 0.2})
+        params = {'output': str(tmp_path / name), 'topics': ['chatter', 'map'],
+                  'discovery_period': 0.1, 'flush_interval': 0.2}
+        if name == 'kill':  # split, so repair has closed files and a crashed one
+            params['max_bag_size'] = 16000
+        recs[name] = NodeProcess('recorder', 50, log_dir, params)
     assert graph.spin_until(lambda: pub.get_subscription_count() == 3 and
                             map_pub.get_subscription_count() == 3, 30), \
         recs['int'].output()
@@ -127,11 +130,12 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tm
 
     killed = tmp_path / 'kill'
     assert not (killed / 'metadata.yaml').exists()
+    assert len(list(killed.glob('*.mcap'))) >= 2
     assert cli_main(['bag', 'repair', str(killed)]) == 0
     reader = BagReader(killed)
     assert reader.complete and reader.counts == {'/chatter': 200, '/map': 1}
-    with RosbagsReader(killed) as r:
-        assert r.message_count == 201
+    # every file holds the rosbag2 record; rosbags and mcap-ros2-support count exactly
+    check_readable_elsewhere(killed, 201)
 
 
 def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],

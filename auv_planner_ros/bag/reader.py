@@ -178,7 +178,11 @@ def scan_file(path: Path, *, idx: FileIndex | None = None, tolerant: bool = True
     with open(path, 'rb') as fh:
         head = fh.read(len(MAGIC))
         if head != MAGIC:
-            raise BagReadError(f'{path}: not an MCAP file (bad magic {head[:8]!r})')
+            if not MAGIC.startswith(head):
+                raise BagReadError(f'{path}: not an MCAP file (bad magic {head[:8]!r})')
+            if idx is not None:  # created, then the writer died: nothing to read
+                idx.problem = f'{path.name} ends after {len(head)} bytes, before any record'
+            return
         fh.seek(0)
         records = StreamReader(fh, emit_chunks=True, record_size_limit=1 << 32).records
         channels: dict[int, Channel] = {}
@@ -269,7 +273,7 @@ def index_file(path: str | os.PathLike[str], *, tolerant: bool = False) -> FileI
     p = Path(path)
     with open(p, 'rb') as fh:
         head = fh.read(len(MAGIC))
-        if head != MAGIC:
+        if head != MAGIC and not MAGIC.startswith(head):
             raise BagReadError(f'{p}: not an MCAP file (bad magic {head[:8]!r})')
         size = os.fstat(fh.fileno()).st_size
         try:
