@@ -7,7 +7,7 @@ recorder:
     topics: ["map", "goal_pose", "odom", "plan", "cmd_vel", "diagnostics"]
     storage: "mcap"           # only mcap
     compression: "none"       # MCAP chunk compression: none, zstd, lz4
-    max_bag_size: 0           # bytes per file before a split; 0 = never
+    max_bag_size: 0           # size on disk per file (compressed, indexes included); 0 = never
     max_bag_duration: 0.0     # seconds per file before a split; 0 = never
     queue_depth: 1000         # subscription history depth (no drops under bursts)
     discovery_period: 0.5     # seconds between topic discovery polls

@@ -11,3 +11,5 @@ replay:
     delay: 1.0                # seconds before the first message (discovery)
     wait_for_subscribers: 0.0 # then wait up to this long for a subscriber on every topic
     ack_timeout: 5.0          # at the end, wait this long for reliable acknowledgements
+    skip_damaged_chunks: false  # play a damaged bag without its damaged chunks (else refuse)
+    qos_profile_overrides_path: ""  # rosbag2 QoS override file (ros2 bag play's format)
