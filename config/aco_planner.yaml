@@ -9,11 +9,6 @@ aco_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ aco_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {ants: 30, iterations: 20, time_budget_s: 0.9, lattice_step: 6, min_lattice_step: 2,
       node_clearance: 1.0, attach_radius: 30.0, alpha: 1.0, beta: 0.7, rho: 0.2, q: 100.0,
       tau_ratio: 50.0, best_every: 5, max_steps: 6000, fillet: 12.0, output_spacing: 1.0}

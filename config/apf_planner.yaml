@@ -9,11 +9,6 @@ apf_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ apf_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {lambda_att: 1.0, lambda_rep: 200.0, rep_gain_above_tau: 4.0, beta: 0.9,
       eta: 1.0, d_th: 300.0, att_gain_far: 2.0, stagnation_window: 30, stagnation_var: 1.0,
       perturbation: 2.0, max_perturbations: 10, goal_reach: 1.0, max_steps: 20000}

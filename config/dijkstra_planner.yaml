@@ -9,11 +9,6 @@ dijkstra_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,4 +18,10 @@ dijkstra_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {risk_weight: 0.0, clearance: 0.0}

@@ -9,11 +9,6 @@ pso_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ pso_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {population: 30, max_iterations: 150, time_budget_s: 0.9, patience: 40,
       control_points: 0, min_control_points: 4, max_control_points: 18, coarse_to_fine: true,
       coarse_share: 0.4, lateral_extent: 0.6, clearance_margin: 3.0, decoder: waypoints,

@@ -9,11 +9,6 @@ st_transformer_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ st_transformer_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {weights: '', untrained: false, untrained_seed: 0, eta: 2.0, goal_reach: 1.0,
       backward_cos: 0.5, min_displacement: 0.001, fallback_on_unsafe: true, model_every: 1,
       max_steps: 20000}

@@ -9,11 +9,6 @@ theta_star_apf_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ theta_star_apf_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {lambda_att: 1.0, lambda_rep: 50.0, rep_gain_above_tau: 4.0, beta: 0.5,
       eta: 1.0, lookahead: 8.0, rep_cap: 0.5, stagnation_window: 30, stagnation_var: 1.0,
       goal_reach: 1.5, max_steps: 20000}

@@ -1,7 +1,7 @@
 """Helpers of the node tests: start a console script in its own ROS domain, probe its topics.
 
-Each test owns a ``ROS_DOMAIN_ID`` (10..49 are the node tests'); the probe runs in its own rclpy
-Context bound to that domain, so tests never hear each other.
+Each test owns a ``ROS_DOMAIN_ID`` (from conftest's ``ros_domains``); the probe runs in its own
+rclpy Context bound to that domain, so tests never hear each other.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """recorder and replay as processes: signals finalise the bag, kill -9 + repair recovers it,
 replay delivers every message with the recorded QoS, a planner node reaches the goal on a
-replayed map. Each test owns one ROS_DOMAIN_ID in 50..89."""
+replayed map. Each test owns one ROS_DOMAIN_ID (conftest ``ros_domains``)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -42,6 +42,7 @@ class Graph:
     """A test node in its own context on one domain."""
 
     def __init__(self, domain: int) -> None:
+        self.domain = domain
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = Node('bag_test', context=self.context)
@@ -64,11 +65,11 @@ class Graph:
 
 
 @pytest.fixture
-def graph_factory():
+def graph_factory(ros_domains):
     made: list[Graph] = []
 
-    def make(domain: int) -> Graph:
-        made.append(Graph(domain))
+    def make() -> Graph:
+        made.append(Graph(ros_domains.take()))
         return made[-1]
     yield make
     for g in made:
@@ -87,7 +88,7 @@ def small_grid() -> OccupancyGrid:
 def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tmp_path):
     """Three recorders on the same graph: SIGINT, SIGTERM and SIGKILL one each."""
     from auv_planner_ros.cli import main as cli_main
-    graph = graph_factory(50)
+    graph = graph_factory()
     node = graph.node
     map_pub = node.create_publisher(OccupancyGrid, 'map', LATCHED)
     map_pub.publish(small_grid())
@@ -97,7 +98,7 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tm
     for name in sigs:
         log_dir = tmp_path / f'log_{name}'
         log_dir.mkdir()
-        recs[name] = NodeProcess('recorder', 50, log_dir,
+        recs[name] = NodeProcess('recorder', graph.domain, log_dir,
                                  {'output': str(tmp_path / name), 'topics': ['chatter', 'map'],
                                   'discovery_period': 0.1, 'flush_interval': 0.2})
     assert graph.spin_until(lambda: pub.get_subscription_count() == 3 and
@@ -151,10 +152,10 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_pa
     path = SHARED_BAGS / 'wbag'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
-    graph = graph_factory(53)
+    graph = graph_factory()
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
     boxes = {t: graph.listen('/' + t, String) for t in expected}
-    run_replay(graph, tmp_path, 53, {'bag': str(path), 'wait_for_subscribers': 20.0,
+    run_replay(graph, tmp_path, graph.domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
                                      'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
@@ -166,11 +167,11 @@ def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     path = SHARED_BAGS / 'talker'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
-    graph = graph_factory(54)
+    graph = graph_factory()
     # remap so the replay node's own /rosout output is not counted as replayed
     logs = graph.listen('/replayed_rosout', Log)
     strings = graph.listen('/chat', String)
-    run_replay(graph, tmp_path, 54,
+    run_replay(graph, tmp_path, graph.domain,
                {'bag': str(path), 'rate': 10.0, 'wait_for_subscribers': 20.0, 'delay': 0.2,
                 # quoted: ':=' inside an unquoted YAML list item does not parse
                 'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"},
@@ -188,9 +189,9 @@ def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
         w.write('/map', serialize_message(grid), T0)
         for i in range(1, 41):
             w.write('/cmd_vel', serialize_message(Twist()), T0 + i * 100_000_000)
-    graph = graph_factory(55)
+    graph = graph_factory()
     cmds = graph.listen('/cmd_vel', Twist)
-    rep = NodeProcess('replay', 55, tmp_path, {'bag': str(bag), 'delay': 0.3})
+    rep = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(bag), 'delay': 0.3})
     # cmd_vel arriving means the map (stamped before it) went out already, to nobody
     assert graph.spin_until(lambda: len(cmds) > 0, 30), rep.output()
     maps = graph.listen('/map', OccupancyGrid, LATCHED)
@@ -218,9 +219,9 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
         w.write('/map', serialize_message(occupancy_grid_from_terrain(terrain)), T0)
         w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
-    graph = graph_factory(56)
+    graph = graph_factory()
     diags = graph.listen('/diagnostics', DiagnosticArray, 10)
-    planner = NodeProcess(exe, 56, tmp_path, {'start': [3.0, 3.0], 'time_scale': 20.0})
+    planner = NodeProcess(exe, graph.domain, tmp_path, {'start': [3.0, 3.0], 'time_scale': 20.0})
     try:
         assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 30), \
             planner.output()
@@ -229,7 +230,7 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
             if not diags:
                 return ''
             return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
-        rep = NodeProcess('replay', 56, tmp_path,
+        rep = NodeProcess('replay', graph.domain, tmp_path,
                           {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
         assert graph.spin_until(lambda: state() == 'reached', 60), planner.output()
         rep.proc.wait(timeout=20)
@@ -238,12 +239,12 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         planner.stop()
 
 
-def test_recorder_in_process_with_multithreaded_executor(tmp_path):
+def test_recorder_in_process_with_multithreaded_executor(tmp_path, ros_domain):
     from rclpy.executors import MultiThreadedExecutor
 
     from auv_planner_ros.ros.recorder import RecorderNode
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=57)
+    rclpy.init(context=context, domain_id=ros_domain)
     executor = MultiThreadedExecutor(context=context)
     talker = Node('talker', context=context)
     pub = talker.create_publisher(String, 'chatter', 10)
@@ -283,16 +284,16 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_pa
     with pytest.warns(Warning):
         prefix = BagReader(cut).message_count
     assert 0 < prefix < 200
-    graph = graph_factory(58)
+    graph = graph_factory()
     got = graph.listen('/chatter', String)
-    rep = run_replay(graph, tmp_path, 58, {'bag': str(cut), 'wait_for_subscribers': 20.0,
-                                           'delay': 0.2},
+    rep = run_replay(graph, tmp_path, graph.domain, {'bag': str(cut),
+                                                      'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
     assert 'truncated' in rep.output()
 
 
-def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
+def test_replay_in_process_offset_filter_rate_and_loop(tmp_path, ros_domain):
     from auv_planner_ros.ros.replay import ReplayNode
     bag = tmp_path / 'timed'
     with BagWriter(bag) as w:
@@ -302,7 +303,7 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
             w.write('/a', serialize_message(String(data=f'a{i}')), T0 + i * 10_000_000)
             w.write('/b', serialize_message(String(data=f'b{i}')), T0 + i * 10_000_000 + 1)
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=59)
+    rclpy.init(context=context, domain_id=ros_domain)
     executor = SingleThreadedExecutor(context=context)
     listener = Node('listener', context=context)
     got: list[str] = []
@@ -338,10 +339,9 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path):
         rclpy.try_shutdown(context=context)
 
 
-@pytest.mark.parametrize('name,domain', [('cdr_test', 60), ('test_bag_for_seek', 61),
-                                         ('bag_with_topics_and_service_events', 62)])
-def test_replay_delivers_every_message_of_the_other_shared_bags(
-        graph_factory, tmp_path, name, domain):
+@pytest.mark.parametrize('name', ['cdr_test', 'test_bag_for_seek',
+                                  'bag_with_topics_and_service_events'])
+def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, tmp_path, name):
     """rosbag2's own test bags of test_msgs messages and service events replay whole (topics
     with no recorded messages, e.g. rosbag2's split events, need no subscriber)."""
     from auv_planner_ros.bag.errors import MessageDefinitionNotFound
@@ -351,7 +351,7 @@ def test_replay_delivers_every_message_of_the_other_shared_bags(
         pytest.skip('../shared/data/rosbag2 is not present')
     reader = BagReader(path)
     expected = {t: n for t, n in reader.counts.items() if n > 0}
-    graph = graph_factory(domain)
+    graph = graph_factory()
     boxes = {}
     for topic in expected:
         try:
@@ -359,7 +359,7 @@ def test_replay_delivers_every_message_of_the_other_shared_bags(
         except MessageDefinitionNotFound as e:
             pytest.skip(f'interface package not installed: {e}')
         boxes[topic] = graph.listen(topic if topic.startswith('/') else '/' + topic, cls)
-    run_replay(graph, tmp_path, domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
+    run_replay(graph, tmp_path, graph.domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
                                          'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected

@@ -1,5 +1,6 @@
 """Bad input never kills a planner node: each case is refused, reported on diagnostics, and the
-node keeps serving. One ``astar_planner`` process (ROS domain 20) is shared by these tests."""
+node keeps serving. One ``astar_planner`` process (on its own ROS domain) is shared by these
+tests."""
 from __future__ import annotations
 
 import array
@@ -15,9 +16,7 @@ from auv_planner_ros.core.errors import PlannerNotAvailable
 from auv_planner_ros.core.geometry import path_is_free
 from auv_planner_ros.core.planners import planner_class
 from auv_planner_ros.core.terrain import Terrain
-from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
 
-DOMAIN = 20
 EXE = 'astar_planner'
 RATE = 40.0
 
@@ -28,11 +27,12 @@ except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
 
 
 @pytest.fixture(scope='module')
-def node(tmp_path_factory):
-    proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('bad_input'),
+def node(tmp_path_factory, ros_domains):
+    domain = ros_domains.take()
+    proc = NodeProcess(EXE, domain, tmp_path_factory.mktemp('bad_input'),
                        {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
                         'max_surge': 2.0})
-    probe = Probe(DOMAIN, EXE)
+    probe = Probe(domain, EXE)
     try:
         assert probe.wait_for_target(30.0), proc.output()
         probe.publish_map(obstacle_terrain())
@@ -181,28 +181,3 @@ def test_map_replaced_mid_run_replans_on_the_new_map(node):
     assert path_is_free(second.unsafe_u8, track[len(track) // 2:])
     assert_alive(proc, probe)
 
-
-def test_occupancy_grid_round_trip_keeps_the_unsafe_mask():
-    t = obstacle_terrain()
-    from auv_planner_ros.ros.conversions import terrain_from_occupancy_grid
-    back = terrain_from_occupancy_grid(occupancy_grid_from_terrain(t), tau=t.tau)
-    assert np.array_equal(back.unsafe, t.unsafe)
-    assert back.origin == t.origin and back.resolution == t.resolution
-    unknown = occupancy_grid_from_terrain(t)
-    unknown.data[0] = -1
-    assert terrain_from_occupancy_grid(unknown, tau=0.6).unsafe[0, 0]
-
-
-def test_fast_path_serialisation_equals_rclpy():
-    from builtin_interfaces.msg import Time
-    from nav_msgs.msg import Path as PathMsg
-    from rclpy.serialization import deserialize_message
-    from auv_planner_ros.ros.conversions import path_cdr, path_msg
-    t = Terrain(np.zeros((20, 30)), resolution=0.5, origin=(3.0, -2.0))
-    rng = np.random.default_rng(0)
-    for frame in ('map', 'a', 'world_frame'):
-        for n in (0, 1, 2, 7):
-            pts = rng.uniform(0, 10, (n, 2))
-            stamp = Time(sec=12, nanosec=345)
-            fast = deserialize_message(path_cdr(t, pts, frame_id=frame, stamp=stamp), PathMsg)
-            assert fast == path_msg(t, pts, frame_id=frame, stamp=stamp)

@@ -1,7 +1,7 @@
 """Baseline planner executables behave like the hybrid node: plan to the goal, cmd_vel at
-rate_hz, a collision-free executed track. Three run at once, each on its own ROS domain
-(11, 12, 13): two one-shot planners (planned on a worker thread, tracked by pure pursuit) and
-one reactive (its stepper run ahead of the vehicle). ``map_publisher`` is checked on 14."""
+rate_hz, a collision-free executed track. Three run at once, each on its own ROS domain:
+two one-shot planners (planned on a worker thread, tracked by pure pursuit) and one reactive
+(its stepper run ahead of the vehicle)."""
 from __future__ import annotations
 
 import time
@@ -27,29 +27,25 @@ from auv_planner_ros.ros.planner_node import MAP_QOS, State
 RATE = 40.0
 SLOW_RATE = 20.0   # the in-process test shares one executor with its probe
 TOL = 2.0
-# (planner, domain) in order of preference; the first three that are built run.
-CANDIDATES = [('astar', 11), ('theta_star', 12), ('apf_astar', 13), ('dijkstra', 12),
-              ('theta_star_apf', 13), ('rrt_star', 11)]
+# in order of preference; the first three that are built run
+CANDIDATES = ['astar', 'theta_star', 'apf_astar', 'dijkstra', 'theta_star_apf', 'rrt_star']
 
 
-def built() -> list[tuple[str, int]]:
-    out, domains = [], set()
-    for name, dom in CANDIDATES:
+def built() -> list[str]:
+    out = []
+    for name in CANDIDATES:
         try:
             planner_class(name)
         except PlannerNotAvailable:
             continue
-        if dom in domains:
-            dom = max(d for _, d in CANDIDATES) + len(out) + 1
-        out.append((name, dom))
-        domains.add(dom)
+        out.append(name)
         if len(out) == 3:
             break
     return out
 
 
-def test_three_baseline_executables_reach_the_goal(tmp_path):
-    runs = built()
+def test_three_baseline_executables_reach_the_goal(tmp_path, ros_domains):
+    runs = [(name, ros_domains.take()) for name in built()]
     if len(runs) < 3:
         pytest.skip(f'fewer than three baseline planners are built: {runs}')
     terrain = obstacle_terrain()
@@ -92,14 +88,14 @@ def test_three_baseline_executables_reach_the_goal(tmp_path):
             p.stop()
 
 
-def test_unbuilt_planner_node_starts_and_says_why(monkeypatch):
+def test_unbuilt_planner_node_starts_and_says_why(monkeypatch, ros_domain):
     """A planner whose module is missing: the node starts, reports why, refuses goals."""
     from auv_planner_ros.ros import planner_node
 
     def missing(name):
         raise PlannerNotAvailable(f'planner {name!r} is not available: no module')
     monkeypatch.setattr(planner_node, 'planner_class', missing)
-    probe = Probe(15, 'pso_planner')
+    probe = Probe(ros_domain, 'pso_planner')
     node = BaselinePlannerNode('pso', context=probe.context,
                                parameter_overrides=[Parameter('start', value=[3.0, 3.0])])
     try:
@@ -117,11 +113,11 @@ def test_unbuilt_planner_node_starts_and_says_why(monkeypatch):
         probe.close()
 
 
-def test_map_publisher_serves_a_map_server_file_latched(tmp_path):
+def test_map_publisher_serves_a_map_server_file_latched(tmp_path, ros_domain):
     terrain = obstacle_terrain()
     yaml_path = tmp_path / 'ridge.yaml'
     save_map_server(terrain, yaml_path)
-    probe = Probe(14, 'map_publisher')
+    probe = Probe(ros_domain, 'map_publisher')
     got: list[OccupancyGrid] = []
     pub = MapPublisherNode(context=probe.context, parameter_overrides=[
         Parameter('terrain', value=str(yaml_path)), Parameter('tau', value=0.6)])
@@ -157,18 +153,18 @@ class _SlowPlanner(BasePlanner):
         return np.array([start, goal]), True, {}
 
 
-def test_one_shot_planning_runs_off_the_executor_thread(monkeypatch):
+def test_one_shot_planning_runs_off_the_executor_thread(monkeypatch, ros_domain):
     """While a slow plan is computed, the loop keeps ticking (zero twists at rate_hz) and the
     node keeps reporting 'planning' on diagnostics; then it drives the plan."""
     from auv_planner_ros.ros import planner_node
     monkeypatch.setattr(planner_node, 'planner_class', lambda name: _SlowPlanner)
     monkeypatch.setattr(planner_node, 'make_planner', lambda name, **kw: _SlowPlanner(**kw))
-    probe = Probe(18, 'astar_planner')
+    probe = Probe(ros_domain, 'astar_planner')
     node = BaselinePlannerNode('astar', context=probe.context, parameter_overrides=[
         Parameter('start', value=[3.0, 3.0]), Parameter('rate_hz', value=SLOW_RATE),
-        Parameter('time_scale', value=8.0), Parameter('max_surge', value=2.0)])
+        Parameter('time_scale', value=8.0), Parameter('max_surge', value=2.0),
+        Parameter('warm_up', value=False)])   # no warm-up plan: time only the real one
     try:
-        node._warm = True   # no warm-up plan: time only the real one
         rng = node.describe_parameter('rate_hz').floating_point_range[0]
         assert (rng.from_value, rng.to_value) == (0.1, 1000.0)
         assert node.describe_parameter('planner.max_steps').integer_range[0].from_value == 1
@@ -178,9 +174,9 @@ def test_one_shot_planning_runs_off_the_executor_thread(monkeypatch):
         assert probe.spin_until(lambda: node.state is State.WAITING_FOR_GOAL, 5.0)
         probe.send_goal(25.0, 25.0)
         assert probe.spin_until(lambda: node.state is State.PLANNING, 5.0)
-        t0, n0, k0 = time.monotonic(), len(probe.cmds), node._ticks
+        t0, n0, k0 = time.monotonic(), len(probe.cmds), node.stats.ticks
         probe.spin_until(lambda: node.state is not State.PLANNING, 5.0)
-        t1, k1 = time.monotonic(), node._ticks
+        t1, k1 = time.monotonic(), node.stats.ticks
         assert t1 - t0 > 1.0
         during = probe.cmds[n0:]
         assert during and all(c.linear.x == 0.0 and c.angular.z == 0.0 for _, c in during)

@@ -1,4 +1,4 @@
-"""``hybrid_planner`` as a user meets it: a real process on its own ROS domain (10), a map, a
+"""``hybrid_planner`` as a user meets it: a real process on its own ROS domain, a map, a
 start, a goal; it publishes a plan to the goal, cmd_vel at rate_hz, and drives there without
 touching unsafe terrain — first on its own vehicle model, then closed loop on odometry."""
 from __future__ import annotations
@@ -17,7 +17,6 @@ from auv_planner_ros.core.planners import make_planner, planner_class
 from auv_planner_ros.core.vehicle import UnicycleModel
 from auv_planner_ros.ros.conversions import yaw_to_quaternion
 
-DOMAIN = 10
 EXE = 'hybrid_planner'
 RATE = 40.0
 TOL = 2.0
@@ -37,11 +36,12 @@ def planner_overrides() -> dict:
 
 
 @pytest.fixture(scope='module')
-def node(tmp_path_factory):
-    proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('hybrid'),
+def node(tmp_path_factory, ros_domains):
+    domain = ros_domains.take()
+    proc = NodeProcess(EXE, domain, tmp_path_factory.mktemp('hybrid'),
                        {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
                         'max_surge': 2.0, 'goal_tolerance': TOL, **planner_overrides()})
-    probe = Probe(DOMAIN, EXE)
+    probe = Probe(domain, EXE)
     try:
         assert probe.wait_for_target(40.0), proc.output()
         yield proc, probe

@@ -97,22 +97,23 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
 
 
 def test_installed_planner_node_answers_like_the_console_script(
-        workspace: Path, tmp_path: Path) -> None:
+        workspace: Path, tmp_path: Path, ros_domain: int) -> None:
     """``ros2 run auv_planner_ros astar_planner`` = the installed executable: it must come up,
-    take a map and a goal, and publish a plan that reaches the goal (ROS domain 90)."""
+    take a map and a goal, and publish a plan that reaches the goal."""
     sys.path.insert(0, str(Path(__file__).parent))
     from node_harness import obstacle_terrain, plan_points, Probe
     from auv_planner_ros.core.metrics import evaluate_path
 
     site = next((workspace / 'lib').glob('python3*/site-packages'))
-    env = dict(os.environ, ROS_DOMAIN_ID='90', PYTHONUNBUFFERED='1', PYTHONPATH=str(site),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), PYTHONUNBUFFERED='1',
+               PYTHONPATH=str(site),
                AMENT_PREFIX_PATH=str(workspace))
     exe = workspace / 'lib' / PKG / 'astar_planner'
     log = open(tmp_path / 'astar_planner.log', 'w')
     proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'start:=[3.0, 3.0]', '-p',
                              'time_scale:=8.0', '-p', 'max_surge:=2.0'],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
-    probe = Probe(90, 'astar_planner')
+    probe = Probe(ros_domain, 'astar_planner')
     try:
         assert probe.wait_for_target(40.0), (tmp_path / 'astar_planner.log').read_text()
         terrain = obstacle_terrain()

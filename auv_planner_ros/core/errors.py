@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 __all__ = ['AuvPlannerError', 'TerrainError', 'MapFormatError', 'PlannerNotAvailable',
-           'ParameterError']
+           'ParameterError', 'OdometryError']
 
 
 class AuvPlannerError(ValueError):
@@ -23,3 +23,7 @@ class ParameterError(AuvPlannerError):
 
 class PlannerNotAvailable(AuvPlannerError):
     """A planner name is known but its implementation is not built (or failed to import)."""
+
+
+class OdometryError(AuvPlannerError):
+    """An odometry sample is not a usable pose (non-finite, not a rotation, off the map)."""

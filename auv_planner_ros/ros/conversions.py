@@ -35,12 +35,14 @@ from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 
+from ..core.episode_types import GoalRequest
 from ..core.errors import MapFormatError
 from ..core.maps import occupancy_terrain, terrain_occupancy
 from ..core.terrain import Terrain
 
 __all__ = ['terrain_from_occupancy_grid', 'occupancy_grid_from_terrain', 'yaw_to_quaternion',
-           'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'path_msg', 'path_cdr']
+           'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'odometry_fields',
+           'goal_request', 'path_msg', 'path_cdr']
 
 
 def _finite(*values: float) -> bool:
@@ -131,6 +133,21 @@ def odometry_to_grid(terrain: Terrain, odom: Odometry) -> tuple[np.ndarray, floa
     p, yaw = pose_to_grid(terrain, odom.pose.pose)
     tw = odom.twist.twist
     return p, yaw, float(tw.linear.x), float(tw.angular.z)
+
+
+def odometry_fields(odom: Odometry) -> tuple[tuple[float, float], tuple[float, ...],
+                                             tuple[float, float]]:
+    """The planar fields of an Odometry, unchecked: position (x, y), quaternion (x, y, z, w),
+    twist (surge, yaw rate) — for ``core.pose_source.validate_odometry``."""
+    p, q, tw = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist
+    return ((float(p.x), float(p.y)), (float(q.x), float(q.y), float(q.z), float(q.w)),
+            (float(tw.linear.x), float(tw.angular.z)))
+
+
+def goal_request(msg: PoseStamped) -> GoalRequest:
+    """A goal_pose message as the episode controller takes it (checked there)."""
+    return GoalRequest(msg.header.frame_id, float(msg.pose.position.x),
+                       float(msg.pose.position.y))
 
 
 def _yaws(points: np.ndarray) -> np.ndarray:

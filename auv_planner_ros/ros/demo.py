@@ -82,6 +82,113 @@ def _hybrid_overrides() -> dict[str, Any]:
         return {'planner.untrained': True}
 
 
+def _build_graph(opts: argparse.Namespace, terrain, start_w: np.ndarray,
+                 goal_w: np.ndarray, out: Path) -> tuple[list[Node], Any, Any, Any]:
+    """map_publisher, hybrid_planner, the driver and (when available) the recorder."""
+    mp = MapPublisherNode(terrain=terrain, parameter_overrides=[
+        Parameter('tau', value=float(terrain.tau))])
+    heading = math.atan2(goal_w[1] - start_w[1], goal_w[0] - start_w[0])
+    params = {'start': [float(start_w[0]), float(start_w[1]), heading],
+              'tau': float(terrain.tau),
+              'rate_hz': float(opts.rate_hz), 'time_scale': float(opts.time_scale),
+              'max_surge': float(opts.max_surge), 'plan_rate_hz': 2.0,
+              **_hybrid_overrides()}
+    hp = HybridPlannerNode(parameter_overrides=[Parameter(k, value=v)
+                                                for k, v in params.items()])
+    driver = Node('demo')
+    nodes: list[Node] = [mp, hp, driver]
+    recorder = None
+    if opts.record:
+        try:
+            from .recorder import RecorderNode
+            bag = out / 'bag'
+            if bag.exists():
+                shutil.rmtree(bag)
+            recorder = RecorderNode(str(bag), ['map', 'goal_pose', 'plan', 'cmd_vel',
+                                               'diagnostics'])
+            nodes.append(recorder)
+        except ImportError as e:
+            print(f'demo: recorder not available ({e}); no bag written', file=sys.stderr)
+    return nodes, hp, driver, recorder
+
+
+def _drive(executor: Any, hp: HybridPlannerNode, driver: Node, recorder: Any,
+           goal_w: np.ndarray, opts: argparse.Namespace) -> float:
+    """Send the goal once the graph listens and spin until the episode ends; wall seconds."""
+    goal_pub = driver.create_publisher(PoseStamped, 'goal_pose', 10)
+    t0 = time.monotonic()
+    # wait for the planner to hear the map and the recorder to subscribe, then send the goal
+    while time.monotonic() - t0 < 30.0 and (
+            hp.terrain is None or goal_pub.get_subscription_count() == 0
+            or (recorder is not None and goal_pub.get_subscription_count() < 2)):
+        executor.spin_once(timeout_sec=0.05)
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.header.stamp = driver.get_clock().now().to_msg()
+    goal.pose.position.x, goal.pose.position.y = (float(v) for v in goal_w)
+    goal.pose.orientation.w = 1.0
+    goal_pub.publish(goal)
+    t_goal = time.monotonic()
+    print(f'demo: goal sent; hybrid_planner at {opts.rate_hz:g} Hz, time scale '
+          f'{opts.time_scale:g}x')
+    last_report = t_goal
+    while time.monotonic() - t_goal < opts.timeout:
+        executor.spin_once(timeout_sec=0.05)
+        if hp.state in (State.REACHED, State.STUCK, State.ERROR) and \
+                time.monotonic() - t_goal > 1.0:
+            break
+        if time.monotonic() - last_report > 10.0:
+            last_report = time.monotonic()
+            d = hp.diagnostics_values()
+            print(f'demo: {d["state"]}, {d.get("distance_to_goal_m", "?")} m to go, '
+                  f'ticks late {d["ticks_late"]}/{d["ticks"]}')
+    t_end = time.monotonic()
+    # let the final plan and zero twist reach the recorder
+    for _ in range(20):
+        executor.spin_once(timeout_sec=0.05)
+    hp.publish_diagnostics()
+    executor.spin_once(timeout_sec=0.1)
+    return t_end - t_goal
+
+
+def _summary(hp: HybridPlannerNode, terrain, sc, wall: float,
+             opts: argparse.Namespace) -> tuple[dict[str, Any], np.ndarray, Any]:
+    track = hp.track.points.copy()
+    m = evaluate_path(terrain, track, np.array(sc.goal),
+                      goal_tolerance=hp.cfg['goal_tolerance'] / terrain.resolution + 1e-9,
+                      start=np.array(sc.start))
+    d = hp.diagnostics_values()
+    summary = {
+        'scenario': sc.name, 'terrain': repr(terrain), 'state': hp.state.value,
+        'last_error': hp.last_error, 'success': bool(m.success),
+        'length_m': m.length * terrain.resolution, 'euclid_m': m.euclid * terrain.resolution,
+        'collision_rate': m.collision_rate, 'min_clearance_cells': m.min_clearance,
+        'final_distance_m': m.final_distance * terrain.resolution,
+        'wall_time_s': wall, 'simulated_time_s': wall * opts.time_scale,
+        'rate_hz': opts.rate_hz, 'ticks': int(d['ticks']),
+        'ticks_late': int(d['ticks_late']), 'ticks_on_time_pct': float(d['ticks_on_time_pct']),
+        'tick_compute_p99_ms': float(d['tick_compute_p99_ms']),
+        'law_step_p99_ms': float(d['law_step_p99_ms']),
+        'law_steps': int(d.get('law_steps', 0)),
+    }
+    return summary, track, m
+
+
+def _render(terrain, sc, track: np.ndarray, summary: dict[str, Any], m: Any, out: Path,
+            state: str) -> None:
+    try:
+        from ..core.render import render_terrain
+        png = render_terrain(terrain, out / 'track.png',
+                             paths=[('executed track (hybrid_planner)', track)],
+                             title=f'demo: {sc.name} scenario, {state}, '
+                                   f'{summary["length_m"]:.0f} m, collisions '
+                                   f'{m.collision_rate:.3f}',
+                             start=sc.start, goal=sc.goal)
+        summary['png'] = str(png)
+    except ImportError as e:
+        print(f'demo: no renderer ({e}); no PNG written', file=sys.stderr)
+
+
 def run_demo(opts: argparse.Namespace, ros_args: list[str] | None = None) -> dict[str, Any]:
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -100,100 +207,17 @@ def run_demo(opts: argparse.Namespace, ros_args: list[str] | None = None) -> dic
     recorder = None
     summary: dict[str, Any] = {}
     try:
-        mp = MapPublisherNode(terrain=terrain, parameter_overrides=[
-            Parameter('tau', value=float(terrain.tau))])
-        heading = math.atan2(goal_w[1] - start_w[1], goal_w[0] - start_w[0])
-        params = {'start': [float(start_w[0]), float(start_w[1]), heading],
-                  'tau': float(terrain.tau),
-                  'rate_hz': float(opts.rate_hz), 'time_scale': float(opts.time_scale),
-                  'max_surge': float(opts.max_surge), 'plan_rate_hz': 2.0,
-                  **_hybrid_overrides()}
-        hp = HybridPlannerNode(parameter_overrides=[Parameter(k, value=v)
-                                                    for k, v in params.items()])
-        driver = Node('demo')
-        goal_pub = driver.create_publisher(PoseStamped, 'goal_pose', 10)
-        nodes = [mp, hp, driver]
-        if opts.record:
-            try:
-                from .recorder import RecorderNode
-                bag = out / 'bag'
-                if bag.exists():
-                    shutil.rmtree(bag)
-                recorder = RecorderNode(str(bag), ['map', 'goal_pose', 'plan', 'cmd_vel',
-                                                   'diagnostics'])
-                nodes.append(recorder)
-            except ImportError as e:
-                print(f'demo: recorder not available ({e}); no bag written', file=sys.stderr)
+        nodes, hp, driver, recorder = _build_graph(opts, terrain, start_w, goal_w, out)
         executor = MultiThreadedExecutor(num_threads=3)
         for n in nodes:
             executor.add_node(n)
-
-        t0 = time.monotonic()
-        # wait for the planner to hear the map and the recorder to subscribe, then send the goal
-        while time.monotonic() - t0 < 30.0 and (
-                hp.terrain is None or goal_pub.get_subscription_count() == 0
-                or (recorder is not None and goal_pub.get_subscription_count() < 2)):
-            executor.spin_once(timeout_sec=0.05)
-        goal = PoseStamped()
-        goal.header.frame_id = 'map'
-        goal.header.stamp = driver.get_clock().now().to_msg()
-        goal.pose.position.x, goal.pose.position.y = (float(v) for v in goal_w)
-        goal.pose.orientation.w = 1.0
-        goal_pub.publish(goal)
-        t_goal = time.monotonic()
-        print(f'demo: goal sent; hybrid_planner at {opts.rate_hz:g} Hz, time scale '
-              f'{opts.time_scale:g}x')
-        last_report = t_goal
-        while time.monotonic() - t_goal < opts.timeout:
-            executor.spin_once(timeout_sec=0.05)
-            if hp.state in (State.REACHED, State.STUCK, State.ERROR) and \
-                    time.monotonic() - t_goal > 1.0:
-                break
-            if time.monotonic() - last_report > 10.0:
-                last_report = time.monotonic()
-                d = hp.diagnostics_values()
-                print(f'demo: {d["state"]}, {d.get("distance_to_goal_m", "?")} m to go, '
-                      f'ticks late {d["ticks_late"]}/{d["ticks"]}')
-        # let the final plan and zero twist reach the recorder
-        t_end = time.monotonic()
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.05)
-        hp.publish_diagnostics()
-        executor.spin_once(timeout_sec=0.1)
-        wall = t_end - t_goal
-        track = hp.track.points.copy()
-        m = evaluate_path(terrain, track, np.array(sc.goal),
-                          goal_tolerance=hp.cfg['goal_tolerance'] / terrain.resolution + 1e-9,
-                          start=np.array(sc.start))
-        d = hp.diagnostics_values()
-        summary = {
-            'scenario': sc.name, 'terrain': repr(terrain), 'state': hp.state.value,
-            'last_error': hp.last_error, 'success': bool(m.success),
-            'length_m': m.length * terrain.resolution, 'euclid_m': m.euclid * terrain.resolution,
-            'collision_rate': m.collision_rate, 'min_clearance_cells': m.min_clearance,
-            'final_distance_m': m.final_distance * terrain.resolution,
-            'wall_time_s': wall, 'simulated_time_s': wall * opts.time_scale,
-            'rate_hz': opts.rate_hz, 'ticks': int(d['ticks']),
-            'ticks_late': int(d['ticks_late']), 'ticks_on_time_pct': float(d['ticks_on_time_pct']),
-            'tick_compute_p99_ms': float(d['tick_compute_p99_ms']),
-            'law_step_p99_ms': float(d['law_step_p99_ms']),
-            'law_steps': int(d.get('law_steps', 0)),
-        }
+        wall = _drive(executor, hp, driver, recorder, goal_w, opts)
+        summary, track, m = _summary(hp, terrain, sc, wall, opts)
         if recorder is not None:
             meta = recorder.close()
             summary['bag'] = str(out / 'bag')
             summary['bag_messages'] = int(getattr(meta, 'message_count', 0) or 0)
-        try:
-            from ..core.render import render_terrain
-            png = render_terrain(terrain, out / 'track.png',
-                                 paths=[('executed track (hybrid_planner)', track)],
-                                 title=f'demo: {sc.name} scenario, {hp.state.value}, '
-                                       f'{summary["length_m"]:.0f} m, collisions '
-                                       f'{m.collision_rate:.3f}',
-                                 start=sc.start, goal=sc.goal)
-            summary['png'] = str(png)
-        except ImportError as e:
-            print(f'demo: no renderer ({e}); no PNG written', file=sys.stderr)
+        _render(terrain, sc, track, summary, m, out, hp.state.value)
         (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     except (KeyboardInterrupt, ExternalShutdownException):
         print('demo: interrupted', file=sys.stderr)

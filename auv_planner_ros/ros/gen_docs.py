@@ -20,7 +20,7 @@ import yaml
 from .baseline_planner import BASELINES
 from .demo import DemoConfig
 from .map_publisher import MapPublisherConfig
-from .planner_node import NodeConfig
+from .planner_node import node_param_specs
 from ..core.errors import PlannerNotAvailable
 from ..core.params import param_specs, ParamSpec
 from ..core.planners import DISPLAY_NAMES, planner_class
@@ -57,7 +57,7 @@ def param_table(specs: list[ParamSpec], prefix: str = '') -> str:
 
 def _node_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for s in param_specs(NodeConfig):
+    for s in node_param_specs():
         if s.name == 'start':
             continue  # an empty array has no type in a parameter file: set it on the command line
         out[s.name] = _yaml_value((overrides or {}).get(s.name, s.default))
@@ -117,10 +117,11 @@ than `late_fraction` of a period after its slot or a slot skipped |
 | `law_step_p99_ms`, `law_steps`, `reanchors` | reactive planners: one law step's p99, steps \
 so far, re-anchorings on odometry |
 | `plan_time_s` | time of the planning job (one-shot: the search; reactive: the stepper reset) |
-| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh odometry) or `model`; the pose used |
+| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh valid odometry), `model` or `none`; the pose used |
+| `odom_rejected`, `last_odom_error` | odometry messages refused by validation, and why the last one was |
 | `goal_m`, `distance_to_goal_m`, `track_length_m`, `episode_time_s` | the episode so far |
 | `track_unsafe_points` | executed-track samples whose cell is unsafe (0 expected) |
-| `shield_stops` | ticks where the command shield found no free arc and stopped the surge |
+| `surge_limiter_stops` | ticks where the surge limiter found no free arc and stopped the surge |
 | `cmd_vel_published`, `plans_published` | output counts |
 """
 
@@ -160,7 +161,7 @@ BEHAVIOUR = """## Behaviour
 
 def planner_page(title: str, intro: str, planners: list[tuple[str, str]]) -> str:
     parts = [f'# {title}', '', intro, '', '## Topics', '', TOPICS, BEHAVIOUR,
-             '## Node parameters', '', param_table(param_specs(NodeConfig)), '']
+             '## Node parameters', '', param_table(node_param_specs()), '']
     for node, planner in planners:
         try:
             specs = param_specs(planner_class(planner).Config)

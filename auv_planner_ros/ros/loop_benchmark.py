@@ -86,10 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 1
         # restart the counters: measure the running loop only
-        node._tick_ms.clear()
-        node._tick_cpu_ms.clear()
-        node._ticks = node._ticks_late = node._ticks_skipped = 0
-        node._t0 = None
+        node.stats.reset()
         t_run = time.monotonic()
         while time.monotonic() - t_run < a.seconds:
             ex.spin_once(timeout_sec=0.05)

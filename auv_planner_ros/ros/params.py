@@ -4,8 +4,13 @@ Each :class:`~auv_planner_ros.core.params.ParamSpec` (a planner ``Config`` field
 option) becomes one declared parameter whose ``ParameterDescriptor`` carries the description
 and, where the spec has bounds, a ``FloatingPointRange`` / ``IntegerRange`` — so
 ``ros2 param describe`` shows what a value means and which values are allowed. An on-set
-callback validates every change with :func:`~auv_planner_ros.core.params.validate_value` and
-refuses it with the reason (``SetParametersResult.reason``); the node never sees a bad value.
+callback validates every change with :func:`~auv_planner_ros.core.params.validate_value`, then
+the set as a whole (:meth:`ParameterTable.add_set_check`: cross-field rules), and refuses it with
+the reason (``SetParametersResult.reason``); the node never sees a bad value.
+
+Floating-point parameters are declared with ``dynamic_typing`` so that an integer (``-p
+rate_hz:=20``, what ROS users type) is accepted and converted; every other type is still
+refused by the validation, with the reason.
 """
 from __future__ import annotations
 
@@ -68,6 +73,7 @@ class ParameterTable:
         self._node = node
         self._specs: dict[str, ParamSpec] = {}
         self._checks: dict[str, Callable[[Any], str]] = {}
+        self._set_checks: list[Callable[[dict[str, Any]], str]] = []
         self._listeners: list[Callable[[dict[str, Any]], None]] = []
         self._declaring = False
         node.add_on_set_parameters_callback(self._on_set)
@@ -92,6 +98,8 @@ class ParameterTable:
             default = ros_value(overrides.get(spec.name, spec.default))
             self._specs[name] = spec
             desc = descriptor_for(spec, name)
+            if isinstance(spec.default, float):
+                desc.dynamic_typing = True   # an int where a double is declared: converted
             if isinstance(default, list) and not default:
                 # an empty list has no type of its own; the spec says it is a list of floats
                 p = self._node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
@@ -102,6 +110,11 @@ class ParameterTable:
     def add_check(self, name: str, check: Callable[[Any], str]) -> None:
         """An extra validation for one parameter: returns '' or the reason to refuse."""
         self._checks[name] = check
+
+    def add_set_check(self, check: Callable[[dict[str, Any]], str]) -> None:
+        """A validation of a whole parameter set ({name: validated value} of the changed
+        parameters): returns '' or the reason to refuse all of them."""
+        self._set_checks.append(check)
 
     def on_change(self, listener: Callable[[dict[str, Any]], None]) -> None:
         """Called after a successful set with {name: validated value}."""
@@ -140,14 +153,22 @@ class ParameterTable:
         return v
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        batch = {}
         for p in params:
             if p.name not in self._specs:
                 continue
             try:
-                self.validate(p.name, p.value)
+                batch[p.name] = self.validate(p.name, p.value)
             except (ParameterError, TypeError, ValueError) as e:
                 self._node.get_logger().warning(f'refused parameter {p.name}: {e}')
                 return SetParametersResult(successful=False, reason=str(e))
+        if batch and not self._declaring:
+            for check in self._set_checks:
+                reason = check(batch)
+                if reason:
+                    self._node.get_logger().warning(f'refused parameters '
+                                                    f'{", ".join(batch)}: {reason}')
+                    return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _on_post_set(self, params: list[Parameter]) -> None:

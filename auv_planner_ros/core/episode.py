@@ -1,0 +1,481 @@
+"""A planner node's episode, without ROS: goals in, (surge, yaw rate) out.
+
+:class:`EpisodeController` is the state machine every planner node runs (``ros.planner_node``
+only converts messages and publishes what it returns):
+
+- a goal (world metres, map frame) is checked at once — frame, on the map, safe — and then
+  *prepared* off the control thread (:func:`prepare_episode`: reachability, then either a
+  one-shot search or the reset of a reactive law). The result is typed: failed, reactive or
+  one-shot. While a new goal is prepared, a running episode keeps running; a refused goal,
+  whatever the reason, leaves it running;
+- goals are kept in world coordinates and re-projected onto every new map; a goal that is off
+  or unsafe on the new map ends the episode with the reason;
+- each tick drives the pose (:mod:`.pose_source`) along the reference with pure pursuit: a
+  reactive law is rolled out ahead of the vehicle (``SteppedReference``) and re-anchored at
+  the measured pose when odometry shows the vehicle off the trail; the command then passes
+  the :class:`~.surge_limiter.SurgeLimiter`;
+- every stop (reached, stuck, error, refused restart) sends one zero twist.
+
+Reachability is checked against the 4-connected components of the safe cells, which are
+exactly the components of the 8-connected no-corner-cutting graph the grid planners search.
+"""
+from __future__ import annotations
+
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+from scipy import ndimage
+
+from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
+                            PrepareFailed, ReactivePrepared, State, TickOutput, Track)
+from .follower import FollowerConfig, PurePursuit, SteppedReference
+from .node_config import DriveOptions
+from .geometry import arc_lengths, segment_is_free
+from .planners.base import BasePlanner, check_endpoints, StepStatus
+from .pose_source import Pose, PoseSource
+from .surge_limiter import SurgeLimiter
+from .terrain import Terrain
+from .vehicle import VehicleConfig
+
+__all__ = ['EpisodeController', 'Episode', 'Reachability', 'prepare_episode', 'ErrorLog',
+           'follower_config', 'same_geometry', 'TRACK_SPACING']
+
+# Executed-track sampling (cells): chords of 0.5 cell on a 1-cell turn radius sag 0.03 cell,
+# and a 1300-cell track stays a few thousand poses in `plan`.
+TRACK_SPACING = 0.5
+
+Log = Callable[[str], None]
+
+
+class Reachability:
+    """Whether two points lie in one safe component (labels cached per terrain)."""
+
+    def __init__(self) -> None:
+        self._terrain: Terrain | None = None
+        self._labels: np.ndarray | None = None
+
+    def reason(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> str:
+        if self._terrain is not terrain:
+            self._labels, _ = ndimage.label(~terrain.unsafe)  # 4-connectivity (module doc)
+            self._terrain = terrain
+        lab = self._labels
+        assert lab is not None
+        rs, cs = terrain.nearest_cell(start)
+        rg, cg = terrain.nearest_cell(goal)
+        if lab[rg, cg] != lab[rs, cs]:
+            return ('goal is unreachable: no safe route connects it to the start (they lie in '
+                    'different safe regions of the map)')
+        return ''
+
+
+def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
+                    goal: np.ndarray, *, seed: int, reachability: Reachability) -> Prepared:
+    """The expensive part of starting an episode (run it off the control thread)."""
+    t0 = time.perf_counter()
+    reason = check_endpoints(terrain, start, goal) or reachability.reason(terrain, start, goal)
+    if reason:
+        return PrepareFailed(reason)
+    if planner.reactive:
+        stepper = planner.make_stepper()  # type: ignore[attr-defined]
+        ref = SteppedReference(stepper, max_steps=int(planner.config.max_steps))
+        ref.reset(terrain, start, goal, seed=seed)
+        return ReactivePrepared(ref, time.perf_counter() - t0)
+    res = planner.plan(terrain, start, goal, seed=seed)
+    if not res.success:
+        return PrepareFailed(f'{planner.name} found no path: {res.reason}', res.time_s)
+    return OneShotPrepared(res.path, res.time_s, dict(res.info))
+
+
+def follower_config(opts: DriveOptions, resolution: float) -> FollowerConfig:
+    """The pure-pursuit options in cells for the node options in metres."""
+    return FollowerConfig(
+        look_ahead=max(opts.look_ahead / resolution, 1.0),
+        max_surge=opts.vehicle.max_surge / resolution, max_yaw_rate=opts.vehicle.max_yaw_rate,
+        goal_tolerance=min(0.5 * opts.node.goal_tolerance / resolution, 0.5),
+        turn_in_place_angle=0.6,
+        slow_distance=max(2.0, 2.0 * opts.vehicle.max_surge / resolution))
+
+
+class ErrorLog:
+    """The last error (cleared on recovery) and how many there were."""
+
+    def __init__(self, warn: Log) -> None:
+        self._warn = warn
+        self.last = ''
+        self.count = 0
+
+    def report(self, msg: str) -> None:
+        self.last = msg
+        self.count += 1
+        self._warn(msg)
+
+    def clear(self) -> None:
+        self.last = ''
+
+
+@dataclass
+class Episode:
+    generation: int
+    goal_world: np.ndarray              # map frame, metres
+    goal: np.ndarray                    # cells of the terrain it was prepared on
+    start: np.ndarray                   # cells
+    why: str
+    reference: SteppedReference | None = None
+    path: np.ndarray | None = None      # one-shot plan, cells
+    follower: PurePursuit | None = None
+    plan_time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+    t_start: float = 0.0
+
+
+@dataclass
+class _Job:
+    generation: int
+    future: Future
+
+
+class EpisodeController:
+    """Goals, map changes and ticks in; commands and what to publish out (see module doc)."""
+
+    def __init__(self, options: DriveOptions, vehicle: VehicleConfig, *, warn: Log,
+                 info: Log, worker_name: str = 'episode') -> None:
+        self.options = options
+        self.pose_source = PoseSource(vehicle)
+        self.errors = ErrorLog(warn)
+        self._info = info
+        self.state = State.WAITING_FOR_MAP
+        self.terrain: Terrain | None = None
+        self.map_frame = 'map'
+        self.planner: BasePlanner | None = None
+        self.unavailable = ''
+        self.active: Episode | None = None
+        self.pending: Episode | None = None
+        self.track = Track(TRACK_SPACING)
+        self.limiter = SurgeLimiter()
+        self.goals_rejected = 0
+        self.unsafe_track_points = 0
+        self.warm_up = True
+        self._generation = 0
+        self._job: _Job | None = None
+        self._reach = Reachability()
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=worker_name)
+        self._last_cmd = (0.0, 0.0)
+        self._zero_sent = False
+
+    # ------------------------------------------------------------------ configuration
+    def set_planner(self, planner: BasePlanner | None, reason: str = '') -> TickOutput:
+        """A (re)built planner, or None with the reason it cannot run (state error)."""
+        self.planner = planner
+        self.unavailable = reason
+        if planner is None:
+            return self.fail(reason, State.ERROR)
+        if self.state is State.ERROR:
+            self.errors.clear()
+            self.state = State.WAITING_FOR_GOAL if self.terrain is not None \
+                else State.WAITING_FOR_MAP
+        return self.restart('planner parameters changed')
+
+    def set_terrain(self, terrain: Terrain, frame: str) -> TickOutput:
+        """Adopt a (valid) map; a running episode is re-planned on it."""
+        old = self.terrain
+        self.terrain = terrain
+        self.map_frame = frame
+        if self.planner is None:
+            return TickOutput(diagnostics=True)   # stays in state error: it cannot plan
+        current = self.pending or self.active
+        if old is not None and self.active is not None and not same_geometry(old, terrain):
+            self.active = None   # its cells mean other places on this grid
+            self.state = State.PLANNING
+        if current is not None:
+            return self.restart('new map', current).merge(TickOutput(diagnostics=True))
+        if self.state in (State.WAITING_FOR_MAP, State.ERROR):
+            self.state = State.WAITING_FOR_GOAL
+        return TickOutput(diagnostics=True)
+
+    def fail(self, msg: str, state: State | None = None) -> TickOutput:
+        """Report an error; entering ``error`` stops the vehicle (one zero twist)."""
+        self.errors.report(msg)
+        out = TickOutput(diagnostics=True)
+        if state is not None:
+            self.state = state
+        if state is State.ERROR:
+            self.active = self.pending = None
+            out = out.merge(self._stop())
+        return out
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, now: float, dt_wall: float, goal: GoalRequest | None) -> TickOutput:
+        if self.terrain is None:
+            if goal is not None:
+                return self._refuse_goal('no map has been received yet')
+            return TickOutput()
+        o = self.options
+        busy = self.active is not None or self.pending is not None
+        # a late tick is integrated over at most two periods (the limiter's horizon)
+        dt = min(dt_wall, 2.0 * o.period) * o.node.time_scale
+        self.pose_source.update(now, timeout=o.node.odom_timeout, start=o.node.start,
+                                command=self._last_cmd, dt=dt, driving=busy)
+        pose = self.pose_source.pose(now, o.node.odom_timeout)
+        out = TickOutput()
+        if goal is not None:
+            out = out.merge(self._take_goal(goal, pose))
+        out = out.merge(self._poll(pose))
+        if self.state is State.PLANNING:
+            return out.merge(self._command(0.0, 0.0))
+        if self.state is not State.RUNNING or self.active is None:
+            return out
+        blind = self.pose_source.blind_reason(now, o.node.odom_timeout)
+        if pose is None or blind:
+            why = blind or 'no pose: odometry is stale and no start is set'
+            return out.merge(self._end(State.STUCK, f'stuck: {why}'))
+        return out.merge(self._drive(self.active, pose))
+
+    def _command(self, surge: float, yaw_rate: float) -> TickOutput:
+        u, r = self.pose_source.model.clamp_command(surge, yaw_rate)
+        self._last_cmd = (u, r)
+        self._zero_sent = u == 0.0 and r == 0.0
+        return TickOutput(command=(u, r))
+
+    def _stop(self) -> TickOutput:
+        self._last_cmd = (0.0, 0.0)
+        if self._zero_sent:
+            return TickOutput()
+        return self._command(0.0, 0.0)
+
+    def _end(self, state: State, msg: str = '') -> TickOutput:
+        """The active episode ends in ``state`` (reached/stuck): one zero twist, final plan."""
+        self.state = state
+        if msg:
+            self.errors.report(msg)
+        return self._stop().merge(TickOutput(plan=True, diagnostics=True))
+
+    # ------------------------------------------------------------------ goals
+    def goal_reason(self, goal: GoalRequest, terrain: Terrain) -> tuple[np.ndarray | None, str]:
+        """The goal in cells, or why it is refused on this map."""
+        if goal.frame != self.map_frame:
+            return None, (f"goal frame '{goal.frame}' is not the map frame '{self.map_frame}' "
+                          '(no transform is applied)')
+        wx, wy = goal.x, goal.y
+        if not (math.isfinite(wx) and math.isfinite(wy)):
+            return None, f'goal pose position is not finite: ({wx}, {wy})'
+        g = terrain.to_grid(np.array([wx, wy]))
+        if not terrain.in_bounds(g):
+            h, w = terrain.shape
+            o, r = terrain.origin, terrain.resolution
+            return None, (f'goal ({wx:.2f}, {wy:.2f}) m is outside the map '
+                          f'[{o[0]:.2f}, {o[0] + (w - 1) * r:.2f}] x '
+                          f'[{o[1]:.2f}, {o[1] + (h - 1) * r:.2f}] m')
+        if not terrain.is_safe_point(g):
+            row, col = terrain.nearest_cell(g)
+            return None, (f'goal ({wx:.2f}, {wy:.2f}) m is in unsafe terrain (cell {row}, '
+                          f'{col}: elevation {terrain.elevation[row, col]:.2f} > tau '
+                          f'{terrain.tau:.2f})')
+        return g, ''
+
+    def _refuse_goal(self, reason: str) -> TickOutput:
+        self.goals_rejected += 1
+        self.errors.report(f'goal rejected: {reason}')
+        if self.terrain is not None and self.planner is not None and (
+                self.state in (State.REACHED, State.STUCK, State.ERROR)
+                or (self.active is None and self.pending is None)):
+            self.state = State.WAITING_FOR_GOAL
+        return TickOutput(diagnostics=True)   # tell now, not at the next 1 Hz report
+
+    def _take_goal(self, req: GoalRequest, pose: Pose | None) -> TickOutput:
+        assert self.terrain is not None
+        if self.planner is None:
+            return self._refuse_goal(f'the planner is not available: {self.unavailable}')
+        goal, reason = self.goal_reason(req, self.terrain)
+        if not reason and pose is None:
+            reason = 'no start: neither fresh odometry nor parameter start [x, y] is set'
+        if reason:
+            return self._refuse_goal(reason)
+        assert goal is not None and pose is not None
+        self._begin(np.array([req.x, req.y]), goal, self.terrain.to_grid(pose.position),
+                    'new goal')
+        return TickOutput()
+
+    def _begin(self, goal_world: np.ndarray, goal: np.ndarray, start: np.ndarray,
+               why: str) -> None:
+        self._generation += 1
+        self.pending = Episode(self._generation, goal_world.copy(), goal.copy(), start.copy(),
+                               why, t_start=time.monotonic())
+        if self.active is None:
+            self.state = State.PLANNING
+            self._zero_sent = False
+        self._info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
+                   f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
+        self._submit()
+
+    def restart(self, why: str, ep: Episode | None = None) -> TickOutput:
+        """Re-plan the current goal (re-projected from world metres) from the current pose."""
+        ep = ep or self.pending or self.active
+        if ep is None or self.terrain is None or self.planner is None:
+            return TickOutput()
+        pose = self.pose_source.pose(time.monotonic(), self.options.node.odom_timeout)
+        if pose is None:
+            self.active = self.pending = None
+            return self.fail(f'{why}: no start (neither fresh odometry nor parameter start)',
+                             State.WAITING_FOR_GOAL).merge(self._stop())
+        req = GoalRequest(self.map_frame, float(ep.goal_world[0]), float(ep.goal_world[1]))
+        goal, reason = self.goal_reason(req, self.terrain)
+        if reason:
+            self.active = self.pending = None
+            return self.fail(f'{why}: the current goal is refused on it: {reason}',
+                             State.WAITING_FOR_GOAL).merge(self._stop())
+        assert goal is not None
+        self._begin(ep.goal_world, goal, self.terrain.to_grid(pose.position), why)
+        return TickOutput()
+
+    # ------------------------------------------------------------------ preparation
+    def _submit(self) -> None:
+        """Prepare the pending episode unless the worker is still busy with an older one (the
+        next tick submits it then: at most one job in flight, so a flood of goals cannot queue
+        up work)."""
+        ep = self.pending
+        if ep is None or self.terrain is None or self.planner is None:
+            return
+        if self._job is not None and not self._job.future.done():
+            return
+        fut = self._worker.submit(self._prepare, self.terrain, self.planner, ep.start, ep.goal,
+                                  self.options.node.seed)
+        self._job = _Job(ep.generation, fut)
+
+    def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
+                 goal: np.ndarray, seed: int) -> Prepared:
+        if self.warm_up:
+            self.warm_up = False
+            try:  # compile the planner's kernels here, not in the first control ticks
+                planner.plan(Terrain(np.zeros((16, 16))), (2.0, 2.0), (13.0, 13.0), seed=0)
+            except Exception:  # noqa: BLE001 — warm-up is best effort
+                pass
+        return prepare_episode(terrain, planner, start, goal, seed=seed,
+                               reachability=self._reach)
+
+    def _poll(self, pose: Pose | None) -> TickOutput:
+        ep, job = self.pending, self._job
+        if ep is None:
+            return TickOutput()
+        if job is None or (job.future.done() and job.generation != ep.generation):
+            self._job = None
+            self._submit()   # a newer goal or map superseded it
+            return TickOutput()
+        if not job.future.done():
+            return TickOutput()
+        self._job = None
+        try:
+            result = job.future.result()
+        except Exception as e:  # noqa: BLE001 — a planner bug is reported, the node lives
+            self.goals_rejected += 1
+            return self.fail(f'planning failed: {type(e).__name__}: {e}', State.ERROR)
+        return self._adopt(ep, result, pose)
+
+    def _adopt(self, ep: Episode, result: Prepared, pose: Pose | None) -> TickOutput:
+        assert self.terrain is not None
+        self.pending = None
+        if isinstance(result, PrepareFailed):
+            self.goals_rejected += 1
+            out = TickOutput(diagnostics=True)
+            self.errors.report(f'goal rejected: {result.reason}')
+            if self.active is None or ep.why != 'new goal':
+                # nothing runs, or the running plan is invalid (new map / planner): stop
+                self.active = None
+                self.state = State.WAITING_FOR_GOAL
+                out = out.merge(self._stop())
+            return out
+        f = PurePursuit(follower_config(self.options, self.terrain.resolution))
+        ep.follower = f
+        ep.plan_time_s = float(result.time_s)
+        if isinstance(result, ReactivePrepared):
+            ep.reference = result.reference
+            f.set_path(ep.reference.points)
+        else:
+            path = np.asarray(result.path, dtype=np.float64)
+            ep.info = dict(result.info)
+            here = self.terrain.to_grid(pose.position) if pose is not None else None
+            if here is not None and np.hypot(*(path[0] - here)) > 1e-6:
+                path = np.vstack([here, path])
+            ep.path = path
+            f.set_path(path)
+        self.track.clear()
+        self.track.add(ep.start, force=True)
+        self.active = ep
+        self.state = State.RUNNING
+        self.errors.clear()
+        return TickOutput(plan=True)
+
+    # ------------------------------------------------------------------ driving
+    def _advance_reference(self, ep: Episode, here: np.ndarray, source: str) -> None:
+        f, ref = ep.follower, ep.reference
+        assert f is not None and ref is not None and self.terrain is not None
+        o = self.options
+        if source == 'odom' and f.length > 0:
+            off = np.hypot(*(f.point_at(f.progress) - here)) * self.terrain.resolution
+            if off > o.node.reanchor_distance:
+                f.set_path(ref.reanchor(here))
+        new = ref.advance(progress=f.progress, trail_length=f.length,
+                          lead=o.lead / self.terrain.resolution, max_steps=o.node.steps_per_tick,
+                          time_budget=o.node.step_budget_ms * 1e-3)
+        if new:
+            f.extend(new)
+
+    def _drive(self, ep: Episode, pose: Pose) -> TickOutput:
+        terrain = self.terrain
+        assert terrain is not None and ep.follower is not None
+        res = terrain.resolution
+        here = terrain.to_grid(pose.position)
+        f, ref = ep.follower, ep.reference
+        if ref is not None:
+            self._advance_reference(ep, here, pose.source)
+        self.track.add(here)
+        if not terrain.is_safe_point(here):
+            self.unsafe_track_points += 1
+        dist_goal = float(np.hypot(*(ep.goal - here))) * res
+        if dist_goal <= self.options.node.goal_tolerance:
+            self.track.add(here, force=True)
+            self.errors.clear()
+            self._info(f'goal reached: {dist_goal:.2f} m from it, '
+                       f'{time.monotonic() - ep.t_start:.1f} s')
+            return self._end(State.REACHED)
+        blocked = terrain.unsafe_u8
+
+        def line_free(a: np.ndarray, b: np.ndarray) -> bool:
+            return bool(segment_is_free(blocked, a[0], a[1], b[0], b[1]))
+
+        cmd = f.command(here, pose.yaw, line_free=line_free)
+        if cmd.done and (ref is None or ref.done):
+            # the reference ended short of the goal: the law got stuck or ran out of steps
+            why = 'the reactive law is stuck' if ref is not None and \
+                ref.status is StepStatus.STUCK else 'the reference ends short of the goal'
+            return self._end(State.STUCK, f'stuck: {why} ({dist_goal:.2f} m from the goal)')
+        # follower units are cells; cmd_vel is metres
+        horizon = 2.0 * self.options.period * self.options.node.time_scale
+        u, r = self.limiter.limit(terrain, self.pose_source.model, cmd.surge * res,
+                                  cmd.yaw_rate, here, horizon=horizon)
+        return self._command(u, r)
+
+    # ------------------------------------------------------------------ outputs
+    def planned_points(self) -> np.ndarray:
+        """Executed track followed by the rest of the reference (cells)."""
+        ep = self.active
+        track = self.track.points
+        if ep is None or ep.follower is None or self.state in (State.REACHED, State.STUCK):
+            return track
+        ref = ep.follower.path
+        if len(ref) == 0:
+            return track
+        rest = ref[int(np.searchsorted(arc_lengths(ref), ep.follower.progress, side='right')):]
+        return np.vstack([track, rest]) if len(rest) else track
+
+    def shutdown(self) -> None:
+        self._worker.shutdown(wait=False, cancel_futures=True)
+
+
+def same_geometry(a: Terrain, b: Terrain) -> bool:
+    return a.shape == b.shape and a.resolution == b.resolution and \
+        tuple(a.origin) == tuple(b.origin)
+

@@ -1,0 +1,187 @@
+"""The episode controller without ROS: goals, map changes, odometry faults and stops, driven
+tick by tick the way the node's timer drives it."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from auv_planner_ros.core.episode import EpisodeController
+from auv_planner_ros.core.episode_types import GoalRequest, State
+from auv_planner_ros.core.errors import OdometryError
+from auv_planner_ros.core.node_config import DriveOptions, node_param_specs
+from auv_planner_ros.core.planners import make_planner
+from auv_planner_ros.core.pose_source import validate_odometry
+from auv_planner_ros.core.terrain import Terrain
+from auv_planner_ros.core.vehicle import VehicleConfig
+
+RATE = 20.0
+
+
+def ridge(resolution: float = 1.0, origin=(0.0, 0.0)) -> Terrain:
+    z = np.full((40, 40), 0.2)
+    z[18:22, 0:26] = 0.95
+    return Terrain(z, tau=0.6, resolution=resolution, origin=origin)
+
+
+def walled() -> Terrain:
+    z = np.full((40, 40), 0.2)
+    z[20:40, 18:21] = 0.95
+    z[18:21, 18:40] = 0.95           # (30, 30) is walled in
+    return Terrain(z, tau=0.6)
+
+
+def options(**kw) -> DriveOptions:
+    values = {s.name: s.default for s in node_param_specs()}
+    values.update({'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0, 'max_surge': 2.0,
+                   **kw})
+    return DriveOptions.from_values(values)
+
+
+class Rig:
+    """A controller plus the commands it sent."""
+
+    def __init__(self, planner: str = 'astar', **kw) -> None:
+        self.warnings: list[str] = []
+        self.ctrl = EpisodeController(options(**kw), VehicleConfig(max_surge=2.0),
+                                      warn=self.warnings.append, info=lambda m: None)
+        self.ctrl.warm_up = False
+        self.ctrl.set_planner(make_planner(planner))
+        self.cmds: list[tuple[float, float]] = []
+
+    def tick(self, goal: GoalRequest | None = None) -> None:
+        out = self.ctrl.tick(time.monotonic(), 1.0 / RATE, goal)
+        if out.command is not None:
+            self.cmds.append(out.command)
+
+    def run_until(self, pred, timeout: float = 30.0) -> bool:
+        # wall-clock bound: a cold numba cache compiles kernels on the worker for seconds
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.tick()
+            time.sleep(0.0005)
+        return pred()
+
+    def goal(self, x: float, y: float) -> None:
+        self.tick(GoalRequest('map', x, y))
+
+    def close(self) -> None:
+        self.ctrl.shutdown()
+
+
+@pytest.fixture
+def rig():
+    r = Rig()
+    r.ctrl.set_terrain(ridge(), 'map')
+    yield r
+    r.close()
+
+
+def running(r: Rig) -> bool:
+    return r.ctrl.state is State.RUNNING
+
+
+def test_goal_is_reached_with_one_zero_twist_at_the_end(rig):
+    rig.goal(35.0, 35.0)
+    assert rig.ctrl.state is State.PLANNING
+    assert rig.run_until(lambda: rig.ctrl.state is State.REACHED), rig.ctrl.errors.last
+    assert rig.cmds[-1] == (0.0, 0.0) and rig.cmds[-2] != (0.0, 0.0)
+    n = len(rig.cmds)
+    for _ in range(10):
+        rig.tick()
+    assert len(rig.cmds) == n        # silence after the stop
+    track = rig.ctrl.track.points
+    assert np.hypot(*(track[-1] - (35, 35))) <= 2.0
+
+
+@pytest.mark.parametrize('goal, words', [((5.0, 20.0), 'unsafe terrain'),
+                                         ((80.0, 5.0), 'outside the map')])
+def test_a_refused_goal_leaves_the_running_episode_running(rig, goal, words):
+    rig.goal(35.0, 35.0)
+    assert rig.run_until(lambda: running(rig))
+    gen = rig.ctrl.active.generation
+    rig.goal(*goal)
+    assert words in rig.ctrl.errors.last and rig.ctrl.goals_rejected == 1
+    assert running(rig) and rig.ctrl.active.generation == gen
+    assert rig.run_until(lambda: rig.ctrl.state is State.REACHED)
+
+
+def test_an_unreachable_goal_leaves_the_running_episode_running():
+    r = Rig()
+    try:
+        r.ctrl.set_terrain(walled(), 'map')
+        r.goal(35.0, 5.0)
+        assert r.run_until(lambda: running(r))
+        r.goal(30.0, 30.0)               # refused by the worker, after a few ticks
+        assert r.run_until(lambda: r.ctrl.goals_rejected == 1)
+        assert 'unreachable' in r.ctrl.errors.last
+        assert running(r) and r.cmds[-1] != (0.0, 0.0)
+        assert r.run_until(lambda: r.ctrl.state is State.REACHED)
+        assert np.hypot(*(r.ctrl.track.points[-1] - (35, 5))) <= 2.0
+    finally:
+        r.close()
+
+
+def test_a_goal_before_any_map_is_refused():
+    r = Rig()
+    try:
+        r.goal(10.0, 10.0)
+        assert r.ctrl.state is State.WAITING_FOR_MAP
+        assert 'no map' in r.ctrl.errors.last and r.ctrl.goals_rejected == 1
+        r.ctrl.set_terrain(ridge(), 'map')
+        for _ in range(20):
+            r.tick()
+        assert r.ctrl.state is State.WAITING_FOR_GOAL   # nothing was queued
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize('resolution, origin', [(0.5, (0.0, 0.0)), (1.0, (-20.0, -20.0))])
+def test_the_goal_keeps_its_world_position_on_a_new_map(rig, resolution, origin):
+    rig.goal(15.0, 10.0)
+    assert rig.run_until(lambda: running(rig))
+    rig.ctrl.set_terrain(ridge(resolution, origin), 'map')
+    pend = rig.ctrl.pending
+    assert pend is not None and tuple(pend.goal_world) == (15.0, 10.0), rig.ctrl.errors.last
+    assert np.allclose(ridge(resolution, origin).to_world(pend.goal), (15.0, 10.0))
+    assert rig.run_until(lambda: rig.ctrl.state is State.REACHED), rig.ctrl.errors.last
+    here = rig.ctrl.pose_source.model.state
+    assert np.hypot(here.x - 15.0, here.y - 10.0) <= 2.0
+
+
+def test_a_goal_off_the_new_map_ends_the_episode_with_the_reason(rig):
+    rig.goal(35.0, 35.0)
+    assert rig.run_until(lambda: running(rig))
+    out = rig.ctrl.set_terrain(ridge(0.5), 'map')    # 20 m x 20 m: the goal is off it
+    assert rig.ctrl.state is State.WAITING_FOR_GOAL and rig.ctrl.active is None
+    assert 'outside the map' in rig.ctrl.errors.last
+    assert out.command == (0.0, 0.0)
+
+
+def test_rejected_odometry_stops_the_vehicle_and_the_next_goal_succeeds(rig):
+    src = rig.ctrl.pose_source
+    rig.goal(35.0, 35.0)
+    assert rig.run_until(lambda: running(rig) and len(rig.cmds) > 10)
+    with pytest.raises(OdometryError) as e:
+        validate_odometry((float('nan'), 1.0), (0, 0, 0, 1), (0.0, 0.0))
+    src.reject(time.monotonic(), str(e.value))
+    before = src.model.state
+    rig.tick()
+    assert rig.ctrl.state is State.STUCK and rig.cmds[-1] == (0.0, 0.0)
+    assert 'odometry rejected' in rig.ctrl.errors.last
+    assert np.isfinite(before.x) and np.isfinite(src.model.state.x)
+    time.sleep(0.6)                      # the rejection ages out (odom_timeout 0.5 s)
+    rig.goal(35.0, 35.0)
+    assert rig.run_until(lambda: rig.ctrl.state is State.REACHED), rig.ctrl.errors.last
+    assert rig.ctrl.errors.last == ''    # recovered: no stale error
+
+
+def test_error_sends_one_zero_twist(rig):
+    rig.goal(35.0, 35.0)
+    assert rig.run_until(lambda: running(rig) and rig.cmds[-1] != (0.0, 0.0))
+    out = rig.ctrl.fail('planner broke', State.ERROR)
+    assert out.command == (0.0, 0.0)
+    assert rig.ctrl.fail('again', State.ERROR).command is None   # once
