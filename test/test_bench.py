@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -13,8 +14,11 @@ from auv_planner_ros.core import bench
 from auv_planner_ros.core.bench import BenchRow, run_benchmark
 from auv_planner_ros.core.errors import PlannerNotAvailable
 from auv_planner_ros.core.planners import available_planners, DISPLAY_NAMES
-from auv_planner_ros.core.report import (load_results, paper_bound_flags, paper_results,
-                                         render_report, TABLE2_PLANNERS, write_results)
+from auv_planner_ros.core.paper import paper_bound_flags, paper_results
+from auv_planner_ros.core.jsonsafe import json_safe
+from auv_planner_ros.core.report import (headline_sections, render_report, report_context,
+                                         SECTIONS, TABLE2_PLANNERS)
+from auv_planner_ros.core.results_io import load_results, write_results
 from auv_planner_ros.core.scenarios import SCENARIOS
 from auv_planner_ros.core.terrain import Terrain
 
@@ -56,7 +60,7 @@ def test_tiny_run_rows_and_metrics(tiny):
         if r.success:
             assert r.length >= r.euclid - 2.0
     assert set(res.warmup) == set(names)
-    ref = res.references['diagonal']
+    ref = res.bounds['diagonal']
     if 'astar' in available_planners():
         assert ref.euclid <= ref.octile
         for r in res.rows_for('astar'):
@@ -132,8 +136,8 @@ def test_results_files_round_trip(tiny, tmp_path):
     assert back.scenarios == res.scenarios
     assert back.warmup == pytest.approx(res.warmup)
     assert back.missing == res.missing
-    for k, ref in res.references.items():
-        b = back.references[k]
+    for k, ref in res.bounds.items():
+        b = back.bounds[k]
         assert b.euclid == ref.euclid
         assert (math.isnan(ref.octile) and math.isnan(b.octile)) or b.octile == ref.octile
     assert set(back.paths) == set(res.paths)
@@ -143,6 +147,24 @@ def test_results_files_round_trip(tiny, tmp_path):
         csv_rows = [BenchRow.from_dict(d) for d in csv.DictReader(fh)]
     assert all(_same(a, b) for a, b in zip(res.rows, csv_rows))
     assert render_report(back) == render_report(res)
+
+
+def test_json_safe_writes_standard_json_for_every_results_file():
+    doc = {'nan': math.nan, 'inf': -math.inf, 'np': np.float32(1.5), 'pose': np.arange(3.0),
+           'path': np.zeros((40, 2)), 'tuple': (1, np.int64(2)), 7: object}
+    safe = json_safe(doc)
+    text = json.dumps(safe, allow_nan=False)       # raises on any NaN / inf left
+    assert json.loads(text) == {'nan': None, 'inf': None, 'np': 1.5, 'pose': [0.0, 1.0, 2.0],
+                                'path': 'array[40, 2]', 'tuple': [1, 2], '7': str(object)}
+
+
+def test_report_sections_render_the_report_in_order(tiny):
+    _, res = tiny
+    ctx = report_context(res)
+    assert render_report(res) == '\n'.join(line for s in SECTIONS for line in s(ctx))
+    head = headline_sections(ctx)
+    assert head[0] == '## Table 1: average over the scenarios'
+    assert not any(line.startswith('## Table 2') for line in head)
 
 
 def test_missing_planner_is_reported_not_fatal(monkeypatch):

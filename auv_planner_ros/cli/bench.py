@@ -91,7 +91,8 @@ def _command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.bench import build_terrain, run_benchmark
-    from ..core.report import render_report, write_report, write_results
+    from ..core.report import headline_sections, report_context, write_report
+    from ..core.results_io import write_results
 
     if args.seeds < 1:
         raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
@@ -123,31 +124,10 @@ def run(args: argparse.Namespace) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
-    text = render_report(results, figures=[])
-    _print_headline(text, results)
+    sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
     print(f'\nwrote {args.out}/ (results.csv, results.json, paths.npz, report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
     return 0
 
-
-def _print_headline(text: str, results) -> None:
-    """Table 1 (and the C++ comparison when run) from the report, on stdout."""
-    lines = text.splitlines()
-
-    def section(title: str) -> list[str]:
-        try:
-            i = lines.index(title)
-        except ValueError:
-            return []
-        j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith('## ')),
-                 len(lines))
-        return lines[i:j]
-
-    out = section('## Table 1: average over the scenarios')
-    if results.cpp_reference:
-        out += section('## Against the C++ yardstick')
-    if results.missing:
-        out += section('## Missing planners')
-    sys.stdout.write('\n'.join(out).rstrip() + '\n')

@@ -27,7 +27,8 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.figures import write_figures
-    from ..core.report import load_results, load_terrain_of, write_report
+    from ..core.report import write_report
+    from ..core.results_io import load_results, load_terrain_of
 
     results = load_results(args.results)
     terrain = load_terrain_of(args.results, results)

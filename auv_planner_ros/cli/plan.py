@@ -53,25 +53,6 @@ def resolve_endpoints(terrain, args: argparse.Namespace) -> tuple[str, tuple, tu
     return 'custom', start, goal
 
 
-def _json_safe(value: Any) -> Any:
-    """Info dicts may hold numpy scalars/arrays; keep what JSON can say, summarise the rest."""
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist() if value.size <= 16 else f'array{list(value.shape)}'
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ('inf' if value > 0 else '-inf')
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    return str(value)
-
-
 def register(subparsers) -> None:
     from ..core.planners import PLANNERS
     from ..core.scenarios import SCENARIOS
@@ -119,6 +100,8 @@ _ROWS = (('success', 'success', '{}'), ('length', 'length (cells)', '{:.2f}'),
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..core.geometry import path_length
+    from ..core.jsonsafe import json_safe
     from ..core.maps import load_terrain
     from ..core.metrics import evaluate_path
     from ..core.planners import DISPLAY_NAMES, make_planner
@@ -131,8 +114,7 @@ def run(args: argparse.Namespace) -> int:
     reference = None
     if args.reference:
         ref = make_planner('astar').plan(terrain, start, goal, seed=args.seed)
-        reference = float(np.sum(np.hypot(*np.diff(ref.path, axis=0).T))) if ref.success \
-            else None
+        reference = path_length(ref.path) if ref.success else None
     metrics = evaluate_path(terrain, result.path, goal, args.goal_tolerance, start=start,
                             reference_length=reference)
     if args.save_path is not None:
@@ -154,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         }
         if args.out is not None:
             doc['png'] = str(args.out)
-        print(json.dumps(_json_safe(doc), indent=2))
+        print(json.dumps(json_safe(doc), indent=2))
     else:
         name = DISPLAY_NAMES.get(args.planner, args.planner)
         print(f'{name} on {terrain.name or args.terrain} {terrain.width}x{terrain.height}, '

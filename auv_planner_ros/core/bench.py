@@ -53,21 +53,23 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import PlannerNotAvailable
+from .geometry import path_length
+from .jsonsafe import json_safe
 from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
-__all__ = ['BenchRow', 'ReferenceLengths', 'BenchResults', 'run_benchmark', 'build_terrain',
-           'place_scenarios', 'reference_lengths', 'resolve_planners', 'resolve_scenarios',
+__all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_terrain',
+           'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'DEFAULT_TERRAIN', 'GOAL_TOLERANCE']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
-# Options of the grid planners that would change their cost model; the references turn them
+# Options of the grid planners that would change their cost model; the bounds turn them
 # off so that "octile optimum" means exactly the DESIGN.md graph.
-_REFERENCE_OFF = {'risk_weight': 0.0, 'clearance': 0}
+_BOUNDS_OFF = {'risk_weight': 0.0, 'clearance': 0}
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class BenchRow:
 
 
 @dataclass(frozen=True)
-class ReferenceLengths:
+class LengthBounds:
     """The bounds a scenario's path lengths are judged against (cells)."""
     scenario: str
     euclid: float      # straight line: no successful path is shorter (minus the tolerance)
@@ -131,7 +133,7 @@ class BenchResults:
     """Everything a benchmark run produced; ``report`` writes and reads it."""
     rows: list[BenchRow]
     scenarios: list[Scenario]
-    references: dict[str, ReferenceLengths]
+    bounds: dict[str, LengthBounds]
     warmup: dict[str, float]
     missing: dict[str, str]
     meta: dict[str, Any]
@@ -239,15 +241,9 @@ def _init_worker(terrain: Terrain | str) -> None:
 
 def _scalar_info(info: dict[str, Any]) -> str:
     """The JSON-safe scalar entries of a PlanResult.info (arrays and objects are dropped)."""
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        if isinstance(v, np.generic):
-            v = v.item()
-        if isinstance(v, (bool, int, str)) or v is None:
-            out[str(k)] = v
-        elif isinstance(v, float):
-            out[str(k)] = v if math.isfinite(v) else str(v)
-    return json.dumps(out, sort_keys=True)
+    scalars = {k: v for k, v in info.items()
+               if v is None or isinstance(v, (bool, int, float, str, np.generic))}
+    return json.dumps(json_safe(scalars), sort_keys=True)
 
 
 @dataclass
@@ -309,9 +305,9 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolera
     return out
 
 
-# --------------------------------------------------------------------------- references
-def reference_lengths(terrain: Terrain,
-                      scenarios: Sequence[Scenario]) -> dict[str, ReferenceLengths]:
+# --------------------------------------------------------------------------- length bounds
+def length_bounds(terrain: Terrain,
+                  scenarios: Sequence[Scenario]) -> dict[str, LengthBounds]:
     """Per scenario: the straight line, A*'s octile optimum and Theta*'s any-angle length."""
     planners: dict[str, Any] = {}
     notes: dict[str, str] = {}
@@ -319,10 +315,10 @@ def reference_lengths(terrain: Terrain,
         try:
             cls = planner_class(name)
             specs = {s.name for s in cls.param_specs()}
-            planners[name] = cls(**{k: v for k, v in _REFERENCE_OFF.items() if k in specs})
-        except Exception as e:  # noqa: BLE001 - a missing reference leaves NaN, says why
+            planners[name] = cls(**{k: v for k, v in _BOUNDS_OFF.items() if k in specs})
+        except Exception as e:  # noqa: BLE001 - a missing planner leaves NaN, says why
             notes[name] = f'{name} unavailable: {e}'
-    out: dict[str, ReferenceLengths] = {}
+    out: dict[str, LengthBounds] = {}
     for sc in scenarios:
         lengths = {}
         why = list(notes.values())
@@ -331,15 +327,15 @@ def reference_lengths(terrain: Terrain,
             if name in planners:
                 res = planners[name].plan(terrain, sc.start, sc.goal, seed=0)
                 if res.success:
-                    lengths[name] = float(np.sum(np.hypot(*np.diff(res.path, axis=0).T)))
+                    lengths[name] = path_length(res.path)
                 else:
                     why.append(f'{name}: {res.reason}')
-        out[sc.name] = ReferenceLengths(sc.name, sc.euclid, lengths['astar'],
-                                        lengths['theta_star'], '; '.join(why))
+        out[sc.name] = LengthBounds(sc.name, sc.euclid, lengths['astar'],
+                                    lengths['theta_star'], '; '.join(why))
     return out
 
 
-def _with_optimality(row: BenchRow, ref: ReferenceLengths | None) -> BenchRow:
+def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     if ref is None or not math.isfinite(row.length) or row.n_points == 0:
         return row
 
@@ -498,7 +494,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
     rows = [r for r in rows if r.planner not in missing]
     paths = {k: v for k, v in paths.items() if k.split('/')[0] not in missing}
 
-    refs = reference_lengths(local, placed)
+    refs = length_bounds(local, placed)
     order = {p: i for i, p in enumerate(PLANNERS)}
     sorder = {s: i for i, s in enumerate(scen_names)}
     rows = sorted((_with_optimality(r, refs.get(r.scenario)) for r in rows),
@@ -527,7 +523,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         'command': command,
         'machine': machine_info(),
     }
-    return BenchResults(rows=rows, scenarios=placed, references=refs, warmup=warmup,
+    return BenchResults(rows=rows, scenarios=placed, bounds=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,
                         paths=paths, cpp_reference=cpp, terrain=local)
 

@@ -24,8 +24,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .bench import BenchResults, path_key  # noqa: E402
+from .paper import paper_results  # noqa: E402
 from .planners import DISPLAY_NAMES, PLANNERS  # noqa: E402
-from .report import paper_results, table1_rows  # noqa: E402
+from .report import table1_rows  # noqa: E402
 from .terrain import Terrain  # noqa: E402
 
 __all__ = ['write_figures', 'fig1', 'paths_figure', 'bars_figure', 'FIG1_PLANNERS']

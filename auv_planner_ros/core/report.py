@@ -1,109 +1,39 @@
-"""Benchmark results on disk and the Markdown report comparing them with the seed paper.
+"""The Markdown report comparing benchmark results with the seed paper.
 
-Files written into a results directory (and read back by :func:`load_results`):
-
-- ``results.csv``: one row per planner x scenario x seed, every :class:`BenchRow` field;
-- ``results.json``: the same rows plus the run's metadata, the placed scenarios, reference
-  lengths, warm-up times, missing planners and the C++ yardstick timings (NaN stored as null);
-- ``paths.npz``: every run's path (key ``planner__scenario__seed``), for re-rendering figures;
-- ``terrain.npz``: the elevation grid, only when the run used an in-memory terrain that no
-  spec string can rebuild;
-- ``report.md``: Tables 1 and 2 in the paper's layout, each cell ``ours / paper``.
+``report.md`` (and ``docs/benchmarks.md``) holds Tables 1 and 2 in the paper's layout, each cell
+``ours / paper``. It is built from sections, one function each (:data:`SECTIONS`, in order),
+that render from one :class:`ReportContext`; the CLI prints some of them directly
+(:func:`headline_sections`). The files of a results directory are :mod:`core.results_io`.
 
 Aggregation rules (stated in the report): per (planner, scenario) cell, length, smoothness,
 turning and optimality average the *successful* runs (a path that stops short is not
 comparable in shape or length; the success rate stands beside it), collision rate averages
 all runs, time is the median of all runs, minimum clearance is the worst over all runs.
-Table 1 averages the cells over the scenarios run (the paper: over its five scenarios).
-
-The paper's values come from the shipped copy of its tables (``data/paper_results.json``). A
-published length below the Euclidean lower bound of its scenario(s) is flagged: the paper
-reports every planner reaching its goal, and no path that reaches a goal is shorter than the
-straight line to it.
+Table 1 averages the cells over the scenarios run (the paper: over its five scenarios). The
+paper's values and the flags on those below their bound are :mod:`core.paper`.
 """
 from __future__ import annotations
 
-import csv
-from dataclasses import asdict, dataclass, fields
-import json
+from dataclasses import dataclass
 import math
 from pathlib import Path
 import statistics
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
-import numpy as np
-
-from .bench import BenchResults, BenchRow, ReferenceLengths
+from .bench import BenchResults, BenchRow, LengthBounds
+from .paper import (BOUND_TOLERANCE, BoundFlag, paper_bound_flags, paper_results, paper_table1,
+                    paper_table2)
 from .planners import DISPLAY_NAMES, PLANNERS
-from .scenarios import Scenario, SCENARIOS
-from .terrain import Terrain
+from .scenarios import SCENARIOS
 
-__all__ = ['CellStats', 'summarize', 'table1_rows', 'paper_results', 'paper_bound_flags',
-           'write_results', 'load_results', 'load_terrain_of', 'render_report', 'write_report',
-           'TABLE2_PLANNERS', 'BOUND_TOLERANCE']
+__all__ = ['CellStats', 'summarize', 'table1_rows',
+           'ReportContext', 'report_context', 'render_report', 'write_report', 'SECTIONS',
+           'headline_sections', 'intro_section', 'table1_section', 'table2_section',
+           'per_scenario_section', 'bounds_section', 'missing_section', 'failed_section',
+           'cpp_section', 'figures_section', 'method_section', 'TABLE2_PLANNERS']
 
 # the five rows of the paper's Table 2
 TABLE2_PLANNERS = ('st_transformer', 'hybrid_apf_st', 'apf', 'theta_star_apf', 'theta_star')
-# The paper prints lengths to 2 decimals; a value within this of the bound is rounding, not a
-# violation (its straight-line rows equal the bound to the last digit).
-BOUND_TOLERANCE = 0.01
-_PAPER_FILE = Path(__file__).resolve().parents[1] / 'data' / 'paper_results.json'
-
-
-# --------------------------------------------------------------------------- paper values
-def paper_results(path: Path | None = None) -> dict[str, Any]:
-    """The paper's Tables 1 and 2 (the copy shipped in ``auv_planner_ros/data``)."""
-    return json.loads((path or _PAPER_FILE).read_text())
-
-
-def _paper_table2(paper: dict[str, Any], planner: str, scenario: str, key: str) -> float:
-    t2 = paper.get('table2_per_scenario', {})
-    try:
-        return float(t2[planner][key][t2['scenarios'].index(scenario)])
-    except (KeyError, ValueError, IndexError):
-        return math.nan
-
-
-def _paper_table1(paper: dict[str, Any], planner: str, key: str) -> float:
-    try:
-        return float(paper['table1_average_over_5_scenarios'][planner][key])
-    except KeyError:
-        return math.nan
-
-
-@dataclass(frozen=True)
-class BoundFlag:
-    """A published length shorter than the straight line its scenario(s) allow."""
-    table: str        # 'Table 1' or 'Table 2'
-    planner: str
-    scenario: str     # a scenario name, or 'average' for Table 1
-    length: float
-    bound: float
-
-    @property
-    def deficit(self) -> float:
-        return self.bound - self.length
-
-
-def paper_bound_flags(paper: dict[str, Any] | None = None) -> list[BoundFlag]:
-    """Every published length below its Euclidean lower bound (beyond rounding).
-
-    Table 2 values are checked against their scenario's straight line; Table 1's averages
-    against the average straight line of the five scenarios.
-    """
-    paper = paper or paper_results()
-    flags: list[BoundFlag] = []
-    avg_bound = statistics.fmean(s.euclid for s in SCENARIOS.values())
-    for p in PLANNERS:
-        v = _paper_table1(paper, p, 'length')
-        if math.isfinite(v) and v < avg_bound - BOUND_TOLERANCE:
-            flags.append(BoundFlag('Table 1', p, 'average', v, avg_bound))
-    for p in PLANNERS:
-        for s, sc in SCENARIOS.items():
-            v = _paper_table2(paper, p, s, 'length')
-            if math.isfinite(v) and v < sc.euclid - BOUND_TOLERANCE:
-                flags.append(BoundFlag('Table 2', p, s, v, sc.euclid))
-    return flags
 
 
 # --------------------------------------------------------------------------- aggregation
@@ -236,25 +166,59 @@ def _name(p: str) -> str:
 
 
 # --------------------------------------------------------------------------- the report
+@dataclass(frozen=True)
+class ReportContext:
+    """What every section reads: the results, the paper's values and the cell statistics."""
+    results: BenchResults
+    paper: dict[str, Any]
+    summary: dict[tuple[str, str], CellStats]
+    flags: list[BoundFlag]
+    figures: tuple[str, ...] = ()
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return self.results.meta
+
+    @property
+    def scenarios(self) -> list[str]:
+        return [s.name for s in self.results.scenarios]
+
+    @property
+    def flagged(self) -> set[tuple[str, str]]:
+        return {(f.planner, f.scenario) for f in self.flags}
+
+
+def report_context(results: BenchResults, *, figures: Sequence[str] = (),
+                   paper: dict[str, Any] | None = None) -> ReportContext:
+    """The context the section functions render from."""
+    paper = paper or paper_results()
+    return ReportContext(results, paper, summarize(results), paper_bound_flags(paper),
+                         tuple(figures))
+
+
 def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                   paper: dict[str, Any] | None = None) -> str:
-    """The Markdown report (``report.md`` and ``docs/benchmarks.md``)."""
-    paper = paper or paper_results()
-    meta = results.meta
-    summ = summarize(results)
-    flags = paper_bound_flags(paper)
-    flagged = {(f.planner, f.scenario) for f in flags}
-    scen = [s.name for s in results.scenarios]
-    all_five = scen == list(SCENARIOS)
-    m = meta.get('machine', {})
-    L: list[str] = []
-    L.append("# Benchmark: the paper's Tables 1 and 2, re-measured")
-    L.append('')
+    """The Markdown report (``report.md`` and ``docs/benchmarks.md``): the sections in order."""
+    ctx = report_context(results, figures=figures, paper=paper)
+    lines: list[str] = []
+    for section in SECTIONS:
+        lines += section(ctx)
+    return '\n'.join(lines)
+
+
+def headline_sections(ctx: ReportContext) -> list[str]:
+    """Table 1, and the C++ comparison and missing planners when there are any (stdout)."""
+    return table1_section(ctx) + cpp_section(ctx) + missing_section(ctx)
+
+
+def intro_section(ctx: ReportContext) -> list[str]:
+    meta = ctx.meta
     shape = meta.get('shape', ['?', '?'])
+    L = ["# Benchmark: the paper's Tables 1 and 2, re-measured", '']
     L.append(f'Terrain `{meta.get("terrain", "?")}` ({shape[1]} x {shape[0]} cells, '
              f'tau {meta.get("tau", math.nan):.2f}, '
              f'{100 * meta.get("unsafe_fraction", math.nan):.1f} % unsafe); '
-             f'{len(scen)} scenario(s), {meta.get("seeds", "?")} seed(s) each, '
+             f'{len(ctx.scenarios)} scenario(s), {meta.get("seeds", "?")} seed(s) each, '
              f'{_workers(meta.get("workers", 0))}, goal tolerance '
              f'{meta.get("goal_tolerance", math.nan):g} cells. '
              f'Every cell reads **ours / paper**; ⚠ marks a published value below the '
@@ -270,11 +234,18 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
              'same, but lengths, collisions and times are measured on a different map and '
              "computer, so the paper's column is context, not a like-for-like baseline.")
     L.append('')
+    return L
 
-    # ---- Table 1
-    L.append('## Table 1: average over the scenarios')
-    L.append('')
-    if not all_five:
+
+def table1_section(ctx: ReportContext) -> list[str]:
+    """Table 1 (ours / paper) and its continuation with what the paper did not report."""
+    return _table1_main(ctx) + _table1_more(ctx)
+
+
+def _table1_main(ctx: ReportContext) -> list[str]:
+    results, paper, scen, flagged = ctx.results, ctx.paper, ctx.scenarios, ctx.flagged
+    L = ['## Table 1: average over the scenarios', '']
+    if scen != list(SCENARIOS):
         L.append(f'Ours averages the {len(scen)} scenario(s) run ({", ".join(scen)}); the '
                  'paper averages all five, so only Table 2 compares like with like here.')
         L.append('')
@@ -289,16 +260,16 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         body.append([
             _name(p),
             _pair(_f_len(c.length) + _partial(c, len(scen)),
-                  _f_len(_paper_table1(paper, p, 'length')), (p, 'average') in flagged),
-            _pair(_f_smooth(c.smoothness), _f_smooth(_paper_table1(paper, p, 'smoothness'))),
+                  _f_len(paper_table1(paper, p, 'length')), (p, 'average') in flagged),
+            _pair(_f_smooth(c.smoothness), _f_smooth(paper_table1(paper, p, 'smoothness'))),
             _pair(_f_rate(c.collision_rate),
-                  _f_rate(_paper_table1(paper, p, 'collision_rate'))),
-            _pair(_f_time(c.time_s), _f_time(_paper_table1(paper, p, 'time_s'))),
+                  _f_rate(paper_table1(paper, p, 'collision_rate'))),
+            _pair(_f_time(c.time_s), _f_time(paper_table1(paper, p, 'time_s'))),
         ])
     L += _md_table(head, body)
     L.append('')
-    beats = [(p, c.time_s < _paper_table1(paper, p, 'time_s'))
-             for p, c in table1_rows(results) if math.isfinite(_paper_table1(paper, p, 'time_s'))]
+    beats = [(p, c.time_s < paper_table1(paper, p, 'time_s'))
+             for p, c in table1_rows(results) if math.isfinite(paper_table1(paper, p, 'time_s'))]
     if beats:
         slower = [_name(p) for p, b in beats if not b]
         L.append(f"Time: ours is below the paper's for {sum(b for _, b in beats)} of "
@@ -307,12 +278,15 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                  + (', '.join(_name(p) for p, c in table1_rows(results)
                               if c.collision_rate == 0) or 'none') + '.')
         L.append('')
-
     L.append('Length, smoothness and turning average the successful runs; "(k/n sc.)" marks '
              'an average over only the k scenarios where the planner reached the goal.')
     L.append('')
-    L.append('### Table 1, continued: what the paper did not report')
-    L.append('')
+    return L
+
+
+def _table1_more(ctx: ReportContext) -> list[str]:
+    results = ctx.results
+    L = ['### Table 1, continued: what the paper did not report', '']
     L.append("Optimality = length / the scenario's shortest safe length: *octile* is A*'s "
              "optimum on the 8-connected grid, *any-angle* is Theta*'s length (the tighter "
              'practical bound). Turning = total heading change (rad) after resampling at 1 '
@@ -332,12 +306,15 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                      _seed_dependent(results, p)])
     L += _md_table(head, body)
     L.append('')
+    return L
 
-    # ---- Table 2
-    L.append('## Table 2: per scenario, the APF / Transformer rows')
-    L.append('')
+
+def table2_section(ctx: ReportContext) -> list[str]:
+    """Table 2: the paper's five APF / Transformer rows, per scenario."""
+    results, paper, flagged = ctx.results, ctx.paper, ctx.flagged
+    L = ['## Table 2: per scenario, the APF / Transformer rows', '']
     for sc in results.scenarios:
-        ref = results.references.get(sc.name)
+        ref = results.bounds.get(sc.name)
         L.append(f'### {sc.name}: {_pt(sc.start)} → {_pt(sc.goal)}')
         L.append('')
         if ref is not None:
@@ -347,10 +324,10 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         head = ['Planner', 'Length', 'Time (s)', 'Collision rate', 'Success']
         body = []
         for p in TABLE2_PLANNERS:
-            c = summ.get((p, sc.name))
-            pl = _paper_table2(paper, p, sc.name, 'length')
-            pt = _paper_table2(paper, p, sc.name, 'time_s')
-            pc = _paper_table2(paper, p, sc.name, 'collision_rate')
+            c = ctx.summary.get((p, sc.name))
+            pl = paper_table2(paper, p, sc.name, 'length')
+            pt = paper_table2(paper, p, sc.name, 'time_s')
+            pc = paper_table2(paper, p, sc.name, 'collision_rate')
             fl = (p, sc.name) in flagged
             if c is None:
                 state = 'missing' if p in results.missing else 'not run'
@@ -363,10 +340,13 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
                          f'{100 * c.success_rate:.0f} %'])
         L += _md_table(head, body)
         L.append('')
+    return L
 
-    # ---- every planner per scenario
-    L.append('## Every planner per scenario')
-    L.append('')
+
+def per_scenario_section(ctx: ReportContext) -> list[str]:
+    """Every planner's length, time and collision rate per scenario, and the seed spread."""
+    results, scen = ctx.results, ctx.scenarios
+    L = ['## Every planner per scenario', '']
     L.append('Ours only (the paper gives per-scenario figures for the five rows above). '
              'Length over successful runs; a cell with no successful run shows the success '
              'rate instead.')
@@ -379,7 +359,7 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
         for p in results.planners:
             cells = [_name(p)]
             for s in scen:
-                c = summ.get((p, s))
+                c = ctx.summary.get((p, s))
                 if c is None:
                     cells.append('—')
                 elif fmt is None:
@@ -389,27 +369,34 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
             body.append(cells)
         L += _md_table(['Planner'] + scen, body)
         L.append('')
+    return L + _spread(ctx)
 
+
+def _spread(ctx: ReportContext) -> list[str]:
+    results = ctx.results
     spread = [p for p in results.planners if _seed_dependent(results, p) == 'yes']
-    if spread:
-        L.append('**Spread over seeds** (seed-dependent planners: shortest – longest successful '
-                 'length, and successes / runs)')
-        L.append('')
-        body = []
-        for p in spread:
-            cells = [_name(p)]
-            for s in scen:
-                rows = results.rows_for(p, s)
-                ok = [r.length for r in rows if r.success]
-                rng = f'{min(ok):.1f} – {max(ok):.1f}' if ok else '—'
-                cells.append(f'{rng} ({len(ok)}/{len(rows)})')
-            body.append(cells)
-        L += _md_table(['Planner'] + scen, body)
-        L.append('')
-
-    # ---- bounds
-    L.append('## Lower bounds')
+    if not spread:
+        return []
+    L = ['**Spread over seeds** (seed-dependent planners: shortest – longest successful '
+         'length, and successes / runs)', '']
+    body = []
+    for p in spread:
+        cells = [_name(p)]
+        for s in ctx.scenarios:
+            rows = results.rows_for(p, s)
+            ok = [r.length for r in rows if r.success]
+            rng = f'{min(ok):.1f} – {max(ok):.1f}' if ok else '—'
+            cells.append(f'{rng} ({len(ok)}/{len(rows)})')
+        body.append(cells)
+    L += _md_table(['Planner'] + ctx.scenarios, body)
     L.append('')
+    return L
+
+
+def bounds_section(ctx: ReportContext) -> list[str]:
+    """The scenarios' lower bounds, and published or measured lengths below them."""
+    results, meta = ctx.results, ctx.meta
+    L = ['## Lower bounds', '']
     L.append('Per scenario as run here: the straight line (no path that reaches the goal is '
              "shorter, up to the goal tolerance), A*'s octile optimum (the shortest safe "
              "8-connected path) and Theta*'s any-angle length (shortest safe path found with "
@@ -420,74 +407,92 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
             'Octile / Euclidean']
     body = []
     for sc in results.scenarios:
-        ref = results.references.get(sc.name) or ReferenceLengths(
+        ref = results.bounds.get(sc.name) or LengthBounds(
             sc.name, sc.euclid, math.nan, math.nan)
         body.append([sc.name, _pt(sc.start), _pt(sc.goal), _f_len(ref.euclid),
                      _f_len(ref.octile), _f_len(ref.any_angle),
                      _f_num(ref.octile / ref.euclid if ref.euclid else math.nan)])
     L += _md_table(head, body)
     L.append('')
-    notes = [f'{s}: {r.note}' for s, r in results.references.items() if r.note]
+    notes = [f'{s}: {r.note}' for s, r in results.bounds.items() if r.note]
     for n in meta.get('scenario_notes', []) + notes:
         L.append(f'- {n}')
     if notes or meta.get('scenario_notes'):
         L.append('')
-    L.append('Published lengths below the straight line of their scenario(s), although the '
-             'paper reports every planner reaching its goal (⚠ above):')
-    L.append('')
+    return L + _below_bounds(ctx)
+
+
+def _below_bounds(ctx: ReportContext) -> list[str]:
+    L = ['Published lengths below the straight line of their scenario(s), although the '
+         'paper reports every planner reaching its goal (⚠ above):', '']
     head = ['Table', 'Planner', 'Scenario', 'Published length', 'Euclidean bound', 'Short by']
     L += _md_table(head, [[f.table, _name(f.planner), f.scenario, _f_len(f.length),
-                           _f_len(f.bound), _f_len(f.deficit)] for f in flags],
+                           _f_len(f.bound), _f_len(f.deficit)] for f in ctx.flags],
                    align='lllrrr')
     L.append('')
-    tol = float(meta.get('goal_tolerance', 2.0))
-    ours_bad = [r for r in results.rows
+    tol = float(ctx.meta.get('goal_tolerance', 2.0))
+    ours_bad = [r for r in ctx.results.rows
                 if r.success and r.length < r.euclid - tol - BOUND_TOLERANCE]
     L.append('Our runs below their bound: ' + (
         ', '.join(f'{r.planner}/{r.scenario}/{r.seed} ({r.length:.2f} < {r.euclid:.2f})'
                   for r in ours_bad) if ours_bad else 'none') + '.')
     L.append('')
+    return L
 
-    # ---- problems
-    if results.missing:
-        L.append('## Missing planners')
-        L.append('')
-        for p, why in results.missing.items():
-            L.append(f'- `{p}`: {why}')
-        L.append('')
-    failed = [r for r in results.rows if not r.success]
-    if failed:
-        L.append('## Runs that did not reach the goal')
-        L.append('')
-        by: dict[tuple[str, str], list[BenchRow]] = {}
-        for r in failed:
-            by.setdefault((r.planner, r.reason or 'ended away from the goal'), []).append(r)
-        for (p, why), rs in by.items():
-            where = ', '.join(f'{r.scenario}/{r.seed}' for r in rs)
-            L.append(f'- `{p}` ({len(rs)}): {why} — {where}')
-        L.append('')
 
-    if results.cpp_reference:
-        L.append('## Against the C++ yardstick')
-        L.append('')
-        L.append('`../shared/bench/ref_grid_search.cpp` (plain A* and Dijkstra, binary heap, '
-                 '-O2) on the same grid and queries in the same run; ours = median plan time, '
-                 'reference = fastest of its repeats.')
-        L.append('')
-        L += _cpp_table(results.cpp_reference)
-        L.append('')
+def missing_section(ctx: ReportContext) -> list[str]:
+    """Planners that could not be imported, and why."""
+    if not ctx.results.missing:
+        return []
+    return (['## Missing planners', '']
+            + [f'- `{p}`: {why}' for p, why in ctx.results.missing.items()] + [''])
 
-    # ---- figures
-    if figures:
-        L.append('## Figures')
-        L.append('')
-        for f in figures:
-            L.append(f'![{Path(f).stem}](figures/{Path(f).name})')
-            L.append('')
 
-    # ---- method and machine
-    L.append('## How this was measured')
+def failed_section(ctx: ReportContext) -> list[str]:
+    """Runs that did not reach the goal, grouped by planner and reason."""
+    failed = [r for r in ctx.results.rows if not r.success]
+    if not failed:
+        return []
+    L = ['## Runs that did not reach the goal', '']
+    by: dict[tuple[str, str], list[BenchRow]] = {}
+    for r in failed:
+        by.setdefault((r.planner, r.reason or 'ended away from the goal'), []).append(r)
+    for (p, why), rs in by.items():
+        where = ', '.join(f'{r.scenario}/{r.seed}' for r in rs)
+        L.append(f'- `{p}` ({len(rs)}): {why} — {where}')
     L.append('')
+    return L
+
+
+def cpp_section(ctx: ReportContext) -> list[str]:
+    """Our grid searches against the C++ yardstick, when it was run."""
+    if not ctx.results.cpp_reference:
+        return []
+    L = ['## Against the C++ yardstick', '']
+    L.append('`../shared/bench/ref_grid_search.cpp` (plain A* and Dijkstra, binary heap, '
+             '-O2) on the same grid and queries in the same run; ours = median plan time, '
+             'reference = fastest of its repeats.')
+    L.append('')
+    L += _cpp_table(ctx.results.cpp_reference)
+    L.append('')
+    return L
+
+
+def figures_section(ctx: ReportContext) -> list[str]:
+    if not ctx.figures:
+        return []
+    L = ['## Figures', '']
+    for f in ctx.figures:
+        L.append(f'![{Path(f).stem}](figures/{Path(f).name})')
+        L.append('')
+    return L
+
+
+def method_section(ctx: ReportContext) -> list[str]:
+    """How the numbers were measured, and the machine and versions they were measured on."""
+    meta = ctx.meta
+    m = meta.get('machine', {})
+    L = ['## How this was measured', '']
     L.append('- Each planner x scenario is planned once per seed 0..N-1: stochastic planners '
              'draw a new run per seed, deterministic ones repeat the same plan (timing '
              "repeats). A cell's time is the median of its runs; Table 1 averages the cells.")
@@ -512,7 +517,13 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
     if meta.get('command'):
         L.append(f'- Command: `{meta["command"]}`')
     L.append('')
-    return '\n'.join(L)
+    return L
+
+
+# The report's sections, in order; each returns its lines (none when it has nothing to say).
+SECTIONS: tuple[Callable[[ReportContext], list[str]], ...] = (
+    intro_section, table1_section, table2_section, per_scenario_section, bounds_section,
+    missing_section, failed_section, cpp_section, figures_section, method_section)
 
 
 def _partial(c: CellStats, n_scenarios: int) -> str:
@@ -575,90 +586,3 @@ def write_report(results: BenchResults, out_dir: Path | str, *, figures: Sequenc
     path = out / name
     path.write_text(render_report(results, figures=figures))
     return path
-
-
-# --------------------------------------------------------------------------- files
-def _clean(v: Any) -> Any:
-    """NaN and inf as null (JSON has no NaN); tuples as lists; numpy scalars as Python."""
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    return v
-
-
-def _nan(v: Any) -> float:
-    return math.nan if v is None else float(v)
-
-
-def write_results(results: BenchResults, out_dir: Path | str, *,
-                  terrain: Terrain | None = None) -> list[Path]:
-    """``results.csv``, ``results.json``, ``paths.npz`` (and ``terrain.npz`` when given)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    names = [f.name for f in fields(BenchRow)]
-    with open(out / 'results.csv', 'w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=names)
-        w.writeheader()
-        for r in results.rows:
-            w.writerow({k: (repr(v) if isinstance(v, float) else v)
-                        for k, v in asdict(r).items()})
-    doc = {
-        'format': 'auv_planner_ros.bench/1',
-        'meta': results.meta,
-        'scenarios': [{'name': s.name, 'start': list(s.start), 'goal': list(s.goal)}
-                      for s in results.scenarios],
-        'references': {k: asdict(v) for k, v in results.references.items()},
-        'warmup_s': results.warmup,
-        'missing': results.missing,
-        'cpp_reference': results.cpp_reference,
-        'rows': [asdict(r) for r in results.rows],
-    }
-    (out / 'results.json').write_text(json.dumps(_clean(doc), indent=1) + '\n')
-    np.savez_compressed(out / 'paths.npz', **{k.replace('/', '__'): v
-                                              for k, v in results.paths.items()})
-    written = [out / 'results.csv', out / 'results.json', out / 'paths.npz']
-    if terrain is not None:
-        np.savez_compressed(out / 'terrain.npz', elevation=terrain.elevation,
-                            tau=terrain.tau, resolution=terrain.resolution,
-                            origin=np.asarray(terrain.origin))
-        written.append(out / 'terrain.npz')
-    return written
-
-
-def load_results(out_dir: Path | str) -> BenchResults:
-    """A results directory written by :func:`write_results`, back as :class:`BenchResults`."""
-    out = Path(out_dir)
-    js = out / 'results.json'
-    if not js.is_file():
-        raise FileNotFoundError(f'{out}: no results.json (run `auv-planner bench --out {out}`)')
-    doc = json.loads(js.read_text())
-    rows = [BenchRow.from_dict(d) for d in doc['rows']]
-    scen = [Scenario(s['name'], tuple(s['start']), tuple(s['goal'])) for s in doc['scenarios']]
-    refs = {k: ReferenceLengths(v['scenario'], _nan(v['euclid']), _nan(v['octile']),
-                                _nan(v['any_angle']), v.get('note', ''))
-            for k, v in doc.get('references', {}).items()}
-    paths: dict[str, np.ndarray] = {}
-    pz = out / 'paths.npz'
-    if pz.is_file():
-        with np.load(pz) as z:
-            paths = {k.replace('__', '/'): z[k] for k in z.files}
-    return BenchResults(rows=rows, scenarios=scen, references=refs,
-                        warmup={k: float(v) for k, v in doc.get('warmup_s', {}).items()},
-                        missing=dict(doc.get('missing', {})), meta=doc.get('meta', {}),
-                        paths=paths, cpp_reference=list(doc.get('cpp_reference', [])))
-
-
-def load_terrain_of(out_dir: Path | str, results: BenchResults) -> Terrain:
-    """The terrain a results directory was measured on (saved grid, else rebuilt from spec)."""
-    tz = Path(out_dir) / 'terrain.npz'
-    if tz.is_file():
-        with np.load(tz) as z:
-            return Terrain(z['elevation'], tau=float(z['tau']),
-                           resolution=float(z['resolution']), origin=tuple(z['origin']))
-    from .bench import build_terrain
-    return build_terrain(str(results.meta.get('terrain', 'seabed')))

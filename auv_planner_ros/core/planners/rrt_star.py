@@ -49,7 +49,7 @@ from scipy import ndimage
 from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
 from .base import BasePlanner, failure
 from .grid_search import grid_path
-from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
+from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
 
@@ -630,7 +630,7 @@ class RRTStarPlanner(BasePlanner):
                            f'(stopped by the {stopped_by} budget)', **info)
         path = _tree_path(fnode, inode, int(state[_GOAL]))
         info['tree_cost'] = float(fnode[state[_GOAL], _COST])
-        info['tree_length'] = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+        info['tree_length'] = path_length(path)
         if grid.risk_weight <= 0.0:
             path = shortcut(blocked, path)
         if cfg.tighten_sweeps > 0:
