@@ -103,3 +103,17 @@ def test_builtin_names_load_the_generator():
     assert load_terrain('seabed:5:96').shape == (96, 96)
     with pytest.raises(ValueError):
         load_terrain('seabed:abc')
+
+
+def test_one_seabed_spec_parser_for_maps_and_the_benchmark():
+    from auv_planner_ros.core.bench import build_terrain
+    from auv_planner_ros.core.seabed import parse_seabed_spec
+    assert parse_seabed_spec('seabed') == (None, None)
+    assert parse_seabed_spec('seabed:4') == (4, None)
+    assert parse_seabed_spec('seabed::64') == (None, 64)
+    assert parse_seabed_spec('seabed:2:96') == (2, 96)
+    assert parse_seabed_spec('etopo') is None and parse_seabed_spec('map.yaml') is None
+    with pytest.raises(ValueError, match=r'seabed\[:SEED\[:SIZE\]\]'):
+        parse_seabed_spec('seabed:1:big')
+    assert np.array_equal(build_terrain('seabed:2:96').elevation,
+                          generate_seabed(96, 2).elevation)

@@ -185,12 +185,6 @@ def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
 # --------------------------------------------------------------------------- terrain
 def build_terrain(spec: str) -> Terrain:
     """The terrain a spec names: ``seabed[:SEED[:SIZE]]``, ``etopo``, or a map file path."""
-    if spec == 'seabed' or spec.startswith('seabed:'):
-        from .seabed import generate_seabed
-        parts = spec.split(':')[1:]
-        seed = int(parts[0]) if parts and parts[0] else 0
-        size = int(parts[1]) if len(parts) > 1 and parts[1] else SCENARIO_GRID
-        return generate_seabed(size, seed)
     from .maps import load_terrain
     return load_terrain(spec)
 

@@ -581,15 +581,11 @@ def _read_bytes(p: Path) -> bytes:
 def _builtin(name: str, options: dict[str, Any]) -> Terrain | None:
     key, _, arg = name.partition(':')
     if key == 'seabed':
-        from .seabed import generate_seabed
-        seed_text, _, size_text = arg.partition(':')
-        try:
-            seed = int(seed_text) if seed_text else int(options.pop('seed', 0))
-            if size_text:
-                options['size'] = int(size_text)
-        except ValueError:
-            raise ValueError(f'seabed seed and size must be integers (seabed[:SEED[:SIZE]]), '
-                             f'got {name!r}') from None
+        from .seabed import generate_seabed, parse_seabed_spec
+        seed, size = parse_seabed_spec(name)  # type: ignore[misc]
+        seed = int(options.pop('seed', 0)) if seed is None else seed
+        if size is not None:
+            options['size'] = size
         kwargs = {k: options[k] for k in ('size', 'tau') if options.get(k) is not None}
         return generate_seabed(seed=seed, **kwargs)
     if key == 'etopo' and not arg:

@@ -35,7 +35,11 @@ from scipy import ndimage
 from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
-__all__ = ['generate_seabed', 'scenario_endpoints', 'UNSAFE_FRACTION', 'ENDPOINT_RADIUS']
+__all__ = ['generate_seabed', 'parse_seabed_spec', 'scenario_endpoints', 'UNSAFE_FRACTION',
+           'ENDPOINT_RADIUS', 'SEABED_SPEC']
+
+SEABED_SPEC = 'seabed[:SEED[:SIZE]]'
+"""How a terrain spec names the procedural seabed (``seabed``, ``seabed:3``, ``seabed:3:256``)."""
 
 UNSAFE_FRACTION = 0.27
 """Fraction of cells above ``tau`` before carving (the issue asks for roughly 20-35 %)."""
@@ -217,6 +221,21 @@ def _ensure_connected(z: np.ndarray, tau: float, endpoints: np.ndarray, scale: f
     else:
         raise RuntimeError('seabed carving did not connect the scenario endpoints')
     return {'endpoint_discs_lowered': discs, 'channels_carved': channels}
+
+
+def parse_seabed_spec(spec: str) -> tuple[int | None, int | None] | None:
+    """(seed, size) of a ``seabed[:SEED[:SIZE]]`` spec, each None where the spec leaves it out;
+    None when the spec does not name the seabed. A seed or size that is not an integer is a
+    ValueError naming the form."""
+    key, _, arg = spec.partition(':')
+    if key != 'seabed':
+        return None
+    seed_text, _, size_text = arg.partition(':')
+    try:
+        return (int(seed_text) if seed_text else None, int(size_text) if size_text else None)
+    except ValueError:
+        raise ValueError(f'seabed seed and size must be integers ({SEABED_SPEC}), '
+                         f'got {spec!r}') from None
 
 
 def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.6,
