@@ -331,7 +331,7 @@ def _gap_terrain() -> Terrain:
 @pytest.mark.parametrize('guide', ['none', 'astar'])
 def test_rrt_star_is_deterministic_per_seed(guide):
     terrain = _gap_terrain()
-    planner = make_planner('rrt_star', guide=guide, max_iterations=1500, time_limit=600.0)
+    planner = make_planner('rrt_star', guide=guide, max_iterations=1500, time_budget_s=600.0)
     a = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
     b = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
     assert a.success and b.success

@@ -13,9 +13,10 @@ the numbers can be checked and repeated:
 - **Scenarios.** The five of :mod:`core.scenarios`; on a grid other than 992 x 992 they are
   scaled to its size and an endpoint in unsafe terrain is moved to the nearest safe cell (the
   report lists every such move).
-- **Warm-up.** In each worker process the first use of a planner (construction plus one plan of
-  the task's first query, seed 0) is timed on its own and reported as warm-up (numba
-  compilation or cache load, model loading), never in the table's times.
+- **Warm-up.** In each worker process the first use of a planner (construction,
+  :func:`core.warmup.warm_up`, and one plan of the task's first query, seed 0) is timed on its
+  own and reported as warm-up (numba compilation or cache load, model loading), never in the
+  table's times.
 - **Repeats and seeds.** Every (planner, scenario) is planned once per seed ``0 .. N-1``.
   Stochastic planners draw a different run per seed; deterministic ones return the same path,
   so for them the N runs are timing repeats. A cell's time is the median over its N runs.
@@ -60,6 +61,7 @@ from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
+from .warmup import warm_up
 
 __all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_terrain',
            'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
@@ -266,7 +268,8 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolera
         t0 = time.perf_counter()
         try:
             planner = make_planner(planner_name, **(params or {}))
-            planner.plan(terrain, sc.start, sc.goal, seed=0)
+            warm_up(planner)                                  # its kernels, once per process
+            planner.plan(terrain, sc.start, sc.goal, seed=0)  # and this terrain's fields
         except PlannerNotAvailable as e:
             out.missing = str(e)
             return out

@@ -52,6 +52,7 @@ from .grid_search import grid_path
 from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
+from ..warmup import warm_up
 
 __all__ = ['RRTStarPlanner', 'tighten']
 
@@ -494,25 +495,6 @@ def tighten(blocked: np.ndarray, path: np.ndarray, *, sweeps: int = 30, tol: flo
     return _tighten(blocked, z, float(risk_weight), p, int(sweeps), float(tol))
 
 
-_warm = False
-
-
-def _warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel once per process, on a tiny problem.
-
-    Otherwise the first plan of a process would spend its time budget compiling, and stop
-    early with a different tree than the iteration budget gives.
-    """
-    global _warm
-    if _warm:
-        return
-    _warm = True
-    tiny = Terrain(np.zeros((8, 8)))
-    for guide in ('astar', 'none'):
-        RRTStarPlanner(guide=guide, max_iterations=8, time_limit=3600.0).plan(
-            tiny, (1.0, 1.0), (6.0, 6.0))
-
-
 class RRTStarPlanner(BasePlanner):
     """RRT* with goal bias, informed sampling and path tightening on the shared line of sight."""
 
@@ -522,8 +504,8 @@ class RRTStarPlanner(BasePlanner):
     class Config(GridOptions):
         max_iterations: int = param(3000, 'sampling iterations (the deterministic budget)',
                                     low=1, high=10_000_000)
-        time_limit: float = param(2.0, 'wall-time cap in seconds, checked every '
-                                  f'{_CHUNK} iterations', low=0.001, high=3600.0)
+        time_budget_s: float = param(2.0, 'wall-time cap in seconds, checked every '
+                                     f'{_CHUNK} iterations', low=0.001, high=3600.0)
         goal_bias: float = param(0.1, 'probability of sampling the goal itself',
                                  low=0.0, high=1.0)
         max_edge: float = param(40.0, 'cells: longest tree edge, and the cap on the rewiring '
@@ -547,9 +529,16 @@ class RRTStarPlanner(BasePlanner):
         max_near: int = param(64, 'most neighbours considered per new node', low=1,
                               high=100_000)
 
+    def warm_up_variants(self) -> list['RRTStarPlanner']:
+        """Every guide's kernels, each on a tiny budget (see core.warmup)."""
+        return [RRTStarPlanner(guide=guide, max_iterations=8, time_budget_s=3600.0)
+                for guide in ('astar', 'none')]
+
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
-        _warm_up()
+        # Otherwise the first plan of a process spends its time budget compiling, and stops
+        # early with a different tree than the iteration budget gives.
+        warm_up(self)
         t0 = time.perf_counter()
         cfg = self.config
         grid = prepare_grid(terrain, (('start', start), ('goal', goal)),
@@ -619,7 +608,7 @@ class RRTStarPlanner(BasePlanner):
                        guide, guide_bias, cfg.guide_sigma, max_edge, gamma, cfg.informed,
                        cfg.domain_radius * max_edge, near_buf, cost_buf, stack)
             done += k
-            if time.perf_counter() - t0 > cfg.time_limit:
+            if time.perf_counter() - t0 > cfg.time_budget_s:
                 stopped_by = 'time'
                 break
         info.update(iterations=int(state[_ITER]), expansions=int(state[_N]),

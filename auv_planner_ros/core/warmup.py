@@ -1,0 +1,50 @@
+"""Warm-up: compile (or load from numba's cache) a planner's kernels once per process.
+
+The first plan of a process would otherwise spend its time compiling: a time-budgeted planner
+would stop early with a different result than its iteration budget gives, a node would miss
+its first control ticks, and a benchmark would time the compiler. :func:`warm_up` plans once on
+a tiny open grid, at most once per process for each planner class and options. A planner
+class whose kernels depend on options it is not run with may list the planners to warm
+instead (a ``warm_up_variants()`` method returning planner instances, e.g. every guide of
+RRT*, each with a tiny budget).
+
+What it does not do is prepare a particular terrain: the fields a planner derives from a
+terrain are computed on its first plan on that terrain (:mod:`core.derived`).
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Hashable
+
+import numpy as np
+
+from .terrain import Terrain
+
+__all__ = ['warm_up', 'TINY_GRID']
+
+TINY_GRID = 16
+"""Side (cells) of the open grid the warm-up plans on, from (2, 2) to (13, 13)."""
+
+_WARM: set[Hashable] = set()
+
+
+def _key(planner: Any) -> Hashable:
+    return (type(planner), repr(getattr(planner, 'config', None)))
+
+
+def warm_up(planner: Any) -> float:
+    """Plan once on a tiny open grid unless this planner class and options are warm already;
+    returns the seconds spent (0.0 when already warm). A planner that fails there raises, as
+    it would on its first real plan; it is not tried again."""
+    key = _key(planner)
+    if key in _WARM:
+        return 0.0
+    variants = getattr(planner, 'warm_up_variants', None)
+    runs = list(variants()) if variants is not None else [planner]
+    # Marked before running: a planner may warm itself from inside plan().
+    _WARM.update({key} | {_key(p) for p in runs})
+    t0 = time.perf_counter()
+    tiny = Terrain(np.zeros((TINY_GRID, TINY_GRID)))
+    for p in runs:
+        p.plan(tiny, (2.0, 2.0), (TINY_GRID - 3.0, TINY_GRID - 3.0), seed=0)
+    return time.perf_counter() - t0
