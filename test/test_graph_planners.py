@@ -160,9 +160,13 @@ def test_unreachable_goal_fails_with_a_reason(name):
     res = make_planner(name).plan(terrain, (2, 2), (35, 15))
     assert not res.success
     assert 'unreachable' in res.reason
-    # Bounded by the start's component: never more expansions than it has cells.
+    # Bounded by the start's component: Dijkstra settles each of its cells once; A* (jump
+    # point search on this uniform-cost grid) expands only jump points among them.
     outside = int((~terrain.unsafe).sum()) - 8 * 9  # minus the box interior
-    assert res.info['expansions'] == outside
+    if name == 'dijkstra':
+        assert res.info['expansions'] == outside
+    else:
+        assert 0 < res.info['expansions'] < outside
     assert len(res.path) == 1
 
 

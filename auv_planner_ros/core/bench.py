@@ -416,7 +416,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
 
     ``terrain``: a :class:`Terrain`, or a spec for :func:`build_terrain` (each worker then
     builds it itself). ``cpp_reference``: also compile and run the C++ A*/Dijkstra yardstick
-    (``core.reference``) on the same grid and queries. ``planner_params``: non-default
+    (``core.cpp_yardstick``) on the same grid and queries. ``planner_params``: non-default
     options per planner name (``{'rrt_star': {'max_iterations': 5000}}``), validated up front.
     """
     if seeds < 1:
@@ -549,10 +549,10 @@ def _progress(total: int, enabled: bool):
 def _cpp_reference(terrain: Terrain, placed: Sequence[Scenario], rows: Sequence[BenchRow],
                    repeats: int) -> list[dict[str, Any]]:
     """Our median time / the C++ yardstick's time, per query, for the grid planners."""
-    from .reference import run_reference
+    from .cpp_yardstick import run_yardstick
     queries = [(sc.start, sc.goal) for sc in placed]
     try:
-        refs = run_reference(terrain, queries, repeats)
+        refs = run_yardstick(terrain, queries, repeats)
     except Exception as e:  # noqa: BLE001 - no compiler or no source: say so, keep results
         return [{'scenario': '*', 'error': f'{type(e).__name__}: {e}'}]
     out = []

@@ -26,7 +26,9 @@ from numba import njit
 import numpy as np
 
 from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, prepare_grid, SearchGrid
-from ._heap import heap_grow, heap_new, heap_pop, heap_push
+from ._heap import buckets_grow, buckets_new, buckets_pop, buckets_push, heap_grow, heap_new, \
+    heap_pop, heap_push
+from .jps import jps_search
 from .base import BasePlanner, check_endpoints, failure
 from ..terrain import Terrain
 
@@ -94,6 +96,66 @@ def _expand(b, z, risk_weight, w, h, target, use_heuristic, g, came, closed, key
 
 
 @njit(cache=True, nogil=True)
+def _expand_buckets(b, z, risk_weight, w, h, target, g, came, closed, head, nxt, nodes, queue,
+                    span):
+    """Dijkstra's loop on the bucket queue of :mod:`._heap`; returns ``found``.
+
+    ``queue`` = [live entries, current bucket, free entry, used entries, expanded], read into
+    locals and written back on return. Returns early (not found, queue non-empty) when the next
+    expansion could push past the last bucket (keys grow by less than ``span`` per move) or
+    run out of entries.
+    """
+    live, cur, free, used, expanded = queue[0], queue[1], queue[2], queue[3], queue[4]
+    found = False
+    while live > 0:
+        if cur + span >= head.shape[0] or (free < 0 and used + 8 > nxt.shape[0]):
+            break
+        u, cur, free = buckets_pop(head, nxt, nodes, cur, free)
+        live -= 1
+        if closed[u]:
+            continue
+        closed[u] = 1
+        expanded += 1
+        if u == target:
+            found = True
+            break
+        uy = u // w
+        ux = u - uy * w
+        gu = g[u]
+        for k in range(8):
+            v = move_target(b, h, w, ux, uy, k)
+            if v < 0 or closed[v] != 0:
+                continue
+            cost = _SQRT2 if k >= 4 else 1.0
+            if risk_weight > 0.0:
+                cost *= 1.0 + risk_weight * 0.5 * (z[u] + z[v])
+            gv = gu + cost
+            if gv < g[v]:
+                g[v] = gv
+                came[v] = k + 1
+                free, used = buckets_push(head, nxt, nodes, free, used, gv, v)
+                live += 1
+    queue[0], queue[1], queue[2], queue[3], queue[4] = live, cur, free, used, expanded
+    return found
+
+
+@njit(cache=True, nogil=True)
+def _dijkstra(b, z, risk_weight, w, h, source, target, g, came, closed):
+    """Dijkstra on the bucket queue (edges cost >= 1, see :mod:`._heap`); (expanded, found)."""
+    span = int(_SQRT2 * (1.0 + risk_weight)) + 2
+    head, nxt, nodes = buckets_new(4 * (h + w) + span, 1024 + (h * w) // 64)
+    g[source] = 0.0
+    free, used = buckets_push(head, nxt, nodes, -1, 0, 0.0, source)
+    queue = np.array([1, 0, free, used, 0], dtype=np.int64)
+    while True:
+        found = _expand_buckets(b, z, risk_weight, w, h, target, g, came, closed, head, nxt,
+                                nodes, queue, span)
+        if found or queue[0] == 0:
+            return queue[4], found
+        head, nxt, nodes = buckets_grow(head, nxt, nodes, 2 * head.shape[0])
+
+
+@njit(cache=True, nogil=True)
 def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
     """Best-first search from flat cell ``source``; ``target < 0`` settles every reachable cell.
 
@@ -108,6 +170,9 @@ def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
     g = np.full(n, np.inf)
     came = np.zeros(n, dtype=np.uint8)
     closed = np.zeros(n, dtype=np.uint8)
+    if not use_heuristic:
+        expanded, found = _dijkstra(b, z, risk_weight, w, h, source, target, g, came, closed)
+        return g, came, expanded, found
     keys, nodes = heap_new(1024 + n // 16)
     g[source] = 0.0
     size = heap_push(keys, nodes, 0, 0.0, source)
@@ -174,6 +239,16 @@ def _run(grid: SearchGrid, start: np.ndarray, goal: np.ndarray,
          heuristic: bool) -> GridSearchResult:
     source = grid.cell_index(start)
     target = grid.cell_index(goal)
+    if heuristic and grid.risk_weight <= 0.0:
+        # Uniform step costs: jump point search finds the same optimal length.
+        cells, cost, expanded = jps_search(grid.blocked, source, target)
+        if len(cells) == 0:
+            return GridSearchResult(
+                None, math.inf, int(expanded),
+                'goal unreachable: no jump point reachable from the start reaches it',
+                grid.relaxed)
+        return GridSearchResult(_with_endpoints(cells, start, goal), float(cost), int(expanded),
+                                '', grid.relaxed)
     g, came, expanded, found = _search(grid.blocked, grid.elevation, grid.risk_weight, source,
                                        target, heuristic)
     if not found:
