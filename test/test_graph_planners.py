@@ -160,9 +160,13 @@ def test_unreachable_goal_fails_with_a_reason(name):
     res = make_planner(name).plan(terrain, (2, 2), (35, 15))
     assert not res.success
     assert 'unreachable' in res.reason
-    # Bounded by the start's component: never more expansions than it has cells.
+    # Bounded by the start's component: Dijkstra settles each of its cells once; A* (jump
+    # point search on this uniform-cost grid) expands only jump points among them.
     outside = int((~terrain.unsafe).sum()) - 8 * 9  # minus the box interior
-    assert res.info['expansions'] == outside
+    if name == 'dijkstra':
+        assert res.info['expansions'] == outside
+    else:
+        assert 0 < res.info['expansions'] < outside
     assert len(res.path) == 1
 
 
@@ -331,7 +335,7 @@ def _gap_terrain() -> Terrain:
 @pytest.mark.parametrize('guide', ['none', 'astar'])
 def test_rrt_star_is_deterministic_per_seed(guide):
     terrain = _gap_terrain()
-    planner = make_planner('rrt_star', guide=guide, max_iterations=1500, time_limit=600.0)
+    planner = make_planner('rrt_star', guide=guide, max_iterations=1500, time_budget_s=600.0)
     a = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
     b = planner.plan(terrain, (10.0, 10.0), (150.0, 20.0), seed=7)
     assert a.success and b.success
