@@ -2,5 +2,5 @@
 # not listed: an empty list has no type in a parameter file.
 map_publisher:
   ros__parameters: {terrain: seabed, frame_id: map, resolution: 0.0, tau: -1.0, size: 0,
-    operating_depth: 0.0, clearance: -1.0, projection: aeqd, max_cells: 16777216,
+    operating_depth: 0.0, clearance: -1.0, projection: laea, max_cells: 16777216,
     publish_period: 0.0}

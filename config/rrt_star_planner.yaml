@@ -9,11 +9,6 @@ rrt_star_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,6 +18,12 @@ rrt_star_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {risk_weight: 0.0, clearance: 0.0, max_iterations: 3000, time_budget_s: 2.0,
       goal_bias: 0.1, max_edge: 40.0, gamma_factor: 1.1, informed: true, guide: astar,
       guide_bias: 0.5, guide_sigma: 2.0, domain_radius: 2.0, tighten_sweeps: 30, max_near: 64}
