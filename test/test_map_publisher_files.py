@@ -1,6 +1,6 @@
 """map_publisher as a process over DDS: bathymetry files on the metric grid, CRS on diagnostics,
 and files that declare more than ``max_cells`` (at start-up and through set_parameters) refused
-while the node keeps running. Domain 46."""
+while the node keeps running. The ROS domain comes from the ``ros_domain`` fixture."""
 from __future__ import annotations
 
 from nav_msgs.msg import OccupancyGrid
@@ -12,16 +12,15 @@ from auv_planner_ros.core.maps import ETOPO_TILE, load_terrain
 from auv_planner_ros.ros.conversions import terrain_from_occupancy_grid
 from auv_planner_ros.ros.planner_node import MAP_QOS
 
-DOMAIN = 46
 EXE = 'map_publisher'
 ERROR, WARN, OK = '2', '1', '0'
 
 
-def test_map_publisher_serves_bathymetry_and_survives_huge_headers(tmp_path):
+def test_map_publisher_serves_bathymetry_and_survives_huge_headers(tmp_path, ros_domain):
     bad = huge_npy(tmp_path / 'huge.npy')
     assert bad.stat().st_size == 145
-    proc = NodeProcess(EXE, DOMAIN, tmp_path, {'terrain': str(bad)})
-    probe = Probe(DOMAIN, EXE)
+    proc = NodeProcess(EXE, ros_domain, tmp_path, {'terrain': str(bad)})
+    probe = Probe(ros_domain, EXE)
     maps: list[OccupancyGrid] = []
     probe.node.create_subscription(OccupancyGrid, 'map', maps.append, MAP_QOS)
     try:
