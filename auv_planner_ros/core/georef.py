@@ -48,7 +48,7 @@ from .errors import MapFormatError
 __all__ = ['GeoGrid', 'MetricGrid', 'PROJECTIONS', 'WGS84', 'MAX_CELLS', 'transformer',
            'local_crs', 'finest_spacing', 'to_metric', 'check_cells', 'path_feature',
            'plan_feature', 'write_geojson', 'write_waypoints', 'read_geojson_lines',
-           'describe_crs', 'DEFAULT_SPEED']
+           'DEFAULT_SPEED']
 
 # m/s: the vehicle model's default largest surge (core.vehicle), for a plan's duration.
 DEFAULT_SPEED = 1.0
@@ -118,12 +118,6 @@ def transformer(src: str, dst: str):
     """A cached pyproj Transformer between two CRS strings, in (x, y) = (lon, lat) order."""
     from pyproj import Transformer
     return Transformer.from_crs(_crs(src), _crs(dst), always_xy=True)
-
-
-def describe_crs(crs: str) -> str:
-    """A short readable name of a CRS (its name, then the string it was given as)."""
-    c = _crs(crs)
-    return f'{c.name} ({crs})' if c.name and c.name != 'unknown' else crs
 
 
 # ------------------------------------------------------------------------ the local projection
