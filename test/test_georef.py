@@ -149,6 +149,9 @@ def _variant(kind, z, lat, lon):
     if kind == 'xy_degrees':
         ds = _dataset(z, lat, lon).rename({'lat': 'y', 'lon': 'x'})
         return ds, {}
+    if kind == 'xy_degrees_x_first':
+        ds = _dataset(z, lat, lon, dims=('lon', 'lat')).rename({'lat': 'y', 'lon': 'x'})
+        return ds, {}
     if kind == 'positive_down':
         return _dataset(-z, lat, lon, name='depth', positive='down'), {}
     raise AssertionError(kind)
@@ -156,7 +159,7 @@ def _variant(kind, z, lat, lon):
 
 @pytest.mark.parametrize('kind', ['descending_lat', 'fill_value', 'km_units', 'scale_offset',
                                   'elevation_name', 'band1_lon_lat_order', 'xy_degrees',
-                                  'positive_down'])
+                                  'xy_degrees_x_first', 'positive_down'])
 def test_cf_variants_load_to_the_same_terrain(tmp_path, base_tile, kind):
     z, lat, lon, t = base_tile
     ds, enc = _variant(kind, z, lat, lon)
