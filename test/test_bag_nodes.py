@@ -19,7 +19,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
 from auv_planner_ros.bag.reader import BagReader
@@ -224,8 +223,8 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
     graph = graph_factory(56)
     diags = graph.listen('/diagnostics', DiagnosticArray, 10)
-    planner = NodeProcess(exe, 56, tmp_path, {'start': [3.0, 3.0], 'rate_hz': 40.0,
-                                           'time_scale': 8.0})
+    planner = NodeProcess(exe, 56, tmp_path,
+                          {'start': [3.0, 3.0], 'rate_hz': 40.0, 'time_scale': 8.0})
     try:
         assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 30), \
             planner.output()

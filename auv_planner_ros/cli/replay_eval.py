@@ -133,6 +133,20 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _write_tables(out: Path, rows: list[dict[str, Any]], bag: Path) -> str:
+    """``metrics.csv`` and ``metrics.md`` in ``out``; the markdown table."""
+    with open(out / 'metrics.csv', 'w', newline='') as fh:
+        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, '') for k in _COLUMNS})
+    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
+    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
+    table = '\n'.join(lines) + '\n'
+    (out / 'metrics.md').write_text(f'# replay-eval of {bag}\n\n' + table)
+    return table
+
+
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import AuvPlannerError
     from ..core.metrics import evaluate_path
@@ -203,16 +217,7 @@ def run(args: argparse.Namespace) -> int:
                        goal=np.array([g for _, g in case.goals], dtype=float))
     if not rows:
         raise ValueError(f'{args.bag}: no map with a goal to evaluate')
-    with open(out / 'metrics.csv', 'w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, '') for k in _COLUMNS})
-    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
-    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
-    table = '\n'.join(lines) + '\n'
-    (out / 'metrics.md').write_text(f'# replay-eval of {args.bag}\n\n' + table)
-    print(table, end='')
+    print(_write_tables(out, rows, args.bag), end='')
     print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
     if geo_plans:
         for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):

@@ -77,7 +77,8 @@ class RecorderNode(Node):
         comp = declare('compression', compression or 'none',
                        'MCAP chunk compression: none, zstd or lz4.', read_only=True)
         size = declare('max_bag_size', int(max_bag_size or 0),
-                       'Split into a new file after this many bytes (0: never).',
+                       'Split into a new file before its size on disk (compressed, '
+                       'indexes included) would pass this many bytes (0: never).',
                        integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)],
                        read_only=True)
         duration = declare('max_bag_duration', float(max_bag_duration or 0.0),

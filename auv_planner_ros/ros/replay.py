@@ -133,18 +133,34 @@ class ReplayNode(Node):
         remaps = parse_remaps([str(r) for r in raw_remap])
 
         overrides = load_qos_overrides(overrides_path) if overrides_path else {}
-        self.reader = BagReader(path, warn=False, skip_damaged=skip)
-        damaged = self.reader.verify()  # BagCorruptError unless skip_damaged_chunks
-        for problem in self.reader.problems:
+        self.reader = self._open(path, skip)
+        self._outputs = self._make_outputs(wanted, remaps, overrides)
+        self.published = 0
+        self.failed: Exception | None = None
+        self.done = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._play, name='bag-playback', daemon=True)
+        self._thread.start()
+
+    def _open(self, path: str, skip: bool) -> BagReader:
+        """The bag, checked whole (BagCorruptError on damage unless ``skip``)."""
+        reader = BagReader(path, warn=False, skip_damaged=skip)
+        damaged = reader.verify()
+        for problem in reader.problems:
             self.get_logger().warning(f'{path}: {problem}')
         if damaged:
             self.get_logger().warning(
-                f'skipping {len(damaged)} damaged chunk(s): {self.reader.dropped_messages} '
+                f'skipping {len(damaged)} damaged chunk(s): {reader.dropped_messages} '
                 'messages dropped' + (' (and chunks of unknown size)'
                                       if any(d.messages is None for d in damaged) else ''))
+        return reader
+
+    def _make_outputs(self, wanted: set[str], remaps: dict[str, str],
+                      overrides: dict[str, Any]) -> dict[str, _Output]:
+        """A publisher per played topic, with the QoS :func:`replay_offer` chooses."""
         for topic in sorted(set(overrides) - {_absolute(n) for n in self.reader.topics}):
             self.get_logger().warning(f'QoS override for {topic}: no such topic in the bag')
-        self._outputs: dict[str, _Output] = {}
+        outputs: dict[str, _Output] = {}
         for name, meta in self.reader.topics.items():
             if wanted and _absolute(name) not in wanted:
                 continue
@@ -154,23 +170,17 @@ class ReplayNode(Node):
                 self.get_logger().warning(f'not playing {name}: {e}')
                 continue
             out = remaps.get(_absolute(name), name)
-            qos, why = replay_offer(meta.type, meta.offered_qos_profiles,
-                                    overrides.get(_absolute(name), overrides.get(
-                                        _absolute(out))))
+            override = overrides.get(_absolute(name), overrides.get(_absolute(out)))
+            qos, why = replay_offer(meta.type, meta.offered_qos_profiles, override)
             if why != 'as recorded':
                 self.get_logger().info(
                     f'{out}: {qos.reliability.name.lower()}, {qos.durability.name.lower()}, '
                     f'{qos.history.name.lower()}({qos.depth}): {why}')
-            self._outputs[name] = _Output(out, self.create_publisher(cls, out, qos),
-                                          qos.reliability == ReliabilityPolicy.RELIABLE)
-        if not self._outputs:
+            outputs[name] = _Output(out, self.create_publisher(cls, out, qos),
+                                    qos.reliability == ReliabilityPolicy.RELIABLE)
+        if not outputs:
             self.get_logger().warning('no playable topic in the bag')
-        self.published = 0
-        self.failed: Exception | None = None
-        self.done = threading.Event()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._play, name='bag-playback', daemon=True)
-        self._thread.start()
+        return outputs
 
     def _validate_parameters(self, params: list[Any]) -> SetParametersResult:
         for p in params:
