@@ -234,3 +234,18 @@ def test_split_files_are_max_bag_size_on_disk(tmp_path, compression):
     assert sizes[-1] <= limit * 1.05
     reader = BagReader(bag)
     assert reader.complete and reader.message_count == n == meta.message_count
+
+
+def test_damaged_message_index_loses_no_message(tmp_path, sample):
+    bag, written, ci, _ = sample
+    index_at = min(ci.message_index_offsets.values())
+    bad = damaged_copy(bag, tmp_path / 'bad', index_at + 9 + 2 + 4 + 3)  # an entry's time
+    with pytest.raises(BagCorruptError, match=f'message index of the chunk at byte '
+                                              f'{ci.chunk_start_offset} is damaged'):
+        BagReader(bad)
+    reader = BagReader(bad, skip_damaged=True, warn=False)
+    assert reader.verify() == [] and 'messages are intact' in reader.problems[0]
+    assert [(m.topic, m.data, m.timestamp_ns) for m in reader.messages()] == written
+    assert cli_main(['bag', 'repair', str(bad)]) == 0
+    assert BagReader(bad).verify() == []
+    check_readable_elsewhere(bad, len(written))

@@ -25,6 +25,7 @@ import heapq
 import os
 from pathlib import Path
 import re
+import struct
 from typing import Any, BinaryIO, Iterable, Iterator
 import warnings
 
@@ -73,6 +74,7 @@ class FileIndex:
     rosbag2_metadata: str | None = None
     layout: Layout | None = None
     damaged: list[DamagedChunk] = field(default_factory=list)
+    index_damage: list[str] = field(default_factory=list)  # indexes bad, messages intact
     verified: bool = False  # every chunk decoded and checked (a scan does that as it goes)
 
     @property
@@ -133,7 +135,7 @@ def _record_damage(idx: FileIndex, offset: int, reason: str, tolerant: bool, *,
     elif ci is not None and fh is not None and ci.message_index_offsets:
         try:
             per_channel = {c: len(mi.records) for c, mi in read_message_indexes(fh, ci).items()}
-        except (Damage, OSError, ValueError, KeyError):
+        except (Damage, OSError, ValueError, KeyError, struct.error):
             per_channel = None
     ids = per_channel or (ci.message_index_offsets if ci is not None else {})
     topics = tuple(sorted({idx.channels[c].topic for c in ids if c in idx.channels}))
@@ -309,11 +311,13 @@ def index_file(path: str | os.PathLike[str], *, tolerant: bool = False) -> FileI
                 reason = (f'data section CRC mismatch (stored 0x{layout.data_crc:08x}, '
                           f'computed 0x{crc:08x})')
                 _check_chunks(idx, fh)
-                if not idx.damaged:
+                if not tolerant and idx.damaged:
+                    raise _damage_error(p, idx.damaged)
+                if not tolerant and idx.index_damage:
+                    raise BagCorruptError(f'{p}: {reason}: {idx.index_damage[0]}')
+                if not idx.damaged and not idx.index_damage:
                     _unlocated(idx, f'{reason} outside any chunk (index or metadata records)',
                                tolerant)
-                elif not tolerant:
-                    raise _damage_error(p, idx.damaged)
     return idx
 
 
@@ -321,15 +325,22 @@ def _check_chunks(idx: FileIndex, fh: BinaryIO) -> None:
     """Decode and check every chunk of a summarised file (header, CRC, message index)."""
     assert idx.layout is not None
     for ci in idx.layout.chunk_indexes:
+        off = ci.chunk_start_offset
         try:
-            chunk = read_chunk(fh, ci)
-            data, _ = decode_chunk(chunk, ci.chunk_start_offset)
-            if ci.message_index_offsets:
-                check_message_indexes(read_message_indexes(fh, ci).values(), data,
-                                      ci.chunk_start_offset)
-        except (Damage, OSError, ValueError, KeyError) as e:
+            data, _ = decode_chunk(read_chunk(fh, ci), off)
+        except Damage as e:
+            _record_damage(idx, off, e.reason, True, ci=ci, fh=fh)
+            continue
+        if not ci.message_index_offsets:
+            continue
+        try:
+            check_message_indexes(read_message_indexes(fh, ci).values(), data, off)
+        except (Damage, OSError, ValueError, KeyError, struct.error) as e:
             reason = e.reason if isinstance(e, Damage) else f'{type(e).__name__}: {e}'
-            _record_damage(idx, ci.chunk_start_offset, reason, True, ci=ci, fh=fh)
+            text = (f'{idx.path.name}: message index of the chunk at byte {off} is damaged: '
+                    f'{reason} (the chunk\'s messages are intact)')
+            idx.index_damage.append(text)
+            idx.problem = text if idx.problem is None else f'{idx.problem}; {text}'
     idx.verified = True
 
 
@@ -439,6 +450,9 @@ class BagReader:
         damaged = self.damaged
         if damaged and not self.skip_damaged:
             raise _damage_error(self.path, damaged)
+        faults = [f for i in self.indexes for f in i.index_damage]
+        if faults and not self.skip_damaged:
+            raise BagCorruptError(f'{self.path}: {faults[0]}')
         return damaged
 
     def __enter__(self) -> 'BagReader':
