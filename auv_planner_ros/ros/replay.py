@@ -144,8 +144,10 @@ class ReplayNode(Node):
 
     def _open(self, path: str, skip: bool) -> BagReader:
         """The bag, checked whole (BagCorruptError on damage unless ``skip``)."""
+        t0 = time.monotonic()
         reader = BagReader(path, warn=False, skip_damaged=skip)
         damaged = reader.verify()
+        self.get_logger().info(f'{path}: every chunk checked in {time.monotonic() - t0:.2f} s')
         for problem in reader.problems:
             self.get_logger().warning(f'{path}: {problem}')
         if damaged:
