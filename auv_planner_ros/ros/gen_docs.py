@@ -20,7 +20,7 @@ import yaml
 from .baseline_planner import BASELINES
 from .demo import DemoConfig
 from .map_publisher import MapPublisherConfig
-from .planner_node import NodeConfig
+from .planner_node import node_param_specs
 from ..core.errors import PlannerNotAvailable
 from ..core.params import param_specs, ParamSpec
 from ..core.planners import DISPLAY_NAMES, planner_class
@@ -57,7 +57,7 @@ def param_table(specs: list[ParamSpec], prefix: str = '') -> str:
 
 def _node_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for s in param_specs(NodeConfig):
+    for s in node_param_specs():
         if s.name == 'start':
             continue  # an empty array has no type in a parameter file: set it on the command line
         out[s.name] = _yaml_value((overrides or {}).get(s.name, s.default))
@@ -104,6 +104,7 @@ error. Values (all strings):
 | `state` | `waiting for map`, `waiting for goal`, `planning`, `running`, `reached`, `stuck`, \
 `error` |
 | `planner`, `map`, `rate_hz` | what runs, on which grid (`WxH @ res m, tau`), at which rate |
+| `map_origin_m` | the map's `info.origin` (cell (0, 0), map frame; map_publisher states its CRS) |
 | `last_error`, `errors` | the last refusal or failure, in words, and how many so far |
 | `maps_received`, `maps_rejected` | map messages, and those refused (bad size, resolution, \
 values) |
@@ -117,10 +118,11 @@ than `late_fraction` of a period after its slot or a slot skipped |
 | `law_step_p99_ms`, `law_steps`, `reanchors` | reactive planners: one law step's p99, steps \
 so far, re-anchorings on odometry |
 | `plan_time_s` | time of the planning job (one-shot: the search; reactive: the stepper reset) |
-| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh odometry) or `model`; the pose used |
+| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh valid odometry), `model` or `none`; the pose used |
+| `odom_rejected`, `last_odom_error` | odometry messages refused by validation, and why the last one was |
 | `goal_m`, `distance_to_goal_m`, `track_length_m`, `episode_time_s` | the episode so far |
 | `track_unsafe_points` | executed-track samples whose cell is unsafe (0 expected) |
-| `shield_stops` | ticks where the command shield found no free arc and stopped the surge |
+| `surge_limiter_stops` | ticks where the surge limiter found no free arc and stopped the surge |
 | `cmd_vel_published`, `plans_published` | output counts |
 """
 
@@ -160,7 +162,7 @@ BEHAVIOUR = """## Behaviour
 
 def planner_page(title: str, intro: str, planners: list[tuple[str, str]]) -> str:
     parts = [f'# {title}', '', intro, '', '## Topics', '', TOPICS, BEHAVIOUR,
-             '## Node parameters', '', param_table(param_specs(NodeConfig)), '']
+             '## Node parameters', '', param_table(node_param_specs()), '']
     for node, planner in planners:
         try:
             specs = param_specs(planner_class(planner).Config)
@@ -198,16 +200,30 @@ def map_publisher_page() -> str:
         '`ros2 run auv_planner_ros map_publisher --ros-args -p terrain:=seabed:3`', '',
         'Publishes a terrain as `nav_msgs/msg/OccupancyGrid` on `map` with the map_server QoS',
         '(reliable, transient_local, keep last 1), so planners started later still get it.',
-        '`terrain` is any file `core.maps.load_terrain` reads (`.npy`/`.npz`, map_server `.yaml`,',
-        'MovingAI `.map`, `.pgm`/`.png`) or a built-in name (`seabed`, `seabed:SEED`, `etopo`).',
+        '`terrain` is any file `core.maps.load_terrain` reads (`.npy`/`.npz`, NetCDF `.nc`,',
+        'GeoTIFF `.tif`, map_server `.yaml`, MovingAI `.map`, `.pgm`/`.png`) or a built-in name',
+        '(`seabed`, `seabed:SEED`, `etopo`). Bathymetry (NetCDF, GeoTIFF, ETOPO) is reprojected',
+        'onto square cells of `resolution` m (0: the finest spacing of the source) in a local',
+        'metric projection (`projection`) and is unsafe where the seabed rises above',
+        '`-(operating_depth - clearance)` or the tile has no data; its map frame is that CRS.',
         "Cell values are elevation x 100, nudged so the unsafe mask at the terrain's `tau` is",
         'exact after rounding: give the planner nodes the same `tau`. `info.origin` is the world',
-        'position of cell (0, 0). A terrain that fails to load is logged and the previous map is',
-        'kept. Setting `terrain`, `tau`, `resolution`, `origin` or `size` reloads and',
+        'position of cell (0, 0). A file declaring more than `max_cells` cells is refused before',
+        'it is read; a terrain that fails to load is logged and reported on `diagnostics` and the',
+        'previous map is kept. Setting any parameter but `publish_period` reloads and',
         'republishes.',
         '', '## Topics', '',
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
+        '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
+        'depth 10 |',
+        '', '## Diagnostics', '',
+        'One status `map_publisher: map`, at 1 Hz and on every load: ERROR with no map, WARN when',
+        'the last load failed (the older map is still served), else OK. Values: `terrain`, `map`',
+        '(`WxH @ res m, tau`), `origin_m`, `crs` (the map frame\'s CRS, as a PROJ/EPSG string),',
+        '`origin_lat_lon` (cell (0, 0), WGS84 degrees), `frame_to_crs` (`identity` unless',
+        '`origin` moved the frame), `operating_depth_m`, `last_error`, `loads`, `load_failures`,',
+        '`publications`.',
         '', '## Parameters', '', param_table(param_specs(MapPublisherConfig)), ''])
 
 
