@@ -63,8 +63,9 @@ def test_replay_refuses_a_damaged_bag_and_skips_its_damaged_chunk_on_request(
     got = graph.listen('/chatter', String)
     expected = [s for s in sent if s not in lost]
     assert 0 < len(expected) < len(sent)
-    rep = run_replay(graph, tmp_path, graph.domain, {'bag': str(bad), 'skip_damaged_chunks': True,
-                                           'wait_for_subscribers': 20.0, 'delay': 0.2},
+    rep = run_replay(graph, tmp_path, graph.domain,
+                     {'bag': str(bad), 'skip_damaged_chunks': True,
+                      'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= len(expected))
     assert [m.data for m in got] == expected
     assert f'{len(sent) - len(expected)} messages dropped' in rep.output()
