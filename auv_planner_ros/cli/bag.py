@@ -89,6 +89,7 @@ def format_info(d: dict[str, Any], *, verbose: bool = False) -> str:
         lines.append(f'{"Problems:":<{pad}}' + ('\n' + ' ' * pad).join(d['problems']))
         if Path(d['path']).is_dir():
             lines.append(' ' * pad + f'(run `auv-planner bag repair {d["path"]}`)')
+
     return '\n'.join(lines)
 
 
@@ -116,7 +117,8 @@ def format_integrity(rows: list[dict[str, Any]]) -> str:
 
 def run_info(args: argparse.Namespace) -> int:
     from ..bag.reader import BagReader
-    reader = BagReader(args.bag, warn=False, skip_damaged=args.check)
+    # tolerant: damage found while opening is listed under Problems rather than hiding the rest
+    reader = BagReader(args.bag, warn=False, skip_damaged=True)
     rows = None
     if args.check:
         reader.verify()
