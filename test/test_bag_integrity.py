@@ -249,3 +249,16 @@ def test_damaged_message_index_loses_no_message(tmp_path, sample):
     assert cli_main(['bag', 'repair', str(bad)]) == 0
     assert BagReader(bad).verify() == []
     check_readable_elsewhere(bad, len(written))
+
+
+def test_replay_eval_refuses_a_damaged_bag_unless_told_to_skip(tmp_path, sample, capsys):
+    bag, _, ci, _ = sample
+    lost = messages_of_chunk(bag / 'run_0.mcap', ci)
+    bad = damaged_copy(bag, tmp_path / 'bad', ci.chunk_start_offset + ci.chunk_length - 10)
+    args = ['replay-eval', str(bad), '--planners', 'astar', '--start', '1', '1']
+    assert cli_main(args + ['--out', str(tmp_path / 'refused')]) == 1
+    assert f'chunk at byte {ci.chunk_start_offset} ' in capsys.readouterr().err
+    assert not (tmp_path / 'refused' / 'metrics.csv').exists()
+    assert cli_main(args + ['--out', str(tmp_path / 'eval'), '--skip-damaged-chunks']) == 0
+    assert f'skipped 1 damaged chunk(s), {len(lost)} messages dropped' in capsys.readouterr().err
+    assert (tmp_path / 'eval' / 'metrics.csv').is_file()
