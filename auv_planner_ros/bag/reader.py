@@ -114,7 +114,7 @@ def open_bag_files(path: str | os.PathLike[str]) -> tuple[list[Path], BagMetadat
     return files, meta
 
 
-def _damage_error(path: Path, damaged: list[DamagedChunk]) -> BagCorruptError:
+def _damage_error(damaged: list[DamagedChunk]) -> BagCorruptError:
     more = f' (and {len(damaged) - 1} more damaged chunks)' if len(damaged) > 1 else ''
     return BagCorruptError(f'{damaged[0].describe()}{more}; read it with '
                            'skip_damaged / --skip-damaged-chunks to skip them, or rewrite it '
@@ -144,7 +144,7 @@ def _record_damage(idx: FileIndex, offset: int, reason: str, tolerant: bool, *,
     d = DamagedChunk(str(idx.path), offset, topics, times[0], times[1],
                      None if per_channel is None else sum(per_channel.values()), reason)
     if not tolerant:
-        raise _damage_error(idx.path, [d])
+        raise _damage_error([d])
     idx.damaged.append(d)
     if idx.complete and per_channel is not None:  # a scan never counted them
         for c, n in per_channel.items():
@@ -312,7 +312,7 @@ def index_file(path: str | os.PathLike[str], *, tolerant: bool = False) -> FileI
                           f'computed 0x{crc:08x})')
                 _check_chunks(idx, fh)
                 if not tolerant and idx.damaged:
-                    raise _damage_error(p, idx.damaged)
+                    raise _damage_error(idx.damaged)
                 if not tolerant and idx.index_damage:
                     raise BagCorruptError(f'{p}: {reason}: {idx.index_damage[0]}')
                 if not idx.damaged and not idx.index_damage:
@@ -449,7 +449,7 @@ class BagReader:
         self._build_topics()
         damaged = self.damaged
         if damaged and not self.skip_damaged:
-            raise _damage_error(self.path, damaged)
+            raise _damage_error(damaged)
         faults = [f for i in self.indexes for f in i.index_damage]
         if faults and not self.skip_damaged:
             raise BagCorruptError(f'{self.path}: {faults[0]}')

@@ -305,8 +305,8 @@ class BagWriter:
         f.chunks += 1
         f.open_bytes = f.open_messages = 0
         f.open_channels = set()
-        # the rosbag2 record grows with the bag's counts and files: re-measure it now and then
-        f.tail = _FIXED_TAIL + len(self.metadata.to_yaml(wrapped=False)) + f.summary_records
+        if self._max_size:  # the rosbag2 record grows with counts and files: re-measure it
+            f.tail = _FIXED_TAIL + len(self.metadata.to_yaml(wrapped=False)) + f.summary_records
 
     def _estimate(self, f: _File, payload: int, channel: int) -> float:
         """Size on disk of the current file if it were closed after one more message."""
