@@ -51,7 +51,7 @@ class Rig:
         self.cmds: list[tuple[float, float]] = []
 
     def tick(self, goal: GoalRequest | None = None) -> None:
-        out = self.ctrl.tick(time.monotonic(), 1.0 / RATE, goal)
+        out = self.ctrl.tick(time.monotonic(), goal)
         if out.command is not None:
             self.cmds.append(out.command)
 

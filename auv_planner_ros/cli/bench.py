@@ -15,6 +15,8 @@ import sys
 import time
 from typing import Any
 
+from . import name_list, nonnegative_int, positive_float, positive_int
+
 __all__ = ['register', 'run', 'parse_params', 'DEFAULT_WORKERS']
 
 # Two processes on this two-core class of machine; each worker is single-threaded for fair
@@ -28,15 +30,15 @@ def register(subparsers) -> None:
         description='Run planners x scenarios x seeds on one terrain and write results.csv, '
                     "results.json, paths.npz, report.md (the paper's Tables 1 and 2 with its "
                     'values beside ours) and figures/ into --out.')
-    p.add_argument('--planners', default='all',
+    p.add_argument('--planners', default='all', type=name_list,
                    help='"all" (the 13, default) or a comma list of registry names')
-    p.add_argument('--scenarios', default='all',
+    p.add_argument('--scenarios', default='all', type=name_list,
                    help='"all" (the five, default) or a comma list: diagonal,cross,medium,'
                         'reverse,long')
-    p.add_argument('--seeds', type=int, default=3,
+    p.add_argument('--seeds', type=positive_int, default=3,
                    help='runs per planner x scenario: seeds 0..N-1 (timing repeats for '
                         'deterministic planners); default 3')
-    p.add_argument('--workers', type=int, default=DEFAULT_WORKERS,
+    p.add_argument('--workers', type=nonnegative_int, default=DEFAULT_WORKERS,
                    help=f'worker processes (0 = in this process); default {DEFAULT_WORKERS}')
     p.add_argument('--terrain', default='seabed',
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
@@ -48,9 +50,9 @@ def register(subparsers) -> None:
     p.add_argument('--reference', action='store_true',
                    help='also compile and run the C++ A*/Dijkstra yardstick on the same grid '
                         'and queries; prints our time / reference time per query')
-    p.add_argument('--reference-repeats', type=int, default=3,
+    p.add_argument('--reference-repeats', type=positive_int, default=3,
                    help='repeats of the C++ yardstick per query (its fastest is used)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius around the goal, cells (default 2)')
     p.add_argument('--param', action='append', default=[], metavar='PLANNER.KEY=VALUE',
                    help='a non-default planner option, e.g. rrt_star.max_iterations=5000 '

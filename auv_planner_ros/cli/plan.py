@@ -13,6 +13,7 @@ from typing import Any, Sequence
 
 import yaml
 
+from . import positive_float
 from .terrain import add_terrain_arguments, terrain_options, terrain_summary
 
 __all__ = ['register', 'run', 'parse_params', 'resolve_endpoints']
@@ -96,7 +97,7 @@ def register(subparsers) -> None:
     p.add_argument('--seed', type=int, default=0, help='random seed of the planner (default 0)')
     p.add_argument('--param', action='append', default=[], metavar='KEY=VALUE',
                    help='planner parameter (repeatable), e.g. --param max_steps=5000')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius around the goal, cells (default 2)')
     p.add_argument('--reference', action='store_true',
                    help='also run A* for the shortest grid path and report optimality')

@@ -26,6 +26,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from . import positive_float
+
 __all__ = ['register', 'run', 'MapCase', 'collect_cases', 'DEFAULT_PLANNERS']
 
 DEFAULT_PLANNERS = ('astar', 'theta_star', 'hybrid_apf_st')
@@ -207,7 +209,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--out', type=Path, required=True, help='output directory')
     p.add_argument('--tau', type=float, default=0.6,
                    help='unsafe threshold on cell value / 100 (default 0.6, as the nodes)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
     p.set_defaults(func=run)

@@ -44,6 +44,11 @@ from .vehicle import VehicleConfig
 __all__ = ['EpisodeController', 'Episode', 'Reachability', 'prepare_episode', 'ErrorLog',
            'follower_config', 'same_geometry', 'TRACK_SPACING']
 
+# Longest simulated step of the control law on the kinematic model (s): at a large
+# time_scale one tick covers seconds of simulated time, and pure pursuit run once per tick
+# would overshoot its look-ahead; the tick runs the law in steps of at most this.
+CONTROL_DT = 0.1
+
 # Executed-track sampling (cells): chords of 0.5 cell on a 1-cell turn radius sag 0.03 cell,
 # and a 1300-cell track stays a few thousand poses in `plan`.
 TRACK_SPACING = 0.5
@@ -73,8 +78,14 @@ class Reachability:
 
 
 def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
-                    goal: np.ndarray, *, seed: int, reachability: Reachability) -> Prepared:
-    """The expensive part of starting an episode (run it off the control thread)."""
+                    goal: np.ndarray, *, seed: int, reachability: Reachability,
+                    rollout: bool = True) -> Prepared:
+    """The expensive part of starting an episode (run it off the control thread).
+
+    A reactive law is reset and, with ``rollout``, rolled out all the way (to the goal, a
+    stall or its step budget): the rollout is a pure function of map, start, goal and seed,
+    so the whole predicted plan exists before the vehicle moves and no tick pays for it.
+    """
     t0 = time.perf_counter()
     reason = check_endpoints(terrain, start, goal) or reachability.reason(terrain, start, goal)
     if reason:
@@ -83,6 +94,9 @@ def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
         stepper = planner.make_stepper()  # type: ignore[attr-defined]
         ref = SteppedReference(stepper, max_steps=int(planner.config.max_steps))
         ref.reset(terrain, start, goal, seed=seed)
+        if rollout:
+            ref.advance(progress=0.0, trail_length=0.0, lead=math.inf,
+                        max_steps=ref.max_steps, time_budget=math.inf)
         return ReactivePrepared(ref, time.perf_counter() - t0)
     res = planner.plan(terrain, start, goal, seed=seed)
     if not res.success:
@@ -208,23 +222,23 @@ class EpisodeController:
         return out
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, now: float, dt_wall: float, goal: GoalRequest | None) -> TickOutput:
+    def tick(self, now: float, goal: GoalRequest | None) -> TickOutput:
+        """One control period at monotonic time ``now``, with the goal received since the
+        last tick (if any)."""
         if self.terrain is None:
             if goal is not None:
                 return self._refuse_goal('no map has been received yet')
             return TickOutput()
         o = self.options
-        busy = self.active is not None or self.pending is not None
-        # a late tick is integrated over at most two periods (the limiter's horizon)
-        dt = min(dt_wall, 2.0 * o.period) * o.node.time_scale
-        self.pose_source.update(now, timeout=o.node.odom_timeout, start=o.node.start,
-                                command=self._last_cmd, dt=dt, driving=busy)
+        self.pose_source.update(now, timeout=o.node.odom_timeout, start=o.node.start)
         pose = self.pose_source.pose(now, o.node.odom_timeout)
         out = TickOutput()
         if goal is not None:
             out = out.merge(self._take_goal(goal, pose))
         out = out.merge(self._poll(pose))
         if self.state is State.PLANNING:
+            if pose is not None and pose.source == 'model':
+                self.pose_source.integrate(self._last_cmd, self.sim_dt)
             return out.merge(self._command(0.0, 0.0))
         if self.state is not State.RUNNING or self.active is None:
             return out
@@ -232,7 +246,25 @@ class EpisodeController:
         if pose is None or blind:
             why = blind or 'no pose: odometry is stale and no start is set'
             return out.merge(self._end(State.STUCK, f'stuck: {why}'))
-        return out.merge(self._drive(self.active, pose))
+        if pose.source == 'odom':
+            return out.merge(self._drive(self.active, pose, 2.0 * self.sim_dt))
+        # the model: one period of simulated time per tick, whatever the wall clock did, so
+        # the track depends on the seed and the options only, never on the machine's timing
+        n = max(1, math.ceil(self.sim_dt / CONTROL_DT - 1e-9))
+        h = self.sim_dt / n
+        for _ in range(n):
+            pose = self.pose_source.integrate(self._last_cmd, h)
+            assert pose is not None
+            step = self._drive(self.active, pose, 2.0 * h)
+            out = out.merge(step)
+            if self.state is not State.RUNNING:
+                break
+        return out
+
+    @property
+    def sim_dt(self) -> float:
+        """Simulated seconds the kinematic model advances per tick."""
+        return self.options.period * self.options.node.time_scale
 
     def _command(self, surge: float, yaw_rate: float) -> TickOutput:
         u, r = self.pose_source.model.clamp_command(surge, yaw_rate)
@@ -354,7 +386,8 @@ class EpisodeController:
             except Exception:  # noqa: BLE001 — warm-up is best effort
                 pass
         return prepare_episode(terrain, planner, start, goal, seed=seed,
-                               reachability=self._reach)
+                               reachability=self._reach,
+                               rollout=math.isinf(self.options.lead))
 
     def _poll(self, pose: Pose | None) -> TickOutput:
         ep, job = self.pending, self._job
@@ -423,7 +456,9 @@ class EpisodeController:
         if new:
             f.extend(new)
 
-    def _drive(self, ep: Episode, pose: Pose) -> TickOutput:
+    def _drive(self, ep: Episode, pose: Pose, horizon: float) -> TickOutput:
+        """One control step from ``pose``; ``horizon`` (s) is how long the command may
+        hold (the surge limiter checks the arc it sweeps in that time)."""
         terrain = self.terrain
         assert terrain is not None and ep.follower is not None
         res = terrain.resolution
@@ -453,7 +488,6 @@ class EpisodeController:
                 ref.status is StepStatus.STUCK else 'the reference ends short of the goal'
             return self._end(State.STUCK, f'stuck: {why} ({dist_goal:.2f} m from the goal)')
         # follower units are cells; cmd_vel is metres
-        horizon = 2.0 * self.options.period * self.options.node.time_scale
         u, r = self.limiter.limit(terrain, self.pose_source.model, cmd.surge * res,
                                   cmd.yaw_rate, here, horizon=horizon)
         return self._command(u, r)

@@ -44,8 +44,10 @@ class NodeConfig:
     reanchor_distance: float = param(1.5, 'with odometry: re-anchor the reactive law at the '
                                      'measured pose when it is this far off the trail (m)',
                                      low=1e-3, high=1e6)
-    time_scale: float = param(1.0, 'simulated seconds per wall second for the kinematic model '
-                              '(demo: run faster than real time)', low=1e-3, high=1000.0)
+    time_scale: float = param(1.0, 'simulated seconds per tick period for the kinematic model '
+                              '(demo: run faster than real time; the law runs in steps of at '
+                              'most 0.1 s simulated, which above 100x no longer fits a tick)',
+                              low=1e-3, high=100.0)
     steps_per_tick: int = param(40, 'most reactive-law steps per tick (bounds the tick cost)',
                                 low=1, high=100000)
     step_budget_ms: float = param(1.0, 'wall-time budget of the reactive-law steps of one tick '

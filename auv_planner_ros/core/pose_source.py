@@ -6,9 +6,9 @@ within what any configurable vehicle can do. A rejected sample never reaches the
 model; it is counted, and its reason kept for a once-per-second report.
 
 :class:`PoseSource` separates reading from writing: :meth:`PoseSource.pose` only reads, and
-the one place that moves the model is :meth:`PoseSource.update`, called once per control tick
-(sync the model to fresh odometry, or integrate it with the command in force, or place it at
-the configured start).
+the places that move the model are :meth:`PoseSource.update`, called once per control tick
+(sync the model to fresh odometry, or place it at the configured start), and
+:meth:`PoseSource.integrate` (advance it by a command while no odometry is fresh).
 """
 from __future__ import annotations
 
@@ -147,10 +147,9 @@ class PoseSource:
         return Pose(np.array([s.x, s.y]), s.yaw, 'model')
 
     # ------------------------------------------------------------------ the one write
-    def update(self, now: float, *, timeout: float, start: Sequence[float],
-               command: tuple[float, float], dt: float, driving: bool) -> None:
-        """Sync the model to fresh odometry, else integrate it for ``dt`` with ``command``
-        while driving, else place it at ``start`` ([x, y] or [x, y, yaw]) if not placed."""
+    def update(self, now: float, *, timeout: float, start: Sequence[float]) -> None:
+        """Sync the model to fresh odometry, else place it at ``start`` ([x, y] or
+        [x, y, yaw]) if it is not placed yet."""
         od = self.fresh_odometry(now, timeout)
         m = self.model
         if od is not None:
@@ -159,9 +158,15 @@ class PoseSource:
             m.state.x, m.state.y, m.state.yaw = od.x, od.y, wrap_angle(od.yaw)
             m.state.surge, m.state.yaw_rate = u, r
             self.placed = True
-        elif self.placed:
-            if driving and dt > 0.0:
-                m.step(command[0], command[1], dt)
-        elif len(start) in (2, 3):
+        elif not self.placed and len(start) in (2, 3):
             m.reset(start[0], start[1], start[2] if len(start) == 3 else m.state.yaw)
             self.placed = True
+
+    def integrate(self, command: tuple[float, float], dt: float) -> Pose | None:
+        """Advance the model ``dt`` seconds holding ``command``; its new pose."""
+        if not self.placed:
+            return None
+        if dt > 0.0:
+            self.model.step(command[0], command[1], dt)
+        s = self.model.state
+        return Pose(np.array([s.x, s.y]), s.yaw, 'model')

@@ -219,6 +219,10 @@ def _ensure_connected(z: np.ndarray, tau: float, endpoints: np.ndarray, scale: f
     return {'endpoint_discs_lowered': discs, 'channels_carved': channels}
 
 
+# Largest generated seabed: 8192^2 float64 grids are 0.5 GB each, a few of them fit a laptop.
+MAX_SEABED_SIZE = 8192
+
+
 def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.6,
                     unsafe_fraction: float = UNSAFE_FRACTION) -> Terrain:
     """A deterministic procedural seabed ``size`` x ``size``, named ``seabed-<seed>``.
@@ -229,6 +233,8 @@ def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.
     size = int(size)
     if size < 32:
         raise ValueError(f'seabed size must be at least 32 cells, got {size}')
+    if size > MAX_SEABED_SIZE:  # the relief needs several float64 grids of size x size
+        raise ValueError(f'seabed size must be at most {MAX_SEABED_SIZE} cells, got {size}')
     if not 0.0 < tau < 1.0:
         raise ValueError(f'tau must lie in (0, 1), got {tau}')
     if not 0.0 < unsafe_fraction < 0.6:

@@ -50,7 +50,7 @@ class DemoConfig:
                           choices=tuple(SCENARIOS))
     rate_hz: float = param(50.0, 'control loop rate of hybrid_planner (Hz)', low=1.0,
                            high=1000.0)
-    time_scale: float = param(20.0, 'simulated seconds per wall second', low=0.1, high=1000.0)
+    time_scale: float = param(20.0, 'simulated seconds per wall second', low=0.1, high=100.0)
     max_surge: float = param(1.0, 'vehicle surge limit (m/s, simulated)', low=0.01, high=20.0)
     timeout: float = param(240.0, 'give up after this many wall seconds', low=1.0,
                            high=86400.0)

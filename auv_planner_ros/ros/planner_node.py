@@ -93,7 +93,6 @@ class PlannerNode(Node):
                           'goals_coalesced': 0, 'cmd_vel_published': 0, 'plans_published': 0}
         self._last_map: bytes | None = None
         self._odom_warned = (0.0, 0)
-        self._last_tick_wall: float | None = None
 
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.plan_pub = self.create_publisher(Path, 'plan', 10)
@@ -231,11 +230,9 @@ class PlannerNode(Node):
         now = time.monotonic()
         self.stats.tick_started(now, period=1.0 / self.cfg['rate_hz'],
                                 late_fraction=self.cfg['late_fraction'])
-        dt_wall = 0.0 if self._last_tick_wall is None else wall - self._last_tick_wall
-        self._last_tick_wall = wall
         goal, self._pending_goal = self._pending_goal, None
         try:
-            out = self.ctrl.tick(now, dt_wall, None if goal is None else goal_request(goal))
+            out = self.ctrl.tick(now, None if goal is None else goal_request(goal))
         except Exception as e:  # noqa: BLE001 — the loop must survive anything one tick does
             out = self.ctrl.fail(f'tick failed: {type(e).__name__}: {e}', State.ERROR)
         self._emit(out)
