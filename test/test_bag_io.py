@@ -248,6 +248,9 @@ def test_repair_after_crash_recovers_flushed_messages(tmp_path):
         assert [(c.topic, bytes(raw), t) for c, t, raw in r.messages()] == written
         assert r.connections[0].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
     assert BagReader(crashed).complete
+    with open(crashed / 'crashed_0.mcap', 'rb') as fh:  # the record rosbag2 readers look for
+        (record,) = [m for m in make_reader(fh).iter_metadata() if m.name == 'rosbag2']
+    assert BagMetadata.from_yaml(record.metadata['serialized_metadata']).message_count == 300
     w.close()
 
 
@@ -330,3 +333,36 @@ def test_replay_eval_plans_on_every_recorded_map(tmp_path):
     assert abs(float(rows[1]['length_cells']) - 13.0 * 2 ** 0.5) < 1e-6
     assert (out / 'map_0.png').is_file() and (out / 'map_1.png').is_file()
     assert '| astar |' in (out / 'metrics.md').read_text()
+
+
+def test_replay_eval_figure_marks_every_goal(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+    import numpy as np
+
+    from auv_planner_ros.cli import main as cli_main
+    from auv_planner_ros.core import render
+    from auv_planner_ros.core.terrain import Terrain
+    from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+
+    bag = tmp_path / 'two_goals'
+    with BagWriter(bag) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[MAP_QOS])
+        w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
+        grid = occupancy_grid_from_terrain(Terrain(np.full((20, 20), 0.1), tau=0.6))
+        w.write('/map', serialize_message(grid), T0)
+        w.write('/goal_pose', serialize_message(make_goal(15.0, 15.0)), T0 + 10)
+        w.write('/goal_pose', serialize_message(make_goal(4.0, 16.0)), T0 + 20)
+    drawn: dict[str, Any] = {}
+    real = render.render_terrain
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        drawn.update(kwargs)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(render, 'render_terrain', spy)
+    assert cli_main(['replay-eval', str(bag), '--planners', 'astar', '--start', '2', '2',
+                     '--out', str(tmp_path / 'eval')]) == 0
+    assert np.asarray(drawn['goal']).tolist() == [[15.0, 15.0], [4.0, 16.0]]
+    ax = Figure().add_subplot()
+    render.draw_endpoints(ax, drawn['start'], drawn['goal'])
+    (goals,) = [ln for ln in ax.lines if ln.get_label() == 'goal']
+    assert list(goals.get_xdata()) == [15.0, 4.0]

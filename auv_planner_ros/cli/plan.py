@@ -1,7 +1,9 @@
 """`auv-planner plan`: run one planner on one start/goal and print the metrics.
 
 The same objects the benchmark uses, end to end: ``load_terrain`` -> ``make_planner`` ->
-``plan`` -> ``evaluate_path`` (-> ``render_terrain`` with ``--out``).
+``plan`` -> ``evaluate_path`` (-> ``render_terrain`` with ``--out``). On a georeferenced
+terrain (NetCDF, GeoTIFF, ETOPO) ``--geojson`` writes the path as a WGS84 LineString and
+``--waypoints`` as ``lat,lon,depth`` rows; ``--lonlat`` takes the start and goal in degrees.
 """
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ import yaml
 from . import positive_float
 from .terrain import add_terrain_arguments, terrain_options, terrain_summary
 
-__all__ = ['register', 'run', 'parse_params', 'resolve_endpoints']
+__all__ = ['register', 'run', 'parse_params', 'resolve_endpoints', 'add_geo_output_arguments',
+           'write_geo_outputs', 'write_bench_geojson']
 
 
 def parse_params(items: Sequence[str]) -> dict[str, Any]:
@@ -48,29 +51,77 @@ def resolve_endpoints(terrain, args: argparse.Namespace) -> tuple[str, tuple, tu
     if args.start is None or args.goal is None:
         raise ValueError('need --scenario NAME, or both --start X Y and --goal X Y')
     start, goal = tuple(args.start), tuple(args.goal)
+    if getattr(args, 'lonlat', False):
+        if args.world:
+            raise ValueError('give either --world or --lonlat, not both')
+        start = tuple(float(v) for v in terrain.from_geographic(start))
+        goal = tuple(float(v) for v in terrain.from_geographic(goal))
     if args.world:
         start = tuple(float(v) for v in terrain.to_grid(start))
         goal = tuple(float(v) for v in terrain.to_grid(goal))
     return 'custom', start, goal
 
 
-def _json_safe(value: Any) -> Any:
-    """Info dicts may hold numpy scalars/arrays; keep what JSON can say, summarise the rest."""
-    import numpy as np
+def add_geo_output_arguments(p: argparse.ArgumentParser) -> None:
+    """--geojson / --waypoints / --speed / --depth (shared with replay-eval)."""
+    g = p.add_argument_group('geographic output (georeferenced terrains)')
+    g.add_argument('--geojson', type=Path, default=None, metavar='FILE',
+                   help='write the path(s) as GeoJSON LineStrings in WGS84 (lon, lat) with '
+                        'planner, success, length_m and duration_s in the properties')
+    g.add_argument('--waypoints', type=Path, default=None, metavar='CSV',
+                   help='write the path as lat,lon,depth rows (degrees, metres down)')
+    g.add_argument('--speed', type=float, default=None, metavar='M/S',
+                   help='cruise speed for duration_s (default 1.0, the vehicle model\'s '
+                        'largest surge)')
+    g.add_argument('--depth', type=float, default=None, metavar='M',
+                   help="waypoint depth below the surface (default: the terrain's operating "
+                        'depth)')
 
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist() if value.size <= 16 else f'array{list(value.shape)}'
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ('inf' if value > 0 else '-inf')
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    return str(value)
+
+def write_geo_outputs(args: argparse.Namespace, terrain, plans: Sequence[dict[str, Any]]) -> \
+        list[Path]:
+    """The --geojson / --waypoints files of ``plans`` (dicts: path, planner, success, ...).
+
+    A plan may carry its own ``terrain`` (replay-eval: one per recorded map). Waypoints are
+    written for the first plan only (one vehicle, one route).
+    """
+    from ..core.georef import DEFAULT_SPEED, plan_feature, write_geojson, write_waypoints
+
+    out: list[Path] = []
+    if args.geojson is None and args.waypoints is None:
+        return out
+    if not all(d.get('terrain', terrain).georeferenced for d in plans) or \
+            not terrain.georeferenced:
+        raise ValueError(f'terrain {terrain.name or "(unnamed)"} has no CRS: --geojson and '
+                         '--waypoints need a georeferenced terrain (NetCDF, GeoTIFF, ETOPO)')
+    speed = DEFAULT_SPEED if args.speed is None else args.speed
+    if args.geojson is not None:
+        feats = [plan_feature(d.get('terrain', terrain), d['path'], speed=speed,
+                              **{k: v for k, v in d.items() if k not in ('path', 'terrain')})
+                 for d in plans]
+        out.append(write_geojson(args.geojson, feats, terrain=terrain.name, crs=terrain.crs))
+    if args.waypoints is not None and plans:
+        first = plans[0].get('terrain', terrain)
+        depth = args.depth if args.depth is not None else first.operating_depth
+        if depth is None:
+            raise ValueError('--waypoints needs --depth: the terrain states no operating depth')
+        out.append(write_waypoints(args.waypoints, first, plans[0]['path'], depth))
+    return out
+
+
+def write_bench_geojson(results, path: Path) -> Path | None:
+    """``paths.geojson`` of a benchmark on a georeferenced terrain (every run's path)."""
+    from ..core.bench import path_key
+    from ..core.georef import plan_feature, write_geojson
+
+    t = results.terrain
+    if t is None or not t.georeferenced:
+        return None
+    feats = [plan_feature(t, results.paths[key], planner=r.planner, success=r.success,
+                          scenario=r.scenario, seed=r.seed, plan_time_s=r.time_s)
+             for r in results.rows
+             if (key := path_key(r.planner, r.scenario, r.seed)) in results.paths]
+    return write_geojson(path, feats, terrain=t.name, crs=t.crs)
 
 
 def register(subparsers) -> None:
@@ -94,6 +145,9 @@ def register(subparsers) -> None:
                    help='goal point, cells')
     p.add_argument('--world', action='store_true',
                    help='--start/--goal are map-frame metres instead of cells')
+    p.add_argument('--lonlat', action='store_true',
+                   help='--start/--goal are longitude latitude degrees (WGS84; georeferenced '
+                        'terrains)')
     p.add_argument('--seed', type=int, default=0, help='random seed of the planner (default 0)')
     p.add_argument('--param', action='append', default=[], metavar='KEY=VALUE',
                    help='planner parameter (repeatable), e.g. --param max_steps=5000')
@@ -106,6 +160,7 @@ def register(subparsers) -> None:
     p.add_argument('--save-path', type=Path, default=None, metavar='CSV',
                    help='write the path as x,y rows (cells)')
     add_terrain_arguments(p)
+    add_geo_output_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -120,6 +175,8 @@ _ROWS = (('success', 'success', '{}'), ('length', 'length (cells)', '{:.2f}'),
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..core.geometry import path_length
+    from ..core.jsonsafe import json_safe
     from ..core.maps import load_terrain
     from ..core.metrics import evaluate_path
     from ..core.planners import DISPLAY_NAMES, make_planner
@@ -132,13 +189,15 @@ def run(args: argparse.Namespace) -> int:
     reference = None
     if args.reference:
         ref = make_planner('astar').plan(terrain, start, goal, seed=args.seed)
-        reference = float(np.sum(np.hypot(*np.diff(ref.path, axis=0).T))) if ref.success \
-            else None
+        reference = path_length(ref.path) if ref.success else None
     metrics = evaluate_path(terrain, result.path, goal, args.goal_tolerance, start=start,
                             reference_length=reference)
     if args.save_path is not None:
         np.savetxt(args.save_path, result.path, delimiter=',', header='x,y', comments='',
                    fmt='%.6f')
+    geo_files = write_geo_outputs(args, terrain, [{
+        'path': result.path, 'planner': args.planner, 'success': result.success,
+        'plan_time_s': result.time_s, 'scenario': label}])
     if args.out is not None:
         from ..core.render import render_terrain
         title = (f'{DISPLAY_NAMES.get(args.planner, args.planner)} on {terrain.name or "terrain"}'
@@ -155,7 +214,9 @@ def run(args: argparse.Namespace) -> int:
         }
         if args.out is not None:
             doc['png'] = str(args.out)
-        print(json.dumps(_json_safe(doc), indent=2))
+        if geo_files:
+            doc['geo_files'] = [str(f) for f in geo_files]
+        print(json.dumps(json_safe(doc), indent=2))
     else:
         name = DISPLAY_NAMES.get(args.planner, args.planner)
         print(f'{name} on {terrain.name or args.terrain} {terrain.width}x{terrain.height}, '
@@ -172,4 +233,6 @@ def run(args: argparse.Namespace) -> int:
             print(f'  {"reason":<24}{result.reason}')
         if args.out is not None:
             print(f'  {"figure":<24}{args.out}')
+        for f in geo_files:
+            print(f'  {"wrote":<24}{f}')
     return 0 if result.success else 3

@@ -13,9 +13,10 @@ the numbers can be checked and repeated:
 - **Scenarios.** The five of :mod:`core.scenarios`; on a grid other than 992 x 992 they are
   scaled to its size and an endpoint in unsafe terrain is moved to the nearest safe cell (the
   report lists every such move).
-- **Warm-up.** In each worker process the first use of a planner (construction plus one plan of
-  the task's first query, seed 0) is timed on its own and reported as warm-up (numba
-  compilation or cache load, model loading), never in the table's times.
+- **Warm-up.** In each worker process the first use of a planner (construction,
+  :func:`core.warmup.warm_up`, and one plan of the task's first query, seed 0) is timed on its
+  own and reported as warm-up (numba compilation or cache load, model loading), never in the
+  table's times.
 - **Repeats and seeds.** Every (planner, scenario) is planned once per seed ``0 .. N-1``.
   Stochastic planners draw a different run per seed; deterministic ones return the same path,
   so for them the N runs are timing repeats. A cell's time is the median over its N runs.
@@ -53,21 +54,24 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import PlannerNotAvailable
+from .geometry import path_length
+from .jsonsafe import json_safe
 from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
+from .warmup import warm_up
 
-__all__ = ['BenchRow', 'ReferenceLengths', 'BenchResults', 'run_benchmark', 'build_terrain',
-           'place_scenarios', 'reference_lengths', 'resolve_planners', 'resolve_scenarios',
+__all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_terrain',
+           'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'DEFAULT_TERRAIN', 'GOAL_TOLERANCE']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
-# Options of the grid planners that would change their cost model; the references turn them
+# Options of the grid planners that would change their cost model; the bounds turn them
 # off so that "octile optimum" means exactly the DESIGN.md graph.
-_REFERENCE_OFF = {'risk_weight': 0.0, 'clearance': 0}
+_BOUNDS_OFF = {'risk_weight': 0.0, 'clearance': 0}
 
 
 @dataclass(frozen=True)
@@ -117,7 +121,7 @@ class BenchRow:
 
 
 @dataclass(frozen=True)
-class ReferenceLengths:
+class LengthBounds:
     """The bounds a scenario's path lengths are judged against (cells)."""
     scenario: str
     euclid: float      # straight line: no successful path is shorter (minus the tolerance)
@@ -131,7 +135,7 @@ class BenchResults:
     """Everything a benchmark run produced; ``report`` writes and reads it."""
     rows: list[BenchRow]
     scenarios: list[Scenario]
-    references: dict[str, ReferenceLengths]
+    bounds: dict[str, LengthBounds]
     warmup: dict[str, float]
     missing: dict[str, str]
     meta: dict[str, Any]
@@ -183,12 +187,6 @@ def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
 # --------------------------------------------------------------------------- terrain
 def build_terrain(spec: str) -> Terrain:
     """The terrain a spec names: ``seabed[:SEED[:SIZE]]``, ``etopo``, or a map file path."""
-    if spec == 'seabed' or spec.startswith('seabed:'):
-        from .seabed import generate_seabed
-        parts = spec.split(':')[1:]
-        seed = int(parts[0]) if parts and parts[0] else 0
-        size = int(parts[1]) if len(parts) > 1 and parts[1] else SCENARIO_GRID
-        return generate_seabed(size, seed)
     from .maps import load_terrain
     return load_terrain(spec)
 
@@ -239,15 +237,9 @@ def _init_worker(terrain: Terrain | str) -> None:
 
 def _scalar_info(info: dict[str, Any]) -> str:
     """The JSON-safe scalar entries of a PlanResult.info (arrays and objects are dropped)."""
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        if isinstance(v, np.generic):
-            v = v.item()
-        if isinstance(v, (bool, int, str)) or v is None:
-            out[str(k)] = v
-        elif isinstance(v, float):
-            out[str(k)] = v if math.isfinite(v) else str(v)
-    return json.dumps(out, sort_keys=True)
+    scalars = {k: v for k, v in info.items()
+               if v is None or isinstance(v, (bool, int, float, str, np.generic))}
+    return json.dumps(json_safe(scalars), sort_keys=True)
 
 
 @dataclass
@@ -276,7 +268,8 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolera
         t0 = time.perf_counter()
         try:
             planner = make_planner(planner_name, **(params or {}))
-            planner.plan(terrain, sc.start, sc.goal, seed=0)
+            warm_up(planner)                                  # its kernels, once per process
+            planner.plan(terrain, sc.start, sc.goal, seed=0)  # and this terrain's fields
         except PlannerNotAvailable as e:
             out.missing = str(e)
             return out
@@ -309,9 +302,9 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolera
     return out
 
 
-# --------------------------------------------------------------------------- references
-def reference_lengths(terrain: Terrain,
-                      scenarios: Sequence[Scenario]) -> dict[str, ReferenceLengths]:
+# --------------------------------------------------------------------------- length bounds
+def length_bounds(terrain: Terrain,
+                  scenarios: Sequence[Scenario]) -> dict[str, LengthBounds]:
     """Per scenario: the straight line, A*'s octile optimum and Theta*'s any-angle length."""
     planners: dict[str, Any] = {}
     notes: dict[str, str] = {}
@@ -319,10 +312,10 @@ def reference_lengths(terrain: Terrain,
         try:
             cls = planner_class(name)
             specs = {s.name for s in cls.param_specs()}
-            planners[name] = cls(**{k: v for k, v in _REFERENCE_OFF.items() if k in specs})
-        except Exception as e:  # noqa: BLE001 - a missing reference leaves NaN, says why
+            planners[name] = cls(**{k: v for k, v in _BOUNDS_OFF.items() if k in specs})
+        except Exception as e:  # noqa: BLE001 - a missing planner leaves NaN, says why
             notes[name] = f'{name} unavailable: {e}'
-    out: dict[str, ReferenceLengths] = {}
+    out: dict[str, LengthBounds] = {}
     for sc in scenarios:
         lengths = {}
         why = list(notes.values())
@@ -331,15 +324,15 @@ def reference_lengths(terrain: Terrain,
             if name in planners:
                 res = planners[name].plan(terrain, sc.start, sc.goal, seed=0)
                 if res.success:
-                    lengths[name] = float(np.sum(np.hypot(*np.diff(res.path, axis=0).T)))
+                    lengths[name] = path_length(res.path)
                 else:
                     why.append(f'{name}: {res.reason}')
-        out[sc.name] = ReferenceLengths(sc.name, sc.euclid, lengths['astar'],
-                                        lengths['theta_star'], '; '.join(why))
+        out[sc.name] = LengthBounds(sc.name, sc.euclid, lengths['astar'],
+                                    lengths['theta_star'], '; '.join(why))
     return out
 
 
-def _with_optimality(row: BenchRow, ref: ReferenceLengths | None) -> BenchRow:
+def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     if ref is None or not math.isfinite(row.length) or row.n_points == 0:
         return row
 
@@ -416,7 +409,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
 
     ``terrain``: a :class:`Terrain`, or a spec for :func:`build_terrain` (each worker then
     builds it itself). ``cpp_reference``: also compile and run the C++ A*/Dijkstra yardstick
-    (``core.reference``) on the same grid and queries. ``planner_params``: non-default
+    (``core.cpp_yardstick``) on the same grid and queries. ``planner_params``: non-default
     options per planner name (``{'rrt_star': {'max_iterations': 5000}}``), validated up front.
     """
     if seeds < 1:
@@ -498,7 +491,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
     rows = [r for r in rows if r.planner not in missing]
     paths = {k: v for k, v in paths.items() if k.split('/')[0] not in missing}
 
-    refs = reference_lengths(local, placed)
+    refs = length_bounds(local, placed)
     order = {p: i for i, p in enumerate(PLANNERS)}
     sorder = {s: i for i, s in enumerate(scen_names)}
     rows = sorted((_with_optimality(r, refs.get(r.scenario)) for r in rows),
@@ -527,7 +520,7 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         'command': command,
         'machine': machine_info(),
     }
-    return BenchResults(rows=rows, scenarios=placed, references=refs, warmup=warmup,
+    return BenchResults(rows=rows, scenarios=placed, bounds=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,
                         paths=paths, cpp_reference=cpp, terrain=local)
 
@@ -549,10 +542,10 @@ def _progress(total: int, enabled: bool):
 def _cpp_reference(terrain: Terrain, placed: Sequence[Scenario], rows: Sequence[BenchRow],
                    repeats: int) -> list[dict[str, Any]]:
     """Our median time / the C++ yardstick's time, per query, for the grid planners."""
-    from .reference import run_reference
+    from .cpp_yardstick import run_yardstick
     queries = [(sc.start, sc.goal) for sc in placed]
     try:
-        refs = run_reference(terrain, queries, repeats)
+        refs = run_yardstick(terrain, queries, repeats)
     except Exception as e:  # noqa: BLE001 - no compiler or no source: say so, keep results
         return [{'scenario': '*', 'error': f'{type(e).__name__}: {e}'}]
     out = []

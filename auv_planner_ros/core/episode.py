@@ -40,6 +40,7 @@ from .pose_source import Pose, PoseSource
 from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
 from .vehicle import VehicleConfig
+from .warmup import warm_up
 
 __all__ = ['EpisodeController', 'Episode', 'Reachability', 'prepare_episode', 'ErrorLog',
            'follower_config', 'same_geometry', 'TRACK_SPACING']
@@ -187,6 +188,10 @@ class EpisodeController:
         self.unavailable = reason
         if planner is None:
             return self.fail(reason, State.ERROR)
+        if self.warm_up:
+            # kernels compile on the worker now, before any goal: the first goal after start
+            # costs what any later goal costs (episode jobs queue behind it)
+            self._worker.submit(self._warm, planner)
         if self.state is State.ERROR:
             self.errors.clear()
             self.state = State.WAITING_FOR_GOAL if self.terrain is not None \
@@ -379,15 +384,15 @@ class EpisodeController:
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> Prepared:
-        if self.warm_up:
-            self.warm_up = False
-            try:  # compile the planner's kernels here, not in the first control ticks
-                planner.plan(Terrain(np.zeros((16, 16))), (2.0, 2.0), (13.0, 13.0), seed=0)
-            except Exception:  # noqa: BLE001 — warm-up is best effort
-                pass
         return prepare_episode(terrain, planner, start, goal, seed=seed,
                                reachability=self._reach,
                                rollout=math.isinf(self.options.lead))
+
+    def _warm(self, planner: BasePlanner) -> None:
+        try:
+            warm_up(planner)
+        except Exception as e:  # noqa: BLE001 — its first real plan reports the failure
+            self._info(f'warm-up of {planner.name} failed: {type(e).__name__}: {e}')
 
     def _poll(self, pose: Pose | None) -> TickOutput:
         ep, job = self.pending, self._job

@@ -43,6 +43,7 @@ def _episode_values(ctrl: EpisodeController) -> dict[str, Any]:
         vals['yaw_rad'] = f'{src.model.state.yaw:.3f}'
     if t is not None:
         vals['map'] = f'{t.width}x{t.height} @ {t.resolution:g} m, tau {t.tau:g}'
+        vals['map_origin_m'] = '{:.3f} {:.3f}'.format(*t.origin)
     if ep is None or t is None:
         return vals
     res = t.resolution
