@@ -15,6 +15,7 @@ from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.pose_source import validate_odometry
 from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.core.vehicle import VehicleConfig
+from auv_planner_ros.core.warmup import warm_up
 
 RATE = 20.0
 
@@ -47,7 +48,9 @@ class Rig:
         self.ctrl = EpisodeController(options(**kw), VehicleConfig(max_surge=2.0),
                                       warn=self.warnings.append, info=lambda m: None)
         self.ctrl.warm_up = False
-        self.ctrl.set_planner(make_planner(planner))
+        p = make_planner(planner)
+        warm_up(p)   # compile here (a cold numba cache takes seconds), not inside a timed wait
+        self.ctrl.set_planner(p)
         self.cmds: list[tuple[float, float]] = []
 
     def tick(self, goal: GoalRequest | None = None) -> None:
@@ -55,7 +58,7 @@ class Rig:
         if out.command is not None:
             self.cmds.append(out.command)
 
-    def run_until(self, pred, timeout: float = 30.0) -> bool:
+    def run_until(self, pred, timeout: float = 60.0) -> bool:
         # wall-clock bound: a cold numba cache compiles kernels on the worker for seconds
         end = time.monotonic() + timeout
         while time.monotonic() < end:
@@ -185,3 +188,34 @@ def test_error_sends_one_zero_twist(rig):
     out = rig.ctrl.fail('planner broke', State.ERROR)
     assert out.command == (0.0, 0.0)
     assert rig.ctrl.fail('again', State.ERROR).command is None   # once
+
+
+@pytest.mark.parametrize('scale', [1.0, 10.0, 100.0])
+def test_every_time_scale_of_the_range_reaches_the_goal(scale):
+    r = Rig(time_scale=scale)
+    try:
+        r.ctrl.set_terrain(ridge(), 'map')
+        r.goal(35.0, 35.0)
+        assert r.run_until(lambda: r.ctrl.state is State.REACHED), (scale, r.ctrl.errors.last)
+        assert r.ctrl.unsafe_track_points == 0
+    finally:
+        r.close()
+
+
+def test_the_model_track_does_not_depend_on_tick_timing():
+    """Same seed, same options: the same executed track, however late the ticks come."""
+    tracks = []
+    for pause in (0.0, 0.003):
+        r = Rig('hybrid_apf_st', time_scale=8.0)
+        try:
+            r.ctrl.set_terrain(ridge(), 'map')
+            r.goal(35.0, 35.0)
+            end = time.monotonic() + 60.0
+            while r.ctrl.state is not State.REACHED and time.monotonic() < end:
+                r.tick()
+                time.sleep(pause)
+            assert r.ctrl.state is State.REACHED, r.ctrl.errors.last
+            tracks.append(r.ctrl.track.points.copy())
+        finally:
+            r.close()
+    assert tracks[0].shape == tracks[1].shape and np.array_equal(tracks[0], tracks[1])

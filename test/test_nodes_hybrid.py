@@ -144,3 +144,24 @@ def test_algorithm_constants_are_validated_parameters(node):
     res = probe.set_parameters({'planner.eta': 1.5})
     assert res[0].successful, res[0].reason
     assert proc.alive()
+
+
+@pytest.mark.parametrize('values, words', [
+    ({'planner.w2': 0.9}, 'w1'),                           # the planner's own weight rule
+    ({'planner.weights': '/nonexistent/model.pt'}, 'not found'),
+], ids=['weight_ordering', 'unloadable_weights'])
+def test_a_parameter_set_that_breaks_the_planner_is_refused_whole(node, values, words):
+    proc, probe = node
+    if 'planner.weights' in values and planner_overrides():
+        pytest.skip('the node runs the untrained model: it reads no weights file')
+    n_before = len(probe.diags)
+    res = probe.set_parameters(values)
+    assert not any(r.successful for r in res) and words in res[0].reason, res
+    assert probe.spin_until(lambda: len(probe.diags) > n_before, 3.0)
+    assert probe.status()['state'] != 'error', probe.status()
+    # the planner still works: a good goal afterwards is reached
+    y = float(probe.status().get('position_m', '3 3').split()[1])
+    goal = (3.0, 3.0) if y > 20 else (35.0, 35.0)
+    probe.send_goal(*goal)
+    assert probe.wait_status(lambda s: s['state'] == 'reached' and s.get('goal_m') ==
+                             f'{goal[0]:.2f} {goal[1]:.2f}', 60.0), probe.status()

@@ -126,37 +126,61 @@ so far, re-anchorings on odometry |
 | `cmd_vel_published`, `plans_published` | output counts |
 """
 
-BEHAVIOUR = """## Behaviour
+BEHAVIOUR = """## Behaviour: what each input is checked for
 
-- **Map**: values 0..100 are elevation x 100, `-1` (unknown) is unsafe, `tau` is the unsafe
+The episode logic is `core/episode.py` (ROS-free); the node converts messages at the edge.
+
+- **`map`**: values 0..100 are elevation x 100, `-1` (unknown) is unsafe, `tau` is the unsafe
   threshold (give it the map publisher's). `info.origin` is the world position of cell (0, 0).
-  Refused: data length != width x height, zero/negative/NaN resolution, empty map, values outside
-  -1..100, rotated origins — reported on `diagnostics`, the previous map stays in use. A new
-  valid map resets the loop and replans to the current goal from the current pose.
-- **Goal**: the latest `goal_pose` wins; the timer takes at most one per tick, so a 1 kHz flood
-  costs one validation per tick. Refused with the reason: a frame other than the map's (no tf
-  lookup), outside the map, in unsafe terrain, not connected to the start (4-connected safe
-  components = the no-corner-cutting 8-connected graph), or no start known. A refused goal
-  leaves the current episode running.
-- **Start / pose**: fresh `odom` (younger than `odom_timeout`, taken to be in the map frame) or
-  else the kinematic unicycle model (`core/vehicle.py`) integrating the node's own `cmd_vel`
-  (`time_scale` x faster than the wall clock), placed at `start` when the node begins.
-- **Loop** (`create_timer` at `rate_hz`): reactive planners step their law ahead of the vehicle
-  (at most `steps_per_tick` steps and `step_budget_ms` per tick, up to `predict_horizon` ahead
-  or to the goal) and re-anchor it at the measured pose when odometry is more than
-  `reanchor_distance` off the trail; one-shot planners plan once on a worker thread (the
-  executor keeps serving). A pure-pursuit follower (`core/follower.py`, look-ahead point kept in
-  line of sight) turns the reference into `cmd_vel` every tick; while planning, a zero twist.
-  A command shield predicts the arc the command sweeps in the next two periods with the vehicle
-  model and halves the surge (down to a turn in place) until that arc is free.
+  Refused: data length != width x height (shorter or longer), zero/negative/NaN resolution,
+  empty or smaller than 2 x 2, values outside -1..100, non-finite or rotated origins — reported
+  on `diagnostics`, the previous map stays in use. A map identical to the one in use (grid,
+  geometry, values; not the stamp) changes nothing. A changed map re-plans the current goal
+  from the current pose: with the same geometry the vehicle keeps following its plan until the
+  new one is ready; with another resolution or origin it stops until then (zero twist).
+- **`goal_pose`**: the latest wins; the timer takes at most one per tick, so a 1 kHz flood
+  costs one validation per tick. Refused with the reason: no map received yet (goals are not
+  queued), a frame other than the map's (no tf lookup), a non-finite position, outside the
+  map, in unsafe terrain, not connected to the start (4-connected safe components = the
+  no-corner-cutting 8-connected graph; checked on the worker), no planner path, or no start
+  known. A refused goal, whatever the reason, leaves the running episode running; a new goal is
+  prepared while the old one keeps driving. Goals are kept in world metres (map frame) and
+  re-projected onto every new map: `goal_m` never moves; a goal off or unsafe on a new map
+  ends the episode with the reason (one zero twist).
+- **`odom`**: validated field by field on arrival before anything uses it: finite position
+  inside the map, a finite quaternion of non-zero length (normalised), a finite twist within
+  the largest vehicle limits (|surge| <= 100 m/s, |yaw rate| <= 20 rad/s). A rejected message
+  never reaches the vehicle model; it is counted (`odom_rejected`, `last_odom_error`) and
+  logged at most once per second. While the newest odometry was rejected and no valid sample is
+  fresh, there is no trustworthy pose: a running episode stops (zero twist, state `stuck`,
+  WARN). Odometry is taken to be in the map frame; it is fresh for `odom_timeout` s.
+- **Pose without odometry**: the kinematic unicycle model (`core/vehicle.py`) placed at
+  `start` integrates the node's own commands: one period x `time_scale` of simulated time per
+  tick (a late tick slows simulated time, it never changes the track), with the control law
+  run in steps of at most 0.1 s simulated.
+- **Loop** (`create_timer` at `rate_hz`): a reactive planner's rollout to the goal is computed
+  by the planning job on a worker thread (with `predict_horizon` > 0 it is grown per tick
+  instead, at most `steps_per_tick` steps and `step_budget_ms`) and re-anchored at the measured
+  pose when odometry is more than `reanchor_distance` off the trail; one-shot planners plan on
+  the same worker (the executor keeps serving). Kernels compile on the worker at start
+  (`warm_up`). A pure-pursuit follower (`core/follower.py`, look-ahead point kept in line of
+  sight) turns the reference into `cmd_vel` every tick; while planning, a zero twist. The surge
+  limiter (`core/surge_limiter.py`) predicts the arc the command sweeps in the next two control
+  steps with the vehicle model and halves the surge (down to a turn in place) until it is free.
 - **plan**: executed track (a point every 0.5 cell) + the rest of the reference (for a reactive
   law: its predicted rollout to the goal), published at `plan_rate_hz`, when a plan is adopted
   and on arrival (then the executed track alone). Serialised directly as CDR.
-- **Arrival**: within `goal_tolerance` metres, one zero twist, then silence until the next goal.
-  Stuck (the law stalls or the reference ends short of the goal): one zero twist, state `stuck`.
-- Parameters are declared with descriptors (description, `FloatingPointRange` /
-  `IntegerRange`); an invalid `set_parameters` is refused with the reason. Planner constants are
-  under `planner.`; changing one rebuilds the planner and replans.
+- **Stops**: arrival within `goal_tolerance` m, stuck (the law stalls, the reference ends short
+  of the goal, no trustworthy pose) and every entry into state `error` send one zero twist, then
+  silence until the next goal.
+- **Parameters** are declared with descriptors (description, `FloatingPointRange` /
+  `IntegerRange`); a double also takes an integer (`-p rate_hz:=20`). Each value is checked
+  against its range, then the set as a whole: planner constants are accepted only if the
+  planner builds from them (its config's own cross-field rules, e.g. the hybrid's weight
+  ordering; a weights file that loads). A refused `set_parameters` gives the reason and changes
+  nothing; a bad `-p` at start-up ends the node with one line on stderr and exit status 2.
+  Changing a planner constant rebuilds the planner and re-plans. `diagnostics` shows an error
+  only while it is current: a plan adopted or a goal reached clears it (`errors` counts them).
 """
 
 

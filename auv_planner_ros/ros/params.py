@@ -160,7 +160,8 @@ class ParameterTable:
             try:
                 batch[p.name] = self.validate(p.name, p.value)
             except (ParameterError, TypeError, ValueError) as e:
-                self._node.get_logger().warning(f'refused parameter {p.name}: {e}')
+                if not self._declaring:   # at start-up the refusal itself is the one line
+                    self._node.get_logger().warning(f'refused parameter {p.name}: {e}')
                 return SetParametersResult(successful=False, reason=str(e))
         if batch and not self._declaring:
             for check in self._set_checks:
