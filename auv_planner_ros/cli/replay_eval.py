@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from . import positive_float
 from .plan import add_geo_output_arguments, write_geo_outputs
 
 __all__ = ['register', 'run', 'MapCase', 'collect_cases', 'DEFAULT_PLANNERS']
@@ -260,7 +261,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--out', type=Path, required=True, help='output directory')
     p.add_argument('--tau', type=float, default=0.6,
                    help='unsafe threshold on cell value / 100 (default 0.6, as the nodes)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
     p.add_argument('--skip-damaged-chunks', action='store_true',
