@@ -1,16 +1,23 @@
 """ament_python package definition for auv_planner_ros."""
 from glob import glob
+import importlib.util
 import os
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'auv_planner_ros'
+REGISTRY_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), PACKAGE, 'core',
+                             'planners', 'registry.py')
 
-# One executable per planner node, named `<planner>_planner`; the hybrid is `hybrid_planner`.
-BASELINES = (
-    'st_transformer', 'apf', 'apf_astar', 'theta_star_apf', 'theta_star',
-    'ga', 'pso', 'bco', 'rrt_star', 'aco', 'astar', 'dijkstra',
-)
+
+def planner_nodes() -> list[str]:
+    """One console script per planner node (`<planner>_planner`, the hybrid's `hybrid_planner`),
+    from the planner registry. The registry file is read by path: importing the package would
+    need numpy and numba at build time."""
+    spec = importlib.util.spec_from_file_location('_auv_planner_registry', REGISTRY_FILE)
+    registry = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(registry)
+    return [f'{e.executable} = {PACKAGE}.ros.{e.entry_point}' for e in registry.REGISTRY]
 
 
 def data_files():
@@ -41,14 +48,10 @@ setup(
     entry_points={
         'console_scripts': [
             'auv-planner = auv_planner_ros.cli:main',
-            'hybrid_planner = auv_planner_ros.ros.hybrid_planner:main',
             'map_publisher = auv_planner_ros.ros.map_publisher:main',
             'recorder = auv_planner_ros.ros.recorder:main',
             'replay = auv_planner_ros.ros.replay:main',
             'demo = auv_planner_ros.ros.demo:main',
-        ] + [
-            f'{name}_planner = auv_planner_ros.ros.baseline_planner:main_{name}'
-            for name in BASELINES
-        ],
+        ] + planner_nodes(),
     },
 )

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from auv_planner_ros.core.errors import ParameterError, PlannerNotAvailable
+from auv_planner_ros.core.errors import ParameterError
 from auv_planner_ros.core.geometry import path_is_free, path_length, point_at, segment_is_free
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.planners import make_planner, planner_class, StepStatus
@@ -321,11 +321,8 @@ def test_prepare_guide_rejects_unsafe_and_simplifies():
 
 @pytest.mark.parametrize('name', ['apf_astar', 'theta_star_apf'])
 def test_guided_planners_escape_u_trap(name):
-    try:
-        planner = make_planner(name)
-        guide = make_planner(planner.guide_planner)
-    except PlannerNotAvailable as e:
-        pytest.skip(str(e))
+    planner = make_planner(name)
+    guide = make_planner(planner.guide_planner)
     t = u_trap()
     r = planner.plan(t, U_START, U_GOAL)
     assert r.success, r.info

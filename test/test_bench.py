@@ -13,7 +13,7 @@ from auv_planner_ros.cli import main as cli_main
 from auv_planner_ros.core import bench
 from auv_planner_ros.core.bench import BenchRow, run_benchmark
 from auv_planner_ros.core.errors import PlannerNotAvailable
-from auv_planner_ros.core.planners import available_planners, DISPLAY_NAMES
+from auv_planner_ros.core.planners import DISPLAY_NAMES
 from auv_planner_ros.core.paper import paper_bound_flags, paper_results
 from auv_planner_ros.core.jsonsafe import json_safe
 from auv_planner_ros.core.report import (headline_sections, render_report, report_context,
@@ -30,19 +30,9 @@ def small_terrain() -> Terrain:
     return Terrain.from_occupancy(blocked, name='wall64')
 
 
-def two_planners() -> list[str]:
-    # prefer one Table 2 row (apf) and one grid planner, else whatever is built
-    avail = available_planners()
-    pick = [p for p in ('apf', 'astar') if p in avail]
-    pick += [p for p in avail if p not in pick]
-    if len(pick) < 2:
-        pytest.skip(f'fewer than two planners are built yet: {avail}')
-    return pick[:2]
-
-
 @pytest.fixture(scope='module')
 def tiny():
-    names = two_planners()
+    names = ['apf', 'astar']        # one Table 2 row and one grid planner
     res = run_benchmark(small_terrain(), planners=names, scenarios='diagonal', seeds=2,
                         workers=0, progress=False, command='test tiny run')
     return names, res
@@ -61,11 +51,10 @@ def test_tiny_run_rows_and_metrics(tiny):
             assert r.length >= r.euclid - 2.0
     assert set(res.warmup) == set(names)
     ref = res.bounds['diagonal']
-    if 'astar' in available_planners():
-        assert ref.euclid <= ref.octile
-        for r in res.rows_for('astar'):
-            assert r.success and r.collision_rate == 0.0
-            assert r.optimality == pytest.approx(1.0)
+    assert ref.euclid <= ref.octile
+    for r in res.rows_for('astar'):
+        assert r.success and r.collision_rate == 0.0
+        assert r.optimality == pytest.approx(1.0)
 
 
 def test_report_has_both_tables_with_paper_values(tiny):
@@ -169,7 +158,7 @@ def test_report_sections_render_the_report_in_order(tiny):
 
 def test_missing_planner_is_reported_not_fatal(monkeypatch):
     real_class, real_make = bench.planner_class, bench.make_planner
-    names = two_planners()
+    names = ['apf', 'astar']
 
     def no_import(name):  # the module of names[0] "does not exist"
         if name == names[0]:
@@ -211,7 +200,7 @@ def test_cli_help_exits_zero(capsys):
 
 
 def test_cli_tiny_run_and_figure_rerender(tmp_path: Path, capsys):
-    names = two_planners()
+    names = ['apf', 'astar']
     grid = tmp_path / 'wall64.npy'
     np.save(grid, small_terrain().elevation)
     out = tmp_path / 'out'
@@ -237,8 +226,6 @@ def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path
         'apf': {'max_steps': 50, 'beta': 0.5}, 'ga': {'name': 'x'}}
     with pytest.raises(ValueError):
         parse_params(['max_steps=50'])
-    if 'apf' not in available_planners():
-        pytest.skip('apf is not built')
     res = run_benchmark(small_terrain(), planners='apf', scenarios='diagonal', seeds=1,
                         workers=0, progress=False, planner_params={'apf': {'max_steps': 5}})
     (row,) = res.rows
@@ -253,8 +240,8 @@ def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path
 
 def test_cpp_reference_compares_the_same_queries(shared_dir):
     import shutil
-    if shutil.which('g++') is None or 'astar' not in available_planners():
-        pytest.skip('needs g++ and the astar planner')
+    if shutil.which('g++') is None:
+        pytest.skip('needs g++ to compile the C++ yardstick')
     res = run_benchmark(small_terrain(), planners='astar', scenarios='diagonal,long', seeds=1,
                         workers=0, progress=False, cpp_reference=True)
     assert [d['scenario'] for d in res.cpp_reference] == ['diagonal', 'long']

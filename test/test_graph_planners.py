@@ -398,8 +398,8 @@ def test_rrt_star_options():
 # --------------------------------------------------------------------------- the seabed
 @pytest.fixture(scope='module')
 def seabed():
-    seabed_module = pytest.importorskip('auv_planner_ros.core.seabed')
-    return seabed_module.generate_seabed(992, 0)
+    from auv_planner_ros.core.seabed import generate_seabed
+    return generate_seabed(992, 0)
 
 
 def test_all_four_on_the_seabed_scenarios(seabed):

@@ -7,6 +7,7 @@ builds the package with colcon into a temporary workspace and checks exactly tha
 from __future__ import annotations
 
 import ast
+import importlib.util
 import os
 from pathlib import Path
 import shutil
@@ -20,18 +21,20 @@ PKG = 'auv_planner_ros'
 
 
 def console_scripts() -> list[str]:
-    """Executable names declared in setup.py (parsed, not imported: setup.py runs setup())."""
+    """Executable names setup.py declares: its literal ones (parsed, not imported: setup.py runs
+    setup()) and one per planner node of the registry, which it reads the same way."""
     tree = ast.parse((REPO / 'setup.py').read_text())
     names: list[str] = []
-    baselines: list[str] = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(
-                isinstance(t, ast.Name) and t.id == 'BASELINES' for t in node.targets):
-            baselines = list(ast.literal_eval(node.value))
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and ' = ' in node.value \
                 and ':' in node.value:
             names.append(node.value.split(' = ')[0].strip())
-    return [n for n in names if n and not n.startswith('_')] + [f'{b}_planner' for b in baselines]
+    spec = importlib.util.spec_from_file_location(
+        '_registry', REPO / PKG / 'core' / 'planners' / 'registry.py')
+    registry = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(registry)
+    return [n for n in names if n and not n.startswith('_')] + [
+        e.executable for e in registry.REGISTRY]
 
 
 @pytest.fixture(scope='module')

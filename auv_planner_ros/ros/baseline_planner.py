@@ -15,12 +15,12 @@ import sys
 from typing import Any, Callable
 
 from .planner_node import PlannerNode, run_node
-from ..core.planners import PLANNERS
+from ..core.planners.registry import REGISTRY
 
-__all__ = ['BaselinePlannerNode', 'BASELINES', 'main'] + [
-    f'main_{n}' for n in PLANNERS if n != 'hybrid_apf_st']
+# Every registered planner without a node of its own (all but the hybrid).
+BASELINES: tuple[str, ...] = tuple(e.name for e in REGISTRY if not e.node)
 
-BASELINES: tuple[str, ...] = tuple(n for n in PLANNERS if n != 'hybrid_apf_st')
+__all__ = ['BaselinePlannerNode', 'BASELINES', 'main'] + [f'main_{n}' for n in BASELINES]
 
 
 class BaselinePlannerNode(PlannerNode):
@@ -45,18 +45,8 @@ def _entry(name: str) -> Callable[[], int]:
     return entry
 
 
-main_st_transformer = _entry('st_transformer')
-main_apf = _entry('apf')
-main_apf_astar = _entry('apf_astar')
-main_theta_star_apf = _entry('theta_star_apf')
-main_theta_star = _entry('theta_star')
-main_ga = _entry('ga')
-main_pso = _entry('pso')
-main_bco = _entry('bco')
-main_rrt_star = _entry('rrt_star')
-main_aco = _entry('aco')
-main_astar = _entry('astar')
-main_dijkstra = _entry('dijkstra')
+# main_<name>: the console-script entry of each baseline node (setup.py names them).
+globals().update({f'main_{n}': _entry(n) for n in BASELINES})
 
 if __name__ == '__main__':
     sys.exit(main(sys.argv))

@@ -1,4 +1,4 @@
-"""The planner registry: the thirteen planner names in the paper's table order.
+"""The planners by name: the thirteen of :mod:`.registry`, in the paper's table order.
 
 ``make_planner(name, **params)`` imports the planner's module on first use, so a planner whose
 module is missing (or fails to import) raises :class:`PlannerNotAvailable` naming it, and the
@@ -10,45 +10,17 @@ import importlib
 from typing import Any
 
 from .base import BasePlanner, Planner, PlanResult, StepOutcome, Stepper, StepStatus
+from .registry import REGISTRY
 from ..errors import PlannerNotAvailable
 
 __all__ = ['PLANNERS', 'make_planner', 'planner_class', 'available_planners', 'PlanResult',
            'Planner', 'BasePlanner', 'Stepper', 'StepOutcome', 'StepStatus', 'DISPLAY_NAMES']
 
-# name -> "module:Class", in the order of the paper's Table 1.
-_REGISTRY: dict[str, str] = {
-    'st_transformer': 'st_transformer:STTransformerPlanner',
-    'hybrid_apf_st': 'hybrid:HybridAPFSTPlanner',
-    'apf': 'apf:APFPlanner',
-    'apf_astar': 'guided_apf:APFAStarPlanner',
-    'theta_star_apf': 'guided_apf:ThetaStarAPFPlanner',
-    'theta_star': 'theta_star:ThetaStarPlanner',
-    'ga': 'ga:GAPlanner',
-    'pso': 'pso:PSOPlanner',
-    'bco': 'bco:BCOPlanner',
-    'rrt_star': 'rrt_star:RRTStarPlanner',
-    'aco': 'aco:ACOPlanner',
-    'astar': 'grid_search:AStarPlanner',
-    'dijkstra': 'grid_search:DijkstraPlanner',
-}
+_REGISTRY: dict[str, str] = {e.name: e.target for e in REGISTRY}
 
-PLANNERS: tuple[str, ...] = tuple(_REGISTRY)
+PLANNERS: tuple[str, ...] = tuple(e.name for e in REGISTRY)
 
-DISPLAY_NAMES: dict[str, str] = {
-    'st_transformer': 'ST-Transformer',
-    'hybrid_apf_st': 'Hybrid APF + ST-Transformer',
-    'apf': 'APF (standalone)',
-    'apf_astar': 'APF + A* Hybrid',
-    'theta_star_apf': 'Theta* + APF Hybrid',
-    'theta_star': 'Theta* (standalone)',
-    'ga': 'GA',
-    'pso': 'PSO',
-    'bco': 'BCO',
-    'rrt_star': 'RRT*',
-    'aco': 'ACO',
-    'astar': 'A*',
-    'dijkstra': 'Dijkstra',
-}
+DISPLAY_NAMES: dict[str, str] = {e.name: e.display for e in REGISTRY}
 
 
 def planner_class(name: str) -> type[BasePlanner]:
