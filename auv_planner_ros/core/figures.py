@@ -77,6 +77,15 @@ def _draw_endpoints(ax, start: Sequence[float], goal: Sequence[float]) -> None:
             label='goal')
 
 
+def _finish(fig, out: Path, title: str) -> Path:
+    """Title, lay out, write and close a figure; its path."""
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    _save(fig, out)
+    plt.close(fig)
+    return out
+
+
 def _save(fig, out: Path, **kw: Any) -> None:
     """Write a PNG with a 256-colour palette that keeps the path colours exact.
 
@@ -146,12 +155,8 @@ def fig1(results: BenchResults, terrain: Terrain, out: Path) -> Path:
             ax.set_yticks([])
             ax.set_xlabel('')
             ax.set_ylabel(_name(p) if j == 0 else '', fontsize=10)
-    fig.suptitle('Fig. 1 (the paper left it empty): paths on the benchmark terrain, seed 0',
-                 fontsize=11)
-    fig.tight_layout()
-    _save(fig, out)
-    plt.close(fig)
-    return out
+    return _finish(fig, out, 'Fig. 1 (the paper left it empty): paths on the benchmark terrain, '
+                   'seed 0')
 
 
 def paths_figure(results: BenchResults, terrain: Terrain, scenario: str, out: Path) -> Path:
@@ -202,12 +207,7 @@ def bars_figure(results: BenchResults, out: Path, paper: dict[str, Any] | None =
     axes[0].set_yticks(y, names, fontsize=8)
     axes[0].invert_yaxis()
     axes[0].legend(fontsize=8)
-    fig.suptitle('Table 1, ours vs the paper (ours: average over the scenarios run)',
-                 fontsize=11)
-    fig.tight_layout()
-    _save(fig, out)
-    plt.close(fig)
-    return out
+    return _finish(fig, out, 'Table 1, ours vs the paper (ours: average over the scenarios run)')
 
 
 def write_figures(results: BenchResults, terrain: Terrain, out_dir: Path | str) -> list[Path]:

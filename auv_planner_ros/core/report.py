@@ -158,7 +158,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]],
     sep = ['---:' if a == 'r' else ':---' for a in align]
     out = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(sep) + ' |']
     out += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return out
+    return out + ['']
 
 
 def _name(p: str) -> str:
@@ -267,7 +267,6 @@ def _table1_main(ctx: ReportContext) -> list[str]:
             _pair(_f_time(c.time_s), _f_time(paper_table1(paper, p, 'time_s'))),
         ])
     L += _md_table(head, body)
-    L.append('')
     beats = [(p, c.time_s < paper_table1(paper, p, 'time_s'))
              for p, c in table1_rows(results) if math.isfinite(paper_table1(paper, p, 'time_s'))]
     if beats:
@@ -305,7 +304,6 @@ def _table1_more(ctx: ReportContext) -> list[str]:
                      _f_time(results.warmup.get(p, math.nan)), str(c.n),
                      _seed_dependent(results, p)])
     L += _md_table(head, body)
-    L.append('')
     return L
 
 
@@ -339,7 +337,6 @@ def table2_section(ctx: ReportContext) -> list[str]:
                          _pair(_f_rate(c.collision_rate), _f_rate(pc)),
                          f'{100 * c.success_rate:.0f} %'])
         L += _md_table(head, body)
-        L.append('')
     return L
 
 
@@ -368,7 +365,6 @@ def per_scenario_section(ctx: ReportContext) -> list[str]:
                     cells.append(fmt(c.time_s if fmt is _f_time else c.collision_rate))
             body.append(cells)
         L += _md_table(['Planner'] + scen, body)
-        L.append('')
     return L + _spread(ctx)
 
 
@@ -389,7 +385,6 @@ def _spread(ctx: ReportContext) -> list[str]:
             cells.append(f'{rng} ({len(ok)}/{len(rows)})')
         body.append(cells)
     L += _md_table(['Planner'] + ctx.scenarios, body)
-    L.append('')
     return L
 
 
@@ -413,7 +408,6 @@ def bounds_section(ctx: ReportContext) -> list[str]:
                      _f_len(ref.octile), _f_len(ref.any_angle),
                      _f_num(ref.octile / ref.euclid if ref.euclid else math.nan)])
     L += _md_table(head, body)
-    L.append('')
     notes = [f'{s}: {r.note}' for s, r in results.bounds.items() if r.note]
     for n in meta.get('scenario_notes', []) + notes:
         L.append(f'- {n}')
@@ -429,7 +423,6 @@ def _below_bounds(ctx: ReportContext) -> list[str]:
     L += _md_table(head, [[f.table, _name(f.planner), f.scenario, _f_len(f.length),
                            _f_len(f.bound), _f_len(f.deficit)] for f in ctx.flags],
                    align='lllrrr')
-    L.append('')
     tol = float(ctx.meta.get('goal_tolerance', 2.0))
     ours_bad = [r for r in ctx.results.rows
                 if r.success and r.length < r.euclid - tol - BOUND_TOLERANCE]
@@ -473,9 +466,7 @@ def cpp_section(ctx: ReportContext) -> list[str]:
              '-O2) on the same grid and queries in the same run; ours = median plan time, '
              'reference = fastest of its repeats.')
     L.append('')
-    L += _cpp_table(ctx.results.cpp_reference)
-    L.append('')
-    return L
+    return L + _cpp_table(ctx.results.cpp_reference)
 
 
 def figures_section(ctx: ReportContext) -> list[str]:
@@ -556,7 +547,7 @@ def _pt(p: Sequence[float]) -> str:
 def _cpp_table(rows: Sequence[dict[str, Any]]) -> list[str]:
     errors = [d['error'] for d in rows if d.get('error')]
     if errors:
-        return [f'The yardstick could not run: {e}' for e in errors]
+        return [f'The yardstick could not run: {e}' for e in errors] + ['']
     head = ['Scenario', 'Planner', 'Ours (ms)', 'Reference', 'Reference (ms)',
             'Ours / reference', 'Length ours / reference']
     body = []

@@ -46,18 +46,13 @@ class BCOState(SearchState):
     best_genome: np.ndarray
     best_fitness: float
 
-    def population(self) -> np.ndarray:
-        return self.foods
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.foods, self.fitness
 
-    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        order = np.argsort(self.fitness, kind='stable')[:count]
-        return self.foods[order].copy(), self.fitness[order].copy()
-
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        worst = np.argsort(self.fitness, kind='stable')[::-1][:len(fitness)]
-        self.foods[worst] = genomes
-        self.fitness[worst] = fitness
-        self.trials[worst] = 0
+    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+        worst = super().inject(genomes, fitness)
+        self.trials[worst] = 0                     # a replaced source starts its trials anew
+        return worst
 
 
 class BCOPlanner(EncodedPlanner):

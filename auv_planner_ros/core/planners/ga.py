@@ -53,18 +53,8 @@ class GAState(SearchState):
     best_genome: np.ndarray
     best_fitness: float
 
-    def population(self) -> np.ndarray:
-        return self.genomes
-
-    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        order = np.argsort(self.fitness, kind='stable')[:count]
-        return self.genomes[order].copy(), self.fitness[order].copy()
-
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        # Improved elites replace the worst individuals.
-        worst = np.argsort(self.fitness, kind='stable')[::-1][:len(fitness)]
-        self.genomes[worst] = genomes
-        self.fitness[worst] = fitness
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.genomes, self.fitness          # improved elites replace the worst
 
 
 class GAPlanner(EncodedPlanner):

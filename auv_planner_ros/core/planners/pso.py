@@ -49,18 +49,8 @@ class PSOState(SearchState):
     best_genome: np.ndarray
     best_fitness: float
 
-    def population(self) -> np.ndarray:
-        return self.pbest
-
-    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        order = np.argsort(self.pbest_f, kind='stable')[:count]
-        return self.pbest[order].copy(), self.pbest_f[order].copy()
-
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        # Improved memories replace the worst personal bests.
-        worst = np.argsort(self.pbest_f, kind='stable')[::-1][:len(fitness)]
-        self.pbest[worst] = genomes
-        self.pbest_f[worst] = fitness
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.pbest, self.pbest_f            # improved ones replace the worst memories
 
 
 class PSOPlanner(EncodedPlanner):

@@ -38,22 +38,39 @@ __all__ = ['SearchState', 'SearchRun', 'EncodedPlanner']
 
 
 class SearchState(abc.ABC):
-    """What the driver needs from an optimiser's state."""
+    """What the driver needs from an optimiser's state.
+
+    Each optimiser names its memory (:meth:`memory`: the genomes that carry the search and
+    their fitness -- GA's population, PSO's personal bests, ABC's food sources); the driver
+    re-encodes it at a stage change, takes the memetic step's candidates from its best and
+    puts the improved ones back in place of its worst.
+    """
 
     best_genome: np.ndarray
     best_fitness: float
 
     @abc.abstractmethod
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(genomes, fitness): the arrays themselves, which :meth:`inject` writes into."""
+
     def population(self) -> np.ndarray:
         """The genomes that carry the search (re-encoded at a stage change)."""
+        return self.memory()[0]
 
-    @abc.abstractmethod
     def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """The ``count`` best distinct genomes the state holds, and their fitness."""
+        """The ``count`` best genomes of the memory, and their fitness (copies)."""
+        genomes, fitness = self.memory()
+        order = np.argsort(fitness, kind='stable')[:count]
+        return genomes[order].copy(), fitness[order].copy()
 
-    @abc.abstractmethod
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        """Take improved genomes from the memetic step (each optimiser decides where)."""
+    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+        """Improved genomes from the memetic step replace the worst of the memory; returns
+        the indices they took."""
+        mem, mem_f = self.memory()
+        worst = np.argsort(mem_f, kind='stable')[::-1][:len(fitness)]
+        mem[worst] = genomes
+        mem_f[worst] = fitness
+        return worst
 
     def offer_best(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
         if len(fitness):
