@@ -44,6 +44,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import MapFormatError
+from .geometry import path_length
 
 __all__ = ['GeoGrid', 'MetricGrid', 'PROJECTIONS', 'WGS84', 'MAX_CELLS', 'transformer',
            'local_crs', 'finest_spacing', 'to_metric', 'check_cells', 'path_feature',
@@ -298,7 +299,7 @@ def path_feature(terrain: Any, path: np.ndarray, **properties: Any) -> dict[str,
     lonlat = terrain.to_geographic(p)
     props = dict(properties)
     if 'length_m' not in props:
-        props['length_m'] = float(np.sum(np.hypot(*np.diff(p, axis=0).T)) * terrain.resolution)
+        props['length_m'] = path_length(p) * terrain.resolution
     coords = [[round(float(lo), 9), round(float(la), 9)] for lo, la in lonlat]
     if len(coords) == 1:
         coords = coords * 2  # a LineString needs two positions
@@ -310,7 +311,7 @@ def plan_feature(terrain: Any, path: np.ndarray, *, planner: str, success: bool,
                  speed: float = DEFAULT_SPEED, **extra: Any) -> dict[str, Any]:
     """:func:`path_feature` of a plan: planner, success, length (m), duration (s) at ``speed``."""
     p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    length = float(np.sum(np.hypot(*np.diff(p, axis=0).T)) * terrain.resolution)
+    length = path_length(p) * terrain.resolution
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f'speed must be a positive number of m/s, got {speed}')
     return path_feature(terrain, p, planner=planner, success=bool(success), length_m=length,

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .geometry import arc_lengths
 from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
@@ -79,8 +80,7 @@ def _polyline_mask(shape: tuple[int, int], pts: np.ndarray) -> np.ndarray:
 
 
 def _densify(pts: np.ndarray, step: float = 0.5) -> np.ndarray:
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_lengths(pts)
     t = np.arange(0.0, s[-1], step)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
 

@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from .model import encode_inputs, ModelConfig, patch_offsets
-from ..geometry import resample, segment_is_free, shortcut
+from ..geometry import path_length, resample, segment_is_free, shortcut
 from ..planners.grid_search import grid_path
 from ..scenarios import scaled_scenario, SCENARIOS
 from ..seabed import generate_seabed
@@ -155,7 +155,7 @@ def build_dataset(cfg: ModelConfig, spec: DatasetSpec,
                 n_skipped += 1
                 continue
             n_paths += 1
-            path_len += float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+            path_len += path_length(path)
             path_samples(cfg, terrain, path, rng, noise_frac=spec.noise_frac,
                          noise_std=spec.noise_std, offsets=offsets, out=rows)
         if progress is not None:
