@@ -303,8 +303,7 @@ def _table1_more(ctx: ReportContext) -> list[str]:
                      _f_num(c.max_turn, 2), _f_num(c.min_clearance, 2),
                      _f_time(results.warmup.get(p, math.nan)), str(c.n),
                      _seed_dependent(results, p)])
-    L += _md_table(head, body)
-    return L
+    return L + _md_table(head, body)
 
 
 def table2_section(ctx: ReportContext) -> list[str]:
@@ -384,8 +383,7 @@ def _spread(ctx: ReportContext) -> list[str]:
             rng = f'{min(ok):.1f} – {max(ok):.1f}' if ok else '—'
             cells.append(f'{rng} ({len(ok)}/{len(rows)})')
         body.append(cells)
-    L += _md_table(['Planner'] + ctx.scenarios, body)
-    return L
+    return L + _md_table(['Planner'] + ctx.scenarios, body)
 
 
 def bounds_section(ctx: ReportContext) -> list[str]:
