@@ -1,7 +1,7 @@
 """replay and damaged or QoS-less bags: a damaged bag is refused (exit 1) and played without its
 damaged chunks on request; a failure during playback exits non-zero; a bare .mcap without
 recorded QoS replays its map latched so a planner started afterwards plans; QoS override files
-in rosbag2's format. Each test owns one ROS_DOMAIN_ID in 63..69."""
+in rosbag2's format. Each test owns one ROS_DOMAIN_ID (conftest ``ros_domains``)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -54,17 +54,18 @@ def test_replay_refuses_a_damaged_bag_and_skips_its_damaged_chunk_on_request(
     lost = {deserialize_message(raw, String).data
             for _, raw in messages_of_chunk(bag / 'run_0.mcap', ci)}
     bad = damaged_copy(bag, tmp_path / 'bad', ci.chunk_start_offset + ci.chunk_length - 3)
-    refused = NodeProcess('replay', 63, tmp_path, {'bag': str(bad), 'delay': 0.0})
+    graph = graph_factory()
+    refused = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(bad), 'delay': 0.0})
     assert refused.proc.wait(timeout=60) == 1, refused.output()
     assert f'chunk at byte {ci.chunk_start_offset} ' in refused.output()
     refused.stop()
 
-    graph = graph_factory(63)
     got = graph.listen('/chatter', String)
     expected = [s for s in sent if s not in lost]
     assert 0 < len(expected) < len(sent)
-    rep = run_replay(graph, tmp_path, 63, {'bag': str(bad), 'skip_damaged_chunks': True,
-                                           'wait_for_subscribers': 20.0, 'delay': 0.2},
+    rep = run_replay(graph, tmp_path, graph.domain,
+                     {'bag': str(bad), 'skip_damaged_chunks': True,
+                      'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= len(expected))
     assert [m.data for m in got] == expected
     assert f'{len(sent) - len(expected)} messages dropped' in rep.output()
@@ -74,9 +75,9 @@ def test_replay_exits_nonzero_when_playback_fails(graph_factory, tmp_path):
     bag = tmp_path / 'slow'
     # 4 s of playback; 2 kB messages, so the file is far larger than a read buffer
     chatter_bag(bag, n=40, step_ns=100_000_000, pad=2000)
-    graph = graph_factory(64)
+    graph = graph_factory()
     got = graph.listen('/chatter', String)
-    rep = NodeProcess('replay', 64, tmp_path, {'bag': str(bag), 'delay': 0.0})
+    rep = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(bag), 'delay': 0.0})
     # playing (the bag was checked at start); now the file's content goes bad on disk
     assert graph.spin_until(lambda: len(got) > 0, 30), rep.output()
     f = bag / 'slow_0.mcap'
@@ -120,15 +121,15 @@ def test_bare_mcap_map_is_latched_so_a_planner_started_later_plans(graph_factory
     from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
     path = tmp_path / 'bare.mcap'
     bare_map_mcap(path, occupancy_grid_from_terrain(obstacle_terrain(40)), seconds=60)
-    graph = graph_factory(65)
+    graph = graph_factory()
     ticks = graph.listen('/tick', String)
     plans = graph.listen('/plan', PathMsg, 10)
-    rep = NodeProcess('replay', 65, tmp_path, {'bag': str(path), 'delay': 0.3})
+    rep = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(path), 'delay': 0.3})
     planner = None
     try:
         # a tick means the map (stamped before it) has been published, to nobody
         assert graph.spin_until(lambda: len(ticks) > 0, 30), rep.output()
-        planner = NodeProcess('astar_planner', 65, tmp_path, {'start': [3.0, 3.0]})
+        planner = NodeProcess('astar_planner', graph.domain, tmp_path, {'start': [3.0, 3.0]})
         goal_pub = graph.node.create_publisher(PoseStamped, 'goal_pose', 10)
         assert graph.spin_until(lambda: goal_pub.get_subscription_count() > 0, 40), \
             planner.output()
@@ -149,7 +150,7 @@ def test_bare_mcap_map_is_latched_so_a_planner_started_later_plans(graph_factory
         rep.stop()
 
 
-def test_qos_overrides_file_is_applied(tmp_path):
+def test_qos_overrides_file_is_applied(tmp_path, ros_domain):
     from auv_planner_ros.ros.replay import ReplayNode
     bag = tmp_path / 'volatile'
     sent = chatter_bag(bag, n=8)
@@ -161,7 +162,7 @@ def test_qos_overrides_file_is_applied(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/chatter:\n  durability: sometimes\n')
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=66)
+    rclpy.init(context=context, domain_id=ros_domain)
     executor = SingleThreadedExecutor(context=context)
     nodes: list[Node] = []
     try:
