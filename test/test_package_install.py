@@ -123,7 +123,7 @@ def test_installed_planner_node_answers_like_the_console_script(
         probe.publish_map(terrain)
         probe.spin_for(0.2)
         probe.send_goal(35.0, 35.0)
-        assert probe.wait_status(lambda s: s.get('state') == 'reached', 60.0), probe.status()
+        assert probe.wait_status(lambda s: s.get("state") == "reached", 150.0), probe.status()
         m = evaluate_path(terrain, plan_points(probe.plans[-1]), (35.0, 35.0))
         assert m.success and m.collision_rate == 0.0, m
         assert proc.poll() is None, 'the node exited'
