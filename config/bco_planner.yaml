@@ -9,11 +9,6 @@ bco_planner:
     goal_tolerance: 2.0
     rate_hz: 20.0
     plan_rate_hz: 2.0
-    max_surge: 1.0
-    max_yaw_rate: 1.0
-    max_surge_accel: 1.0
-    max_yaw_accel: 4.0
-    look_ahead: 2.0
     odom_timeout: 0.5
     reanchor_distance: 1.5
     time_scale: 1.0
@@ -23,12 +18,18 @@ bco_planner:
     late_fraction: 0.5
     seed: 0
     frame_id: map
+    warm_up: true
+    max_surge: 1.0
+    max_yaw_rate: 1.0
+    max_surge_accel: 1.0
+    max_yaw_accel: 4.0
+    look_ahead: 2.0
     planner: {population: 30, max_iterations: 150, time_budget_s: 0.9, patience: 40,
       control_points: 0, min_control_points: 4, max_control_points: 18, coarse_to_fine: true,
       coarse_share: 0.4, lateral_extent: 0.6, clearance_margin: 3.0, decoder: waypoints,
-      snap_clearance: 2.0, max_depth: 7, fillet: 12.0, inflate: 0.0, endpoint_radius: 40.0,
-      proximity_weight: 1.0, turning_weight: 2.0, eval_spacing: 1.0, repair_steps: 1,
-      repair_gain: 1.5, repair_spacing: 2.0, local_every: 5, local_count: 3, local_steps: 8,
-      local_shrink: 0.3, polish_rounds: 30, unblock_rounds: 12, unblock_batch: 16,
-      unblock_ring: 96.0, unblock_sigma: 12.0, output_spacing: 1.0, restarts: 2, return_colliding: false,
+      snap_clearance: 2.0, max_depth: 7, fillet: 12.0, unblock_rounds: 12, unblock_batch: 16,
+      unblock_ring: 96.0, unblock_sigma: 12.0, eval_spacing: 1.0, repair_steps: 1,
+      repair_gain: 1.5, repair_spacing: 2.0, local_steps: 8, local_shrink: 0.3, inflate: 0.0,
+      endpoint_radius: 40.0, proximity_weight: 1.0, turning_weight: 2.0, local_every: 5,
+      local_count: 3, polish_rounds: 30, output_spacing: 1.0, restarts: 2, return_colliding: false,
       limit: 15, modification_rate: 0.2, scout_amplitude: 0.5}

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -12,9 +13,12 @@ from auv_planner_ros.cli import main as cli_main
 from auv_planner_ros.core import bench
 from auv_planner_ros.core.bench import BenchRow, run_benchmark
 from auv_planner_ros.core.errors import PlannerNotAvailable
-from auv_planner_ros.core.planners import available_planners, DISPLAY_NAMES
-from auv_planner_ros.core.report import (load_results, paper_bound_flags, paper_results,
-                                         render_report, TABLE2_PLANNERS, write_results)
+from auv_planner_ros.core.planners import DISPLAY_NAMES
+from auv_planner_ros.core.paper import paper_bound_flags, paper_results
+from auv_planner_ros.core.jsonsafe import json_safe
+from auv_planner_ros.core.report import (headline_sections, render_report, report_context,
+                                         SECTIONS, TABLE2_PLANNERS)
+from auv_planner_ros.core.results_io import load_results, write_results
 from auv_planner_ros.core.scenarios import SCENARIOS
 from auv_planner_ros.core.terrain import Terrain
 
@@ -26,19 +30,9 @@ def small_terrain() -> Terrain:
     return Terrain.from_occupancy(blocked, name='wall64')
 
 
-def two_planners() -> list[str]:
-    # prefer one Table 2 row (apf) and one grid planner, else whatever is built
-    avail = available_planners()
-    pick = [p for p in ('apf', 'astar') if p in avail]
-    pick += [p for p in avail if p not in pick]
-    if len(pick) < 2:
-        pytest.skip(f'fewer than two planners are built yet: {avail}')
-    return pick[:2]
-
-
 @pytest.fixture(scope='module')
 def tiny():
-    names = two_planners()
+    names = ['apf', 'astar']        # one Table 2 row and one grid planner
     res = run_benchmark(small_terrain(), planners=names, scenarios='diagonal', seeds=2,
                         workers=0, progress=False, command='test tiny run')
     return names, res
@@ -56,12 +50,11 @@ def test_tiny_run_rows_and_metrics(tiny):
         if r.success:
             assert r.length >= r.euclid - 2.0
     assert set(res.warmup) == set(names)
-    ref = res.references['diagonal']
-    if 'astar' in available_planners():
-        assert ref.euclid <= ref.octile
-        for r in res.rows_for('astar'):
-            assert r.success and r.collision_rate == 0.0
-            assert r.optimality == pytest.approx(1.0)
+    ref = res.bounds['diagonal']
+    assert ref.euclid <= ref.octile
+    for r in res.rows_for('astar'):
+        assert r.success and r.collision_rate == 0.0
+        assert r.optimality == pytest.approx(1.0)
 
 
 def test_report_has_both_tables_with_paper_values(tiny):
@@ -132,8 +125,8 @@ def test_results_files_round_trip(tiny, tmp_path):
     assert back.scenarios == res.scenarios
     assert back.warmup == pytest.approx(res.warmup)
     assert back.missing == res.missing
-    for k, ref in res.references.items():
-        b = back.references[k]
+    for k, ref in res.bounds.items():
+        b = back.bounds[k]
         assert b.euclid == ref.euclid
         assert (math.isnan(ref.octile) and math.isnan(b.octile)) or b.octile == ref.octile
     assert set(back.paths) == set(res.paths)
@@ -145,9 +138,27 @@ def test_results_files_round_trip(tiny, tmp_path):
     assert render_report(back) == render_report(res)
 
 
+def test_json_safe_writes_standard_json_for_every_results_file():
+    doc = {'nan': math.nan, 'inf': -math.inf, 'np': np.float32(1.5), 'pose': np.arange(3.0),
+           'path': np.zeros((40, 2)), 'tuple': (1, np.int64(2)), 7: object}
+    safe = json_safe(doc)
+    text = json.dumps(safe, allow_nan=False)       # raises on any NaN / inf left
+    assert json.loads(text) == {'nan': None, 'inf': None, 'np': 1.5, 'pose': [0.0, 1.0, 2.0],
+                                'path': 'array[40, 2]', 'tuple': [1, 2], '7': str(object)}
+
+
+def test_report_sections_render_the_report_in_order(tiny):
+    _, res = tiny
+    ctx = report_context(res)
+    assert render_report(res) == '\n'.join(line for s in SECTIONS for line in s(ctx))
+    head = headline_sections(ctx)
+    assert head[0] == '## Table 1: average over the scenarios'
+    assert not any(line.startswith('## Table 2') for line in head)
+
+
 def test_missing_planner_is_reported_not_fatal(monkeypatch):
     real_class, real_make = bench.planner_class, bench.make_planner
-    names = two_planners()
+    names = ['apf', 'astar']
 
     def no_import(name):  # the module of names[0] "does not exist"
         if name == names[0]:
@@ -189,7 +200,7 @@ def test_cli_help_exits_zero(capsys):
 
 
 def test_cli_tiny_run_and_figure_rerender(tmp_path: Path, capsys):
-    names = two_planners()
+    names = ['apf', 'astar']
     grid = tmp_path / 'wall64.npy'
     np.save(grid, small_terrain().elevation)
     out = tmp_path / 'out'
@@ -215,8 +226,6 @@ def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path
         'apf': {'max_steps': 50, 'beta': 0.5}, 'ga': {'name': 'x'}}
     with pytest.raises(ValueError):
         parse_params(['max_steps=50'])
-    if 'apf' not in available_planners():
-        pytest.skip('apf is not built')
     res = run_benchmark(small_terrain(), planners='apf', scenarios='diagonal', seeds=1,
                         workers=0, progress=False, planner_params={'apf': {'max_steps': 5}})
     (row,) = res.rows
@@ -231,8 +240,8 @@ def test_planner_params_reach_the_planner_and_bad_ones_fail_early(tmp_path: Path
 
 def test_cpp_reference_compares_the_same_queries(shared_dir):
     import shutil
-    if shutil.which('g++') is None or 'astar' not in available_planners():
-        pytest.skip('needs g++ and the astar planner')
+    if shutil.which('g++') is None:
+        pytest.skip('needs g++ to compile the C++ yardstick')
     res = run_benchmark(small_terrain(), planners='astar', scenarios='diagonal,long', seeds=1,
                         workers=0, progress=False, cpp_reference=True)
     assert [d['scenario'] for d in res.cpp_reference] == ['diagonal', 'long']

@@ -1,4 +1,4 @@
-"""``hybrid_planner`` as a user meets it: a real process on its own ROS domain (10), a map, a
+"""``hybrid_planner`` as a user meets it: a real process on its own ROS domain, a map, a
 start, a goal; it publishes a plan to the goal, cmd_vel at rate_hz, and drives there without
 touching unsafe terrain — first on its own vehicle model, then closed loop on odometry."""
 from __future__ import annotations
@@ -17,7 +17,6 @@ from auv_planner_ros.core.planners import make_planner, planner_class
 from auv_planner_ros.core.vehicle import UnicycleModel
 from auv_planner_ros.ros.conversions import yaw_to_quaternion
 
-DOMAIN = 10
 EXE = 'hybrid_planner'
 RATE = 40.0
 TOL = 2.0
@@ -37,11 +36,12 @@ def planner_overrides() -> dict:
 
 
 @pytest.fixture(scope='module')
-def node(tmp_path_factory):
-    proc = NodeProcess(EXE, DOMAIN, tmp_path_factory.mktemp('hybrid'),
+def node(tmp_path_factory, ros_domains):
+    domain = ros_domains.take()
+    proc = NodeProcess(EXE, domain, tmp_path_factory.mktemp('hybrid'),
                        {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
                         'max_surge': 2.0, 'goal_tolerance': TOL, **planner_overrides()})
-    probe = Probe(DOMAIN, EXE)
+    probe = Probe(domain, EXE)
     try:
         assert probe.wait_for_target(40.0), proc.output()
         yield proc, probe
@@ -144,3 +144,24 @@ def test_algorithm_constants_are_validated_parameters(node):
     res = probe.set_parameters({'planner.eta': 1.5})
     assert res[0].successful, res[0].reason
     assert proc.alive()
+
+
+@pytest.mark.parametrize('values, words', [
+    ({'planner.w2': 0.9}, 'w1'),                           # the planner's own weight rule
+    ({'planner.weights': '/nonexistent/model.pt'}, 'not found'),
+], ids=['weight_ordering', 'unloadable_weights'])
+def test_a_parameter_set_that_breaks_the_planner_is_refused_whole(node, values, words):
+    proc, probe = node
+    if 'planner.weights' in values and planner_overrides():
+        pytest.skip('the node runs the untrained model: it reads no weights file')
+    n_before = len(probe.diags)
+    res = probe.set_parameters(values)
+    assert not any(r.successful for r in res) and words in res[0].reason, res
+    assert probe.spin_until(lambda: len(probe.diags) > n_before, 3.0)
+    assert probe.status()['state'] != 'error', probe.status()
+    # the planner still works: a good goal afterwards is reached
+    y = float(probe.status().get('position_m', '3 3').split()[1])
+    goal = (3.0, 3.0) if y > 20 else (35.0, 35.0)
+    probe.send_goal(*goal)
+    assert probe.wait_status(lambda s: s['state'] == 'reached' and s.get('goal_m') ==
+                             f'{goal[0]:.2f} {goal[1]:.2f}', 60.0), probe.status()

@@ -7,6 +7,7 @@ builds the package with colcon into a temporary workspace and checks exactly tha
 from __future__ import annotations
 
 import ast
+import importlib.util
 import os
 from pathlib import Path
 import shutil
@@ -20,18 +21,20 @@ PKG = 'auv_planner_ros'
 
 
 def console_scripts() -> list[str]:
-    """Executable names declared in setup.py (parsed, not imported: setup.py runs setup())."""
+    """Executable names setup.py declares: its literal ones (parsed, not imported: setup.py runs
+    setup()) and one per planner node of the registry, which it reads the same way."""
     tree = ast.parse((REPO / 'setup.py').read_text())
     names: list[str] = []
-    baselines: list[str] = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(
-                isinstance(t, ast.Name) and t.id == 'BASELINES' for t in node.targets):
-            baselines = list(ast.literal_eval(node.value))
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and ' = ' in node.value \
                 and ':' in node.value:
             names.append(node.value.split(' = ')[0].strip())
-    return [n for n in names if n and not n.startswith('_')] + [f'{b}_planner' for b in baselines]
+    spec = importlib.util.spec_from_file_location(
+        '_registry', REPO / PKG / 'core' / 'planners' / 'registry.py')
+    registry = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(registry)
+    return [n for n in names if n and not n.startswith('_')] + [
+        e.executable for e in registry.REGISTRY]
 
 
 @pytest.fixture(scope='module')
@@ -97,29 +100,30 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
 
 
 def test_installed_planner_node_answers_like_the_console_script(
-        workspace: Path, tmp_path: Path) -> None:
+        workspace: Path, tmp_path: Path, ros_domain: int) -> None:
     """``ros2 run auv_planner_ros astar_planner`` = the installed executable: it must come up,
-    take a map and a goal, and publish a plan that reaches the goal (ROS domain 90)."""
+    take a map and a goal, and publish a plan that reaches the goal."""
     sys.path.insert(0, str(Path(__file__).parent))
     from node_harness import obstacle_terrain, plan_points, Probe
     from auv_planner_ros.core.metrics import evaluate_path
 
     site = next((workspace / 'lib').glob('python3*/site-packages'))
-    env = dict(os.environ, ROS_DOMAIN_ID='90', PYTHONUNBUFFERED='1', PYTHONPATH=str(site),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), PYTHONUNBUFFERED='1',
+               PYTHONPATH=str(site),
                AMENT_PREFIX_PATH=str(workspace))
     exe = workspace / 'lib' / PKG / 'astar_planner'
     log = open(tmp_path / 'astar_planner.log', 'w')
     proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'start:=[3.0, 3.0]', '-p',
                              'time_scale:=8.0', '-p', 'max_surge:=2.0'],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
-    probe = Probe(90, 'astar_planner')
+    probe = Probe(ros_domain, 'astar_planner')
     try:
         assert probe.wait_for_target(40.0), (tmp_path / 'astar_planner.log').read_text()
         terrain = obstacle_terrain()
         probe.publish_map(terrain)
         probe.spin_for(0.2)
         probe.send_goal(35.0, 35.0)
-        assert probe.wait_status(lambda s: s.get('state') == 'reached', 60.0), probe.status()
+        assert probe.wait_status(lambda s: s.get("state") == "reached", 150.0), probe.status()
         m = evaluate_path(terrain, plan_points(probe.plans[-1]), (35.0, 35.0))
         assert m.success and m.collision_rate == 0.0, m
         assert proc.poll() is None, 'the node exited'

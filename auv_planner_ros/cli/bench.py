@@ -15,6 +15,8 @@ import sys
 import time
 from typing import Any
 
+from . import name_list, nonnegative_int, positive_float, positive_int
+
 __all__ = ['register', 'run', 'parse_params', 'DEFAULT_WORKERS']
 
 # Two processes on this two-core class of machine; each worker is single-threaded for fair
@@ -28,19 +30,20 @@ def register(subparsers) -> None:
         description='Run planners x scenarios x seeds on one terrain and write results.csv, '
                     "results.json, paths.npz, report.md (the paper's Tables 1 and 2 with its "
                     'values beside ours) and figures/ into --out.')
-    p.add_argument('--planners', default='all',
+    p.add_argument('--planners', default='all', type=name_list,
                    help='"all" (the 13, default) or a comma list of registry names')
-    p.add_argument('--scenarios', default='all',
+    p.add_argument('--scenarios', default='all', type=name_list,
                    help='"all" (the five, default) or a comma list: diagonal,cross,medium,'
                         'reverse,long')
-    p.add_argument('--seeds', type=int, default=3,
+    p.add_argument('--seeds', type=positive_int, default=3,
                    help='runs per planner x scenario: seeds 0..N-1 (timing repeats for '
                         'deterministic planners); default 3')
-    p.add_argument('--workers', type=int, default=DEFAULT_WORKERS,
+    p.add_argument('--workers', type=nonnegative_int, default=DEFAULT_WORKERS,
                    help=f'worker processes (0 = in this process); default {DEFAULT_WORKERS}')
     p.add_argument('--terrain', default='seabed',
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
-                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.yaml/.map)')
+                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.nc/.tif/'
+                        '.yaml/.map); a georeferenced one also gets paths.geojson')
     p.add_argument('--out', type=Path, default=Path('bench_out'),
                    help='results directory (default bench_out)')
     p.add_argument('--docs', type=Path, default=None,
@@ -48,9 +51,9 @@ def register(subparsers) -> None:
     p.add_argument('--reference', action='store_true',
                    help='also compile and run the C++ A*/Dijkstra yardstick on the same grid '
                         'and queries; prints our time / reference time per query')
-    p.add_argument('--reference-repeats', type=int, default=3,
+    p.add_argument('--reference-repeats', type=positive_int, default=3,
                    help='repeats of the C++ yardstick per query (its fastest is used)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius around the goal, cells (default 2)')
     p.add_argument('--param', action='append', default=[], metavar='PLANNER.KEY=VALUE',
                    help='a non-default planner option, e.g. rrt_star.max_iterations=5000 '
@@ -91,7 +94,8 @@ def _command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.bench import build_terrain, run_benchmark
-    from ..core.report import render_report, write_report, write_results
+    from ..core.report import headline_sections, report_context, write_report
+    from ..core.results_io import write_results
 
     if args.seeds < 1:
         raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
@@ -114,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         figures = write_figures(results, results.terrain, args.out / 'figures')
     results.meta['wall_s'] = time.perf_counter() - t0
     write_results(results, args.out)
+    from .plan import write_bench_geojson  # paths.geojson when the terrain has a CRS
+    write_bench_geojson(results, args.out / 'paths.geojson')
     report = write_report(results, args.out, figures=[f.name for f in figures])
     if args.docs is not None:
         args.docs.mkdir(parents=True, exist_ok=True)
@@ -123,31 +129,10 @@ def run(args: argparse.Namespace) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
-    text = render_report(results, figures=[])
-    _print_headline(text, results)
+    sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
     print(f'\nwrote {args.out}/ (results.csv, results.json, paths.npz, report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
     return 0
 
-
-def _print_headline(text: str, results) -> None:
-    """Table 1 (and the C++ comparison when run) from the report, on stdout."""
-    lines = text.splitlines()
-
-    def section(title: str) -> list[str]:
-        try:
-            i = lines.index(title)
-        except ValueError:
-            return []
-        j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith('## ')),
-                 len(lines))
-        return lines[i:j]
-
-    out = section('## Table 1: average over the scenarios')
-    if results.cpp_reference:
-        out += section('## Against the C++ yardstick')
-    if results.missing:
-        out += section('## Missing planners')
-    sys.stdout.write('\n'.join(out).rstrip() + '\n')

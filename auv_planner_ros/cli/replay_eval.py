@@ -7,11 +7,20 @@ republished maps counted once), with the goals recorded on ``goal_pose``
 (the first one in the bag if none precedes it), is planned by each chosen planner through
 ``core.planners.make_planner`` — the same code the benchmark and the nodes run. The message ->
 terrain conversion is the nodes' own (``ros.conversions.terrain_from_occupancy_grid``), so
-offline and live see the same grid.
+offline and live see the same grid. The figure marks every goal of the map (and every
+distinct start).
+
+A damaged bag is refused (exit status 1, naming the file and chunk) unless
+``--skip-damaged-chunks``; then the damaged chunks are left out and the number of messages
+dropped is printed.
 
 Writes ``metrics.csv``, ``metrics.md`` (a markdown table) and ``map_<i>.png`` (terrain with every
 planner's path) to ``--out``. Metrics are ``core.metrics.evaluate_path``'s; optimality is
 relative to the A* length when ``astar`` is among the planners.
+
+``--crs`` (a CRS string, or a georeferenced terrain file/name to take it from) says which
+projected CRS the recorded map frame is (map_publisher publishes a NetCDF/GeoTIFF terrain in
+its CRS); then ``--geojson`` / ``--waypoints`` write the planned paths in latitude/longitude.
 """
 from __future__ import annotations
 
@@ -25,6 +34,9 @@ import sys
 from typing import Any, Sequence
 
 import numpy as np
+
+from . import positive_float
+from .plan import add_geo_output_arguments, write_geo_outputs
 
 __all__ = ['register', 'run', 'MapCase', 'collect_cases', 'DEFAULT_PLANNERS']
 
@@ -55,12 +67,21 @@ def _map_key(msg: Any) -> str:
 
 
 def collect_cases(bag_path: str | Path, *, start_m: Sequence[float] | None = None,
-                  tau: float = 0.6, goal_topic: str = 'goal_pose') -> list[MapCase]:
-    """Distinct maps of the bag with their goals and starts (grid cells)."""
+                  tau: float = 0.6, goal_topic: str = 'goal_pose',
+                  skip_damaged: bool = False) -> list[MapCase]:
+    """Distinct maps of the bag with their goals and starts (grid cells).
+
+    The bag is checked whole first: :class:`..bag.errors.BagCorruptError` on damage unless
+    ``skip_damaged`` (then the dropped messages are reported on stderr).
+    """
     from ..bag.reader import BagReader
     from ..ros.conversions import odometry_to_grid, pose_to_grid, terrain_from_occupancy_grid
 
-    reader = BagReader(bag_path)
+    reader = BagReader(bag_path, skip_damaged=skip_damaged)
+    damaged = reader.verify()
+    if damaged:
+        print(f'{bag_path}: skipped {len(damaged)} damaged chunk(s), '
+              f'{reader.dropped_messages} messages dropped', file=sys.stderr)
     map_topics = [n for n, t in reader.topics.items() if t.type == 'nav_msgs/msg/OccupancyGrid']
     goal_topics = [n for n, t in reader.topics.items()
                    if t.type == 'geometry_msgs/msg/PoseStamped' and
@@ -113,6 +134,20 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _write_tables(out: Path, rows: list[dict[str, Any]], bag: Path) -> str:
+    """``metrics.csv`` and ``metrics.md`` in ``out``; the markdown table."""
+    with open(out / 'metrics.csv', 'w', newline='') as fh:
+        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, '') for k in _COLUMNS})
+    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
+    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
+    table = '\n'.join(lines) + '\n'
+    (out / 'metrics.md').write_text(f'# replay-eval of {bag}\n\n' + table)
+    return table
+
+
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import AuvPlannerError
     from ..core.metrics import evaluate_path
@@ -123,7 +158,11 @@ def run(args: argparse.Namespace) -> int:
     unknown = [p for p in planners if p not in PLANNERS]
     if unknown:
         raise ValueError(f'unknown planner(s) {", ".join(unknown)}; known: {", ".join(PLANNERS)}')
-    cases = collect_cases(args.bag, start_m=args.start, tau=args.tau)
+    cases = collect_cases(args.bag, start_m=args.start, tau=args.tau,
+                          skip_damaged=args.skip_damaged_chunks)
+    if args.crs is not None:
+        _georeference(cases, args.crs)
+    geo_plans: list[dict[str, Any]] = []
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
@@ -134,13 +173,10 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             continue
         drawn: list[tuple[str, np.ndarray]] = []
-        first_start = first_goal = None
         for gi, ((_, goal), start) in enumerate(zip(case.goals, case.starts)):
             if start is None:
                 raise ValueError('the bag has no nav_msgs/Odometry to take a start from; '
                                  'pass --start X Y (metres, map frame)')
-            first_start = start if first_start is None else first_start
-            first_goal = goal if first_goal is None else first_goal
             ref_len: float | None = None
             results = []
             for name in planners:
@@ -172,24 +208,42 @@ def run(args: argparse.Namespace) -> int:
                 rows.append(row)
                 label = name if len(case.goals) == 1 else f'{name} #{gi}'
                 drawn.append((label, res.path))
+                geo_plans.append({'path': res.path, 'terrain': case.terrain, 'planner': name,
+                                  'success': row['success'], 'map': case.index, 'goal': gi})
         png = out / f'map_{case.index}.png'
         render_terrain(case.terrain, png, drawn, title=f'{Path(args.bag).name}: map '
                        f'{case.index} ({case.terrain.width} x {case.terrain.height}), '
-                       f'{len(case.goals)} goal(s)', start=first_start, goal=first_goal)
+                       f'{len(case.goals)} goal(s)',
+                       start=np.unique(np.array(case.starts, dtype=float), axis=0),
+                       goal=np.array([g for _, g in case.goals], dtype=float))
     if not rows:
         raise ValueError(f'{args.bag}: no map with a goal to evaluate')
-    with open(out / 'metrics.csv', 'w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, '') for k in _COLUMNS})
-    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
-    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
-    table = '\n'.join(lines) + '\n'
-    (out / 'metrics.md').write_text(f'# replay-eval of {args.bag}\n\n' + table)
-    print(table, end='')
+    print(_write_tables(out, rows, args.bag), end='')
     print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
+    if geo_plans:
+        for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):
+            print(f'wrote {f}')
     return 0
+
+
+def _georeference(cases: list[MapCase], crs: str) -> None:
+    """Give each recorded map the CRS its frame is in (cell (0, 0) at the map origin)."""
+    from ..core.georef import local_crs
+    from ..core.terrain import Terrain
+
+    if any(c in crs for c in ':+') or crs.upper().startswith(('PROJCS', 'PROJCRS')):
+        text = local_crs(0.0, 0.0, crs)
+    else:
+        from ..core.maps import load_terrain
+        src = load_terrain(crs)
+        if not src.georeferenced:
+            raise ValueError(f'--crs {crs}: that terrain has no CRS')
+        text = src.crs
+    for case in cases:
+        t = case.terrain
+        gt = (t.resolution, 0.0, t.origin[0], 0.0, t.resolution, t.origin[1])
+        case.terrain = Terrain(t.elevation, tau=t.tau, resolution=t.resolution,
+                               origin=t.origin, name=t.name, crs=text, geotransform=gt)
 
 
 def register(subparsers: Any) -> None:
@@ -207,7 +261,15 @@ def register(subparsers: Any) -> None:
     p.add_argument('--out', type=Path, required=True, help='output directory')
     p.add_argument('--tau', type=float, default=0.6,
                    help='unsafe threshold on cell value / 100 (default 0.6, as the nodes)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
+    p.add_argument('--skip-damaged-chunks', action='store_true',
+                   help='evaluate a damaged bag without its damaged chunks (default: refuse '
+                        'it) and say how many messages were dropped')
+    p.add_argument('--crs', default=None, metavar='CRS_OR_TERRAIN',
+                   help='the projected CRS of the recorded map frame (EPSG:..., a PROJ string, '
+                        'or a georeferenced terrain file/name such as etopo to take it from); '
+                        'needed by --geojson/--waypoints')
+    add_geo_output_arguments(p)
     p.set_defaults(func=run)

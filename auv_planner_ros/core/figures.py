@@ -24,8 +24,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .bench import BenchResults, path_key  # noqa: E402
+from .paper import paper_results  # noqa: E402
 from .planners import DISPLAY_NAMES, PLANNERS  # noqa: E402
-from .report import paper_results, table1_rows  # noqa: E402
+from .report import table1_rows  # noqa: E402
 from .terrain import Terrain  # noqa: E402
 
 __all__ = ['write_figures', 'fig1', 'paths_figure', 'bars_figure', 'FIG1_PLANNERS']
@@ -74,6 +75,15 @@ def _draw_endpoints(ax, start: Sequence[float], goal: Sequence[float]) -> None:
             label='start')
     ax.plot(*goal, marker='*', color='#ff1744', markeredgecolor='k', markersize=12, zorder=5,
             label='goal')
+
+
+def _finish(fig, out: Path, title: str) -> Path:
+    """Title, lay out, write and close a figure; its path."""
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    _save(fig, out)
+    plt.close(fig)
+    return out
 
 
 def _save(fig, out: Path, **kw: Any) -> None:
@@ -145,12 +155,8 @@ def fig1(results: BenchResults, terrain: Terrain, out: Path) -> Path:
             ax.set_yticks([])
             ax.set_xlabel('')
             ax.set_ylabel(_name(p) if j == 0 else '', fontsize=10)
-    fig.suptitle('Fig. 1 (the paper left it empty): paths on the benchmark terrain, seed 0',
-                 fontsize=11)
-    fig.tight_layout()
-    _save(fig, out)
-    plt.close(fig)
-    return out
+    return _finish(fig, out, 'Fig. 1 (the paper left it empty): paths on the benchmark terrain, '
+                   'seed 0')
 
 
 def paths_figure(results: BenchResults, terrain: Terrain, scenario: str, out: Path) -> Path:
@@ -201,12 +207,7 @@ def bars_figure(results: BenchResults, out: Path, paper: dict[str, Any] | None =
     axes[0].set_yticks(y, names, fontsize=8)
     axes[0].invert_yaxis()
     axes[0].legend(fontsize=8)
-    fig.suptitle('Table 1, ours vs the paper (ours: average over the scenarios run)',
-                 fontsize=11)
-    fig.tight_layout()
-    _save(fig, out)
-    plt.close(fig)
-    return out
+    return _finish(fig, out, 'Table 1, ours vs the paper (ours: average over the scenarios run)')
 
 
 def write_figures(results: BenchResults, terrain: Terrain, out_dir: Path | str) -> list[Path]:

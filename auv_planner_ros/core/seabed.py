@@ -32,10 +32,15 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .geometry import arc_lengths
 from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
-__all__ = ['generate_seabed', 'scenario_endpoints', 'UNSAFE_FRACTION', 'ENDPOINT_RADIUS']
+__all__ = ['generate_seabed', 'parse_seabed_spec', 'scenario_endpoints', 'UNSAFE_FRACTION',
+           'ENDPOINT_RADIUS', 'SEABED_SPEC']
+
+SEABED_SPEC = 'seabed[:SEED[:SIZE]]'
+"""How a terrain spec names the procedural seabed (``seabed``, ``seabed:3``, ``seabed:3:256``)."""
 
 UNSAFE_FRACTION = 0.27
 """Fraction of cells above ``tau`` before carving (the issue asks for roughly 20-35 %)."""
@@ -75,8 +80,7 @@ def _polyline_mask(shape: tuple[int, int], pts: np.ndarray) -> np.ndarray:
 
 
 def _densify(pts: np.ndarray, step: float = 0.5) -> np.ndarray:
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_lengths(pts)
     t = np.arange(0.0, s[-1], step)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
 
@@ -219,6 +223,25 @@ def _ensure_connected(z: np.ndarray, tau: float, endpoints: np.ndarray, scale: f
     return {'endpoint_discs_lowered': discs, 'channels_carved': channels}
 
 
+def parse_seabed_spec(spec: str) -> tuple[int | None, int | None] | None:
+    """(seed, size) of a ``seabed[:SEED[:SIZE]]`` spec, each None where the spec leaves it out;
+    None when the spec does not name the seabed. A seed or size that is not an integer is a
+    ValueError naming the form."""
+    key, _, arg = spec.partition(':')
+    if key != 'seabed':
+        return None
+    seed_text, _, size_text = arg.partition(':')
+    try:
+        return (int(seed_text) if seed_text else None, int(size_text) if size_text else None)
+    except ValueError:
+        raise ValueError(f'seabed seed and size must be integers ({SEABED_SPEC}), '
+                         f'got {spec!r}') from None
+
+
+# Largest generated seabed: 8192^2 float64 grids are 0.5 GB each, a few of them fit a laptop.
+MAX_SEABED_SIZE = 8192
+
+
 def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.6,
                     unsafe_fraction: float = UNSAFE_FRACTION) -> Terrain:
     """A deterministic procedural seabed ``size`` x ``size``, named ``seabed-<seed>``.
@@ -229,6 +252,8 @@ def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.
     size = int(size)
     if size < 32:
         raise ValueError(f'seabed size must be at least 32 cells, got {size}')
+    if size > MAX_SEABED_SIZE:  # the relief needs several float64 grids of size x size
+        raise ValueError(f'seabed size must be at most {MAX_SEABED_SIZE} cells, got {size}')
     if not 0.0 < tau < 1.0:
         raise ValueError(f'tau must lie in (0, 1), got {tau}')
     if not 0.0 < unsafe_fraction < 0.6:

@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from .encoded import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
 from ..params import param
 
 __all__ = ['BCOPlanner', 'BCOConfig', 'BCOState']
@@ -46,18 +46,13 @@ class BCOState(SearchState):
     best_genome: np.ndarray
     best_fitness: float
 
-    def population(self) -> np.ndarray:
-        return self.foods
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.foods, self.fitness
 
-    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        order = np.argsort(self.fitness, kind='stable')[:count]
-        return self.foods[order].copy(), self.fitness[order].copy()
-
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        worst = np.argsort(self.fitness, kind='stable')[::-1][:len(fitness)]
-        self.foods[worst] = genomes
-        self.fitness[worst] = fitness
-        self.trials[worst] = 0
+    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+        worst = super().inject(genomes, fitness)
+        self.trials[worst] = 0                     # a replaced source starts its trials anew
+        return worst
 
 
 class BCOPlanner(EncodedPlanner):
@@ -85,7 +80,7 @@ class BCOPlanner(EncodedPlanner):
         phi = rng.uniform(-1.0, 1.0, (len(idx), dim))
         x = state.foods[idx]
         v = np.where(mask, x + phi * (x - state.foods[partner]), x)
-        v = evaluator.repair(evaluator.encoding.clip(v), cfg.repair_steps)
+        v = evaluator.repair(evaluator.encoding.clip(v))
         return v, evaluator.score(v).fitness
 
     def _greedy(self, state: BCOState, idx: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
@@ -119,7 +114,7 @@ class BCOPlanner(EncodedPlanner):
             amp = rng.uniform(-1.0, 1.0) * cfg.scout_amplitude * enc.upper[1]
             g = enc.straight_line(amp * np.sin(np.pi * t))
             g = g + rng.normal(0.0, 0.03, g.shape) * enc.range
-            g = evaluator.repair(enc.clip(g), cfg.repair_steps)
+            g = evaluator.repair(enc.clip(g))
             state.foods[worst] = g[0]
             state.fitness[worst] = evaluator.score(g).fitness[0]
             state.trials[worst] = 0

@@ -5,7 +5,7 @@ inertia weight of Shi & Eberhart, "A modified particle swarm optimizer", ICEC 19
 (w: 0.9 -> 0.4), per-gene velocity clamping to a share of each gene's range (Eberhart & Shi,
 CEC 2000), and by default the ring (local-best) topology of Kennedy & Mendes (CEC 2002), which
 keeps several routes alive longer than the global best does. Candidates, fitness and decoding
-are the shared ones of :mod:`.path_encoding`; the memetic write-back improves personal bests,
+are the shared ones of :mod:`.encoded`; the memetic write-back improves personal bests,
 never positions, so the swarm dynamics stay PSO's.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .path_encoding import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
+from .encoded import EncodedPlanner, MetaheuristicConfig, PathEvaluator, SearchState
 from ..params import param
 
 __all__ = ['PSOPlanner', 'PSOConfig', 'PSOState']
@@ -49,18 +49,8 @@ class PSOState(SearchState):
     best_genome: np.ndarray
     best_fitness: float
 
-    def population(self) -> np.ndarray:
-        return self.pbest
-
-    def elite(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        order = np.argsort(self.pbest_f, kind='stable')[:count]
-        return self.pbest[order].copy(), self.pbest_f[order].copy()
-
-    def inject(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        # Improved memories replace the worst personal bests.
-        worst = np.argsort(self.pbest_f, kind='stable')[::-1][:len(fitness)]
-        self.pbest[worst] = genomes
-        self.pbest_f[worst] = fitness
+    def memory(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.pbest, self.pbest_f            # improved ones replace the worst memories
 
 
 class PSOPlanner(EncodedPlanner):
@@ -100,7 +90,7 @@ class PSOPlanner(EncodedPlanner):
         x = enc.clip(state.x + v)
         # A particle stopped by a bound loses the speed that pushed it there.
         v = np.where(np.abs(x - (state.x + v)) > 1e-9, 0.0, v)
-        x = evaluator.repair(x, cfg.repair_steps)
+        x = evaluator.repair(x)
         f = evaluator.score(x).fitness
         better = f < state.pbest_f
         state.pbest[better] = x[better]
