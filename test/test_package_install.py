@@ -55,7 +55,7 @@ def test_every_console_script_is_installed_where_ros2_run_looks(workspace: Path)
     names = console_scripts()
     assert {'hybrid_planner', 'astar_planner', 'map_publisher', 'recorder', 'replay',
             'demo', 'auv-planner'} <= set(names)
-    assert len([n for n in names if n.endswith('_planner')]) == 13
+    assert len([n for n in names if n.endswith('_planner')]) == 15
     for name in names:
         exe = workspace / 'lib' / PKG / name
         assert exe.is_file(), f'{exe} missing'

@@ -18,7 +18,7 @@ from auv_planner_ros.core.planners import make_planner, PlanResult, PLANNERS
 from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
 from auv_planner_ros.core.seabed import generate_seabed
 
-MAY_COLLIDE = {'apf', 'st_transformer'}
+MAY_COLLIDE = {'apf', 'st_transformer', 'greedy_heading'}
 # Small seed-exact budgets (no wall-time budget), so the test is quick and deterministic.
 OPTIONS = {
     'ga': dict(time_budget_s=0.0, max_iterations=30, population=16),
@@ -35,7 +35,8 @@ def seabed():
 
 
 def test_the_registry_holds_the_thirteen_planners():
-    assert len(PLANNERS) == len(set(PLANNERS)) == 13
+    assert len(PLANNERS) == len(set(PLANNERS)) == 15
+    assert PLANNERS[13:] == ('optimal_any_angle', 'greedy_heading')
 
 
 @pytest.mark.parametrize('name', PLANNERS)

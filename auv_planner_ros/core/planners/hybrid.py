@@ -101,7 +101,8 @@ class HybridConfig:
 
     w1: float = param(0.8, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.15, 'w2: weight of the learned direction d_learned', low=0.0)
+    w2: float = param(0.15, 'w2: weight of the learned direction d_learned (0 = the '
+                      'ablation without the model)', low=0.0)
     w3: float = param(0.05, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
     lambda_rep: float = param(50.0, 'lambda_rep of the APF term (grad Z is ~1e-2 per cell; the '
@@ -150,10 +151,14 @@ class HybridConfig:
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
     def check(self) -> None:
-        if not self.w1 > self.w2 > self.w3:
+        # The ordering applies to the terms in use: w2 = 0 (no learned term) or w3 = 0 is an
+        # ablation, not a violation; the APF term always leads.
+        used = [w for w in (self.w1, self.w2, self.w3) if w > 0.0]
+        if self.w1 <= 0.0 or any(a <= b for a, b in zip(used, used[1:])):
             raise ParameterError(
-                f'hybrid weights must satisfy w1 > w2 > w3 (safety first), got w1={self.w1}, '
-                f'w2={self.w2}, w3={self.w3}')
+                f'hybrid weights must satisfy w1 > w2 > w3 over the terms in use (w1 > 0; a '
+                f'zero weight switches its term off), got w1={self.w1}, w2={self.w2}, '
+                f'w3={self.w3}')
 
 
 # --------------------------------------------------------------------------- compiled kernels
@@ -628,6 +633,8 @@ class HybridStepper:
         return math.hypot(self._goal[0] - p[0], self._goal[1] - p[1]) <= self.config.goal_reach
 
     def _learned(self, p: np.ndarray, d_goal: np.ndarray) -> np.ndarray:
+        if self.config.w2 == 0.0:
+            return np.zeros(2)  # the ablation: no learned term, so no inference either
         every = self.config.model_every
         if every > 1 and self._learned_last is not None and self._steps % every:
             return self._learned_last  # between inferences: the last learned direction

@@ -48,4 +48,8 @@ REGISTRY: tuple[PlannerEntry, ...] = (
     PlannerEntry('aco', 'ACO', 'aco:ACOPlanner'),
     PlannerEntry('astar', 'A*', 'grid_search:AStarPlanner'),
     PlannerEntry('dijkstra', 'Dijkstra', 'grid_search:DijkstraPlanner'),
+    # Beyond the paper: the exact bound, and the non-learned baseline of the learned rows.
+    PlannerEntry('optimal_any_angle', 'Exact any-angle optimum',
+                 'optimal_any_angle:OptimalAnyAnglePlanner'),
+    PlannerEntry('greedy_heading', 'Greedy safe heading', 'greedy_heading:GreedyHeadingPlanner'),
 )
