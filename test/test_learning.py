@@ -11,8 +11,9 @@ from auv_planner_ros.core.learning.dataset import build_dataset, DatasetSpec, EV
 from auv_planner_ros.core.learning.fast import CompiledSTTransformer
 from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
 from auv_planner_ros.core.learning.train import _loss, _tensors, fit, train_model, TrainSpec
+from auv_planner_ros.core.errors import WeightsError
 from auv_planner_ros.core.learning.weights import (
-    load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
+    FORMAT, load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
     SHIPPED_WEIGHTS, untrained_model)
 
 TINY_DATA = DatasetSpec(n_maps=1, sizes=(64,), pairs_per_map=3, seed=0)
@@ -155,3 +156,55 @@ def test_shipped_weights_load_and_match_their_card():
     model = load_model()
     assert model.n_parameters() == card['parameters']
     assert all(torch.isfinite(v).all() for v in sd.values())
+
+
+class _Boom:
+    """Unpickling this would run os.system: load_weights must refuse it without running it."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+        return (os.system, (f'touch {self.marker}',))
+
+
+def test_load_weights_refuses_pickled_code_without_running_it(tmp_path):
+    marker = tmp_path / 'ran'
+    path = tmp_path / 'evil.pt'
+    good = untrained_model(0)
+    torch.save({'format': FORMAT, 'config': good.cfg.to_dict(), 'state_dict': good.state_dict(),
+                'extra': _Boom(marker)}, path)
+    with pytest.raises(WeightsError, match='pickled objects') as e:
+        load_weights(path)
+    assert '\n' not in str(e.value) and 'weights_only=False' not in str(e.value)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize('content, match', [
+    (b'', 'empty'), (b'hello, not a model\n', 'not a loadable'),
+    (b'PK\x03\x04 truncated zip', 'not a loadable')])
+def test_load_weights_bad_files_raise_one_line(tmp_path, content, match):
+    path = tmp_path / 'bad.pt'
+    path.write_bytes(content)
+    with pytest.raises(WeightsError, match=match) as e:
+        load_weights(path)
+    assert '\n' not in str(e.value)
+
+
+def test_load_weights_wrong_config_or_shape(tmp_path):
+    good = untrained_model(0)
+    sd = good.state_dict()
+    path = tmp_path / 'cfg.pt'
+    torch.save({'format': FORMAT, 'config': {**good.cfg.to_dict(), 'patch': 4},
+                'state_dict': sd}, path)
+    with pytest.raises(WeightsError, match='config'):
+        load_weights(path)
+    bigger = {**good.cfg.to_dict(), 'd_model': 64}
+    torch.save({'format': FORMAT, 'config': bigger, 'state_dict': sd}, path)
+    with pytest.raises(WeightsError, match='do not fit'):
+        load_weights(path)
+    torch.save({'format': FORMAT, 'config': good.cfg.to_dict(),
+                'state_dict': {k: v for k, v in list(sd.items())[1:]}}, path)
+    with pytest.raises(WeightsError, match='do not fit'):
+        load_weights(path)

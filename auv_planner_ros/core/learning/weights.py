@@ -21,9 +21,10 @@ import torch
 
 from .fast import _forward, CompiledSTTransformer
 from .model import _encode, ModelConfig, patch_offsets, STTransformer
+from ..errors import WeightsError
 from ..terrain import Terrain
 
-__all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights',
+__all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights', 'predict',
            'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',
            'make_predictor', 'predictor_for']
 
@@ -52,14 +53,42 @@ def save_weights(model: STTransformer, path: str | Path) -> str:
 
 
 def load_weights(path: str | Path) -> tuple[ModelConfig, dict[str, torch.Tensor]]:
-    """(config, state_dict) of a weights file, loaded with ``weights_only=True``."""
+    """(config, state_dict) of a weights file, loaded with ``weights_only=True``.
+
+    Raises :class:`..errors.WeightsError` (one line) for a file torch cannot read -- empty,
+    text, truncated, or a pickle holding anything but tensors and primitive types, which the
+    restricted unpickler refuses without running -- and for a file of another format, a config
+    the model does not accept, or tensors whose names or shapes are not the config's model.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f'ST-Transformer weights not found: {path}')
-    blob = torch.load(path, map_location='cpu', weights_only=True)
+    if path.stat().st_size == 0:
+        raise WeightsError(f'{path} is empty, not an ST-Transformer weights file')
+    try:
+        blob = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises many types; none may escape raw
+        first = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)
+        if 'weights_only' in str(e) or 'Unsupported global' in str(e):
+            first = 'it holds pickled objects other than tensors (refused, not run)'
+        raise WeightsError(f'{path} is not a loadable ST-Transformer weights file: '
+                           f'{first[:200]}') from None
     if not isinstance(blob, Mapping) or blob.get('format') != FORMAT:
-        raise ValueError(f'{path} is not an ST-Transformer weights file (format {FORMAT!r})')
-    return ModelConfig.from_dict(blob['config']), dict(blob['state_dict'])
+        raise WeightsError(f'{path} is not an ST-Transformer weights file (format {FORMAT!r})')
+    try:
+        cfg = ModelConfig.from_dict(blob['config'])
+        want = {k: tuple(v.shape) for k, v in STTransformer(cfg).state_dict().items()}
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise WeightsError(f'{path}: its model config is not usable: {e}') from None
+    sd = blob.get('state_dict')
+    if not isinstance(sd, Mapping) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
+        raise WeightsError(f'{path}: its state_dict is not a mapping of tensors')
+    got = {k: tuple(v.shape) for k, v in sd.items()}
+    if got != want:
+        bad = sorted(set(want) ^ set(got)) or sorted(k for k in want if want[k] != got[k])
+        raise WeightsError(f'{path}: its tensors do not fit its config ({len(bad)} differ, '
+                           f'e.g. {bad[0]!r})')
+    return cfg, dict(sd)
 
 
 def untrained_model(seed: int = 0, cfg: ModelConfig | None = None) -> STTransformer:
@@ -81,7 +110,7 @@ def load_model(path: str | Path | None = None) -> STTransformer:
 
 
 @njit(cache=True, nogil=True)
-def _predict(window, start, goal, args):
+def predict(window, start, goal, args):
     """:meth:`Predictor.predict` compiled end to end: features, forward and decoding.
 
     ``args`` is :attr:`Predictor.kernel_args`; only the last ``n_window`` rows of ``window`` are
@@ -135,7 +164,7 @@ class Predictor:
 
     @property
     def kernel_args(self) -> tuple:
-        """Everything :func:`_predict` needs besides the query (after :meth:`bind`)."""
+        """Everything :func:`predict` needs besides the query (after :meth:`bind`)."""
         if self._args is None:
             raise RuntimeError('this model reads terrain: Predictor.bind(terrain) first')
         return self._args
@@ -143,7 +172,7 @@ class Predictor:
     def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         # One compiled call for features, forward and decoding: the control loop pays one
         # dispatch per step instead of several Python hops.
-        return _predict(np.ascontiguousarray(window, dtype=np.float64).reshape(-1, 2),
+        return predict(np.ascontiguousarray(window, dtype=np.float64).reshape(-1, 2),
                         np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
                         self.kernel_args)
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from .base import finish_rollout, StepOutcome, StepperPlanner, StepStatus
 from ..geometry import point_is_free, segment_is_free
-from ..learning.weights import _predict, Predictor, predictor_for
+from ..learning.weights import predict, Predictor, predictor_for
 from ..params import param
 from ..terrain import Terrain
 
@@ -149,7 +149,7 @@ def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal
             p_hat = p + fst[4:6]
         else:
             ist[_INFERENCES] += 1
-            p_hat = _predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
+            p_hat = predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
         lx = p_hat[0] - p[0]
         ly = p_hat[1] - p[1]
         fst[6] = 0.0
