@@ -23,9 +23,10 @@ the numbers can be checked and repeated:
 - **Metrics.** Every field of :func:`core.metrics.evaluate_path` per run. ``optimality`` divides
   by the scenario's *octile* reference: A*'s optimum on the 8-connected grid (DESIGN.md
   grid semantics, no risk weight, no clearance margin), the shortest safe path among grid
-  paths. ``optimality_any_angle`` divides by Theta*'s any-angle length, which is shorter (an
-  8-connected path can be up to 8 % longer than the straight line) and so the tighter
-  practical bound; Theta* is not guaranteed optimal, so a planner may score slightly below 1.
+  paths. ``optimality_any_angle`` divides by the exact any-angle optimum
+  (``optimal_any_angle``: the shortest path whose segments pass the shared line of sight), so
+  no collision-free path scores below 1; Theta*'s length is kept as what it is, a feasible
+  upper bound of that optimum.
 - **Isolation.** ``workers=0`` runs in this process; ``workers=N`` uses N spawned processes
   (spawn, not fork: torch and numba thread pools do not survive a fork), each limited to
   ``cpu_count // N`` threads so concurrent runs do not steal each other's cores.
@@ -90,7 +91,7 @@ class BenchRow:
     min_clearance: float
     euclid: float
     optimality: float            # length / octile (A*) reference
-    optimality_any_angle: float  # length / any-angle (Theta*) reference
+    optimality_any_angle: float  # length / exact any-angle optimum (optimal_any_angle)
     final_distance: float
     n_points: int
     time_s: float
@@ -126,8 +127,9 @@ class LengthBounds:
     scenario: str
     euclid: float      # straight line: no successful path is shorter (minus the tolerance)
     octile: float      # A*'s optimum on the 8-connected grid: the shortest safe grid path
-    any_angle: float   # Theta*'s any-angle length: the tighter practical bound
+    any_angle: float   # Theta*'s any-angle length: a feasible upper bound of the optimum
     note: str = ''
+    exact: float = math.nan  # optimal_any_angle: the exact shortest safe any-angle length
 
 
 @dataclass
@@ -305,10 +307,12 @@ def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolera
 # --------------------------------------------------------------------------- length bounds
 def length_bounds(terrain: Terrain,
                   scenarios: Sequence[Scenario]) -> dict[str, LengthBounds]:
-    """Per scenario: the straight line, A*'s octile optimum and Theta*'s any-angle length."""
+    """Per scenario: the straight line, A*'s octile optimum, Theta*'s any-angle length (an
+    upper bound) and the exact any-angle optimum (``optimal_any_angle``: the lower bound)."""
+    names = ('astar', 'theta_star', 'optimal_any_angle')
     planners: dict[str, Any] = {}
     notes: dict[str, str] = {}
-    for name in ('astar', 'theta_star'):
+    for name in names:
         try:
             cls = planner_class(name)
             specs = {s.name for s in cls.param_specs()}
@@ -319,7 +323,7 @@ def length_bounds(terrain: Terrain,
     for sc in scenarios:
         lengths = {}
         why = list(notes.values())
-        for name in ('astar', 'theta_star'):
+        for name in names:
             lengths[name] = math.nan
             if name in planners:
                 res = planners[name].plan(terrain, sc.start, sc.goal, seed=0)
@@ -328,7 +332,8 @@ def length_bounds(terrain: Terrain,
                 else:
                     why.append(f'{name}: {res.reason}')
         out[sc.name] = LengthBounds(sc.name, sc.euclid, lengths['astar'],
-                                    lengths['theta_star'], '; '.join(why))
+                                    lengths['theta_star'], '; '.join(why),
+                                    lengths['optimal_any_angle'])
     return out
 
 
@@ -339,7 +344,10 @@ def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     def ratio(den: float) -> float:
         return row.length / den if math.isfinite(den) and den > 0 else math.nan
 
-    return replace(row, optimality=ratio(ref.octile), optimality_any_angle=ratio(ref.any_angle))
+    # "any-angle" optimality divides by the exact optimum (Theta*'s length only when that is
+    # unavailable: Theta* is an upper bound, so a ratio to it can fall below 1).
+    exact = ref.exact if math.isfinite(ref.exact) else ref.any_angle
+    return replace(row, optimality=ratio(ref.octile), optimality_any_angle=ratio(exact))
 
 
 # --------------------------------------------------------------------------- machine

@@ -287,8 +287,9 @@ def _table1_more(ctx: ReportContext) -> list[str]:
     results = ctx.results
     L = ['### Table 1, continued: what the paper did not report', '']
     L.append("Optimality = length / the scenario's shortest safe length: *octile* is A*'s "
-             "optimum on the 8-connected grid, *any-angle* is Theta*'s length (the tighter "
-             'practical bound). Turning = total heading change (rad) after resampling at 1 '
+             "optimum on the 8-connected grid, *any-angle* is the exact any-angle optimum "
+             '(`optimal_any_angle`, the lower bound: no collision-free path scores below 1). '
+             'Turning = total heading change (rad) after resampling at 1 '
              'cell, independent of how densely a path is sampled (the smoothness column is '
              'not). Warm-up = first construction + plan in a fresh process, excluded from '
              'the times.')
@@ -316,7 +317,8 @@ def table2_section(ctx: ReportContext) -> list[str]:
         L.append('')
         if ref is not None:
             L.append(f'Euclidean bound {_f_len(ref.euclid)}, octile optimum '
-                     f'{_f_len(ref.octile)}, any-angle {_f_len(ref.any_angle)}.')
+                     f'{_f_len(ref.octile)}, exact any-angle optimum {_f_len(ref.exact)} '
+                     f"(Theta*'s {_f_len(ref.any_angle)} is an upper bound).")
             L.append('')
         head = ['Planner', 'Length', 'Time (s)', 'Collision rate', 'Success']
         body = []
@@ -392,18 +394,19 @@ def bounds_section(ctx: ReportContext) -> list[str]:
     L = ['## Lower bounds', '']
     L.append('Per scenario as run here: the straight line (no path that reaches the goal is '
              "shorter, up to the goal tolerance), A*'s octile optimum (the shortest safe "
-             "8-connected path) and Theta*'s any-angle length (shortest safe path found with "
-             'any-angle moves; the true any-angle optimum lies between it and the straight '
-             'line).')
+             "8-connected path), the exact any-angle optimum (`optimal_any_angle`: the shortest "
+             'path of segments that pass the shared line of sight; no collision-free path of '
+             "any planner is shorter) and Theta*'s any-angle length, a feasible upper bound of "
+             'that optimum.')
     L.append('')
-    head = ['Scenario', 'Start', 'Goal', 'Euclidean', 'Octile (A*)', 'Any-angle (Theta*)',
-            'Octile / Euclidean']
+    head = ['Scenario', 'Start', 'Goal', 'Euclidean', 'Exact any-angle (lower bound)',
+            'Theta* (upper bound)', 'Octile (A*)', 'Octile / Euclidean']
     body = []
     for sc in results.scenarios:
         ref = results.bounds.get(sc.name) or LengthBounds(
             sc.name, sc.euclid, math.nan, math.nan)
         body.append([sc.name, _pt(sc.start), _pt(sc.goal), _f_len(ref.euclid),
-                     _f_len(ref.octile), _f_len(ref.any_angle),
+                     _f_len(ref.exact), _f_len(ref.any_angle), _f_len(ref.octile),
                      _f_num(ref.octile / ref.euclid if ref.euclid else math.nan)])
     L += _md_table(head, body)
     notes = [f'{s}: {r.note}' for s, r in results.bounds.items() if r.note]

@@ -1,13 +1,17 @@
-"""Held-out evaluation of the learned planners: seabed seeds x the five scenarios.
+"""Held-out evaluation of the learned planners and their ablations, paired by episode.
 
-Held-out maps are ``generate_seabed(size, seed)`` for seeds 1..20 (never used in training,
-see :mod:`.dataset`), with the scenarios scaled to ``size``. For each planner configuration:
-success rate, mean and max ``collision_rate``, the share of episodes with zero collisions,
-mean length, median episode time and, for the learned planners, fallbacks per episode and per
-step. This is what the model card's ``heldout`` block and the README's comparison hold.
+Held-out maps are ``generate_seabed(size, seed)`` for seeds 1..N (never used in training,
+which draws seeds from 10 000, see :mod:`.dataset`), with the scenarios scaled to ``size``.
+Every configuration runs the same episodes (seed x scenario). Per configuration: success rate,
+mean and max ``collision_rate``, the episodes with zero collisions, mean length and turning,
+the largest single turn, median episode time and fallbacks. Per learned-vs-ablation pair
+(:data:`COMPARISONS`): the ratio of the means of length, turning and collision rate with a
+paired 95 % bootstrap confidence interval (episodes resampled together, :func:`paired_ratio`).
+This is what the model card's ``heldout`` block and the README's comparison hold.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -17,18 +21,61 @@ from ..planners import make_planner
 from ..scenarios import scaled_scenario, SCENARIOS
 from ..seabed import generate_seabed
 
-__all__ = ['HELDOUT_SEEDS', 'evaluate_planners', 'default_configs']
+__all__ = ['HELDOUT_SEEDS', 'evaluate_planners', 'default_configs', 'paired_ratio',
+           'COMPARISONS']
 
-HELDOUT_SEEDS = tuple(range(1, 21))
+HELDOUT_SEEDS = tuple(range(1, 51))
+
+# (learned, ablation): each claim "the learned configuration is better" is read off these.
+COMPARISONS = (('hybrid_apf_st', 'hybrid_w2_0'), ('hybrid_apf_st', 'hybrid_untrained'),
+               ('st_transformer_trained', 'greedy_heading'),
+               ('st_transformer_trained', 'st_transformer_untrained'))
 
 
 def default_configs(weights: str = '') -> dict[str, tuple[str, dict]]:
-    """Trained vs untrained ST-Transformer (no shield) and the shielded hybrid."""
+    """The hybrid as shipped, without its model (w2 = 0) and with the untrained one; the
+    standalone ST-Transformer trained / untrained; the non-learned greedy baseline."""
     return {
+        'hybrid_apf_st': ('hybrid_apf_st', {'weights': weights}),
+        'hybrid_w2_0': ('hybrid_apf_st', {'w2': 0.0}),
+        'hybrid_untrained': ('hybrid_apf_st', {'untrained': True}),
         'st_transformer_trained': ('st_transformer', {'weights': weights}),
         'st_transformer_untrained': ('st_transformer', {'untrained': True}),
-        'hybrid_apf_st': ('hybrid_apf_st', {'weights': weights}),
+        'greedy_heading': ('greedy_heading', {}),
     }
+
+
+def paired_ratio(a: Sequence[float], b: Sequence[float], *, n_boot: int = 4000,
+                 seed: int = 0) -> dict[str, Any]:
+    """mean(a) / mean(b) over paired episodes with a 95 % percentile bootstrap interval (the
+    same resampled episodes for both). An interval excluding 1 is a difference."""
+    x = np.asarray(a, dtype=np.float64)
+    y = np.asarray(b, dtype=np.float64)
+    if len(x) != len(y) or len(x) == 0:
+        raise ValueError('paired_ratio needs two equally long, non-empty samples')
+    idx = np.random.default_rng(seed).integers(0, len(x), size=(n_boot, len(x)))
+    den = y[idx].mean(axis=1)
+    ratios = np.divide(x[idx].mean(axis=1), den, out=np.full(n_boot, np.nan), where=den > 0)
+    ok = np.isfinite(ratios)
+    lo, hi = np.percentile(ratios[ok], [2.5, 97.5]) if ok.any() else (math.nan, math.nan)
+    ym = float(y.mean())
+    return {'ratio': float(x.mean()) / ym if ym > 0 else math.nan,
+            'ci95': [float(lo), float(hi)], 'a_mean': float(x.mean()), 'b_mean': ym,
+            'episodes': int(len(x))}
+
+
+def _comparisons(rows: Mapping[str, list[dict]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for a, b in COMPARISONS:
+        if a not in rows or b not in rows:
+            continue
+        ra, rb = rows[a], rows[b]
+        pair: dict[str, Any] = {k: paired_ratio([r[k] for r in ra], [r[k] for r in rb])
+                                for k in ('length', 'turning', 'collision_rate')}
+        pair['collision_free_episodes'] = [sum(r['collision_rate'] == 0.0 for r in ra),
+                                           sum(r['collision_rate'] == 0.0 for r in rb)]
+        out[f'{a} / {b}'] = pair
+    return out
 
 
 def evaluate_planners(configs: Mapping[str, tuple[str, dict]], *,
@@ -49,7 +96,7 @@ def evaluate_planners(configs: Mapping[str, tuple[str, dict]], *,
                 rows[label].append({
                     'seed': seed, 'scenario': sc_name, 'success': bool(res.success and m.success),
                     'collision_rate': m.collision_rate, 'length': m.length,
-                    'time_s': res.time_s, 'steps': steps,
+                    'turning': m.turning, 'max_turn': m.max_turn, 'time_s': res.time_s, 'steps': steps,
                     'fallbacks': int(res.info.get('fallbacks', 0))})
         if progress is not None:
             progress(1)
@@ -68,9 +115,12 @@ def evaluate_planners(configs: Mapping[str, tuple[str, dict]], *,
             'collision_rate_max': float(cr.max()) if n else 0.0,
             'collision_free_episodes': int(np.count_nonzero(cr == 0.0)),
             'length_mean': float(np.mean([r['length'] for r in rs])) if n else 0.0,
+            'turning_mean': float(np.mean([r['turning'] for r in rs])) if n else 0.0,
+            'max_turn_max': float(np.max([r['max_turn'] for r in rs])) if n else 0.0,
             'time_median_s': float(np.median([r['time_s'] for r in rs])) if n else 0.0,
             'fallbacks_per_episode': fb / n if n else 0.0,
             'fallback_rate': fb / steps if steps else 0.0,
             'failures': [f"{r['seed']}/{r['scenario']}" for r in rs if not r['success']],
         }
+    out['paired'] = _comparisons(rows)
     return out
