@@ -59,6 +59,16 @@ def test_weights_must_put_safety_first():
     make_planner('hybrid_apf_st', untrained=True, w1=0.5, w2=0.4, w3=0.1)
 
 
+def test_w2_zero_is_the_ablation_without_the_model():
+    # The ordering applies to the terms in use: w2 = 0 switches the learned term off.
+    t, s, g = u_trap()
+    r = make_planner('hybrid_apf_st', w2=0.0).plan(t, s, g)
+    assert r.success and r.info['inferences'] == 0
+    assert evaluate_path(t, r.path, g, start=s).collision_rate == 0.0
+    with pytest.raises(ParameterError):
+        make_planner('hybrid_apf_st', w1=0.1, w2=0.0, w3=0.2)  # w1 > w3 still holds
+
+
 def test_shield_step_picks_the_closest_free_heading():
     blocked = np.zeros((20, 20), dtype=np.uint8)
     blocked[:, 12] = 1                                   # a wall straight ahead (+x)
