@@ -8,6 +8,7 @@ from pathlib import Path
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap_ros2.writer import Writer as Ros2Writer
@@ -124,6 +125,7 @@ def test_bare_mcap_map_is_latched_so_a_planner_started_later_plans(graph_factory
     graph = graph_factory()
     ticks = graph.listen('/tick', String)
     plans = graph.listen('/plan', PathMsg, 10)
+    diags = graph.listen('/diagnostics', DiagnosticArray, 10)
     rep = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(path), 'delay': 0.3})
     planner = None
     try:
@@ -137,11 +139,19 @@ def test_bare_mcap_map_is_latched_so_a_planner_started_later_plans(graph_factory
         goal.header.frame_id = 'map'
         goal.pose.position.x = goal.pose.position.y = 35.0
         goal.pose.orientation.w = 1.0
+
+        def state() -> str:
+            return ({kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
+                    if diags else '')
         end = time.monotonic() + 40
-        while not plans and time.monotonic() < end:  # re-sent: volatile goals can be missed
+        # a goal sent before the map arrived is rejected: re-send until the planner takes it
+        while state() in ('', 'waiting for map', 'waiting for goal') and \
+                time.monotonic() < end:
             goal_pub.publish(goal)
-            graph.spin_until(lambda: bool(plans), 2.0)
-        assert plans and len(plans[-1].poses) > 10, planner.output()
+            graph.spin_until(lambda: state() not in ('', 'waiting for map', 'waiting for goal'),
+                             2.0)
+        assert graph.spin_until(lambda: bool(plans), 90), planner.output()
+        assert len(plans[-1].poses) > 10
         assert rep.alive(), 'replay ended before the planner planned: ' + rep.output()
         assert 'transient_local' in rep.output() and 'map_server' in rep.output()
     finally:
