@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .geometry import arc_lengths
 from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
@@ -79,8 +80,7 @@ def _polyline_mask(shape: tuple[int, int], pts: np.ndarray) -> np.ndarray:
 
 
 def _densify(pts: np.ndarray, step: float = 0.5) -> np.ndarray:
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_lengths(pts)
     t = np.arange(0.0, s[-1], step)
     return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
 
@@ -238,6 +238,10 @@ def parse_seabed_spec(spec: str) -> tuple[int | None, int | None] | None:
                          f'got {spec!r}') from None
 
 
+# Largest generated seabed: 8192^2 float64 grids are 0.5 GB each, a few of them fit a laptop.
+MAX_SEABED_SIZE = 8192
+
+
 def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.6,
                     unsafe_fraction: float = UNSAFE_FRACTION) -> Terrain:
     """A deterministic procedural seabed ``size`` x ``size``, named ``seabed-<seed>``.
@@ -248,6 +252,8 @@ def generate_seabed(size: int = SCENARIO_GRID, seed: int = 0, *, tau: float = 0.
     size = int(size)
     if size < 32:
         raise ValueError(f'seabed size must be at least 32 cells, got {size}')
+    if size > MAX_SEABED_SIZE:  # the relief needs several float64 grids of size x size
+        raise ValueError(f'seabed size must be at most {MAX_SEABED_SIZE} cells, got {size}')
     if not 0.0 < tau < 1.0:
         raise ValueError(f'tau must lie in (0, 1), got {tau}')
     if not 0.0 < unsafe_fraction < 0.6:
