@@ -1,4 +1,4 @@
-"""rosbag2-compatible MCAP bags: writer, tolerant reader, crash repair.
+"""rosbag2-compatible MCAP bags: writer, integrity-checking reader, crash and damage repair.
 
 The layout is the one ``ros2 bag record -s mcap`` writes (see ``msg_docs/bags.md``): a
 directory with ``metadata.yaml`` (version 9) and ``<name>_<i>.mcap`` files in the ``ros2``
@@ -7,13 +7,15 @@ message (de)serialization.
 """
 from __future__ import annotations
 
-from .errors import (BagError, BagReadError, BagTruncatedWarning, BagWriteError,
-                     MessageDefinitionNotFound)
+from .errors import (BagCorruptError, BagError, BagReadError, BagTruncatedWarning,
+                     BagWriteError, MessageDefinitionNotFound)
+from .integrity import DamagedChunk
 from .metadata import BagMetadata, FileInfo, TopicInfo, TopicMetadata
 from .reader import BagMessage, BagReader
 from .repair import repair_bag, RepairReport
 from .writer import BagWriter
 
-__all__ = ['BagError', 'BagReadError', 'BagTruncatedWarning', 'BagWriteError',
-           'MessageDefinitionNotFound', 'BagMetadata', 'FileInfo', 'TopicInfo', 'TopicMetadata',
+__all__ = ['BagError', 'BagReadError', 'BagCorruptError', 'BagTruncatedWarning',
+           'BagWriteError', 'MessageDefinitionNotFound', 'DamagedChunk', 'BagMetadata',
+           'FileInfo', 'TopicInfo', 'TopicMetadata',
            'BagMessage', 'BagReader', 'repair_bag', 'RepairReport', 'BagWriter']
