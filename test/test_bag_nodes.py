@@ -159,8 +159,8 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_pa
     graph = graph_factory()
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
     boxes = {t: graph.listen('/' + t, String) for t in expected}
-    run_replay(graph, tmp_path, graph.domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
-                                     'delay': 0.2},
+    run_replay(graph, tmp_path, graph.domain,
+               {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
     first = next(BagReader(path).messages(['AAA']))
@@ -290,8 +290,8 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_pa
     assert 0 < prefix < 200
     graph = graph_factory()
     got = graph.listen('/chatter', String)
-    rep = run_replay(graph, tmp_path, graph.domain, {'bag': str(cut),
-                                                      'wait_for_subscribers': 20.0, 'delay': 0.2},
+    rep = run_replay(graph, tmp_path, graph.domain,
+                     {'bag': str(cut), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
     assert 'truncated' in rep.output()
@@ -363,7 +363,7 @@ def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, t
         except MessageDefinitionNotFound as e:
             pytest.skip(f'interface package not installed: {e}')
         boxes[topic] = graph.listen(topic if topic.startswith('/') else '/' + topic, cls)
-    run_replay(graph, tmp_path, graph.domain, {'bag': str(path), 'wait_for_subscribers': 20.0,
-                                         'delay': 0.2},
+    run_replay(graph, tmp_path, graph.domain,
+               {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected

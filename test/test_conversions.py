@@ -5,7 +5,7 @@ import array
 import math
 
 from builtin_interfaces.msg import Time
-from nav_msgs.msg import OccupancyGrid, Odometry, Path as PathMsg
+from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message

@@ -180,4 +180,3 @@ def test_map_replaced_mid_run_replans_on_the_new_map(node):
     assert len(crossing) and np.all(crossing[:, 0] < 13.5), crossing
     assert path_is_free(second.unsafe_u8, track[len(track) // 2:])
     assert_alive(proc, probe)
-

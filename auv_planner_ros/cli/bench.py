@@ -135,4 +135,3 @@ def run(args: argparse.Namespace) -> int:
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
     return 0
-

@@ -25,7 +25,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 import math
 import time
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -517,4 +517,3 @@ class EpisodeController:
 def same_geometry(a: Terrain, b: Terrain) -> bool:
     return a.shape == b.shape and a.resolution == b.resolution and \
         tuple(a.origin) == tuple(b.origin)
-

@@ -70,7 +70,6 @@ def node_param_specs() -> list[ParamSpec]:
     return param_specs(NodeConfig) + vehicle + follower
 
 
-
 @dataclass(frozen=True)
 class DriveOptions:
     """A validated node parameter set, split by owner."""

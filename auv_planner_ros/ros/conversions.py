@@ -36,13 +36,13 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
 
 from ..core.episode_types import GoalRequest
-from ..core.errors import MapFormatError
+from ..core.errors import AuvPlannerError, MapFormatError
 from ..core.maps import occupancy_terrain, terrain_occupancy
 from ..core.terrain import Terrain
 
 __all__ = ['terrain_from_occupancy_grid', 'occupancy_grid_from_terrain', 'yaw_to_quaternion',
            'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'odometry_fields',
-           'goal_request', 'path_msg', 'path_cdr']
+           'goal_request', 'map_key', 'convert_map', 'path_msg', 'path_cdr']
 
 
 def _finite(*values: float) -> bool:
@@ -85,6 +85,27 @@ def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6) -> Terr
                              f'{int(data[i])} at index {i} ({int(bad.sum())} such cells)')
     return occupancy_terrain(data.reshape(h, w), tau=tau, resolution=res, origin=(ox, oy),
                              unknown='unsafe')
+
+
+def map_key(msg: OccupancyGrid) -> bytes:
+    """What makes two maps the same map: geometry and cell values (not the stamp)."""
+    i, o = msg.info, msg.info.origin
+    head = repr((i.width, i.height, i.resolution, o.position.x, o.position.y, o.position.z,
+                 o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w,
+                 msg.header.frame_id)).encode()
+    return head + bytes(msg.data)
+
+
+def convert_map(msg: OccupancyGrid, *, tau: float,
+                frame: str) -> tuple[Terrain | None, str, str]:
+    """(terrain, frame, '') or (None, frame, why it is refused); the masks every tick reads
+    are computed here too, so no tick pays for them."""
+    try:
+        terrain = terrain_from_occupancy_grid(msg, tau=tau)
+    except (AuvPlannerError, ValueError) as e:
+        return None, frame, str(e)
+    terrain.unsafe_u8  # noqa: B018 — computed now, on this thread
+    return terrain, frame, ''
 
 
 def occupancy_grid_from_terrain(terrain: Terrain, *, frame_id: str = 'map',

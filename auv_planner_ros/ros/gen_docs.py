@@ -118,8 +118,10 @@ than `late_fraction` of a period after its slot or a slot skipped |
 | `law_step_p99_ms`, `law_steps`, `reanchors` | reactive planners: one law step's p99, steps \
 so far, re-anchorings on odometry |
 | `plan_time_s` | time of the planning job (one-shot: the search; reactive: the stepper reset) |
-| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh valid odometry), `model` or `none`; the pose used |
-| `odom_rejected`, `last_odom_error` | odometry messages refused by validation, and why the last one was |
+| `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh valid odometry), `model` or `none`; \
+the pose used |
+| `odom_rejected`, `last_odom_error` | odometry messages refused by validation, and why the \
+last one was |
 | `goal_m`, `distance_to_goal_m`, `track_length_m`, `episode_time_s` | the episode so far |
 | `track_unsafe_points` | executed-track samples whose cell is unsafe (0 expected) |
 | `surge_limiter_stops` | ticks where the surge limiter found no free arc and stopped the surge |

@@ -22,6 +22,7 @@ Input handling, so that bad input never kills the node:
 """
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 import sys
 import time
 from typing import Any
@@ -32,8 +33,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .conversions import (goal_request, odometry_fields, path_cdr,
-                          terrain_from_occupancy_grid)
+from .conversions import convert_map, goal_request, map_key, odometry_fields, path_cdr
 from .params import ParameterTable
 from ..core.episode import EpisodeController
 from ..core.episode_types import State, TickOutput
@@ -91,7 +91,11 @@ class PlannerNode(Node):
         self._pending_goal: PoseStamped | None = None
         self._counters = {'maps_received': 0, 'maps_rejected': 0, 'goals_received': 0,
                           'goals_coalesced': 0, 'cmd_vel_published': 0, 'plans_published': 0}
-        self._last_map: bytes | None = None
+        self._last_map: bytes | None = None     # the newest map accepted for conversion
+        self._map_in_use: bytes | None = None
+        self._map_job: Future | None = None
+        self._map_worker = ThreadPoolExecutor(max_workers=1,
+                                              thread_name_prefix=f'{node_name}_map')
         self._odom_warned = (0.0, 0)
 
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
@@ -191,18 +195,29 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_map(self, msg: OccupancyGrid) -> None:
+        """Convert off the control thread (a 4096^2 grid takes a while); the next tick after
+        it is done adopts it. A map identical to the one in use or in conversion is ignored."""
         self._counters['maps_received'] += 1
-        key = _map_key(msg)
+        key = map_key(msg)
         if key == self._last_map:
             return   # the same map again: nothing to re-plan
-        try:
-            terrain = terrain_from_occupancy_grid(msg, tau=self.cfg['tau'])
-        except (AuvPlannerError, ValueError) as e:
-            self._counters['maps_rejected'] += 1
-            self._emit(self.ctrl.fail(f'map rejected: {e}'))
-            return
         self._last_map = key
-        self._emit(self.ctrl.set_terrain(terrain, msg.header.frame_id or self.cfg['frame_id']))
+        self._map_job = self._map_worker.submit(
+            convert_map, msg, tau=self.cfg['tau'], frame=msg.header.frame_id
+            or self.cfg['frame_id'])
+
+    def _adopt_map(self) -> TickOutput:
+        job = self._map_job
+        if job is None or not job.done():
+            return TickOutput()
+        self._map_job = None
+        terrain, frame, error = job.result()
+        if terrain is None:
+            self._counters['maps_rejected'] += 1
+            self._last_map = self._map_in_use
+            return self.ctrl.fail(f'map rejected: {error}')
+        self._map_in_use = self._last_map
+        return self.ctrl.set_terrain(terrain, frame)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         if self._pending_goal is not None:
@@ -232,7 +247,8 @@ class PlannerNode(Node):
                                 late_fraction=self.cfg['late_fraction'])
         goal, self._pending_goal = self._pending_goal, None
         try:
-            out = self.ctrl.tick(now, None if goal is None else goal_request(goal))
+            out = self._adopt_map()
+            out = out.merge(self.ctrl.tick(now, None if goal is None else goal_request(goal)))
         except Exception as e:  # noqa: BLE001 — the loop must survive anything one tick does
             out = self.ctrl.fail(f'tick failed: {type(e).__name__}: {e}', State.ERROR)
         self._emit(out)
@@ -279,17 +295,9 @@ class PlannerNode(Node):
         self.diag_pub.publish(arr)
 
     def destroy_node(self) -> None:
+        self._map_worker.shutdown(wait=False, cancel_futures=True)
         self.ctrl.shutdown()
         super().destroy_node()
-
-
-def _map_key(msg: OccupancyGrid) -> bytes:
-    """What makes two maps the same map: geometry and cell values (not the stamp)."""
-    i, o = msg.info, msg.info.origin
-    head = repr((i.width, i.height, i.resolution, o.position.x, o.position.y, o.position.z,
-                 o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w,
-                 msg.header.frame_id)).encode()
-    return head + bytes(msg.data)
 
 
 def run_node(node_factory, args: list[str] | None = None) -> int:
