@@ -89,7 +89,7 @@ def test_one_bad_odometry_message_stops_and_the_next_goal_is_reached(node, bad, 
         assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
         before = int(probe.status().get('odom_rejected', 0))
         probe.send_goal(*other_end(probe))
-        assert probe.wait_status(lambda s: s['state'] == 'running', 10.0), probe.status()
+        assert probe.wait_status(lambda s: s['state'] == 'running', 60.0), probe.status()
         probe.spin_for(0.3)
         pub.publish(bad)
         assert probe.wait_status(lambda s: s['state'] == 'stuck', 5.0), probe.status()
@@ -114,7 +114,7 @@ def test_a_stream_of_nan_odometry_stops_the_vehicle_and_reports_once_per_second(
     try:
         assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
         probe.send_goal(*other_end(probe))
-        assert probe.wait_status(lambda s: s['state'] == 'running', 10.0), probe.status()
+        assert probe.wait_status(lambda s: s['state'] == 'running', 60.0), probe.status()
         errors0 = int(probe.status()['errors'])
         timer = probe.node.create_timer(0.02, lambda: pub.publish(odom(math.nan, 5.0)))
         probe.spin_for(0.5)
@@ -140,7 +140,7 @@ def test_a_new_map_keeps_the_goal_where_it_is_in_the_world(node, resolution, ori
     base = obstacle_terrain()
     goal = (15.0, 5.0)
     probe.send_goal(*goal)
-    assert probe.wait_status(lambda s: s['state'] == 'running', 10.0), probe.status()
+    assert probe.wait_status(lambda s: s['state'] == 'running', 60.0), probe.status()
     probe.publish_map(Terrain(np.array(base.elevation), tau=0.6, resolution=resolution,
                               origin=origin))
     assert probe.wait_status(lambda s: s['map'].endswith(f'@ {resolution:g} m, tau 0.6')
@@ -166,7 +166,7 @@ def test_an_unreachable_goal_leaves_the_running_episode_running(node):
         'waiting for goal', 'reached'), 5.0)
     target = (35.0, 5.0) if float(probe.status()['position_m'].split()[0]) < 20 else (3.0, 3.0)
     probe.send_goal(*target)
-    assert probe.wait_status(lambda s: s['state'] == 'running', 10.0), probe.status()
+    assert probe.wait_status(lambda s: s['state'] == 'running', 60.0), probe.status()
     before = int(probe.status()['goals_rejected'])
     probe.send_goal(30.0, 30.0)
     assert probe.wait_status(lambda s: int(s['goals_rejected']) > before, 5.0), probe.status()
@@ -187,3 +187,29 @@ def test_a_bad_start_up_parameter_is_one_line_and_a_failure(tmp_path, ros_domain
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode != 0
     assert len(lines) == 1 and 'rate_hz' in lines[0], res.stderr
+
+
+def test_maps_republished_at_10_hz_while_driving_never_stop_the_vehicle(node):
+    """Identical copies change nothing; changed copies (a far cell toggled) are re-planned
+    while the vehicle keeps following its current plan: cmd_vel is never zero on the way."""
+    proc, probe = node
+    base = obstacle_terrain()
+    z = np.array(base.elevation)
+    z[0, 39] = 0.95                    # a corner cell: not on any route
+    changed = Terrain(z, tau=0.6)
+    goal = other_end(probe)
+    probe.send_goal(*goal)
+    assert probe.wait_status(lambda s: s['state'] == 'running', 60.0), probe.status()
+    n0, maps0 = len(probe.cmds), int(probe.status()['maps_received'])
+    k = 0
+    while probe.status()['state'] == 'running' and k < 60:
+        probe.publish_map(changed if k % 4 == 3 else base)   # mostly identical copies
+        k += 1
+        probe.spin_for(0.1)
+    assert probe.wait_status(lambda s: s['state'] == 'reached', 30.0), probe.status()
+    assert int(probe.status()['maps_received']) >= maps0 + min(k, 10)
+    during = [m for _, m in probe.cmds[n0:]][:-1]      # the last one is the arrival stop
+    assert during and all(m.linear.x != 0.0 or m.angular.z != 0.0 for m in during), \
+        sum(m.linear.x == 0.0 and m.angular.z == 0.0 for m in during)
+    probe.publish_map(base)
+    assert proc.alive(), proc.output()

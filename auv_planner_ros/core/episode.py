@@ -332,6 +332,7 @@ class EpisodeController:
         if reason:
             return self._refuse_goal(reason)
         assert goal is not None and pose is not None
+        self.errors.clear()   # an accepted goal: earlier refusals are history (`errors`)
         self._begin(np.array([req.x, req.y]), goal, self.terrain.to_grid(pose.position),
                     'new goal')
         return TickOutput()

@@ -205,9 +205,10 @@ def planner_page(title: str, intro: str, planners: list[tuple[str, str]]) -> str
 HYBRID_INTRO = """`ros2 run auv_planner_ros hybrid_planner --ros-args -p start:="[46.0, 946.0]"`
 
 The paper's Hybrid APF + ST-Transformer (`core/planners/hybrid.py`) as a live fixed-rate
-controller: a `create_timer` loop at `rate_hz` steps the hybrid law ahead of the vehicle,
-tracks it with pure pursuit and publishes `cmd_vel` every tick; `plan` shows the executed track
-and the law's predicted rollout to the goal. Defaults: `config/hybrid_planner.yaml`. Measured
+controller: the law's rollout to the goal is computed on a worker thread as soon as the goal
+arrives and published on `plan`; a `create_timer` loop at `rate_hz` tracks it with pure
+pursuit and publishes `cmd_vel` every tick; `plan` shows the executed track and the rest of
+the rollout. Defaults: `config/hybrid_planner.yaml`. Measured
 loop figures: `python -m auv_planner_ros.ros.loop_benchmark --rate-hz 20 --seconds 30`."""
 
 BASELINE_INTRO = """One executable per baseline planner of the paper, all `BaselinePlannerNode`

@@ -1,10 +1,12 @@
 """``hybrid_planner``: the Hybrid APF + ST-Transformer as a live fixed-rate controller node.
 
-The paper's proposed method (its §3.5; ``core.planners.hybrid``) advanced by a
-``create_timer`` timer at ``rate_hz``: each tick steps the hybrid law ahead of the vehicle
-(bounded steps and wall time per tick), tracks the resulting trail with pure pursuit and
-publishes ``cmd_vel``; ``plan`` carries the executed track plus the law's predicted rollout to
-the goal, grown incrementally and refreshed at ``plan_rate_hz``. Reaching the goal publishes
+The paper's proposed method (its §3.5; ``core.planners.hybrid``) as a fixed-rate controller:
+the law's rollout to the goal is computed on a worker thread when a goal (or a changed map)
+arrives and published as ``plan`` as soon as it exists; a ``create_timer`` timer at
+``rate_hz`` tracks it with pure pursuit and publishes ``cmd_vel``, re-anchoring the law at
+the measured pose when odometry shows the vehicle off the trail (then the trail regrows a
+bounded number of steps per tick). ``plan`` (executed track + the rest of the rollout) is
+refreshed at ``plan_rate_hz``. Reaching the goal publishes
 one zero twist and holds. All of it is :class:`~.planner_node.PlannerNode`; this module only
 names the planner. Topics, parameters and diagnostics: ``msg_docs/hybrid_planner.md``.
 """
