@@ -25,7 +25,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 import math
 import time
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -332,6 +332,7 @@ class EpisodeController:
         if reason:
             return self._refuse_goal(reason)
         assert goal is not None and pose is not None
+        self.errors.clear()   # an accepted goal: earlier refusals are history (`errors`)
         self._begin(np.array([req.x, req.y]), goal, self.terrain.to_grid(pose.position),
                     'new goal')
         return TickOutput()
@@ -517,4 +518,3 @@ class EpisodeController:
 def same_geometry(a: Terrain, b: Terrain) -> bool:
     return a.shape == b.shape and a.resolution == b.resolution and \
         tuple(a.origin) == tuple(b.origin)
-
