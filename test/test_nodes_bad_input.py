@@ -12,19 +12,11 @@ from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, P
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.errors import PlannerNotAvailable
 from auv_planner_ros.core.geometry import path_is_free
-from auv_planner_ros.core.planners import planner_class
 from auv_planner_ros.core.terrain import Terrain
 
 EXE = 'astar_planner'
 RATE = 40.0
-
-try:
-    planner_class('astar')
-except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
-    pytest.skip(f'astar is not built yet: {e}', allow_module_level=True)
-
 
 @pytest.fixture(scope='module')
 def node(tmp_path_factory, ros_domains):

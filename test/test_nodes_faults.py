@@ -13,19 +13,11 @@ from node_harness import BIN, NodeProcess, obstacle_terrain, Probe
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.errors import PlannerNotAvailable
-from auv_planner_ros.core.planners import planner_class
 from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.ros.conversions import yaw_to_quaternion
 
 EXE = 'astar_planner'
 ENDS = ((35.0, 35.0), (3.0, 3.0))
-
-try:
-    planner_class('astar')
-except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
-    pytest.skip(f'astar is not built yet: {e}', allow_module_level=True)
-
 
 @pytest.fixture(scope='module')
 def node(tmp_path_factory, ros_domains):
