@@ -17,9 +17,9 @@ from typing import Any
 
 __all__ = ['register', 'run', 'parse_params', 'DEFAULT_WORKERS']
 
-# Two processes on this two-core class of machine; each worker is single-threaded for fair
-# timings (see core.bench), so more workers than cores would only time the scheduler.
-DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
+# One single-threaded Dask worker per core (see core.sweep): more workers than cores would
+# only time the scheduler.
+DEFAULT_WORKERS = max(1, os.cpu_count() or 1)
 
 
 def register(subparsers) -> None:
@@ -37,10 +37,18 @@ def register(subparsers) -> None:
                    help='runs per planner x scenario: seeds 0..N-1 (timing repeats for '
                         'deterministic planners); default 3')
     p.add_argument('--workers', type=int, default=DEFAULT_WORKERS,
-                   help=f'worker processes (0 = in this process); default {DEFAULT_WORKERS}')
+                   help='worker processes of the embedded Dask LocalCluster (0 = serially in '
+                        f'this process); default {DEFAULT_WORKERS}, one per core')
+    p.add_argument('--scheduler', default=None, metavar='tcp://HOST:8786',
+                   help='run on an existing Dask cluster (workers started with `dask worker '
+                        'tcp://HOST:8786`) instead of an embedded one')
     p.add_argument('--terrain', default='seabed',
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
                         '"etopo" (the shipped real tile) or a map file (.npy/.npz/.yaml/.map)')
+    p.add_argument('--seabeds', type=int, default=0, metavar='N',
+                   help='sweep N procedural seabeds (seabed:0 .. seabed:N-1, size of '
+                        '--terrain seabed:SEED:SIZE if given) instead of one terrain; tables '
+                        'pool them, figures show the first')
     p.add_argument('--out', type=Path, default=Path('bench_out'),
                    help='results directory (default bench_out)')
     p.add_argument('--docs', type=Path, default=None,
@@ -78,6 +86,10 @@ def _command(args: argparse.Namespace) -> str:
     parts = ['auv-planner', 'bench', '--planners', args.planners, '--scenarios', args.scenarios,
              '--seeds', str(args.seeds), '--workers', str(args.workers), '--terrain',
              args.terrain, '--out', str(args.out)]
+    if args.scheduler:
+        parts += ['--scheduler', args.scheduler]
+    if args.seabeds:
+        parts += ['--seabeds', str(args.seabeds)]
     if args.docs is not None:
         parts += ['--docs', str(args.docs)]
     if args.reference:
@@ -97,13 +109,20 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
     if args.workers < 0:
         raise ValueError(f'--workers must be >= 0, got {args.workers}')
+    if args.seabeds < 0:
+        raise ValueError(f'--seabeds must be >= 0, got {args.seabeds}')
     params = parse_params(args.param)
     t0 = time.perf_counter()
-    terrain_spec = args.terrain
-    if not terrain_spec.startswith(('seabed', 'etopo')):
-        build_terrain(terrain_spec)  # a bad map file fails here, before any worker starts
+    terrain_spec: str | list[str] = args.terrain
+    if not args.terrain.startswith(('seabed', 'etopo')):
+        build_terrain(args.terrain)  # a bad map file fails here, before any worker starts
+    if args.seabeds:
+        size = args.terrain.split(':')[2] if args.terrain.count(':') == 2 else ''
+        terrain_spec = [f'seabed:{k}' + (f':{size}' if size else '')
+                        for k in range(args.seabeds)]
     results = run_benchmark(terrain_spec, planners=args.planners, scenarios=args.scenarios,
-                            seeds=args.seeds, workers=args.workers,
+                            seeds=args.seeds, workers=args.workers, scheduler=args.scheduler,
+                            results_path=args.out / 'results.parquet',
                             goal_tolerance=args.goal_tolerance,
                             progress=not args.no_progress, cpp_reference=args.reference,
                             cpp_repeats=args.reference_repeats, command=_command(args),
@@ -125,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
                 shutil.copyfile(f, fig_dir / f.name)
     text = render_report(results, figures=[])
     _print_headline(text, results)
-    print(f'\nwrote {args.out}/ (results.csv, results.json, paths.npz, report.md'
+    print(f'\nwrote {args.out}/ (results.parquet, results.csv, results.json, paths.npz, '
+          'report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')

@@ -25,9 +25,10 @@ the numbers can be checked and repeated:
   paths. ``optimality_any_angle`` divides by Theta*'s any-angle length, which is shorter (an
   8-connected path can be up to 8 % longer than the straight line) and so the tighter
   practical bound; Theta* is not guaranteed optimal, so a planner may score slightly below 1.
-- **Isolation.** ``workers=0`` runs in this process; ``workers=N`` uses N spawned processes
-  (spawn, not fork: torch and numba thread pools do not survive a fork), each limited to
-  ``cpu_count // N`` threads so concurrent runs do not steal each other's cores.
+- **Isolation.** One task per (planner, terrain, scenario, seed) on :mod:`core.sweep`:
+  ``workers=0`` runs in this process; ``workers=N`` on an embedded Dask ``LocalCluster`` of N
+  single-threaded worker processes; ``scheduler=ADDRESS`` on an existing Dask cluster. Workers
+  rebuild terrains from their spec; rows stream into a resumable ``results.parquet``.
 
 A planner whose implementation is missing (or fails to construct) is reported as missing with
 the reason; a planner that raises during a plan gets a failed row saying so. Neither stops the
@@ -35,19 +36,18 @@ benchmark.
 """
 from __future__ import annotations
 
-from concurrent.futures import as_completed, ProcessPoolExecutor
-import contextlib
 from dataclasses import asdict, dataclass, field, fields, replace
 import datetime
 import importlib.metadata
 import json
 import math
-import multiprocessing
 import os
 from pathlib import Path
 import platform
+import tempfile
 import time
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
+import uuid
 
 import numpy as np
 from scipy import ndimage
@@ -57,11 +57,13 @@ from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
+from .sweep import clear_worker_cache, read_results, run_sweep, worker_cached
 from .terrain import Terrain
 
 __all__ = ['BenchRow', 'ReferenceLengths', 'BenchResults', 'run_benchmark', 'build_terrain',
            'place_scenarios', 'reference_lengths', 'resolve_planners', 'resolve_scenarios',
-           'machine_info', 'path_key', 'DEFAULT_TERRAIN', 'GOAL_TOLERANCE']
+           'machine_info', 'path_key', 'BenchTask', 'bench_task', 'DEFAULT_TERRAIN',
+           'GOAL_TOLERANCE']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
@@ -92,6 +94,7 @@ class BenchRow:
     time_s: float
     reason: str = ''
     info: str = '{}'         # JSON of the scalar entries of PlanResult.info
+    terrain: str = ''        # the terrain spec (several with --seabeds)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> 'BenchRow':
@@ -227,14 +230,37 @@ def place_scenarios(terrain: Terrain, names: Sequence[str]) -> tuple[list[Scenar
 
 
 # --------------------------------------------------------------------------- one task
-_WORKER: dict[str, Any] = {'terrain': None, 'planners': {}}
+@dataclass(frozen=True)
+class BenchTask:
+    """One plan of the sweep (or, ``planner == REFERENCE_TASK``, one scenario's references)."""
+    planner: str
+    terrain: str          # a spec for build_terrain, rebuilt on the worker
+    scenario: str
+    seed: int
+    params: str = '{}'    # JSON of the planner's non-default options
+    goal_tolerance: float = GOAL_TOLERANCE
+
+    @property
+    def key(self) -> str:
+        return (f'{self.planner}|{self.terrain}|{self.scenario}|{self.seed}|{self.params}|'
+                f'{self.goal_tolerance:g}')
 
 
-def _init_worker(terrain: Terrain | str) -> None:
-    t = build_terrain(terrain) if isinstance(terrain, str) else terrain
-    _prepare(t)
-    _WORKER['terrain'] = t
-    _WORKER['planners'] = {}
+REFERENCE_TASK = '_references'
+_MEMORY: dict[str, Terrain] = {}   # in-process terrains of a workers=0 run, by spec
+
+
+def _worker_terrain(spec: str) -> Terrain:
+    def build() -> Terrain:
+        t = _MEMORY[spec] if spec in _MEMORY else build_terrain(spec)
+        _prepare(t)
+        return t
+    return worker_cached(('terrain', spec), build)[0]
+
+
+def _placed(spec: str, scenario: str) -> Scenario:
+    return worker_cached(('placed', spec, scenario),
+                         lambda: place_scenarios(_worker_terrain(spec), [scenario])[0][0])[0]
 
 
 def _scalar_info(info: dict[str, Any]) -> str:
@@ -250,63 +276,73 @@ def _scalar_info(info: dict[str, Any]) -> str:
     return json.dumps(out, sort_keys=True)
 
 
-@dataclass
-class _TaskOutcome:
-    planner: str
-    scenario: str
-    rows: list[BenchRow]
-    paths: dict[str, np.ndarray]
-    warmup_s: float | None = None
-    missing: str = ''
-
-
 def _failed_row(planner: str, sc: Scenario, seed: int, reason: str, time_s: float) -> BenchRow:
     nan = math.nan
     return BenchRow(planner, sc.name, seed, False, False, nan, nan, nan, nan, nan, nan, sc.euclid,
                     nan, nan, nan, 0, time_s, reason)
 
 
-def _run_task(planner_name: str, sc: Scenario, seeds: Sequence[int], goal_tolerance: float,
-              params: dict[str, Any] | None = None) -> _TaskOutcome:
-    """Plan one scenario with one planner for every seed (in the current worker)."""
-    terrain: Terrain = _WORKER['terrain']
-    out = _TaskOutcome(planner_name, sc.name, [], {})
-    cache: dict[str, Any] = _WORKER['planners']
-    if planner_name not in cache:
-        t0 = time.perf_counter()
-        try:
-            planner = make_planner(planner_name, **(params or {}))
-            planner.plan(terrain, sc.start, sc.goal, seed=0)
-        except PlannerNotAvailable as e:
-            out.missing = str(e)
-            return out
-        except Exception as e:  # noqa: BLE001 - a broken planner must not stop the bench
-            out.missing = f'{planner_name!r} failed to construct or warm up: ' \
-                          f'{type(e).__name__}: {e}'
-            return out
-        cache[planner_name] = planner
-        out.warmup_s = time.perf_counter() - t0
-    planner = cache[planner_name]
-    for seed in seeds:
-        t0 = time.perf_counter()
-        try:
-            res = planner.plan(terrain, sc.start, sc.goal, seed=int(seed))
-        except Exception as e:  # noqa: BLE001
-            out.rows.append(_failed_row(planner_name, sc, int(seed),
-                                        f'error: {type(e).__name__}: {e}',
-                                        time.perf_counter() - t0))
-            continue
-        m = evaluate_path(terrain, res.path, sc.goal, goal_tolerance, start=sc.start)
-        out.rows.append(BenchRow(
-            planner=planner_name, scenario=sc.name, seed=int(seed), success=m.success,
-            planner_success=bool(res.success), length=m.length, smoothness=m.smoothness,
-            collision_rate=m.collision_rate, turning=m.turning, max_turn=m.max_turn,
-            min_clearance=m.min_clearance, euclid=m.euclid, optimality=math.nan,
-            optimality_any_angle=math.nan, final_distance=m.final_distance,
-            n_points=m.n_points, time_s=float(res.time_s), reason=res.reason,
-            info=_scalar_info(res.info)))
-        out.paths[path_key(planner_name, sc.name, int(seed))] = res.path
-    return out
+def _row_dict(row: BenchRow, task: BenchTask, path: np.ndarray | None = None,
+              warmup_s: float = math.nan, missing: str = '') -> dict[str, Any]:
+    d = asdict(replace(row, terrain=task.terrain))
+    p = np.zeros((0, 2)) if path is None else np.asarray(path, dtype=np.float64)
+    d.update(warmup_s=warmup_s, missing=missing, path_x=p[:, 0].tolist(),
+             path_y=p[:, 1].tolist())
+    return d
+
+
+def _task_failed(task: BenchTask, message: str) -> dict[str, Any]:
+    """The row of a task that could not run (its worker died, say): typed like the others."""
+    sc = Scenario(task.scenario, (0.0, 0.0), (0.0, 0.0))
+    return _row_dict(_failed_row(task.planner, sc, task.seed, f'error: {message}', math.nan),
+                     task)
+
+
+def _warm_planner(task: BenchTask, terrain: Terrain, sc: Scenario) -> Any:
+    """Construction plus one plan of this task's query: the planner's warm-up (per worker)."""
+    planner = make_planner(task.planner, **json.loads(task.params))
+    planner.plan(terrain, sc.start, sc.goal, seed=0)
+    return planner
+
+
+def bench_task(task: BenchTask) -> dict[str, Any]:
+    """Run one task on this worker: a :class:`BenchRow` as a dict, plus its path."""
+    terrain = _worker_terrain(task.terrain)
+    sc = _placed(task.terrain, task.scenario)
+    if task.planner == REFERENCE_TASK:
+        ref = reference_lengths(terrain, [sc])[sc.name]
+        return {'planner': REFERENCE_TASK, 'scenario': sc.name, 'terrain': task.terrain,
+                'seed': 0, 'euclid': ref.euclid, 'octile': ref.octile,
+                'any_angle': ref.any_angle, 'note': ref.note, 'start_x': sc.start[0],
+                'start_y': sc.start[1], 'goal_x': sc.goal[0], 'goal_y': sc.goal[1]}
+    try:
+        planner, warm = worker_cached(('planner', task.planner, task.params),
+                                      lambda: _warm_planner(task, terrain, sc))
+    except PlannerNotAvailable as e:
+        return _row_dict(_failed_row(task.planner, sc, task.seed, str(e), 0.0), task,
+                         missing=str(e))
+    except Exception as e:  # noqa: BLE001 - a broken planner must not stop the bench
+        why = f'{task.planner!r} failed to construct or warm up: {type(e).__name__}: {e}'
+        return _row_dict(_failed_row(task.planner, sc, task.seed, why, 0.0), task,
+                         missing=why)
+    warmup = math.nan if warm is None else warm
+    t0 = time.perf_counter()
+    try:
+        res = planner.plan(terrain, sc.start, sc.goal, seed=int(task.seed))
+    except Exception as e:  # noqa: BLE001
+        return _row_dict(_failed_row(task.planner, sc, task.seed,
+                                     f'error: {type(e).__name__}: {e}',
+                                     time.perf_counter() - t0), task, warmup_s=warmup)
+    m = evaluate_path(terrain, res.path, sc.goal, task.goal_tolerance, start=sc.start)
+    row = BenchRow(
+        planner=task.planner, scenario=sc.name, seed=int(task.seed), success=m.success,
+        planner_success=bool(res.success), length=m.length, smoothness=m.smoothness,
+        collision_rate=m.collision_rate, turning=m.turning, max_turn=m.max_turn,
+        min_clearance=m.min_clearance, euclid=m.euclid, optimality=math.nan,
+        optimality_any_angle=math.nan, final_distance=m.final_distance,
+        n_points=m.n_points, time_s=float(res.time_s), reason=res.reason,
+        info=_scalar_info(res.info))
+    return _row_dict(row, task, res.path, warmup)
 
 
 # --------------------------------------------------------------------------- references
@@ -387,37 +423,76 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-@contextlib.contextmanager
-def _thread_limit(threads: int) -> Iterator[None]:
-    """Thread-pool sizes inherited by spawned workers (unless the user set them)."""
-    keys = ('OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'NUMBA_NUM_THREADS')
-    saved = {k: os.environ.get(k) for k in keys}
-    for k in keys:
-        os.environ.setdefault(k, str(threads))
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 # --------------------------------------------------------------------------- the run
-def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
+def _terrain_specs(terrain: Terrain | str | Sequence[str], local: Terrain, workers: int,
+                   scheduler: str | None, tmp: Path) -> list[str]:
+    """Specs the workers rebuild terrains from; an in-memory terrain gets one it can use."""
+    if isinstance(terrain, str):
+        return [terrain]
+    if not isinstance(terrain, Terrain):
+        return list(terrain)
+    if workers == 0 and scheduler is None:
+        spec = f'memory:{uuid.uuid4().hex}'
+        _MEMORY.clear()
+        _MEMORY[spec] = terrain
+        return [spec]
+    path = tmp / 'terrain.npz'  # the worker processes of this machine read it
+    np.savez_compressed(path, elevation=local.elevation, tau=local.tau,
+                        resolution=local.resolution, origin=np.asarray(local.origin))
+    return [str(path)]
+
+
+def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
+             missing: dict[str, str]) -> tuple[list[BenchRow], dict[str, np.ndarray],
+                                               dict[str, float]]:
+    """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
+    refs = {(d['terrain'], d['scenario']): ReferenceLengths(
+        d['scenario'], d['euclid'], d['octile'], d['any_angle'], d['note'] or '')
+        for d in stored if d['planner'] == REFERENCE_TASK and not d.get('error')}
+    names = {f.name for f in fields(BenchRow)}
+    rows, paths, warmup = [], {}, {}
+    for d in stored:
+        if d['planner'] == REFERENCE_TASK:
+            continue
+        if d.get('missing'):
+            missing.setdefault(d['planner'], d['missing'])
+            continue
+        row = BenchRow.from_dict({k: v for k, v in d.items() if k in names})
+        if d.get('error') and not row.reason:
+            row = replace(row, reason=f'error: {d["error"]}')
+        rows.append(_with_optimality(row, refs.get((d['terrain'], d['scenario']))))
+        w = d.get('warmup_s')
+        if w is not None and math.isfinite(w):
+            warmup[row.planner] = max(warmup.get(row.planner, 0.0), float(w))
+        if d['terrain'] == first and d.get('path_x'):
+            paths[path_key(row.planner, row.scenario, row.seed)] = np.column_stack(
+                [d['path_x'], d['path_y']]).astype(np.float64)
+    rows = [r for r in rows if r.planner not in missing]
+    order = {p: i for i, p in enumerate(PLANNERS)}
+    sorder = {s: i for i, s in enumerate(scen_names)}
+    rows.sort(key=lambda r: (r.terrain != first, r.terrain, order[r.planner],
+                             sorder[r.scenario], r.seed))
+    paths = {k: v for k, v in paths.items() if k.split('/')[0] not in missing}
+    return rows, paths, warmup
+
+
+def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
                   planners: str | Sequence[str] | None = None,
                   scenarios: str | Sequence[str] | None = None, seeds: int = 3,
-                  workers: int = 0, goal_tolerance: float = GOAL_TOLERANCE,
+                  workers: int = 0, scheduler: str | None = None,
+                  results_path: str | os.PathLike | None = None,
+                  goal_tolerance: float = GOAL_TOLERANCE,
                   progress: bool = True, cpp_reference: bool = False,
                   cpp_repeats: int = 3, command: str = '',
                   planner_params: Mapping[str, Mapping[str, Any]] | None = None) -> BenchResults:
-    """Run planners x scenarios x seeds; see the module docstring for the protocol.
+    """Run planners x terrains x scenarios x seeds; see the module docstring for the protocol.
 
-    ``terrain``: a :class:`Terrain`, or a spec for :func:`build_terrain` (each worker then
-    builds it itself). ``cpp_reference``: also compile and run the C++ A*/Dijkstra yardstick
-    (``core.cpp_yardstick``) on the same grid and queries. ``planner_params``: non-default
-    options per planner name (``{'rrt_star': {'max_iterations': 5000}}``), validated up front.
+    ``terrain``: a :class:`Terrain`, a spec for :func:`build_terrain`, or a list of specs
+    (each worker builds them itself). ``workers``/``scheduler``: where the tasks run
+    (:func:`core.sweep.run_sweep`); ``results_path``: the Parquet folder rows stream into
+    (a run on an existing one resumes it; default a temporary folder). ``cpp_reference``:
+    also run the C++ A*/Dijkstra yardstick (``core.cpp_yardstick``) on the first terrain.
+    ``planner_params``: non-default options per planner name, validated up front.
     """
     if seeds < 1:
         raise ValueError(f'seeds must be >= 1, got {seeds}')
@@ -431,14 +506,14 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         raise ValueError(f'parameters for unknown planner(s) {", ".join(stray)}')
     started = datetime.datetime.now(datetime.timezone.utc)
     wall0 = time.perf_counter()
-
     t0 = time.perf_counter()
-    local = build_terrain(terrain) if isinstance(terrain, str) else terrain
+    first = terrain if isinstance(terrain, (str, Terrain)) else list(terrain)[0]
+    local = build_terrain(first) if isinstance(first, str) else first
     _prepare(local)
     terrain_s = time.perf_counter() - t0
     placed, notes = place_scenarios(local, scen_names)
 
-    # a planner whose module does not import is missing before any process starts
+    # a planner whose module does not import is missing before any task is sent
     missing: dict[str, str] = {}
     runnable = []
     for n in names:
@@ -450,100 +525,47 @@ def run_benchmark(terrain: Terrain | str = DEFAULT_TERRAIN, *,
         if params.get(n):
             build_config(cls.Config, params[n], owner=n)  # a bad option fails before the run
         runnable.append(n)
-
-    seed_list = list(range(seeds))
-    tasks = [(p, sc) for p in runnable for sc in placed]
-    outcomes: list[_TaskOutcome] = []
-    bar = _progress(len(tasks) * seeds, progress)
-    try:
-        if workers == 0:
-            _init_worker(local)
-            for p, sc in tasks:
-                outcomes.append(_run_task(p, sc, seed_list, goal_tolerance, params.get(p)))
-                bar.update(seeds)
-        else:
-            ctx = multiprocessing.get_context('spawn')
-            threads = max(1, (os.cpu_count() or 1) // workers)
-            # a spec travels as a string and is rebuilt in each worker; a Terrain is pickled
-            init_arg: Terrain | str = terrain if isinstance(terrain, str) else local
-            with _thread_limit(threads), ProcessPoolExecutor(
-                    max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                    initargs=(init_arg,)) as pool:
-                futs = {pool.submit(_run_task, p, sc, seed_list, goal_tolerance,
-                                    params.get(p)): (p, sc) for p, sc in tasks}
-                for fut in as_completed(futs):
-                    try:
-                        outcomes.append(fut.result())
-                    except Exception as e:  # noqa: BLE001 - a worker died (crash, OOM)
-                        p, sc = futs[fut]
-                        why = f'error: worker process failed: {type(e).__name__}: {e}'
-                        outcomes.append(_TaskOutcome(p, sc.name, [
-                            _failed_row(p, sc, s, why, math.nan) for s in seed_list], {}))
-                    bar.update(seeds)
-    finally:
-        bar.close()
-
-    rows: list[BenchRow] = []
-    paths: dict[str, np.ndarray] = {}
-    warmup: dict[str, float] = {}
-    for o in outcomes:
-        if o.missing:
-            missing.setdefault(o.planner, o.missing)
-            continue
-        if o.warmup_s is not None:
-            warmup[o.planner] = max(warmup.get(o.planner, 0.0), o.warmup_s)
-        rows.extend(o.rows)
-        paths.update(o.paths)
-    # a planner that went missing in one worker is missing everywhere (same code, same data)
-    rows = [r for r in rows if r.planner not in missing]
-    paths = {k: v for k, v in paths.items() if k.split('/')[0] not in missing}
-
-    refs = reference_lengths(local, placed)
-    order = {p: i for i, p in enumerate(PLANNERS)}
-    sorder = {s: i for i, s in enumerate(scen_names)}
-    rows = sorted((_with_optimality(r, refs.get(r.scenario)) for r in rows),
-                  key=lambda r: (order[r.planner], sorder[r.scenario], r.seed))
-
+    if workers == 0 and scheduler is None:
+        clear_worker_cache()  # warm-ups and terrains are measured afresh in each serial run
+    with tempfile.TemporaryDirectory(prefix='auv_bench_') as tmp:
+        specs = _terrain_specs(terrain, local, workers, scheduler, Path(tmp))
+        tasks = [BenchTask(REFERENCE_TASK, t, sc, 0) for t in specs for sc in scen_names]
+        tasks += [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
+                            goal_tolerance)
+                  for p in runnable for t in specs for sc in scen_names for s in range(seeds)]
+        store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
+        summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
+                            workers=workers, on_error=_task_failed, progress=progress,
+                            desc='bench')
+        wanted = {t.key for t in tasks}
+        stored = [d for d in read_results(store) if d['key'] in wanted]
+    rows, paths, warmup = _collect(stored, specs[0], scen_names, missing)
+    refs = {sc.name: r for sc in placed
+            for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]
+            and d['scenario'] == sc.name
+            for r in [ReferenceLengths(sc.name, d['euclid'], d['octile'], d['any_angle'],
+                                       d['note'] or '')]}
     cpp: list[dict[str, Any]] = []
     if cpp_reference:
-        cpp = _cpp_reference(local, placed, rows, cpp_repeats)
-
+        cpp = _cpp_reference(local, placed, [r for r in rows if r.terrain == specs[0]],
+                             cpp_repeats)
     meta = {
-        'terrain': terrain if isinstance(terrain, str) else (local.name or 'in-memory terrain'),
-        'terrain_name': local.name,
-        'shape': list(local.shape),
-        'tau': local.tau,
-        'unsafe_fraction': float(local.unsafe.mean()),
-        'terrain_build_s': terrain_s,
-        'planners_requested': names,
-        'planner_params': params,
-        'scenarios': scen_names,
-        'scenario_notes': notes,
-        'seeds': seeds,
-        'workers': workers,
+        'terrain': first if isinstance(first, str) else (local.name or 'in-memory terrain'),
+        'terrains': specs if len(specs) > 1 else None,
+        'terrain_name': local.name, 'shape': list(local.shape), 'tau': local.tau,
+        'unsafe_fraction': float(local.unsafe.mean()), 'terrain_build_s': terrain_s,
+        'planners_requested': names, 'planner_params': params, 'scenarios': scen_names,
+        'scenario_notes': notes, 'seeds': seeds, 'workers': summary.workers,
+        'scheduler': scheduler or '', 'dashboard': summary.dashboard,
+        'tasks': {'total': summary.total, 'resumed': summary.skipped,
+                  'computed': summary.computed, 'failed': summary.failed},
         'goal_tolerance': goal_tolerance,
         'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
-        'wall_s': time.perf_counter() - wall0,
-        'command': command,
-        'machine': machine_info(),
+        'wall_s': time.perf_counter() - wall0, 'command': command, 'machine': machine_info(),
     }
     return BenchResults(rows=rows, scenarios=placed, references=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,
                         paths=paths, cpp_reference=cpp, terrain=local)
-
-
-def _progress(total: int, enabled: bool):
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a listed dependency
-        enabled = False
-    if not enabled:
-        class _Null:
-            def update(self, n: int) -> None: ...
-
-            def close(self) -> None: ...
-        return _Null()
-    return tqdm(total=total, desc='bench', unit='run', dynamic_ncols=True)
 
 
 def _cpp_reference(terrain: Terrain, placed: Sequence[Scenario], rows: Sequence[BenchRow],

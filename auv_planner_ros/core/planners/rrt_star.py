@@ -15,12 +15,14 @@ RRT* spends its whole budget filling the first basin (the narrow-passage problem
 - dynamic domains (Yershova, Jaillet, Simeon & LaValle, "Dynamic-domain RRTs", ICRA 2005): a
   node whose extension hit terrain accepts only samples within ``domain_radius * max_edge``, and
   a blocked extension still advances as far as the way is clear;
-- ``guide='astar'`` (the default): the tree starts from the string-pulled A* path (a chain of
-  nodes at most ``max_edge / 2`` apart) and ``guide_bias`` of the samples fall around that
-  path, in the spirit of Theta*-RRT (Palmieri, Koenig & Arras, ICRA 2016). RRT* then starts
-  with a solution, so informed sampling and rewiring improve it from the first iteration; the
-  uniform share of the samples keeps other homotopy classes reachable. ``guide='none'`` is
-  textbook RRT*.
+- ``guide='astar'`` (the default): the tree starts from the cheaper of two guides, the
+  string-pulled A* path and the Theta* path (a chain of nodes at most ``max_edge / 2`` apart),
+  and ``guide_bias`` of the samples fall around both, in the spirit of Theta*-RRT (Palmieri,
+  Koenig & Arras, ICRA 2016). The two often lie in different homotopy classes; starting from
+  the cheaper one means the result is never longer than Theta*'s, and informed sampling and
+  rewiring improve it from the first iteration; the uniform share of the samples keeps other
+  classes reachable. ``guide='none'`` is textbook RRT*, which keeps sampling past
+  ``max_iterations`` while it has no solution, until its time budget ends.
 
 Then the tree path is post-processed: greedy string pulling (:func:`core.geometry.shortcut`)
 and a vertex-tightening pass that slides each vertex towards the chord of its neighbours while
@@ -31,9 +33,11 @@ line of sight (:func:`core.geometry.segment_is_free`), so ``collision_rate`` is 
 
 Near neighbours come from a uniform bucket grid with bucket side ``max_edge`` (a near-set query
 reads 3 x 3 buckets). Determinism: all randomness is drawn from ``np.random.default_rng(seed)``
-in fixed-size chunks, so the iteration budget gives the same path for the same seed; the time
-budget is a safety cap checked between chunks (``info['stopped_by']`` says which one ended the
-run).
+in chunks (the stream does not depend on the chunk size), so the iteration budget gives the
+same path for the same seed; the time budget is a cap checked between chunks, which stops
+before a chunk that would likely overrun it (``info['stopped_by']`` says which one ended the
+run). The node tables grow by doubling as the tree does, so a large iteration budget costs
+nothing until it is used.
 """
 from __future__ import annotations
 
@@ -47,6 +51,8 @@ import numpy as np
 from scipy import ndimage
 
 from ._grid import GridOptions, norm2, prepare_grid, segment_risk_factor
+from ._rrt_tree import _CHILD, _COST, _DOMAIN, _GOAL, _ITER, _N, _PARENT, _REWIRES, _SIBLING, \
+    _SOLVED_AT, _X, _Y, attach, insert_node, near, nearest, reparent
 from .base import BasePlanner, failure
 from .grid_search import grid_path
 from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
@@ -55,17 +61,11 @@ from ..terrain import Terrain
 
 __all__ = ['RRTStarPlanner', 'tighten']
 
-_CHUNK = 256  # iterations per compiled call; randomness is drawn per chunk
+_CHUNK = 128  # iterations per compiled call (the random stream does not depend on it)
+_INITIAL_NODES = 4096  # node tables start this large and double as the tree grows
 _EXTENT_BISECTIONS = 6  # resolution 1/64 of an edge when an extension is cut short
 _MIN_EXTENSION = 1.0  # cells: shorter extensions add nodes without exploring
 _GUIDE_STEP = 2.0  # cells between guide-path points sampled around
-
-# Columns of the float and int node tables.
-_X, _Y, _COST, _EDGE, _DOMAIN = 0, 1, 2, 3, 4
-_PARENT, _CHILD, _SIBLING, _NEXT = 0, 1, 2, 3
-# Entries of the int64 state vector.
-_N, _GOAL, _ITER, _SOLVED_AT, _REWIRES = 0, 1, 2, 3, 4
-
 
 @njit(cache=True, nogil=True)
 def _edge_cost(elevation, risk_weight, x0, y0, x1, y1):
@@ -79,124 +79,6 @@ def _free_point(blocked, x, y):
     r = int(math.floor(y + 0.5))
     c = int(math.floor(x + 0.5))
     return 0 <= r < h and 0 <= c < w and blocked[r, c] == 0
-
-
-@njit(cache=True, nogil=True)
-def _bucket(x, y, bucket_size, nbx, nby):
-    bx = min(max(int(x / bucket_size), 0), nbx - 1)
-    by = min(max(int(y / bucket_size), 0), nby - 1)
-    return bx, by
-
-
-@njit(cache=True, nogil=True)
-def _insert(fnode, inode, head, bucket_size, nbx, nby, i):
-    bx, by = _bucket(fnode[i, _X], fnode[i, _Y], bucket_size, nbx, nby)
-    b = by * nbx + bx
-    inode[i, _NEXT] = head[b]
-    head[b] = i
-
-
-@njit(cache=True, nogil=True)
-def _attach(fnode, inode, child, parent, edge):
-    """Make ``parent`` the parent of ``child`` (which must be detached)."""
-    inode[child, _PARENT] = parent
-    inode[child, _SIBLING] = inode[parent, _CHILD]
-    inode[parent, _CHILD] = child
-    fnode[child, _EDGE] = edge
-    fnode[child, _COST] = fnode[parent, _COST] + edge
-
-
-@njit(cache=True, nogil=True)
-def _detach(inode, child):
-    parent = inode[child, _PARENT]
-    prev = -1
-    c = inode[parent, _CHILD]
-    while c != child:
-        prev = c
-        c = inode[c, _SIBLING]
-    if prev < 0:
-        inode[parent, _CHILD] = inode[child, _SIBLING]
-    else:
-        inode[prev, _SIBLING] = inode[child, _SIBLING]
-    inode[child, _SIBLING] = -1
-    inode[child, _PARENT] = -1
-
-
-@njit(cache=True, nogil=True)
-def _propagate(fnode, inode, root, stack):
-    """Recompute the costs of ``root``'s descendants after its own cost changed."""
-    top = 0
-    c = inode[root, _CHILD]
-    while c >= 0:
-        stack[top] = c
-        top += 1
-        c = inode[c, _SIBLING]
-    while top > 0:
-        top -= 1
-        v = stack[top]
-        fnode[v, _COST] = fnode[inode[v, _PARENT], _COST] + fnode[v, _EDGE]
-        c = inode[v, _CHILD]
-        while c >= 0:
-            stack[top] = c
-            top += 1
-            c = inode[c, _SIBLING]
-
-
-@njit(cache=True, nogil=True)
-def _reparent(fnode, inode, v, parent, edge, stack):
-    _detach(inode, v)
-    _attach(fnode, inode, v, parent, edge)
-    _propagate(fnode, inode, v, stack)
-
-
-@njit(cache=True, nogil=True)
-def _nearest(fnode, inode, head, bucket_size, nbx, nby, x, y):
-    bx, by = _bucket(x, y, bucket_size, nbx, nby)
-    best = -1
-    best_d2 = np.inf
-    ring = 0
-    limit = max(nbx, nby)
-    while ring <= limit:
-        for qy in range(by - ring, by + ring + 1):
-            if qy < 0 or qy >= nby:
-                continue
-            on_edge_row = qy == by - ring or qy == by + ring
-            step = 1 if on_edge_row else 2 * ring
-            qx = bx - ring
-            while qx <= bx + ring:
-                if 0 <= qx < nbx:
-                    i = head[qy * nbx + qx]
-                    while i >= 0:
-                        d2 = (fnode[i, _X] - x) ** 2 + (fnode[i, _Y] - y) ** 2
-                        if d2 < best_d2:
-                            best_d2 = d2
-                            best = i
-                        i = inode[i, _NEXT]
-                if step == 0:
-                    break
-                qx += step
-        # Nodes in ring + 1 lie at least ring * bucket_size away from any point of this bucket.
-        if best >= 0 and best_d2 <= (ring * bucket_size) ** 2:
-            break
-        ring += 1
-    return best
-
-
-@njit(cache=True, nogil=True)
-def _near(fnode, inode, head, bucket_size, nbx, nby, x, y, radius, out):
-    """Indices of nodes within ``radius`` (<= bucket_size) of (x, y) into ``out``; count."""
-    bx, by = _bucket(x, y, bucket_size, nbx, nby)
-    r2 = radius * radius
-    k = 0
-    for qy in range(max(by - 1, 0), min(by + 2, nby)):
-        for qx in range(max(bx - 1, 0), min(bx + 2, nbx)):
-            i = head[qy * nbx + qx]
-            while i >= 0:
-                if (fnode[i, _X] - x) ** 2 + (fnode[i, _Y] - y) ** 2 <= r2 and k < out.shape[0]:
-                    out[k] = i
-                    k += 1
-                i = inode[i, _NEXT]
-    return k
 
 
 @njit(cache=True, nogil=True)
@@ -262,7 +144,7 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
         if not _free_point(blocked, qx, qy):
             continue
         # ---- steer from the nearest node, within its dynamic domain
-        near_i = _nearest(fnode, inode, head, bucket_size, nbx, nby, qx, qy)
+        near_i = nearest(fnode, inode, head, bucket_size, nbx, nby, qx, qy)
         nx0 = fnode[near_i, _X]
         ny0 = fnode[near_i, _Y]
         d = norm2(qx - nx0, qy - ny0)
@@ -292,7 +174,7 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
             qy = ny0 + lo * (qy - ny0)
         # ---- choose the cheapest visible parent in the shrinking ball
         radius = min(gamma * math.sqrt(math.log(n + 1.0) / (n + 1.0)), max_edge)
-        k = _near(fnode, inode, head, bucket_size, nbx, nby, qx, qy, radius, near_buf)
+        k = near(fnode, inode, head, bucket_size, nbx, nby, qx, qy, radius, near_buf)
         for j in range(k):
             i = near_buf[j]
             cost_buf[j] = fnode[i, _COST] + _edge_cost(elevation, risk_weight, fnode[i, _X],
@@ -317,8 +199,8 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
         fnode[v, _DOMAIN] = np.inf
         inode[v, _CHILD] = -1
         inode[v, _SIBLING] = -1
-        _attach(fnode, inode, v, parent, pedge)
-        _insert(fnode, inode, head, bucket_size, nbx, nby, v)
+        attach(fnode, inode, v, parent, pedge)
+        insert_node(fnode, inode, head, bucket_size, nbx, nby, v)
         # ---- rewire the neighbours through the new node
         for j in range(k):
             i = near_buf[j]
@@ -327,7 +209,7 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
             e = _edge_cost(elevation, risk_weight, qx, qy, fnode[i, _X], fnode[i, _Y])
             if pcost + e < fnode[i, _COST] - 1e-9:
                 if segment_is_free(blocked, qx, qy, fnode[i, _X], fnode[i, _Y]):
-                    _reparent(fnode, inode, i, v, e, stack)
+                    reparent(fnode, inode, i, v, e, stack)
                     state[_REWIRES] += 1
         # ---- connect to the goal
         g = state[_GOAL]
@@ -346,10 +228,10 @@ def _run_chunk(blocked, elevation, risk_weight, fnode, inode, head, nbx, nby, st
                     fnode[g, _DOMAIN] = np.inf
                     inode[g, _CHILD] = -1
                     inode[g, _SIBLING] = -1
-                    _attach(fnode, inode, g, v, e)
-                    _insert(fnode, inode, head, bucket_size, nbx, nby, g)
+                    attach(fnode, inode, g, v, e)
+                    insert_node(fnode, inode, head, bucket_size, nbx, nby, g)
                 else:
-                    _reparent(fnode, inode, g, v, e, stack)
+                    reparent(fnode, inode, g, v, e, stack)
         if state[_GOAL] >= 0:
             cbest[0] = fnode[state[_GOAL], _COST]
 
@@ -384,9 +266,9 @@ def _seed_tree(fnode, inode, head, nbx, nby, state, cbest, path, max_edge, eleva
             fnode[v, _DOMAIN] = np.inf
             inode[v, _CHILD] = -1
             inode[v, _SIBLING] = -1
-            _attach(fnode, inode, v, prev,
+            attach(fnode, inode, v, prev,
                     _edge_cost(elevation, risk_weight, fnode[prev, _X], fnode[prev, _Y], x, y))
-            _insert(fnode, inode, head, max_edge, nbx, nby, v)
+            insert_node(fnode, inode, head, max_edge, nbx, nby, v)
             prev = v
     state[_GOAL] = prev
     state[_SOLVED_AT] = 0
@@ -494,6 +376,17 @@ def tighten(blocked: np.ndarray, path: np.ndarray, *, sweeps: int = 30, tol: flo
     return _tighten(blocked, z, float(risk_weight), p, int(sweeps), float(tol))
 
 
+def _grown(fnode: np.ndarray, inode: np.ndarray,
+           stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The node tables (and the propagation stack) with twice the rows, same contents."""
+    n = fnode.shape[0]
+    f = np.zeros((2 * n, fnode.shape[1]))
+    f[:n] = fnode
+    i = np.full((2 * n, inode.shape[1]), -1, dtype=np.int64)
+    i[:n] = inode
+    return f, i, np.empty(2 * n, dtype=np.int64)
+
+
 _warm = False
 
 
@@ -532,9 +425,11 @@ class RRTStarPlanner(BasePlanner):
                                     "Frazzoli's gamma* (> 1 for asymptotic optimality)",
                                     low=0.01, high=100.0)
         informed: bool = param(True, 'sample the informed ellipse once a solution exists')
-        guide: str = param('astar', "'astar': start the tree from the (shortcut) A* path and "
-                           'draw guide_bias of the samples around it; '
-                           "'none': plain RRT* from the start alone", choices=('astar', 'none'))
+        guide: str = param('astar', "'astar': start the tree from the cheaper of the "
+                           '(shortcut) A* and the Theta* path and draw guide_bias of the '
+                           "samples around both; 'none': plain RRT* from the start alone, "
+                           'sampling past max_iterations while it has no solution',
+                           choices=('astar', 'none'))
         guide_bias: float = param(0.5, 'fraction of samples drawn around the guide path',
                                   low=0.0, high=1.0)
         guide_sigma: float = param(2.0, 'cells: spread of the samples around the guide path',
@@ -546,6 +441,42 @@ class RRTStarPlanner(BasePlanner):
                                     '(0 = plain shortcut only)', low=0, high=10_000)
         max_near: int = param(64, 'most neighbours considered per new node', low=1,
                               high=100_000)
+
+    def _guides(self, terrain: Terrain, grid, start: np.ndarray, goal: np.ndarray,
+                info: dict) -> tuple[np.ndarray | None, np.ndarray]:
+        """(path the tree starts from or None, points samples are drawn around).
+
+        Two guides in different homotopy classes where they differ: the string-pulled A*
+        path and the Theta* path. The tree starts from the cheaper, so it is never worse than
+        either, and samples fall around both, so rewiring can move between them.
+        """
+        cfg = self.config
+        if cfg.guide != 'astar':
+            return None, np.empty((0, 2))
+        from .theta_star import ThetaStarPlanner
+
+        g = grid_path(terrain, start, goal, risk_weight=cfg.risk_weight,
+                      clearance=cfg.clearance)
+        if g.path is None:
+            return None, np.empty((0, 2))
+        info['guide_expansions'] = g.expansions
+        # String pulling may cross higher ground, so not under a risk weight.
+        candidates = [g.path if grid.risk_weight > 0.0 else shortcut(grid.blocked, g.path)]
+        points = [resample(g.path, _GUIDE_STEP)]
+        theta = ThetaStarPlanner(risk_weight=cfg.risk_weight, clearance=cfg.clearance).plan(
+            terrain, start, goal)
+        if theta.success:
+            candidates.append(theta.path)
+            points.append(resample(theta.path, _GUIDE_STEP))
+
+        def cost(p: np.ndarray) -> float:
+            return float(sum(_edge_cost(grid.elevation, grid.risk_weight, *p[i], *p[i + 1])
+                             for i in range(len(p) - 1)))
+
+        costs = [cost(p) for p in candidates]
+        best = int(np.argmin(costs))
+        info['guide_seeded_from'] = ('astar', 'theta_star')[best]
+        return candidates[best], np.ascontiguousarray(np.concatenate(points))
 
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
@@ -569,23 +500,15 @@ class RRTStarPlanner(BasePlanner):
         gamma = cfg.gamma_factor * 2.0 * math.sqrt(1.5) * math.sqrt(free_area / math.pi)
         max_edge = float(cfg.max_edge)
 
-        seed_path = None
-        if cfg.guide == 'astar':
-            g = grid_path(terrain, start, goal, risk_weight=cfg.risk_weight,
-                          clearance=cfg.clearance)
-            if g.path is not None:
-                # String pulling may cross higher ground, so not under a risk weight.
-                seed_path = g.path if grid.risk_weight > 0.0 else shortcut(blocked, g.path)
-                guide = np.ascontiguousarray(resample(g.path, _GUIDE_STEP))
-                info['guide_expansions'] = g.expansions
+        seed_path, guide = self._guides(terrain, grid, start, goal, info)
         chain = 0
         if seed_path is not None:
             seg = np.hypot(*np.diff(seed_path, axis=0).T)
             chain = int(np.sum(np.maximum(1, np.ceil(seg / (0.5 * max_edge)))))
-        else:
-            guide = np.empty((0, 2))
 
-        cap = cfg.max_iterations + chain + 2
+        # Sized for the seeded chain and a first share of the iterations; grown by doubling
+        # between chunks, so a large iteration budget costs nothing until it is used.
+        cap = min(cfg.max_iterations, _INITIAL_NODES) + chain + 2 * _CHUNK + 2
         fnode = np.zeros((cap, 5))
         inode = np.full((cap, 4), -1, dtype=np.int64)
         nby = int(math.ceil(h / max_edge))
@@ -594,7 +517,7 @@ class RRTStarPlanner(BasePlanner):
         fnode[0, _X] = start[0]
         fnode[0, _Y] = start[1]
         fnode[0, _DOMAIN] = np.inf
-        _insert(fnode, inode, head, max_edge, nbx, nby, 0)
+        insert_node(fnode, inode, head, max_edge, nbx, nby, 0)
         state = np.zeros(5, dtype=np.int64)
         state[_N] = 1
         state[_GOAL] = -1
@@ -611,23 +534,32 @@ class RRTStarPlanner(BasePlanner):
         rng = np.random.default_rng(seed)
         stopped_by = 'iterations'
         done = 0
-        while done < cfg.max_iterations:
-            k = min(_CHUNK, cfg.max_iterations - done)
+        chunk_s = 0.0
+        # Textbook RRT* has no solution to start from: it keeps sampling past the iteration
+        # budget while it has none, until the time budget ends.
+        while done < cfg.max_iterations or (cfg.guide == 'none' and state[_GOAL] < 0):
+            now = time.perf_counter()
+            # Stop before a chunk that would likely end past the limit (not after it).
+            if now - t0 + chunk_s > cfg.time_limit:
+                stopped_by = 'time'
+                break
+            k = min(_CHUNK, max(cfg.max_iterations - done, _CHUNK))
+            if fnode.shape[0] - state[_N] < 2 * k + 2:  # at most 2 nodes per iteration
+                fnode, inode, stack = _grown(fnode, inode, stack)
             samples = rng.random((k, 6))
             _run_chunk(blocked, grid.elevation, grid.risk_weight, fnode, inode, head, nbx, nby,
                        state, cbest, samples, float(goal[0]), float(goal[1]), cfg.goal_bias,
                        guide, guide_bias, cfg.guide_sigma, max_edge, gamma, cfg.informed,
                        cfg.domain_radius * max_edge, near_buf, cost_buf, stack)
             done += k
-            if time.perf_counter() - t0 > cfg.time_limit:
-                stopped_by = 'time'
-                break
+            chunk_s = time.perf_counter() - now
         info.update(iterations=int(state[_ITER]), expansions=int(state[_N]),
                     tree_nodes=int(state[_N]), rewires=int(state[_REWIRES]),
                     solved_at_iteration=int(state[_SOLVED_AT]), stopped_by=stopped_by)
         if state[_GOAL] < 0:
             return failure(start, f'no path found in {int(state[_ITER])} iterations '
                            f'(stopped by the {stopped_by} budget)', **info)
+        info['node_capacity'] = int(fnode.shape[0])
         path = _tree_path(fnode, inode, int(state[_GOAL]))
         info['tree_cost'] = float(fnode[state[_GOAL], _COST])
         info['tree_length'] = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
