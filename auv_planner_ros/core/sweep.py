@@ -34,9 +34,9 @@ from typing import Any, Callable, Hashable, Iterator, Sequence
 import uuid
 
 __all__ = ['SweepStore', 'SweepSummary', 'run_sweep', 'worker_cached', 'clear_worker_cache',
-           'read_results', 'default_workers', 'thread_limit']
+           'read_results', 'default_workers', 'thread_limit', 'THREAD_VARS']
 
-_THREAD_VARS = ('OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'OPENBLAS_NUM_THREADS',
+THREAD_VARS = ('OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'OPENBLAS_NUM_THREADS',
                 'NUMBA_NUM_THREADS')
 
 
@@ -49,8 +49,8 @@ def default_workers() -> int:
 def thread_limit(threads: int) -> Iterator[None]:
     """Thread-pool sizes inherited by worker processes started inside (unless the user set
     them), so concurrent plans do not steal each other's cores and timings stay fair."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    for k in THREAD_VARS:
         os.environ.setdefault(k, str(threads))
     try:
         yield

@@ -54,7 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--no-serial', action='store_true', help='skip the serial run')
     ap.add_argument('--out', type=Path, default=None, help='keep the results folders here')
     a = ap.parse_args(argv)
-    for k in ('OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'NUMBA_NUM_THREADS'):
+    from .sweep import THREAD_VARS
+    for k in THREAD_VARS:
         os.environ[k] = '1'
     from .bench import machine_info, run_benchmark
 
