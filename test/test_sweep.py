@@ -75,7 +75,7 @@ def _bench(address: str, out: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [str(BIN / 'auv-planner'), 'bench', '--scheduler', address, '--seabeds', '2',
          '--terrain', 'seabed:0:96', '--planners', 'astar,rrt_star', '--seeds', '2',
-         '--param', 'rrt_star.max_iterations=1000000', '--param', 'rrt_star.time_limit=0.4',
+         '--param', 'rrt_star.max_iterations=1000000', '--param', 'rrt_star.time_budget_s=0.4',
          '--out', str(out), '--no-figures', '--no-progress'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 

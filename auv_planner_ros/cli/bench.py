@@ -44,7 +44,8 @@ def register(subparsers) -> None:
                         'tcp://HOST:8786`) instead of an embedded one')
     p.add_argument('--terrain', default='seabed',
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
-                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.yaml/.map)')
+                        '"etopo" (the shipped real tile) or a map file (.npy/.npz/.nc/.tif/'
+                        '.yaml/.map); a georeferenced one also gets paths.geojson')
     p.add_argument('--seabeds', type=int, default=0, metavar='N',
                    help='sweep N procedural seabeds (seabed:0 .. seabed:N-1, size of '
                         '--terrain seabed:SEED:SIZE if given) instead of one terrain; tables '
@@ -103,7 +104,8 @@ def _command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.bench import build_terrain, run_benchmark
-    from ..core.report import render_report, write_report, write_results
+    from ..core.report import headline_sections, report_context, write_report
+    from ..core.results_io import write_results
 
     if args.seeds < 1:
         raise ValueError(f'--seeds must be >= 1, got {args.seeds}')
@@ -133,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         figures = write_figures(results, results.terrain, args.out / 'figures')
     results.meta['wall_s'] = time.perf_counter() - t0
     write_results(results, args.out)
+    from .plan import write_bench_geojson  # paths.geojson when the terrain has a CRS
+    write_bench_geojson(results, args.out / 'paths.geojson')
     report = write_report(results, args.out, figures=[f.name for f in figures])
     if args.docs is not None:
         args.docs.mkdir(parents=True, exist_ok=True)
@@ -142,8 +146,7 @@ def run(args: argparse.Namespace) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
-    text = render_report(results, figures=[])
-    _print_headline(text, results)
+    sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
     print(f'\nwrote {args.out}/ (results.parquet, results.csv, results.json, paths.npz, '
           'report.md'
           f'{", figures/" if figures else ""})'
@@ -151,23 +154,3 @@ def run(args: argparse.Namespace) -> int:
           + f' in {results.meta["wall_s"]:.0f} s')
     return 0
 
-
-def _print_headline(text: str, results) -> None:
-    """Table 1 (and the C++ comparison when run) from the report, on stdout."""
-    lines = text.splitlines()
-
-    def section(title: str) -> list[str]:
-        try:
-            i = lines.index(title)
-        except ValueError:
-            return []
-        j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith('## ')),
-                 len(lines))
-        return lines[i:j]
-
-    out = section('## Table 1: average over the scenarios')
-    if results.cpp_reference:
-        out += section('## Against the C++ yardstick')
-    if results.missing:
-        out += section('## Missing planners')
-    sys.stdout.write('\n'.join(out).rstrip() + '\n')

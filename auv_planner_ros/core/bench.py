@@ -13,9 +13,10 @@ the numbers can be checked and repeated:
 - **Scenarios.** The five of :mod:`core.scenarios`; on a grid other than 992 x 992 they are
   scaled to its size and an endpoint in unsafe terrain is moved to the nearest safe cell (the
   report lists every such move).
-- **Warm-up.** In each worker process the first use of a planner (construction plus one plan of
-  the task's first query, seed 0) is timed on its own and reported as warm-up (numba
-  compilation or cache load, model loading), never in the table's times.
+- **Warm-up.** In each worker process the first use of a planner (construction,
+  :func:`core.warmup.warm_up`, and one plan of the task's first query, seed 0) is timed on its
+  own and reported as warm-up (numba compilation or cache load, model loading), never in the
+  table's times.
 - **Repeats and seeds.** Every (planner, scenario) is planned once per seed ``0 .. N-1``.
   Stochastic planners draw a different run per seed; deterministic ones return the same path,
   so for them the N runs are timing repeats. A cell's time is the median over its N runs.
@@ -53,23 +54,26 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import PlannerNotAvailable
+from .geometry import path_length
+from .jsonsafe import json_safe
 from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .sweep import clear_worker_cache, read_results, run_sweep, worker_cached
 from .terrain import Terrain
+from .warmup import warm_up
 
-__all__ = ['BenchRow', 'ReferenceLengths', 'BenchResults', 'run_benchmark', 'build_terrain',
-           'place_scenarios', 'reference_lengths', 'resolve_planners', 'resolve_scenarios',
+__all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_terrain',
+           'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'BenchTask', 'bench_task', 'DEFAULT_TERRAIN',
            'GOAL_TOLERANCE']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
-# Options of the grid planners that would change their cost model; the references turn them
+# Options of the grid planners that would change their cost model; the bounds turn them
 # off so that "octile optimum" means exactly the DESIGN.md graph.
-_REFERENCE_OFF = {'risk_weight': 0.0, 'clearance': 0}
+_BOUNDS_OFF = {'risk_weight': 0.0, 'clearance': 0}
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,7 @@ class BenchRow:
 
 
 @dataclass(frozen=True)
-class ReferenceLengths:
+class LengthBounds:
     """The bounds a scenario's path lengths are judged against (cells)."""
     scenario: str
     euclid: float      # straight line: no successful path is shorter (minus the tolerance)
@@ -134,7 +138,7 @@ class BenchResults:
     """Everything a benchmark run produced; ``report`` writes and reads it."""
     rows: list[BenchRow]
     scenarios: list[Scenario]
-    references: dict[str, ReferenceLengths]
+    bounds: dict[str, LengthBounds]
     warmup: dict[str, float]
     missing: dict[str, str]
     meta: dict[str, Any]
@@ -186,12 +190,6 @@ def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
 # --------------------------------------------------------------------------- terrain
 def build_terrain(spec: str) -> Terrain:
     """The terrain a spec names: ``seabed[:SEED[:SIZE]]``, ``etopo``, or a map file path."""
-    if spec == 'seabed' or spec.startswith('seabed:'):
-        from .seabed import generate_seabed
-        parts = spec.split(':')[1:]
-        seed = int(parts[0]) if parts and parts[0] else 0
-        size = int(parts[1]) if len(parts) > 1 and parts[1] else SCENARIO_GRID
-        return generate_seabed(size, seed)
     from .maps import load_terrain
     return load_terrain(spec)
 
@@ -265,15 +263,9 @@ def _placed(spec: str, scenario: str) -> Scenario:
 
 def _scalar_info(info: dict[str, Any]) -> str:
     """The JSON-safe scalar entries of a PlanResult.info (arrays and objects are dropped)."""
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        if isinstance(v, np.generic):
-            v = v.item()
-        if isinstance(v, (bool, int, str)) or v is None:
-            out[str(k)] = v
-        elif isinstance(v, float):
-            out[str(k)] = v if math.isfinite(v) else str(v)
-    return json.dumps(out, sort_keys=True)
+    scalars = {k: v for k, v in info.items()
+               if v is None or isinstance(v, (bool, int, float, str, np.generic))}
+    return json.dumps(json_safe(scalars), sort_keys=True)
 
 
 def _failed_row(planner: str, sc: Scenario, seed: int, reason: str, time_s: float) -> BenchRow:
@@ -301,7 +293,8 @@ def _task_failed(task: BenchTask, message: str) -> dict[str, Any]:
 def _warm_planner(task: BenchTask, terrain: Terrain, sc: Scenario) -> Any:
     """Construction plus one plan of this task's query: the planner's warm-up (per worker)."""
     planner = make_planner(task.planner, **json.loads(task.params))
-    planner.plan(terrain, sc.start, sc.goal, seed=0)
+    warm_up(planner)                                  # its kernels, once per process
+    planner.plan(terrain, sc.start, sc.goal, seed=0)  # and this terrain's fields
     return planner
 
 
@@ -310,7 +303,7 @@ def bench_task(task: BenchTask) -> dict[str, Any]:
     terrain = _worker_terrain(task.terrain)
     sc = _placed(task.terrain, task.scenario)
     if task.planner == REFERENCE_TASK:
-        ref = reference_lengths(terrain, [sc])[sc.name]
+        ref = length_bounds(terrain, [sc])[sc.name]
         return {'planner': REFERENCE_TASK, 'scenario': sc.name, 'terrain': task.terrain,
                 'seed': 0, 'euclid': ref.euclid, 'octile': ref.octile,
                 'any_angle': ref.any_angle, 'note': ref.note, 'start_x': sc.start[0],
@@ -345,9 +338,9 @@ def bench_task(task: BenchTask) -> dict[str, Any]:
     return _row_dict(row, task, res.path, warmup)
 
 
-# --------------------------------------------------------------------------- references
-def reference_lengths(terrain: Terrain,
-                      scenarios: Sequence[Scenario]) -> dict[str, ReferenceLengths]:
+# --------------------------------------------------------------------------- length bounds
+def length_bounds(terrain: Terrain,
+                  scenarios: Sequence[Scenario]) -> dict[str, LengthBounds]:
     """Per scenario: the straight line, A*'s octile optimum and Theta*'s any-angle length."""
     planners: dict[str, Any] = {}
     notes: dict[str, str] = {}
@@ -355,10 +348,10 @@ def reference_lengths(terrain: Terrain,
         try:
             cls = planner_class(name)
             specs = {s.name for s in cls.param_specs()}
-            planners[name] = cls(**{k: v for k, v in _REFERENCE_OFF.items() if k in specs})
-        except Exception as e:  # noqa: BLE001 - a missing reference leaves NaN, says why
+            planners[name] = cls(**{k: v for k, v in _BOUNDS_OFF.items() if k in specs})
+        except Exception as e:  # noqa: BLE001 - a missing planner leaves NaN, says why
             notes[name] = f'{name} unavailable: {e}'
-    out: dict[str, ReferenceLengths] = {}
+    out: dict[str, LengthBounds] = {}
     for sc in scenarios:
         lengths = {}
         why = list(notes.values())
@@ -367,15 +360,15 @@ def reference_lengths(terrain: Terrain,
             if name in planners:
                 res = planners[name].plan(terrain, sc.start, sc.goal, seed=0)
                 if res.success:
-                    lengths[name] = float(np.sum(np.hypot(*np.diff(res.path, axis=0).T)))
+                    lengths[name] = path_length(res.path)
                 else:
                     why.append(f'{name}: {res.reason}')
-        out[sc.name] = ReferenceLengths(sc.name, sc.euclid, lengths['astar'],
-                                        lengths['theta_star'], '; '.join(why))
+        out[sc.name] = LengthBounds(sc.name, sc.euclid, lengths['astar'],
+                                    lengths['theta_star'], '; '.join(why))
     return out
 
 
-def _with_optimality(row: BenchRow, ref: ReferenceLengths | None) -> BenchRow:
+def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     if ref is None or not math.isfinite(row.length) or row.n_points == 0:
         return row
 
@@ -446,7 +439,7 @@ def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str]
              missing: dict[str, str]) -> tuple[list[BenchRow], dict[str, np.ndarray],
                                                dict[str, float]]:
     """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
-    refs = {(d['terrain'], d['scenario']): ReferenceLengths(
+    refs = {(d['terrain'], d['scenario']): LengthBounds(
         d['scenario'], d['euclid'], d['octile'], d['any_angle'], d['note'] or '')
         for d in stored if d['planner'] == REFERENCE_TASK and not d.get('error')}
     names = {f.name for f in fields(BenchRow)}
@@ -543,7 +536,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
     refs = {sc.name: r for sc in placed
             for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]
             and d['scenario'] == sc.name
-            for r in [ReferenceLengths(sc.name, d['euclid'], d['octile'], d['any_angle'],
+            for r in [LengthBounds(sc.name, d['euclid'], d['octile'], d['any_angle'],
                                        d['note'] or '')]}
     cpp: list[dict[str, Any]] = []
     if cpp_reference:
@@ -563,7 +556,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
         'wall_s': time.perf_counter() - wall0, 'command': command, 'machine': machine_info(),
     }
-    return BenchResults(rows=rows, scenarios=placed, references=refs, warmup=warmup,
+    return BenchResults(rows=rows, scenarios=placed, bounds=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,
                         paths=paths, cpp_reference=cpp, terrain=local)
 

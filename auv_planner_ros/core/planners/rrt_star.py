@@ -55,9 +55,10 @@ from ._rrt_tree import _CHILD, _COST, _DOMAIN, _GOAL, _ITER, _N, _PARENT, _REWIR
     _SOLVED_AT, _X, _Y, attach, insert_node, near, nearest, reparent
 from .base import BasePlanner, failure
 from .grid_search import grid_path
-from ..geometry import first_blocked_segment, resample, segment_is_free, shortcut
+from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
 from ..params import param
 from ..terrain import Terrain
+from ..warmup import warm_up
 
 __all__ = ['RRTStarPlanner', 'tighten']
 
@@ -387,25 +388,6 @@ def _grown(fnode: np.ndarray, inode: np.ndarray,
     return f, i, np.empty(2 * n, dtype=np.int64)
 
 
-_warm = False
-
-
-def _warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel once per process, on a tiny problem.
-
-    Otherwise the first plan of a process would spend its time budget compiling, and stop
-    early with a different tree than the iteration budget gives.
-    """
-    global _warm
-    if _warm:
-        return
-    _warm = True
-    tiny = Terrain(np.zeros((8, 8)))
-    for guide in ('astar', 'none'):
-        RRTStarPlanner(guide=guide, max_iterations=8, time_limit=3600.0).plan(
-            tiny, (1.0, 1.0), (6.0, 6.0))
-
-
 class RRTStarPlanner(BasePlanner):
     """RRT* with goal bias, informed sampling and path tightening on the shared line of sight."""
 
@@ -415,8 +397,8 @@ class RRTStarPlanner(BasePlanner):
     class Config(GridOptions):
         max_iterations: int = param(3000, 'sampling iterations (the deterministic budget)',
                                     low=1, high=10_000_000)
-        time_limit: float = param(2.0, 'wall-time cap in seconds, checked every '
-                                  f'{_CHUNK} iterations', low=0.001, high=3600.0)
+        time_budget_s: float = param(2.0, 'wall-time cap in seconds, checked every '
+                                     f'{_CHUNK} iterations', low=0.001, high=3600.0)
         goal_bias: float = param(0.1, 'probability of sampling the goal itself',
                                  low=0.0, high=1.0)
         max_edge: float = param(40.0, 'cells: longest tree edge, and the cap on the rewiring '
@@ -441,6 +423,11 @@ class RRTStarPlanner(BasePlanner):
                                     '(0 = plain shortcut only)', low=0, high=10_000)
         max_near: int = param(64, 'most neighbours considered per new node', low=1,
                               high=100_000)
+
+    def warm_up_variants(self) -> list['RRTStarPlanner']:
+        """Every guide's kernels, each on a tiny budget (see core.warmup)."""
+        return [RRTStarPlanner(guide=guide, max_iterations=8, time_budget_s=3600.0)
+                for guide in ('astar', 'none')]
 
     def _guides(self, terrain: Terrain, grid, start: np.ndarray, goal: np.ndarray,
                 info: dict) -> tuple[np.ndarray | None, np.ndarray]:
@@ -480,7 +467,9 @@ class RRTStarPlanner(BasePlanner):
 
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
-        _warm_up()
+        # Otherwise the first plan of a process spends its time budget compiling, and stops
+        # early with a different tree than the iteration budget gives.
+        warm_up(self)
         t0 = time.perf_counter()
         cfg = self.config
         grid = prepare_grid(terrain, (('start', start), ('goal', goal)),
@@ -540,7 +529,7 @@ class RRTStarPlanner(BasePlanner):
         while done < cfg.max_iterations or (cfg.guide == 'none' and state[_GOAL] < 0):
             now = time.perf_counter()
             # Stop before a chunk that would likely end past the limit (not after it).
-            if now - t0 + chunk_s > cfg.time_limit:
+            if now - t0 + chunk_s > cfg.time_budget_s:
                 stopped_by = 'time'
                 break
             k = min(_CHUNK, max(cfg.max_iterations - done, _CHUNK))
@@ -562,7 +551,7 @@ class RRTStarPlanner(BasePlanner):
         info['node_capacity'] = int(fnode.shape[0])
         path = _tree_path(fnode, inode, int(state[_GOAL]))
         info['tree_cost'] = float(fnode[state[_GOAL], _COST])
-        info['tree_length'] = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+        info['tree_length'] = path_length(path)
         if grid.risk_weight <= 0.0:
             path = shortcut(blocked, path)
         if cfg.tighten_sweeps > 0:
