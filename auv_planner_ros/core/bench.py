@@ -522,10 +522,12 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         clear_worker_cache()  # warm-ups and terrains are measured afresh in each serial run
     with tempfile.TemporaryDirectory(prefix='auv_bench_') as tmp:
         specs = _terrain_specs(terrain, local, workers, scheduler, Path(tmp))
-        tasks = [BenchTask(REFERENCE_TASK, t, sc, 0) for t in specs for sc in scen_names]
-        tasks += [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
-                            goal_tolerance)
-                  for p in runnable for t in specs for sc in scen_names for s in range(seeds)]
+        # Terrain-major order: a worker builds each terrain once while its tasks come in.
+        tasks = [task for t in specs for task in (
+            [BenchTask(REFERENCE_TASK, t, sc, 0) for sc in scen_names]
+            + [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
+                         goal_tolerance)
+               for p in runnable for sc in scen_names for s in range(seeds)])]
         store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
         summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
                             workers=workers, on_error=_task_failed, progress=progress,
