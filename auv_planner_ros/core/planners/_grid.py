@@ -19,7 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Any, Callable, Hashable, Sequence
+import weakref
 
 from numba import njit
 import numpy as np
@@ -28,7 +29,7 @@ from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor', 'norm2',
-           'MOVE_DX', 'MOVE_DY', 'move_target']
+           'MOVE_DX', 'MOVE_DY', 'move_target', 'derived']
 
 # Move k: (dx, dy); 0-3 straight, 4-7 diagonal (the reference implementation's order).
 MOVE_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
@@ -87,6 +88,30 @@ class SearchGrid:
         r, c = Terrain.nearest_cell(point)
         h, w = self.blocked.shape
         return 0 <= r < h and 0 <= c < w and not self.blocked[r, c]
+
+
+_DERIVED: dict[tuple[int, Hashable], tuple[weakref.ref, Any]] = {}
+_DERIVED_SIZE = 8
+
+
+def derived(source: np.ndarray, key: Hashable, build: Callable[[], Any]) -> Any:
+    """``build()``, kept while ``source`` lives when it is read-only (a map's derived field).
+
+    A terrain's unsafe mask and clearance field are read-only and live as long as the map, so
+    what a planner derives from them (bit lines, a safe-radius field) is built once per map
+    like the terrain's own derived fields, not once per plan; a writeable array could change
+    under the cache, so it gets a fresh build every time. The last few entries are kept.
+    """
+    if source.flags.writeable:
+        return build()
+    hit = _DERIVED.get((id(source), key))
+    if hit is not None and hit[0]() is source:
+        return hit[1]
+    value = build()
+    while len(_DERIVED) >= _DERIVED_SIZE:
+        _DERIVED.pop(next(iter(_DERIVED)))
+    _DERIVED[(id(source), key)] = (weakref.ref(source), value)
+    return value
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

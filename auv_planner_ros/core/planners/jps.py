@@ -23,11 +23,11 @@ mask, which the terrain already holds, is read per cell.
 from __future__ import annotations
 
 import math
-import weakref
 
 from numba import njit
 import numpy as np
 
+from ._grid import derived
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 
 __all__ = ['jps_search', 'bit_lines', 'pack_lines']
@@ -383,27 +383,10 @@ def _trace(cells, parent, w, slot):
     return out
 
 
-_LINES_CACHE: dict[int, tuple] = {}
-_LINES_CACHE_SIZE = 4
-
-
 def bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, cols) bit lines of a mask (:func:`pack_lines`), kept for read-only masks.
-
-    A terrain's unsafe mask is read-only and lives as long as its map, so like the terrain's
-    other derived fields its bit lines are built once per map (n/4 bytes) rather than once per
-    plan; a writeable mask could change under the cache, so it is packed every time.
-    """
-    if blocked.flags.writeable:
-        return pack_lines(blocked, False), pack_lines(blocked, True)
-    hit = _LINES_CACHE.get(id(blocked))
-    if hit is not None and hit[0]() is blocked:
-        return hit[1], hit[2]
-    rows, cols = pack_lines(blocked, False), pack_lines(blocked, True)
-    if len(_LINES_CACHE) >= _LINES_CACHE_SIZE:
-        _LINES_CACHE.pop(next(iter(_LINES_CACHE)))
-    _LINES_CACHE[id(blocked)] = (weakref.ref(blocked), rows, cols)
-    return rows, cols
+    """(rows, cols) bit lines of a mask (:func:`pack_lines`, n/4 bytes), once per map."""
+    return derived(blocked, 'jps_bit_lines',
+                   lambda: (pack_lines(blocked, False), pack_lines(blocked, True)))
 
 
 def jps_search(blocked: np.ndarray, source: int, target: int) -> tuple[np.ndarray, float, int]:

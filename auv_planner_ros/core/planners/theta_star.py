@@ -27,7 +27,7 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, norm2, prepare_grid, \
+from ._grid import derived, GridOptions, MOVE_DX, MOVE_DY, move_target, norm2, prepare_grid, \
     segment_risk_factor
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
@@ -236,7 +236,8 @@ class ThetaStarPlanner(BasePlanner):
                             risk_weight=cfg.risk_weight, clearance=cfg.clearance)
         source = grid.cell_index(start)
         target = grid.cell_index(goal)
-        radius = free_radius(terrain, cfg.clearance)
+        radius = derived(terrain.clearance, ('free_radius', float(cfg.clearance)),
+                         lambda: free_radius(terrain, cfg.clearance))
         cells, cost, expansions, los = _lazy_theta_star(grid.blocked, radius, grid.elevation,
                                                         grid.risk_weight, source, target)
         info = {'expansions': int(expansions), 'iterations': int(expansions),
