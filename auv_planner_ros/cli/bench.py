@@ -48,7 +48,7 @@ def register(subparsers) -> None:
                    help='"seabed" (generate_seabed(992, 0), default), "seabed:SEED[:SIZE]", '
                         '"etopo" (the shipped real tile) or a map file (.npy/.npz/.nc/.tif/'
                         '.yaml/.map); a georeferenced one also gets paths.geojson')
-    p.add_argument('--seabeds', type=int, default=0, metavar='N',
+    p.add_argument('--seabeds', type=nonnegative_int, default=0, metavar='N',
                    help='sweep N procedural seabeds (seabed:0 .. seabed:N-1, size of '
                         '--terrain seabed:SEED:SIZE if given) instead of one terrain; tables '
                         'pool them, figures show the first')
