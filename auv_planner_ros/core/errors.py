@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 __all__ = ['AuvPlannerError', 'TerrainError', 'MapFormatError', 'PlannerNotAvailable',
-           'ParameterError', 'OdometryError']
+           'ParameterError', 'OdometryError', 'CurrentsError']
 
 
 class AuvPlannerError(ValueError):
@@ -27,3 +27,7 @@ class PlannerNotAvailable(AuvPlannerError):
 
 class OdometryError(AuvPlannerError):
     """An odometry sample is not a usable pose (non-finite, not a rotation, off the map)."""
+
+
+class CurrentsError(AuvPlannerError):
+    """A current field spec, file or array is invalid or does not fit the terrain."""

@@ -15,6 +15,7 @@ frame of such a terrain is the CRS itself unless its ``origin`` was moved: the l
 """
 from __future__ import annotations
 
+import copy
 from functools import cached_property
 from typing import Sequence
 
@@ -291,8 +292,22 @@ class Terrain:
 
     def with_tau(self, tau: float) -> 'Terrain':
         """The same elevation with another unsafe threshold (no longer tied to a depth)."""
-        return Terrain(self.elevation, tau=tau, resolution=self.resolution, origin=self.origin,
-                       name=self.name, crs=self.crs, geotransform=self.geotransform)
+        t = Terrain(self.elevation, tau=tau, resolution=self.resolution, origin=self.origin,
+                    name=self.name, crs=self.crs, geotransform=self.geotransform)
+        t.currents = self.currents
+        return t
+
+    # The water velocity field the time- and energy-cost planners read (core.currents);
+    # None = still water.
+    currents = None
+
+    def with_currents(self, currents) -> 'Terrain':
+        """The same terrain carrying a :class:`~.currents.CurrentField` of its shape (or None)."""
+        if currents is not None:
+            currents.check_terrain(self)
+        t = copy.copy(self)
+        t.currents = currents
+        return t
 
     def __repr__(self) -> str:
         name = f' {self.name!r}' if self.name else ''

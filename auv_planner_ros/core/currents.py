@@ -1,0 +1,374 @@
+"""Steady ocean current fields on the terrain's grid, and travel time / energy in them.
+
+A :class:`CurrentField` holds the water velocity ``(u, v)`` in m/s at every cell centre:
+``u`` along +x (columns; east on a georeferenced terrain), ``v`` along +y (rows; north), as
+float32 (H, W) arrays of the terrain's shape; between cell centres it is bilinear.
+
+Sources (:func:`parse_currents` takes one spec string):
+
+- ``uniform:SPEED:DIRECTION_DEG``: the same velocity everywhere; the water flows towards
+  ``DIRECTION_DEG``, counter-clockwise from +x (0 = +x/east, 90 = +y/north).
+- ``shear:SPEED``: linear shear (Zermelo's problem): ``u = SPEED (2 y / (H - 1) - 1)``,
+  ``v = 0``: -SPEED along x on row 0, 0 on the middle row, +SPEED on the last row.
+- ``vortex:SPEED[:RADIUS[:X:Y]]``: a Rankine vortex turning counter-clockwise (negative SPEED:
+  clockwise) about ``(X, Y)`` cells (default the grid centre): tangential speed
+  ``SPEED r / R`` inside the core radius ``R`` cells (default min(H, W) / 8), ``SPEED R / r``
+  outside.
+- ``double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]]``: the double gyre of Shadden, Lekien & Marsden
+  (Physica D 212, 2005) on the domain [0, 2] x [0, 1] stretched over the grid, scaled so
+  AMPLITUDE is its peak speed (m/s): ``psi = sin(pi f) sin(pi y)``,
+  ``f = e sin(w t) x^2 + (1 - 2 e sin(w t)) x``, ``e = 0.25``, ``w = 2 pi / PERIOD_S``
+  (default 10 s). Planning here is steady, so the field is the snapshot at ``TIME_S``
+  (default 0, where it equals the steady gyre); time-dependent planning is not implemented.
+- a NetCDF path (:func:`read_currents_netcdf`): ``uo``/``vo`` or ``u``/``v`` as CMEMS and HYCOM
+  write them.
+
+Travel time (:func:`path_travel_time`): the vehicle moves through the water at the constant
+speed ``V``; to make good a ground direction ``d`` it crabs so the cross-track part of its
+water velocity cancels the current's: with ``c_par = c . d`` and ``c_perp = c x d`` the
+ground speed is ``c_par + sqrt(V^2 - c_perp^2)``. A direction is infeasible (time ``inf``)
+where ``|c_perp| > V`` or that speed is not positive. Thrust power is ``k |V_water|^3`` and
+``|V_water| = V`` throughout, so energy is ``V^3 t`` (reported with ``k = 1``, units
+m^3 s^-2); with a fixed through-water speed the energy-optimal path is the time-optimal one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+from typing import Sequence
+
+from numba import njit
+import numpy as np
+
+from .errors import CurrentsError
+
+__all__ = ['CurrentField', 'BUILTINS', 'uniform', 'shear', 'vortex', 'double_gyre',
+           'parse_currents', 'read_currents_netcdf', 'ground_speed', 'segment_time',
+           'path_travel_time', 'SAMPLE_STEP']
+
+# Cells: a path segment is integrated in pieces no longer than this, current at each midpoint.
+SAMPLE_STEP = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class CurrentField:
+    """Water velocity (m/s) at the cell centres: ``u`` along +x, ``v`` along +y, float32 (H, W)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    name: str = ''
+    max_speed: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        u = np.asarray(self.u)
+        v = np.asarray(self.v)
+        if u.ndim != 2 or u.shape != v.shape:
+            raise CurrentsError(f'currents: u and v must be 2-D arrays of one shape, got '
+                                f'{u.shape} and {v.shape}')
+        if u.shape[0] < 2 or u.shape[1] < 2:
+            raise CurrentsError(f'currents: the grid must be at least 2 x 2, got {u.shape}')
+        for name, a in (('u', u), ('v', v)):
+            if not np.all(np.isfinite(a)):
+                raise CurrentsError(f'currents: {name} has '
+                                    f'{int(np.count_nonzero(~np.isfinite(a)))} non-finite cells')
+            a32 = np.ascontiguousarray(a, dtype=np.float32)
+            a32.setflags(write=False)
+            object.__setattr__(self, name, a32)
+        speed = np.hypot(self.u.astype(np.float64), self.v.astype(np.float64))
+        object.__setattr__(self, 'max_speed', float(speed.max()))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.u.shape  # type: ignore[return-value]
+
+    def check_terrain(self, terrain) -> None:
+        """Refuse a field whose grid is not the terrain's."""
+        if self.shape != terrain.shape:
+            raise CurrentsError(f'currents {self.name or "(unnamed)"} are on a {self.shape} grid; '
+                                f'the terrain is {terrain.shape}')
+
+    def sample(self, points: np.ndarray) -> np.ndarray:
+        """Bilinear (u, v) at (..., 2) grid points (x, y), clamped to the grid edge: (..., 2)."""
+        p = np.asarray(points, dtype=np.float64)
+        out = np.empty(p.shape[:-1] + (2,))
+        flat = p.reshape(-1, 2)
+        _sample(self.u, self.v, flat[:, 0].copy(), flat[:, 1].copy(), out.reshape(-1, 2))
+        return out
+
+
+@njit(cache=True, nogil=True)
+def bilinear(a, x, y):
+    """Bilinear value of the (H, W) array ``a`` at grid point (x, y), clamped to the grid."""
+    h, w = a.shape
+    x = min(max(x, 0.0), w - 1.0)
+    y = min(max(y, 0.0), h - 1.0)
+    c0 = min(int(x), w - 2)
+    r0 = min(int(y), h - 2)
+    fx = x - c0
+    fy = y - r0
+    return ((a[r0, c0] * (1.0 - fx) + a[r0, c0 + 1] * fx) * (1.0 - fy)
+            + (a[r0 + 1, c0] * (1.0 - fx) + a[r0 + 1, c0 + 1] * fx) * fy)
+
+
+@njit(cache=True, nogil=True)
+def _sample(u, v, xs, ys, out):
+    for i in range(xs.shape[0]):
+        out[i, 0] = bilinear(u, xs[i], ys[i])
+        out[i, 1] = bilinear(v, xs[i], ys[i])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def ground_speed(dx, dy, cu, cv, speed):
+    """Ground speed (same units as ``speed``) along the unit direction (dx, dy) in current
+    (cu, cv) for a vehicle at through-water ``speed`` crabbing to hold the track; <= 0 means
+    the direction cannot be made good."""
+    c_perp = cu * dy - cv * dx
+    rest = speed * speed - c_perp * c_perp
+    if rest < 0.0:
+        return -1.0
+    return cu * dx + cv * dy + math.sqrt(rest)
+
+
+@njit(cache=True, nogil=True)
+def segment_time(u, v, speed, x0, y0, x1, y1, step):
+    """Time (s per metre of cell, i.e. multiply by the resolution) to cross the segment:
+    pieces of at most ``step`` cells, current sampled bilinearly at each midpoint; inf when
+    any piece cannot be made good."""
+    dx = x1 - x0
+    dy = y1 - y0
+    length = math.sqrt(dx * dx + dy * dy)
+    if length == 0.0:
+        return 0.0
+    ux = dx / length
+    uy = dy / length
+    n = max(1, int(math.ceil(length / step)))
+    piece = length / n
+    t = 0.0
+    for i in range(n):
+        f = (i + 0.5) / n
+        x = x0 + f * dx
+        y = y0 + f * dy
+        s = ground_speed(ux, uy, bilinear(u, x, y), bilinear(v, x, y), speed)
+        if s <= 0.0:
+            return math.inf
+        t += piece / s
+    return t
+
+
+@njit(cache=True, nogil=True)
+def _path_time(u, v, speed, path, step):
+    t = 0.0
+    for i in range(path.shape[0] - 1):
+        t += segment_time(u, v, speed, path[i, 0], path[i, 1], path[i + 1, 0], path[i + 1, 1],
+                          step)
+    return t
+
+
+def path_travel_time(currents: CurrentField, path: np.ndarray, *, vehicle_speed: float,
+                     resolution: float = 1.0) -> tuple[float, float]:
+    """(travel time in s, energy ``V^3 t``) of the polyline (cells) at through-water speed
+    ``vehicle_speed`` m/s on cells of ``resolution`` m; time inf when a piece is infeasible."""
+    if not (math.isfinite(vehicle_speed) and vehicle_speed > 0):
+        raise CurrentsError(f'vehicle_speed must be a positive number of m/s, got '
+                            f'{vehicle_speed}')
+    p = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, 2)
+    t = float(_path_time(currents.u, currents.v, float(vehicle_speed), p, SAMPLE_STEP))
+    t *= float(resolution)
+    return t, t * float(vehicle_speed) ** 3
+
+
+# --------------------------------------------------------------------------- built-in fields
+def _grid(shape: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    h, w = (int(s) for s in shape)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    return x, y
+
+
+def uniform(shape: Sequence[int], speed: float, direction_deg: float) -> CurrentField:
+    """The same current everywhere, flowing towards ``direction_deg`` (ccw from +x)."""
+    a = math.radians(direction_deg)
+    h, w = (int(s) for s in shape)
+    return CurrentField(np.full((h, w), speed * math.cos(a)), np.full((h, w), speed * math.sin(a)),
+                        name=f'uniform:{speed:g}:{direction_deg:g}')
+
+
+def shear(shape: Sequence[int], speed: float) -> CurrentField:
+    """Linear shear along x: ``u = speed (2 y / (H - 1) - 1)``, ``v = 0``."""
+    x, y = _grid(shape)
+    return CurrentField(speed * (2.0 * y / (y.shape[0] - 1) - 1.0), np.zeros_like(x),
+                        name=f'shear:{speed:g}')
+
+
+def vortex(shape: Sequence[int], speed: float, radius: float | None = None,
+           centre: Sequence[float] | None = None) -> CurrentField:
+    """Rankine vortex: solid rotation inside ``radius`` cells, ``1 / r`` decay outside."""
+    x, y = _grid(shape)
+    h, w = x.shape
+    r0 = float(radius) if radius is not None else min(h, w) / 8.0
+    if not (math.isfinite(r0) and r0 > 0):
+        raise CurrentsError(f'vortex radius must be a positive number of cells, got {radius}')
+    cx, cy = (float(c) for c in centre) if centre is not None else ((w - 1) / 2, (h - 1) / 2)
+    dx, dy = x - cx, y - cy
+    r = np.hypot(dx, dy)
+    # Tangential speed over r: speed / r0 inside the core, speed r0 / r^2 outside.
+    k = np.where(r <= r0, speed / r0, speed * r0 / np.maximum(r, 1e-12) ** 2)
+    return CurrentField(-k * dy, k * dx, name=f'vortex:{speed:g}:{r0:g}:{cx:g}:{cy:g}')
+
+
+def double_gyre(shape: Sequence[int], amplitude: float, period: float = 10.0,
+                time: float = 0.0, epsilon: float = 0.25) -> CurrentField:
+    """The double gyre snapshot at ``time`` s, peak speed ``amplitude`` m/s (module docstring)."""
+    if not (math.isfinite(period) and period > 0):
+        raise CurrentsError(f'double_gyre period must be a positive number of seconds, '
+                            f'got {period}')
+    x, y = _grid(shape)
+    h, w = x.shape
+    xd = 2.0 * x / (w - 1)
+    yd = y / (h - 1)
+    s = epsilon * math.sin(2.0 * math.pi / period * time)
+    f = s * xd ** 2 + (1.0 - 2.0 * s) * xd
+    dfdx = 2.0 * s * xd + (1.0 - 2.0 * s)
+    # psi = sin(pi f) sin(pi y): u = -dpsi/dy, v = dpsi/dx in domain units; peak |u| is pi.
+    u = -np.sin(np.pi * f) * np.cos(np.pi * yd)
+    v = np.cos(np.pi * f) * np.sin(np.pi * yd) * dfdx
+    peak = float(np.hypot(u, v).max())
+    scale = amplitude / peak if peak > 0 else 0.0
+    return CurrentField(u * scale, v * scale,
+                        name=f'double_gyre:{amplitude:g}:{period:g}:{time:g}')
+
+
+# name: (builder, smallest and largest number of numeric arguments, usage)
+BUILTINS = {
+    'uniform': (lambda shape, a: uniform(shape, *a), 2, 2, 'uniform:SPEED:DIRECTION_DEG'),
+    'shear': (lambda shape, a: shear(shape, *a), 1, 1, 'shear:SPEED'),
+    'vortex': (lambda shape, a: vortex(shape, a[0], a[1] if len(a) > 1 else None,
+                                       a[2:4] if len(a) > 2 else None), 1, 4,
+               'vortex:SPEED[:RADIUS[:X:Y]]'),
+    'double_gyre': (lambda shape, a: double_gyre(shape, *a), 1, 3,
+                    'double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]]'),
+}
+
+
+def parse_currents(spec: str, terrain) -> CurrentField:
+    """The field a spec names (a built-in, see the module docstring, or a NetCDF path) on the
+    terrain's grid; :class:`CurrentsError` with one readable line when it cannot be built."""
+    text = str(spec).strip()
+    head, _, rest = text.partition(':')
+    if head in BUILTINS:
+        build, lo, hi, usage = BUILTINS[head]
+        parts = [p for p in rest.split(':')] if rest else []
+        try:
+            args = [float(p) for p in parts]
+        except ValueError:
+            raise CurrentsError(f'currents {text!r}: arguments must be numbers ({usage})') \
+                from None
+        if not lo <= len(args) <= hi or not all(math.isfinite(a) for a in args):
+            raise CurrentsError(f'currents {text!r}: expected {usage}')
+        if head == 'vortex' and len(args) == 3:
+            raise CurrentsError(f'currents {text!r}: the centre needs both X and Y ({usage})')
+        return build(terrain.shape, args)
+    if text.endswith(('.nc', '.nc4', '.cdf', '.netcdf')) or os.path.exists(text):
+        return read_currents_netcdf(text, terrain)
+    raise CurrentsError(f'currents {text!r}: not a built-in ('
+                        + ', '.join(b[3] for b in BUILTINS.values()) + ') nor a NetCDF file')
+
+
+# --------------------------------------------------------------------------- NetCDF
+_U_NAMES = ('uo', 'u')
+_V_NAMES = ('vo', 'v')
+_LAT = ('latitude', 'lat', 'nav_lat')
+_LON = ('longitude', 'lon', 'nav_lon')
+
+
+def _pick(names: Sequence[str], pool) -> str | None:
+    return next((n for n in names if n in pool), None)
+
+
+def read_currents_netcdf(path: str | os.PathLike, terrain) -> CurrentField:
+    """``uo``/``vo`` (or ``u``/``v``) from a NetCDF file, on the terrain's grid.
+
+    The first time step is used and, when the file has depth levels, the one nearest the
+    terrain's operating depth (else the first). On a georeferenced terrain the file's
+    latitude/longitude grid is interpolated (linear) at every cell centre and the eastward /
+    northward components are turned into the grid's x / y axes (the local projection's grid
+    north is not true north away from its centre); land (NaN) is still water, 0 m/s. A terrain
+    without a CRS reads 2-D u/v of its own shape as its cells (row = y).
+    """
+    import xarray as xr
+
+    p = Path(path)
+    if not p.is_file():
+        raise CurrentsError(f'{p}: no such currents file')
+    try:
+        ds = xr.open_dataset(p)
+    except Exception as e:  # netCDF4/h5 raise several types for unreadable files
+        raise CurrentsError(f'{p}: not a readable NetCDF file ({type(e).__name__}: {e})') \
+            from None
+    with ds:
+        un, vn = _pick(_U_NAMES, ds.data_vars), _pick(_V_NAMES, ds.data_vars)
+        if un is None or vn is None or _U_NAMES.index(un) != _V_NAMES.index(vn):
+            raise CurrentsError(f'{p}: needs variables uo/vo or u/v; it has '
+                                f'{", ".join(map(str, ds.data_vars)) or "none"}')
+        u, v = _level(ds[un], terrain), _level(ds[vn], terrain)
+        if terrain.georeferenced:
+            ue, vn_ = _on_terrain(u, v, terrain, p)
+        else:
+            if u.ndim != 2 or u.shape != terrain.shape:
+                raise CurrentsError(f'{p}: {un}/{vn} are {u.shape}; a terrain without a CRS '
+                                    f'reads them on its own {terrain.shape} cells')
+            ue, vn_ = (np.nan_to_num(np.asarray(a.values, dtype=np.float64)) for a in (u, v))
+    return CurrentField(ue, vn_, name=str(p))
+
+
+def _level(da, terrain):
+    """The 2-D slice: first time, depth nearest the operating depth."""
+    for dim in da.dims:
+        if dim in ('time', 't', 'time_counter'):
+            da = da.isel({dim: 0})
+    for dim in tuple(da.dims):
+        if dim in ('depth', 'lev', 'z', 'deptht'):
+            depth = getattr(terrain, 'operating_depth', None)
+            if depth is None or dim not in da.coords:
+                da = da.isel({dim: 0})
+            else:
+                da = da.sel({dim: abs(depth)}, method='nearest')
+    return da
+
+
+def _on_terrain(u, v, terrain, p: Path) -> tuple[np.ndarray, np.ndarray]:
+    import xarray as xr
+
+    lat_n, lon_n = _pick(_LAT, u.coords), _pick(_LON, u.coords)
+    if lat_n is None or lon_n is None or u.ndim != 2:
+        raise CurrentsError(f'{p}: currents need 2-D latitude/longitude coordinates '
+                            f'(after the first time step and one depth); got dims {u.dims}')
+    h, w = terrain.shape
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    pts = np.stack([x, y], axis=-1)
+    lonlat = terrain.to_geographic(pts)
+    lon = np.asarray(u[lon_n].values, dtype=np.float64)
+    lat = np.asarray(u[lat_n].values, dtype=np.float64)
+    lo = lonlat[..., 0]
+    if lon.max() > 180.0:
+        lo = np.mod(lo, 360.0)
+    la = lonlat[..., 1]
+    if lo.min() < lon.min() or lo.max() > lon.max() or la.min() < lat.min() or \
+            la.max() > lat.max():
+        raise CurrentsError(f'{p}: the currents cover lon {lon.min():.4f}..{lon.max():.4f}, '
+                            f'lat {lat.min():.4f}..{lat.max():.4f}; the terrain reaches lon '
+                            f'{lo.min():.4f}..{lo.max():.4f}, lat {la.min():.4f}..{la.max():.4f}')
+    at = {lon_n: xr.DataArray(lo, dims=('row', 'col')), lat_n: xr.DataArray(la, dims=('row', 'col'))}
+    ue = np.nan_to_num(np.asarray(u.interp(at, method='linear').values, dtype=np.float64))
+    vn = np.nan_to_num(np.asarray(v.interp(at, method='linear').values, dtype=np.float64))
+    # Grid directions of true east and north at each cell, from a small step in longitude and
+    # latitude: the components are projected onto the grid's x and y axes through them.
+    step = 1e-4
+    east = terrain.from_geographic(lonlat + np.array([step, 0.0])) - pts
+    north = terrain.from_geographic(lonlat + np.array([0.0, step])) - pts
+    east /= np.linalg.norm(east, axis=-1, keepdims=True)
+    north /= np.linalg.norm(north, axis=-1, keepdims=True)
+    gx = ue * east[..., 0] + vn * north[..., 0]
+    gy = ue * east[..., 1] + vn * north[..., 1]
+    return gx, gy
