@@ -16,6 +16,10 @@ Definitions (the package contract; the README repeats them):
   unsafe cell (``Terrain.clearance``); 0 when a sample is unsafe.
 - ``euclid``: the straight-line start-goal distance, a lower bound on any successful length.
 - ``optimality``: length / reference shortest safe length, when a reference is given.
+- With ``currents`` (a :class:`~.currents.CurrentField`) the result is a
+  :class:`FlowPathMetrics`: also ``travel_time_s`` (s, at through-water ``vehicle_speed`` m/s,
+  crabbing against the current; inf when a piece cannot be made good) and ``energy``
+  (``V^3 t``), see :func:`.currents.path_travel_time`.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ import numpy as np
 from .geometry import as_path, path_length, resample
 from .terrain import Terrain
 
-__all__ = ['PathMetrics', 'evaluate_path', 'smoothness', 'turning', 'collision_rate',
+__all__ = ['PathMetrics', 'FlowPathMetrics', 'evaluate_path', 'smoothness', 'turning', 'collision_rate',
            'COLLISION_STEP', 'TURNING_STEP']
 
 COLLISION_STEP = 0.5
@@ -51,6 +55,12 @@ class PathMetrics:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class FlowPathMetrics(PathMetrics):
+    travel_time_s: float
+    energy: float
 
 
 def smoothness(path: np.ndarray) -> float:
@@ -92,8 +102,21 @@ def collision_rate(terrain: Terrain, path: np.ndarray) -> float:
 
 def evaluate_path(terrain: Terrain, path: np.ndarray, goal: Sequence[float],
                   goal_tolerance: float = 2.0, *, start: Sequence[float] | None = None,
-                  reference_length: float | None = None) -> PathMetrics:
+                  reference_length: float | None = None, currents=None,
+                  vehicle_speed: float = 1.0) -> PathMetrics:
     """Every metric of one path (see the module docstring for the definitions)."""
+    base = _evaluate(terrain, path, goal, goal_tolerance, start, reference_length)
+    if currents is None:
+        return base
+    from .currents import path_travel_time
+    currents.check_terrain(terrain)
+    t, e = path_travel_time(currents, as_path(path), vehicle_speed=vehicle_speed,
+                            resolution=terrain.resolution)
+    return FlowPathMetrics(**base.to_dict(), travel_time_s=t, energy=e)
+
+
+def _evaluate(terrain: Terrain, path: np.ndarray, goal: Sequence[float], goal_tolerance: float,
+              start: Sequence[float] | None, reference_length: float | None) -> PathMetrics:
     p = as_path(path)
     g = np.asarray(goal, dtype=np.float64)
     if len(p) == 0:

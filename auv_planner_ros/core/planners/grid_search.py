@@ -30,6 +30,7 @@ from ._heap import buckets_grow, buckets_new, buckets_pop, buckets_push, heap_gr
     heap_pop, heap_push
 from .jps import jps_search
 from .base import BasePlanner, check_endpoints, failure
+from .flow_search import flow_plan, FlowOptions
 from ..terrain import Terrain
 
 __all__ = ['AStarPlanner', 'DijkstraPlanner', 'GridSearchResult', 'grid_path',
@@ -299,7 +300,7 @@ class _GridSearchPlanner(BasePlanner):
     heuristic: ClassVar[bool] = True
 
     @dataclass(frozen=True)
-    class Config(GridOptions):
+    class Config(FlowOptions, GridOptions):
         pass
 
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
@@ -307,6 +308,9 @@ class _GridSearchPlanner(BasePlanner):
         cfg = self.config
         grid = prepare_grid(terrain, (('start', start), ('goal', goal)),
                             risk_weight=cfg.risk_weight, clearance=cfg.clearance)
+        if cfg.cost != 'distance':  # time / energy in the terrain's currents
+            return flow_plan(terrain, grid, start, goal, heuristic=self.heuristic,
+                             cost=cfg.cost, vehicle_speed=cfg.vehicle_speed)
         res = _run(grid, start, goal, self.heuristic)
         info = {'expansions': res.expansions, 'iterations': res.expansions, 'cost': res.cost,
                 'clearance_relaxed_at': list(res.relaxed)}

@@ -1,0 +1,247 @@
+"""Time- and energy-cost A* and Dijkstra in an ocean current, compiled with numba.
+
+The graph is the 8-connected grid graph of :mod:`.grid_search` (safe cells, no corner
+cutting, the same ``clearance`` and ``risk_weight`` options); only the edge cost changes:
+
+- ``cost='time'``: the seconds to make good the move at through-water speed ``V``
+  (``vehicle_speed``), crabbing against the current sampled (bilinearly) at the move's
+  midpoint: ``length * resolution / ground_speed`` (:func:`core.currents.ground_speed`). A move
+  the vehicle cannot make good (cross-current above ``V``, or a head current it cannot stem) is
+  not an edge. The edges are directed: with the current is cheaper than against it.
+- ``cost='energy'``: thrust power ``|V_water|^3`` times that time. ``V`` is fixed, so this is
+  ``V^3`` times the time cost and gives the same paths (a variable-speed energy model is not
+  implemented).
+
+The currents come from the terrain: ``terrain.with_currents(field)`` (still water when it has
+none). The heuristic is the octile distance over the fastest possible ground speed,
+``octile * resolution / (V + max |current|)``: no edge is faster than that, so it is
+admissible and consistent and A* returns the same optimal cost as Dijkstra.
+
+The graph path zigzags between the 8 move directions. It is then shortened by time-aware
+string pulling (:func:`time_shortcut`): a run of vertices is replaced by one straight segment
+when the segment is free (the shared supercover test) and no slower in the current, so the
+result stays collision-free and never takes longer than the graph path. In a uniform current
+the time-optimal path is the straight line (the set reachable in time ``t`` is a disc drifting
+with the current, convex), and on an open map the pulled path is that line.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from numba import njit
+import numpy as np
+
+from ._grid import MOVE_DX, MOVE_DY, move_target, SearchGrid
+from ._heap import heap_grow, heap_new, heap_pop, heap_push
+from .base import failure
+from ..currents import CurrentField, ground_speed, path_travel_time, SAMPLE_STEP, segment_time
+from ..geometry import segment_is_free
+from ..params import param
+from ..terrain import Terrain
+
+__all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'time_shortcut']
+
+COST_MODELS = ('distance', 'time', 'energy')
+_SQRT2 = math.sqrt(2.0)
+_LEN = np.array([1.0, 1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2, _SQRT2])
+_UX = MOVE_DX / _LEN
+_UY = MOVE_DY / _LEN
+# Vertices a shortcut may skip in one pass (passes repeat on the shortened path).
+_WINDOW = 64
+
+
+@dataclass(frozen=True)
+class FlowOptions:
+    """The cost-model options of A* and Dijkstra."""
+
+    cost: str = param(
+        'distance', "what the path minimises: 'distance' (cells), 'time' (s) or 'energy' "
+        "(V^3 x time) in the terrain's currents (Terrain.with_currents; still water without)",
+        choices=COST_MODELS)
+    vehicle_speed: float = param(
+        1.0, 'm/s: speed through the water for the time and energy costs', low=0.01,
+        high=100.0)
+
+
+@njit(cache=True, nogil=True)
+def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target, use_heuristic, g,
+            came, closed, keys, nodes, size, counters):
+    """The search loop; returns ``(size, found)``, ``counters`` = [expanded, refused moves].
+
+    Returns early (not found, heap non-empty) when the next expansion could overflow the heap,
+    so the caller grows it outside the hot loop (see :mod:`.grid_search`).
+    """
+    tx = target % w if target >= 0 else 0
+    ty = target // w if target >= 0 else 0
+    limit = keys.shape[0] - 8
+    while size > 0:
+        if size > limit:
+            return size, False
+        _, u, size = heap_pop(keys, nodes, size)
+        if closed[u]:
+            continue
+        closed[u] = 1
+        counters[0] += 1
+        if u == target:
+            return size, True
+        uy = u // w
+        ux = u - uy * w
+        gu = g[u]
+        for k in range(8):
+            v = move_target(b, h, w, ux, uy, k)
+            if v < 0 or closed[v] != 0:
+                continue
+            vx = ux + MOVE_DX[k]
+            vy = uy + MOVE_DY[k]
+            if k < 4:
+                mu = 0.5 * (cu[u] + cu[v])
+                mv = 0.5 * (cv[u] + cv[v])
+            else:
+                a = uy * w + vx
+                c = vy * w + ux
+                mu = 0.25 * (cu[u] + cu[v] + cu[a] + cu[c])
+                mv = 0.25 * (cv[u] + cv[v] + cv[a] + cv[c])
+            s = ground_speed(_UX[k], _UY[k], mu, mv, speed)
+            if s <= 0.0:
+                counters[1] += 1
+                continue
+            cost = _LEN[k] * scale / s
+            if risk_weight > 0.0:
+                cost *= 1.0 + risk_weight * 0.5 * (z[u] + z[v])
+            gv = gu + cost
+            if gv < g[v]:
+                g[v] = gv
+                came[v] = k + 1
+                f = gv
+                if use_heuristic:
+                    dx = abs(vx - tx)
+                    dy = abs(vy - ty)
+                    f += (dx + dy + (_SQRT2 - 2.0) * min(dx, dy)) * hscale
+                size = heap_push(keys, nodes, size, f, v)
+    return size, False
+
+
+@njit(cache=True, nogil=True)
+def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, source, target,
+            use_heuristic):
+    """``(g, came, expanded, refused, found)`` of a best-first search from ``source``."""
+    h, w = blocked.shape
+    n = h * w
+    b = blocked.reshape(n)
+    z = elevation.reshape(n)
+    cu = u2.reshape(n)
+    cv = v2.reshape(n)
+    g = np.full(n, np.inf)
+    came = np.zeros(n, dtype=np.uint8)
+    closed = np.zeros(n, dtype=np.uint8)
+    keys, nodes = heap_new(1024 + n // 16)
+    g[source] = 0.0
+    size = heap_push(keys, nodes, 0, 0.0, source)
+    counters = np.zeros(2, dtype=np.int64)
+    while True:
+        size, found = _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target,
+                              use_heuristic, g, came, closed, keys, nodes, size, counters)
+        if found or size == 0:
+            return g, came, counters[0], counters[1], found
+        keys, nodes = heap_grow(keys, nodes)
+
+
+@njit(cache=True, nogil=True)
+def _shortcut_pass(blocked, u, v, speed, path, window, step):
+    """Indices of the vertices kept by one greedy pass of time-aware string pulling."""
+    n = path.shape[0]
+    along = np.zeros(n)
+    for i in range(n - 1):
+        along[i + 1] = along[i] + segment_time(u, v, speed, path[i, 0], path[i, 1],
+                                               path[i + 1, 0], path[i + 1, 1], step)
+    keep = np.empty(n, dtype=np.int64)
+    keep[0] = 0
+    m = 1
+    i = 0
+    while i < n - 1:
+        best = i + 1
+        for j in range(i + 2, min(n, i + window + 1)):
+            if not segment_is_free(blocked, path[i, 0], path[i, 1], path[j, 0], path[j, 1]):
+                break
+            t = segment_time(u, v, speed, path[i, 0], path[i, 1], path[j, 0], path[j, 1], step)
+            if t <= along[j] - along[i]:
+                best = j
+        keep[m] = best
+        m += 1
+        i = best
+    return keep[:m]
+
+
+def time_shortcut(blocked: np.ndarray, currents: CurrentField, path: np.ndarray, *,
+                  vehicle_speed: float, passes: int = 6) -> np.ndarray:
+    """The polyline with runs of vertices replaced by free straight segments that are no
+    slower in the current (greedy, up to ``passes`` passes until nothing changes)."""
+    p = np.ascontiguousarray(path, dtype=np.float64)
+    for _ in range(passes):
+        if len(p) < 3:
+            break
+        keep = _shortcut_pass(blocked, currents.u, currents.v, float(vehicle_speed), p,
+                              _WINDOW, SAMPLE_STEP)
+        if len(keep) == len(p):
+            break
+        p = np.ascontiguousarray(p[keep])
+    return p
+
+
+def _field(terrain: Terrain) -> CurrentField:
+    field = terrain.currents
+    if field is None:
+        zero = np.zeros(terrain.shape, dtype=np.float32)
+        return CurrentField(zero, zero, name='still water')
+    field.check_terrain(terrain)
+    return field
+
+
+def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
+                heuristic: bool, cost: str, vehicle_speed: float):
+    """``(g, came, expanded, refused, found)`` of the time/energy-cost search (flat cells)."""
+    if cost not in COST_MODELS[1:]:
+        raise ValueError(f'flow_search cost must be time or energy, got {cost!r}')
+    field = _field(terrain)
+    speed = float(vehicle_speed)
+    factor = speed ** 3 if cost == 'energy' else 1.0
+    scale = terrain.resolution * factor
+    hscale = scale / (speed + field.max_speed)
+    return _search(grid.blocked, grid.elevation, grid.risk_weight, field.u, field.v, speed,
+                   scale, hscale, source, target, heuristic)
+
+
+def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
+              heuristic: bool, cost: str, vehicle_speed: float) -> tuple[np.ndarray, bool, dict]:
+    """A* (``heuristic``) or Dijkstra for ``cost`` time/energy: ``(path, success, info)``.
+
+    ``info['cost']`` is the graph optimum (s, or V^3 s); ``travel_time_s`` and ``energy`` are
+    those of the returned (pulled) path, integrated in the current.
+    """
+    from .grid_search import _trace, _with_endpoints
+
+    source = grid.cell_index(start)
+    target = grid.cell_index(goal)
+    g, came, expanded, refused, found = flow_search(
+        terrain, grid, source, target, heuristic=heuristic, cost=cost,
+        vehicle_speed=vehicle_speed)
+    info = {'expansions': int(expanded), 'iterations': int(expanded),
+            'cost': float(g[target]), 'refused_moves': int(refused),
+            'clearance_relaxed_at': list(grid.relaxed)}
+    field = _field(terrain)
+    if not found:
+        why = (f'goal unreachable in the current: the {int(expanded)} cells reachable from the '
+               f'start do not include it')
+        if refused:
+            why += (f'; {int(refused)} moves were refused because the current (up to '
+                    f'{field.max_speed:.3g} m/s) cannot be stemmed at vehicle_speed '
+                    f'{vehicle_speed:g} m/s')
+        return failure(start, why, **info)
+    cells = _trace(came, grid.shape[1], source, target)
+    path = _with_endpoints(cells, start, goal)
+    path = time_shortcut(grid.blocked, field, path, vehicle_speed=vehicle_speed)
+    t, e = path_travel_time(field, path, vehicle_speed=vehicle_speed,
+                            resolution=terrain.resolution)
+    info.update(travel_time_s=t, energy=e, currents=field.name)
+    return path, True, info
