@@ -155,6 +155,11 @@ def register(subparsers) -> None:
                    help='success radius around the goal, cells (default 2)')
     p.add_argument('--reference', action='store_true',
                    help='also run A* for the shortest grid path and report optimality')
+    p.add_argument('--currents', default=None, metavar='SPEC',
+                   help='ocean currents: uniform:SPEED:DIRECTION_DEG, shear:SPEED, '
+                        'vortex:SPEED[:RADIUS[:X:Y]], double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]] '
+                        'or a NetCDF file (uo/vo or u/v); adds travel_time_s and energy, and '
+                        'astar/dijkstra plan in them with --param cost=time')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--out', type=Path, default=None, help='write a PNG of the path here')
     p.add_argument('--save-path', type=Path, default=None, metavar='CSV',
@@ -169,7 +174,17 @@ _ROWS = (('success', 'success', '{}'), ('length', 'length (cells)', '{:.2f}'),
          ('smoothness', 'smoothness', '{:.4g}'), ('turning', 'turning (rad)', '{:.3f}'),
          ('max_turn', 'max turn (rad)', '{:.3f}'), ('collision_rate', 'collision rate', '{:.4f}'),
          ('min_clearance', 'min clearance (cells)', '{:.2f}'),
-         ('final_distance', 'final distance (cells)', '{:.3f}'), ('n_points', 'points', '{}'))
+         ('final_distance', 'final distance (cells)', '{:.3f}'), ('n_points', 'points', '{}'),
+         ('travel_time_s', 'travel time (s)', '{:.2f}'), ('energy', 'energy (V^3 s)', '{:.4g}'))
+
+
+def _vehicle_speed(args: argparse.Namespace, params: dict[str, Any]) -> float:
+    """m/s through the water for travel time: the planner's vehicle_speed, else --speed."""
+    from ..core.georef import DEFAULT_SPEED
+
+    if 'vehicle_speed' in params:
+        return float(params['vehicle_speed'])
+    return DEFAULT_SPEED if args.speed is None else float(args.speed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -183,6 +198,11 @@ def run(args: argparse.Namespace) -> int:
 
     params = parse_params(args.param)
     terrain = load_terrain(args.terrain, **terrain_options(args))
+    currents = None
+    if args.currents is not None:
+        from ..core.currents import parse_currents
+        currents = parse_currents(args.currents, terrain)
+        terrain = terrain.with_currents(currents)
     label, start, goal = resolve_endpoints(terrain, args)
     planner = make_planner(args.planner, **params)
     result = planner.plan(terrain, start, goal, seed=args.seed)
@@ -191,7 +211,8 @@ def run(args: argparse.Namespace) -> int:
         ref = make_planner('astar').plan(terrain, start, goal, seed=args.seed)
         reference = path_length(ref.path) if ref.success else None
     metrics = evaluate_path(terrain, result.path, goal, args.goal_tolerance, start=start,
-                            reference_length=reference)
+                            reference_length=reference, currents=currents,
+                            vehicle_speed=_vehicle_speed(args, params))
     if args.save_path is not None:
         np.savetxt(args.save_path, result.path, delimiter=',', header='x,y', comments='',
                    fmt='%.6f')
@@ -224,8 +245,8 @@ def run(args: argparse.Namespace) -> int:
               f'seed {args.seed}')
         values = metrics.to_dict()
         for key, text, fmt in _ROWS:
-            v = values[key]
-            if isinstance(v, float) and math.isnan(v):
+            v = values.get(key)  # travel time and energy only with --currents
+            if v is None or isinstance(v, float) and math.isnan(v):
                 continue
             print(f'  {text:<24}{fmt.format(v)}')
         print(f'  {"time (s)":<24}{result.time_s:.3f}')
