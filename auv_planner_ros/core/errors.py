@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 __all__ = ['AuvPlannerError', 'TerrainError', 'MapFormatError', 'PlannerNotAvailable',
-           'ParameterError', 'OdometryError', 'WeightsError']
+           'ParameterError', 'OdometryError', 'WeightsError', 'CurrentsError']
 
 
 class AuvPlannerError(ValueError):
@@ -31,3 +31,7 @@ class OdometryError(AuvPlannerError):
 
 class WeightsError(AuvPlannerError):
     """A model weights file is unreadable, unsafe (pickled objects) or for another model."""
+
+
+class CurrentsError(AuvPlannerError):
+    """A current field spec, file or array is invalid or does not fit the terrain."""
