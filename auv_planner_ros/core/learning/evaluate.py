@@ -96,7 +96,8 @@ def evaluate_planners(configs: Mapping[str, tuple[str, dict]], *,
                 rows[label].append({
                     'seed': seed, 'scenario': sc_name, 'success': bool(res.success and m.success),
                     'collision_rate': m.collision_rate, 'length': m.length,
-                    'turning': m.turning, 'max_turn': m.max_turn, 'time_s': res.time_s, 'steps': steps,
+                    'turning': m.turning, 'max_turn': m.max_turn, 'time_s': res.time_s,
+                    'steps': steps,
                     'fallbacks': int(res.info.get('fallbacks', 0))})
         if progress is not None:
             progress(1)

@@ -1,0 +1,318 @@
+"""The hybrid's navigation field: cost-to-go to the goal, coarse first, full resolution on
+demand, and the carrot queries the shielded law aims at (see :mod:`.hybrid`, item 2 and 3 of
+its safety shield).
+
+The coarse field is a Dijkstra cost-to-go (:func:`.grid_search.distance_field`) on the terrain
+coarsened so that its longer side has at most ``nav_cells`` cells; where it is not faithful,
+full-resolution fields on small crops take over, a coarse passage the grid does not have is
+closed and the coarse field re-planned, and as the last resort the full-resolution field is
+computed once and used for the rest of the episode.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from numba import njit
+import numpy as np
+
+from .grid_search import distance_field
+from ..geometry import segment_is_free
+from ..terrain import Terrain
+
+__all__ = ['NavigationField', 'descent', 'farthest_visible']
+
+
+@njit(cache=True, nogil=True)
+def descent(nav, blocked, r, c, max_len):
+    """Cells (k, 2) [row, col] of the steepest descent of a cost-to-go field from (r, c).
+
+    Moves are the graph's: 8 neighbours, diagonals only when both orthogonal cells are free.
+    The chain stops at the goal (nav 0), at max_len cells, or where no neighbour improves.
+    """
+    h, w = nav.shape
+    out = np.empty((max_len + 1, 2), dtype=np.int64)
+    out[0, 0] = r
+    out[0, 1] = c
+    k = 1
+    while k <= max_len:
+        cur = nav[r, c]
+        if cur <= 0.0:
+            break
+        best = np.inf
+        br = -1
+        bc = -1
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                rr = r + dr
+                cc = c + dc
+                if rr < 0 or cc < 0 or rr >= h or cc >= w or blocked[rr, cc]:
+                    continue
+                step = 1.0
+                if dr != 0 and dc != 0:
+                    if blocked[r, cc] or blocked[rr, c]:
+                        continue
+                    step = 1.4142135623730951
+                nv = nav[rr, cc]
+                v = nv + step
+                # Strict descent (nv < cur) keeps the chain finite whatever the rounding.
+                if nv < cur and v < best:
+                    best = v
+                    br = rr
+                    bc = cc
+        if br < 0:
+            break
+        r = br
+        c = bc
+        out[k, 0] = r
+        out[k, 1] = c
+        k += 1
+    return out[:k]
+
+
+@njit(cache=True, nogil=True)
+def farthest_visible(blocked, px, py, pts):
+    """Index of the farthest (last) point of ``pts`` visible from (px, py), or -1."""
+    for i in range(pts.shape[0] - 1, -1, -1):
+        if segment_is_free(blocked, px, py, pts[i, 0], pts[i, 1]):
+            return i
+    return -1
+
+
+
+class NavigationField:
+    """Cost-to-go to the goal, coarse first, full resolution on demand; carrot queries."""
+
+    def __init__(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray, *,
+                 nav_cells: int, block_fraction: float) -> None:
+        self.terrain = terrain
+        self.goal = goal
+        self.blocked = terrain.unsafe_u8
+        h, w = terrain.shape
+        self.factor = max(1, int(math.ceil(max(h, w) / nav_cells)))
+        self.fine: np.ndarray | None = None
+        self._fine_ready: np.ndarray | None = None
+        self.version = 0  # bumped whenever the cost-to-go changes (repair, full field)
+        self.fine_reason = ''
+        self.fine_computations = 0
+        if self.factor == 1:
+            self._use_fine('grid small enough')
+        else:
+            f = self.factor
+            hc, wc = -(-h // f), -(-w // f)
+            pad = np.ones((hc * f, wc * f), dtype=np.float64)
+            pad[:h, :w] = terrain.unsafe
+            frac = pad.reshape(hc, f, wc, f).mean(axis=(1, 3))
+            cb = frac > block_fraction
+            for q in (start, goal):
+                r, c = terrain.nearest_cell(q)
+                cb[r // f, c // f] = False
+            self.coarse_blocked = np.ascontiguousarray(cb, dtype=np.uint8)
+            # Each coarse cell's guide point: its safe cell nearest to the block centre (a
+            # block centre itself may well be unsafe).
+            safe = ~pad.astype(bool).reshape(hc, f, wc, f).transpose(0, 2, 1, 3).reshape(
+                hc, wc, f * f)
+            iy, ix = np.divmod(np.arange(f * f), f)
+            d_centre = np.hypot(iy - (f - 1) / 2.0, ix - (f - 1) / 2.0)
+            k = np.argmin(np.where(safe, d_centre, np.inf), axis=2)
+            rows = np.arange(hc)[:, None] * f + iy[k]
+            cols = np.arange(wc)[None, :] * f + ix[k]
+            self.guide = np.stack([cols, rows], axis=-1).astype(np.float64)
+            self._local: tuple | None = None
+            self._prev: tuple | None = None
+            self.local_fields = 0
+            self.repairs = 0
+            self.max_repairs = 12
+            gr, gc = terrain.nearest_cell(goal)
+            ct = Terrain.from_occupancy(cb)
+            self.coarse = distance_field(ct, (float(gc // f), float(gr // f)))
+            self.goal_coarse = (gr // f, gc // f)
+
+    @property
+    def using_fine(self) -> bool:
+        return self.fine is not None
+
+    def _use_fine(self, why: str = '') -> None:
+        if self.fine is None:
+            self.version += 1
+            self.fine_reason = why
+            self.fine = self.prepare_fine()
+
+    def prepare_fine(self) -> np.ndarray:
+        """The full-resolution field, computed once (~0.2 s on 992 x 992) and kept, without
+        switching to it: what the episode's last resort needs, done ahead when asked."""
+        if self._fine_ready is None:
+            self._fine_ready = distance_field(self.terrain, self.goal)
+            self.fine_computations += 1
+        return self._fine_ready
+
+    def switch_to_fine(self, why: str) -> None:
+        self._use_fine(why)
+
+    def value(self, p: np.ndarray) -> float:
+        """Cost-to-go (cells) at p on the field in use: the progress measure."""
+        r, c = self.terrain.nearest_cell(p)
+        if self.fine is not None:
+            return float(self.fine[r, c])
+        f = self.factor
+        return float(self.coarse[r // f, c // f]) * f
+
+    def carrot(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
+        """The farthest visible point along the descent path within ``lookahead``, or None.
+
+        A None from the coarse field switches to the full one and retries there.
+        """
+        r, c = self.terrain.nearest_cell(p)
+        if self.fine is None and self._local is not None:
+            # A local field in use is followed to its target unless the coarse guide offers a
+            # visible point farther on (lower cost-to-go): switching back and forth between
+            # the guides of two neighbouring coarse cells could otherwise cycle.
+            seen = self._coarse_carrot(p, r, c, lookahead, visible_only=True)
+            key = self._local[0]
+            f = self.factor
+            target_value = float(self.coarse[int(round(key[1])) // f, int(round(key[0])) // f])
+            if seen is not None and seen[1] < target_value:
+                self._local = None
+                self._prev = (seen[0].copy(), seen[1])
+                return seen[0]
+            got = self._local_descent(p, lookahead)
+            if got is not None:
+                return got
+            self._local = None
+        if self.fine is None and math.hypot(self.goal[0] - p[0],
+                                            self.goal[1] - p[1]) <= lookahead:
+            # Near the goal the coarse cells are at their least faithful (the goal's own cell
+            # is forced free): a full-resolution field to the goal on a crop decides.
+            got = self._local_carrot(p, self.goal, lookahead, margin=24)
+            if got is not None:
+                return got
+        if self.fine is None:
+            got = self._coarse_carrot(p, r, c, lookahead)
+            if got is not None:
+                return got
+            self._use_fine('no visible guide point on the coarse field')
+        assert self.fine is not None
+        if not math.isfinite(self.fine[r, c]):
+            return None
+        chain = descent(self.fine, self.blocked, r, c, max(1, int(lookahead)))
+        pts = chain[:, ::-1].astype(np.float64)
+        if chain[-1, 0] == self.terrain.nearest_cell(self.goal)[0] and \
+                chain[-1, 1] == self.terrain.nearest_cell(self.goal)[1]:
+            pts[-1] = self.goal
+        i = farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        return None if i < 0 else pts[i]
+
+    def _coarse_carrot(self, p: np.ndarray, r: int, c: int, lookahead: float,
+                       depth: int = 0, visible_only: bool = False) -> Any:
+        f = self.factor
+        cr, cc = r // f, c // f
+        nav = self.coarse
+        hc, wc = nav.shape
+        if not math.isfinite(nav[cr, cc]):
+            best = math.inf
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, c2 = cr + dr, cc + dc
+                    if 0 <= rr < hc and 0 <= c2 < wc and nav[rr, c2] < best:
+                        best, br, bc = nav[rr, c2], rr, c2
+            if not math.isfinite(best):
+                return None
+            cr, cc = br, bc
+        chain = descent(nav, self.coarse_blocked, cr, cc, max(1, int(lookahead / f)))
+        pts = self.guide[chain[:, 0], chain[:, 1]]
+        if chain[-1, 0] == self.goal_coarse[0] and chain[-1, 1] == self.goal_coarse[1]:
+            pts[-1] = self.goal
+        i = farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        if visible_only:
+            if i >= 1 or (i == 0 and len(pts) == 1):
+                return pts[i], float(nav[chain[i, 0], chain[i, 1]])
+            return None
+        prev = self._prev
+        if prev is not None and math.hypot(prev[0][0] - p[0], prev[0][1] - p[1]) <= 1.5:
+            prev = self._prev = None  # reached: it no longer holds the vehicle
+        # Hysteresis: neighbouring coarse cells may descend on different sides of a fine
+        # obstacle; never trade a visible, unreached carrot for one with a higher cost-to-go,
+        # or the vehicle can dither between the two.
+        keep_prev = prev is not None and segment_is_free(self.blocked, p[0], p[1], prev[0][0],
+                                                         prev[0][1])
+        if i >= 1 or (i == 0 and len(pts) == 1):
+            value = float(nav[chain[i, 0], chain[i, 1]])
+            if keep_prev and value > prev[1]:
+                return prev[0]
+            self._prev = (pts[i].copy(), value)
+            self._local = None
+            return pts[i]
+        if keep_prev:
+            return prev[0]
+        self._prev = None
+        if len(chain) < 2:
+            return None  # a coarse dead end: the full field decides
+        # First a small crop to a guide point two coarse cells on (well under a millisecond),
+        # then a larger one to the farthest point of the chain.
+        k = min(2, len(pts) - 1)
+        got = self._local_carrot(p, pts[k], lookahead, margin=12)
+        if got is None:
+            got = self._local_carrot(p, pts[-1], lookahead, margin=max(16, int(lookahead / 2)))
+        if got is None and depth < 3 and self.repairs < self.max_repairs:
+            # The coarse field shows a passage the full grid does not have: close the coarse
+            # cell that leads into it and re-plan the coarse field (~10-20 ms) before resorting
+            # to the full-resolution one (~0.2 s on 992 x 992).
+            cell = (int(chain[k, 0]), int(chain[k, 1]))
+            if cell != self.goal_coarse:
+                self._block_coarse(cell)
+                return self._coarse_carrot(p, r, c, lookahead, depth + 1)
+        return got
+
+    def _block_coarse(self, cell: tuple[int, int]) -> None:
+        self.repairs += 1
+        self.version += 1
+        cb = self.coarse_blocked.copy()
+        cb[cell] = 1
+        self.coarse_blocked = cb
+        gr, gc = self.goal_coarse
+        self.coarse = distance_field(Terrain.from_occupancy(cb), (float(gc), float(gr)))
+        self._prev = None
+        self._local = None
+
+    def _local_carrot(self, p: np.ndarray, target: np.ndarray, lookahead: float, *,
+                      margin: int) -> np.ndarray | None:
+        """No coarse guide point in sight: a full-resolution field toward the farthest one,
+        on a crop around the vehicle and that point only (a few ms), cached while in use."""
+        if self._local is not None:
+            # Keep the field in use while it still guides the vehicle to its target.
+            got = self._local_descent(p, lookahead)
+            if got is not None:
+                return got
+        key = (float(target[0]), float(target[1]), margin)
+        if self._local is None or self._local[0] != key:
+            m = margin
+            h, w = self.terrain.shape
+            x0 = max(0, int(min(p[0], target[0])) - m)
+            y0 = max(0, int(min(p[1], target[1])) - m)
+            x1 = min(w, int(max(p[0], target[0])) + m + 2)
+            y1 = min(h, int(max(p[1], target[1])) + m + 2)
+            sub = Terrain(self.terrain.elevation[y0:y1, x0:x1], tau=self.terrain.tau)
+            field = distance_field(sub, (target[0] - x0, target[1] - y0))
+            self._local = (key, field, sub.unsafe_u8, x0, y0)
+            self.local_fields += 1
+        return self._local_descent(p, lookahead)
+
+    def _local_descent(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
+        assert self._local is not None
+        key, field, blocked, x0, y0 = self._local
+        target = np.array(key[:2])
+        r, c = self.terrain.nearest_cell(p)
+        r -= y0
+        c -= x0
+        if not (0 <= r < field.shape[0] and 0 <= c < field.shape[1]) or \
+                not math.isfinite(field[r, c]) or field[r, c] <= 1.0:
+            return None  # outside its crop, cut off, or arrived: this field is done
+        chain = descent(field, blocked, r, c, max(1, int(lookahead)))
+        pts = chain[:, ::-1].astype(np.float64) + np.array((x0, y0), dtype=np.float64)
+        if len(chain) and chain[-1, 0] + y0 == int(round(target[1])) and \
+                chain[-1, 1] + x0 == int(round(target[0])):
+            pts[-1] = target
+        i = farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        return None if i < 0 else pts[i]
