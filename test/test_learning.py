@@ -144,6 +144,8 @@ def test_training_run_is_deterministic_and_writes_a_card(tmp_path):
     on_disk = json.loads((tmp_path / 'a' / 'st_transformer.card.json').read_text())
     assert on_disk['weights_sha256'] == sha256_file(tmp_path / 'a' / 'st_transformer.pt')
     assert on_disk['data']['samples'] > 0 and len(on_disk['losses']) == 1
+    env = on_disk['environment']
+    assert env['torch_threads'] == spec.threads and env['cpu'] and env['torch'] and env['numba']
 
 
 def test_shipped_weights_load_and_match_their_card():

@@ -19,11 +19,13 @@ from dataclasses import asdict, dataclass
 import datetime
 import json
 import math
+import os
 from pathlib import Path
 import platform
 import time
 from typing import Any, Callable
 
+import numba
 import numpy as np
 import torch
 from torch import nn
@@ -32,7 +34,7 @@ from .dataset import build_dataset, DatasetSpec, Samples
 from .model import ModelConfig, STTransformer
 from .weights import save_weights
 
-__all__ = ['TrainSpec', 'train_model', 'fit', 'write_card']
+__all__ = ['TrainSpec', 'train_model', 'fit', 'write_card', 'environment']
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,22 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
     return history
 
 
+def environment(threads: int) -> dict[str, Any]:
+    """What the weights depend on besides the seed: CPU, torch threads, library versions
+    (same machine + seed + threads gives byte-identical weights)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'cpu': cpu, 'cpu_count': os.cpu_count(), 'torch_threads': int(threads),
+            'torch': torch.__version__, 'numpy': np.__version__, 'numba': numba.__version__,
+            'python': platform.python_version(), 'machine': platform.machine()}
+
+
 def write_card(path: Path, card: dict) -> None:
     path.write_text(json.dumps(card, indent=2, sort_keys=False) + '\n')
 
@@ -161,8 +179,7 @@ def train_model(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
         'data_seconds': round(t_data, 1),
         'train_seconds': round(time.perf_counter() - t0 - t_data, 1),
         'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-        'environment': {'torch': torch.__version__, 'numpy': np.__version__,
-                        'python': platform.python_version(), 'machine': platform.machine()},
+        'environment': environment(spec.threads),
     }
     if heldout is not None:
         card['heldout'] = heldout(weights)
