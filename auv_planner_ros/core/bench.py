@@ -308,7 +308,8 @@ def bench_task(task: BenchTask) -> dict[str, Any]:
         ref = length_bounds(terrain, [sc])[sc.name]
         return {'planner': REFERENCE_TASK, 'scenario': sc.name, 'terrain': task.terrain,
                 'seed': 0, 'euclid': ref.euclid, 'octile': ref.octile,
-                'any_angle': ref.any_angle, 'note': ref.note, 'start_x': sc.start[0],
+                'any_angle': ref.any_angle, 'exact': ref.exact, 'note': ref.note,
+                'start_x': sc.start[0],
                 'start_y': sc.start[1], 'goal_x': sc.goal[0], 'goal_y': sc.goal[1]}
     try:
         planner, warm = worker_cached(('planner', task.planner, task.params),
@@ -443,12 +444,17 @@ def _terrain_specs(terrain: Terrain | str | Sequence[str], local: Terrain, worke
     return [str(path)]
 
 
+def _nan_of(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
 def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
              missing: dict[str, str]) -> tuple[list[BenchRow], dict[str, np.ndarray],
                                                dict[str, float]]:
     """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
     refs = {(d['terrain'], d['scenario']): LengthBounds(
-        d['scenario'], d['euclid'], d['octile'], d['any_angle'], d['note'] or '')
+        d['scenario'], d['euclid'], d['octile'], d['any_angle'], d['note'] or '',
+        _nan_of(d.get('exact')))
         for d in stored if d['planner'] == REFERENCE_TASK and not d.get('error')}
     names = {f.name for f in fields(BenchRow)}
     rows, paths, warmup = [], {}, {}
@@ -547,7 +553,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
             for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]
             and d['scenario'] == sc.name
             for r in [LengthBounds(sc.name, d['euclid'], d['octile'], d['any_angle'],
-                                       d['note'] or '')]}
+                                   d['note'] or '', _nan_of(d.get('exact')))]}
     cpp: list[dict[str, Any]] = []
     if cpp_reference:
         cpp = _cpp_reference(local, placed, [r for r in rows if r.terrain == specs[0]],
