@@ -2,10 +2,10 @@
 
 On a small procedural seabed, every planner returns a typed PlanResult whose path starts at the
 start and, on success, ends at the goal (within the goal tolerance); a failure says why. Every
-planner but the paper's two unguarded reactive rows (``apf``, ``st_transformer``, which may
-cross unsafe ground by design) returns only collision-free paths (the supercover line of
-sight of core.geometry, and no unsafe 0.5-cell sample). With its time budget off, every
-planner returns the same path for the same seed.
+planner but the unshielded reactive ones (the paper's ``apf`` and ``st_transformer`` rows and
+the ``greedy_heading`` baseline, which may cross unsafe ground by design) returns only
+collision-free paths (the supercover line of sight of core.geometry, and no unsafe 0.5-cell
+sample). With its time budget off, every planner returns the same path for the same seed.
 """
 from __future__ import annotations
 
