@@ -37,10 +37,12 @@ from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import failure
 from ..currents import CurrentField, ground_speed, path_travel_time, SAMPLE_STEP, segment_time
 from ..geometry import segment_is_free
+from ..smoothing import densify
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'time_shortcut']
+__all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'time_shortcut',
+           'time_smooth']
 
 COST_MODELS = ('distance', 'time', 'energy')
 _SQRT2 = math.sqrt(2.0)
@@ -173,6 +175,41 @@ def _shortcut_pass(blocked, u, v, speed, path, window, step):
     return keep[:m]
 
 
+@njit(cache=True, nogil=True)
+def _relax(blocked, u, v, speed, path, rounds, step):
+    """In place: move interior vertices (pattern search, shrinking steps) while the time of
+    their two legs drops and both legs stay free; returns the number of moves."""
+    n = path.shape[0]
+    moves = 0
+    delta = 1.0
+    for _ in range(rounds):
+        moved = 0
+        for i in range(1, n - 1):
+            ax, ay = path[i - 1, 0], path[i - 1, 1]
+            bx, by = path[i + 1, 0], path[i + 1, 1]
+            x, y = path[i, 0], path[i, 1]
+            best = (segment_time(u, v, speed, ax, ay, x, y, step)
+                    + segment_time(u, v, speed, x, y, bx, by, step))
+            for k in range(8):
+                nx = x + delta * _UX[k]
+                ny = y + delta * _UY[k]
+                t = (segment_time(u, v, speed, ax, ay, nx, ny, step)
+                     + segment_time(u, v, speed, nx, ny, bx, by, step))
+                if t < best - 1e-12 and segment_is_free(blocked, ax, ay, nx, ny) and \
+                        segment_is_free(blocked, nx, ny, bx, by):
+                    best = t
+                    path[i, 0] = nx
+                    path[i, 1] = ny
+            if path[i, 0] != x or path[i, 1] != y:
+                moved += 1
+        moves += moved
+        if moved == 0:
+            if delta < 0.05:
+                break
+            delta *= 0.5
+    return moves
+
+
 def time_shortcut(blocked: np.ndarray, currents: CurrentField, path: np.ndarray, *,
                   vehicle_speed: float, passes: int = 6) -> np.ndarray:
     """The polyline with runs of vertices replaced by free straight segments that are no
@@ -187,6 +224,22 @@ def time_shortcut(blocked: np.ndarray, currents: CurrentField, path: np.ndarray,
             break
         p = np.ascontiguousarray(p[keep])
     return p
+
+
+def time_smooth(blocked: np.ndarray, currents: CurrentField, path: np.ndarray, *,
+                vehicle_speed: float, spacing: float = 3.0, rounds: int = 60) -> np.ndarray:
+    """Pulled (:func:`time_shortcut`), then densified to ``spacing`` cells and each vertex
+    moved while that shortens the time (the graph's 8 headings cannot follow a curved
+    optimum), then pulled again. Every accepted change keeps the path free and makes it no
+    slower, so the result is never slower than the graph path."""
+    speed = float(vehicle_speed)
+    p = time_shortcut(blocked, currents, path, vehicle_speed=speed)
+    if len(p) < 2:
+        return p
+    p = np.ascontiguousarray(densify(p, spacing))
+    if len(p) > 2:
+        _relax(blocked, currents.u, currents.v, speed, p, int(rounds), SAMPLE_STEP)
+    return time_shortcut(blocked, currents, p, vehicle_speed=speed)
 
 
 def _field(terrain: Terrain) -> CurrentField:
@@ -240,7 +293,7 @@ def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.nd
         return failure(start, why, **info)
     cells = _trace(came, grid.shape[1], source, target)
     path = _with_endpoints(cells, start, goal)
-    path = time_shortcut(grid.blocked, field, path, vehicle_speed=vehicle_speed)
+    path = time_smooth(grid.blocked, field, path, vehicle_speed=vehicle_speed)
     t, e = path_travel_time(field, path, vehicle_speed=vehicle_speed,
                             resolution=terrain.resolution)
     info.update(travel_time_s=t, energy=e, currents=field.name)
