@@ -359,7 +359,8 @@ def _on_terrain(u, v, terrain, p: Path) -> tuple[np.ndarray, np.ndarray]:
         raise CurrentsError(f'{p}: the currents cover lon {lon.min():.4f}..{lon.max():.4f}, '
                             f'lat {lat.min():.4f}..{lat.max():.4f}; the terrain reaches lon '
                             f'{lo.min():.4f}..{lo.max():.4f}, lat {la.min():.4f}..{la.max():.4f}')
-    at = {lon_n: xr.DataArray(lo, dims=('row', 'col')), lat_n: xr.DataArray(la, dims=('row', 'col'))}
+    at = {lon_n: xr.DataArray(lo, dims=('row', 'col')),
+          lat_n: xr.DataArray(la, dims=('row', 'col'))}
     ue = np.nan_to_num(np.asarray(u.interp(at, method='linear').values, dtype=np.float64))
     vn = np.nan_to_num(np.asarray(v.interp(at, method='linear').values, dtype=np.float64))
     # Grid directions of true east and north at each cell, from a small step in longitude and

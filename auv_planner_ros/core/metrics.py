@@ -32,7 +32,8 @@ import numpy as np
 from .geometry import as_path, path_length, resample
 from .terrain import Terrain
 
-__all__ = ['PathMetrics', 'FlowPathMetrics', 'evaluate_path', 'smoothness', 'turning', 'collision_rate',
+__all__ = ['PathMetrics', 'FlowPathMetrics', 'evaluate_path',
+           'smoothness', 'turning', 'collision_rate',
            'COLLISION_STEP', 'TURNING_STEP']
 
 COLLISION_STEP = 0.5
