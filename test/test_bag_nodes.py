@@ -236,7 +236,8 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
             return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
         rep = NodeProcess('replay', graph.domain, tmp_path,
                           {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
-        assert graph.spin_until(lambda: state() == 'reached', 60), planner.output()
+        # generous: a cold numba cache compiles the planner's kernels first (minutes under load)
+        assert graph.spin_until(lambda: state() == 'reached', 180), planner.output()
         rep.proc.wait(timeout=20)
         rep.stop()
     finally:

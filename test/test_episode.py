@@ -89,7 +89,7 @@ def running(r: Rig) -> bool:
 
 def test_goal_is_reached_with_one_zero_twist_at_the_end(rig):
     rig.goal(35.0, 35.0)
-    assert rig.ctrl.state is State.PLANNING
+    assert rig.ctrl.state in (State.PLANNING, State.RUNNING)   # the worker may be done already
     assert rig.run_until(lambda: rig.ctrl.state is State.REACHED), rig.ctrl.errors.last
     assert rig.cmds[-1] == (0.0, 0.0) and rig.cmds[-2] != (0.0, 0.0)
     n = len(rig.cmds)

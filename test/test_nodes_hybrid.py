@@ -64,7 +64,8 @@ def test_drives_to_the_goal_on_its_model_collision_free_at_rate(node):
     assert probe.wait_status(lambda s: s.get('state') == 'waiting for goal', 10.0), \
         probe.status()
     probe.send_goal(*goal)
-    assert probe.wait_status(lambda s: s['state'] == 'reached', 60.0), \
+    # generous: a cold numba cache compiles the hybrid's kernels first (minutes under load)
+    assert probe.wait_status(lambda s: s['state'] == 'reached', 180.0), \
         (probe.status(), proc.output()[-2000:])
     probe.spin_for(0.6)
     # a plan (while running) already predicted the whole way to the goal
