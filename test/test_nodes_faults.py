@@ -64,6 +64,15 @@ def drive_to(probe: Probe, goal, timeout: float = 30.0) -> None:
                              f'{goal[0]:.2f} {goal[1]:.2f}', timeout), probe.status()
 
 
+def home(probe: Probe) -> None:
+    """Drive to (3, 3) m on the base map unless the vehicle is there already: the tests that
+    change the map need the vehicle where every map of theirs has it."""
+    probe.publish_map(obstacle_terrain())
+    probe.spin_for(0.3)
+    if other_end(probe) == ENDS[1]:
+        drive_to(probe, ENDS[1])
+
+
 def odom(x: float, y: float, *, q=None, u: float = 0.0, r: float = 0.0) -> Odometry:
     o = Odometry()
     o.header.frame_id = 'map'
@@ -137,6 +146,7 @@ def test_a_stream_of_nan_odometry_stops_the_vehicle_and_reports_once_per_second(
 @pytest.mark.parametrize('resolution, origin', [(0.5, (0.0, 0.0)), (1.0, (-10.0, -10.0))])
 def test_a_new_map_keeps_the_goal_where_it_is_in_the_world(node, resolution, origin):
     proc, probe = node
+    home(probe)
     base = obstacle_terrain()
     goal = (15.0, 5.0)
     probe.send_goal(*goal)
@@ -158,6 +168,7 @@ def test_a_new_map_keeps_the_goal_where_it_is_in_the_world(node, resolution, ori
 
 def test_an_unreachable_goal_leaves_the_running_episode_running(node):
     proc, probe = node
+    home(probe)
     z = np.full((40, 40), 0.2)
     z[20:40, 18:21] = 0.95
     z[18:21, 18:40] = 0.95           # a walled-in corner: (30, 30) cannot be reached
@@ -193,6 +204,7 @@ def test_maps_republished_at_10_hz_while_driving_never_stop_the_vehicle(node):
     """Identical copies change nothing; changed copies (a far cell toggled) are re-planned
     while the vehicle keeps following its current plan: cmd_vel is never zero on the way."""
     proc, probe = node
+    home(probe)
     base = obstacle_terrain()
     z = np.array(base.elevation)
     z[0, 39] = 0.95                    # a corner cell: not on any route
