@@ -26,8 +26,7 @@ from numba import njit
 import numpy as np
 
 from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, prepare_grid, SearchGrid
-from ._heap import buckets_grow, buckets_new, buckets_pop, buckets_push, heap_grow, heap_new, \
-    heap_pop, heap_push
+from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .jps import jps_search
 from .base import BasePlanner, check_endpoints, failure
 from ..terrain import Terrain
@@ -95,25 +94,45 @@ def _expand(b, z, risk_weight, w, h, target, use_heuristic, g, came, closed, key
     return size, expanded, False
 
 
-@njit(cache=True, nogil=True)
-def _expand_buckets(b, z, risk_weight, w, h, target, g, came, closed, head, nxt, nodes, queue,
-                    span):
-    """Dijkstra's loop on the bucket queue of :mod:`._heap`; returns ``found``.
+# Dijkstra on a uniform-cost grid with a ring of unit buckets (Dial, "Algorithm 360:
+# shortest-path forest with topological ordering", CACM 12(11), 1969). Every move costs at
+# least 1, so every cell whose distance falls in bucket i = floor(g) has its final distance when
+# bucket i is reached (its predecessor on a shortest path lies at least one unit closer, so was
+# settled and relaxed it; Dinic 1978 for buckets narrower than the smallest edge), and the cells
+# of one bucket may leave in any order: push and pop are O(1) instead of O(log n). A move costs
+# at most sqrt(2), so only buckets cur + 1 and cur + 2 receive cells while bucket cur drains: a
+# ring of 4 contiguous arrays, filled and drained in order (FIFO, so neighbours in memory are
+# expanded together).
+_RING = 4
 
-    ``queue`` = [live entries, current bucket, free entry, used entries, expanded], read into
-    locals and written back on return. Returns early (not found, queue non-empty) when the next
-    expansion could push past the last bucket (keys grow by less than ``span`` per move) or
-    run out of entries.
+
+@njit(cache=True, nogil=True)
+def _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue):
+    """The loop; ``queue`` = [current bucket, read position in it, expanded] (in and out).
+
+    Returns ``(found, full)``: ``full`` when a bucket could overflow on the next expansion (it
+    pushes at most 8 cells), so the caller grows the ring and calls again.
     """
-    live, cur, free, used, expanded = queue[0], queue[1], queue[2], queue[3], queue[4]
+    cur, pos, expanded = queue[0], queue[1], queue[2]
+    cap = ring.shape[1] - 8
     found = False
-    while live > 0:
-        if cur + span >= head.shape[0] or (free < 0 and used + 8 > nxt.shape[0]):
-            break
-        u, cur, free = buckets_pop(head, nxt, nodes, cur, free)
-        live -= 1
-        if closed[u]:
+    full = False
+    while True:
+        slot = cur & (_RING - 1)
+        if pos == counts[slot]:
+            counts[slot] = 0
+            pos = 0
+            if counts[(cur + 1) & (_RING - 1)] == 0 and counts[(cur + 2) & (_RING - 1)] == 0:
+                break
+            cur += 1
             continue
+        if counts[(cur + 1) & (_RING - 1)] > cap or counts[(cur + 2) & (_RING - 1)] > cap:
+            full = True
+            break
+        u = ring[slot, pos]
+        pos += 1
+        if closed[u]:
+            continue  # a stale entry: u was pushed again with a lower distance
         closed[u] = 1
         expanded += 1
         if u == target:
@@ -126,33 +145,33 @@ def _expand_buckets(b, z, risk_weight, w, h, target, g, came, closed, head, nxt,
             v = move_target(b, h, w, ux, uy, k)
             if v < 0 or closed[v] != 0:
                 continue
-            cost = _SQRT2 if k >= 4 else 1.0
-            if risk_weight > 0.0:
-                cost *= 1.0 + risk_weight * 0.5 * (z[u] + z[v])
-            gv = gu + cost
+            gv = gu + (_SQRT2 if k >= 4 else 1.0)
             if gv < g[v]:
                 g[v] = gv
                 came[v] = k + 1
-                free, used = buckets_push(head, nxt, nodes, free, used, gv, v)
-                live += 1
-    queue[0], queue[1], queue[2], queue[3], queue[4] = live, cur, free, used, expanded
-    return found
+                s = int(gv) & (_RING - 1)
+                ring[s, counts[s]] = v
+                counts[s] += 1
+    queue[0], queue[1], queue[2] = cur, pos, expanded
+    return found, full
 
 
 @njit(cache=True, nogil=True)
-def _dijkstra(b, z, risk_weight, w, h, source, target, g, came, closed):
-    """Dijkstra on the bucket queue (edges cost >= 1, see :mod:`._heap`); (expanded, found)."""
-    span = int(_SQRT2 * (1.0 + risk_weight)) + 2
-    head, nxt, nodes = buckets_new(4 * (h + w) + span, 1024 + (h * w) // 64)
+def _dijkstra_uniform(b, w, h, source, target, g, came, closed):
+    """Dijkstra on the bucket ring; returns ``(expanded, found)``."""
+    ring = np.empty((_RING, 1024 + 8 * (h + w)), dtype=np.int64)
+    counts = np.zeros(_RING, dtype=np.int64)
+    queue = np.zeros(3, dtype=np.int64)
     g[source] = 0.0
-    free, used = buckets_push(head, nxt, nodes, -1, 0, 0.0, source)
-    queue = np.array([1, 0, free, used, 0], dtype=np.int64)
+    ring[0, 0] = source
+    counts[0] = 1
     while True:
-        found = _expand_buckets(b, z, risk_weight, w, h, target, g, came, closed, head, nxt,
-                                nodes, queue, span)
-        if found or queue[0] == 0:
-            return queue[4], found
-        head, nxt, nodes = buckets_grow(head, nxt, nodes, 2 * head.shape[0])
+        found, full = _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue)
+        if not full:
+            return queue[2], found
+        grown = np.empty((_RING, 2 * ring.shape[1]), dtype=np.int64)
+        grown[:, :ring.shape[1]] = ring
+        ring = grown
 
 
 @njit(cache=True, nogil=True)
@@ -170,8 +189,8 @@ def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
     g = np.full(n, np.inf)
     came = np.zeros(n, dtype=np.uint8)
     closed = np.zeros(n, dtype=np.uint8)
-    if not use_heuristic:
-        expanded, found = _dijkstra(b, z, risk_weight, w, h, source, target, g, came, closed)
+    if not use_heuristic and risk_weight <= 0.0:
+        expanded, found = _dijkstra_uniform(b, w, h, source, target, g, came, closed)
         return g, came, expanded, found
     keys, nodes = heap_new(1024 + n // 16)
     g[source] = 0.0
