@@ -32,11 +32,13 @@ def _plans(path: Path) -> dict[tuple, dict[str, Any]]:
 
 def compare_rows(a: dict[tuple, dict[str, Any]],
                  b: dict[tuple, dict[str, Any]]) -> dict[str, tuple[int, int]]:
-    """Per planner: (tasks whose path and success agree, tasks compared)."""
+    """Per planner: (tasks whose path and success agree, tasks in both runs)."""
     out: dict[str, tuple[int, int]] = {}
     for k, ra in a.items():
         rb = b.get(k)
-        same = (rb is not None and ra['success'] == rb['success'] and ra['error'] == rb['error']
+        if rb is None:
+            continue
+        same = (ra['success'] == rb['success'] and ra['error'] == rb['error']
                 and ra['path_x'] == rb['path_x'] and ra['path_y'] == rb['path_y'])
         n_same, n = out.get(k[0], (0, 0))
         out[k[0]] = (n_same + int(same), n + 1)
@@ -52,6 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--scenarios', default='all')
     ap.add_argument('--workers', default='1,2', help='comma list of LocalCluster sizes')
     ap.add_argument('--no-serial', action='store_true', help='skip the serial run')
+    ap.add_argument('--serial', type=Path, default=None,
+                    help='compare with the results folder of an earlier serial run instead')
     ap.add_argument('--out', type=Path, default=None, help='keep the results folders here')
     a = ap.parse_args(argv)
     from .sweep import THREAD_VARS
@@ -63,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sizes = [int(w) for w in a.workers.split(',') if w.strip()]
     root = a.out or Path(tempfile.mkdtemp(prefix='auv_sweep_bench_'))
     runs: list[tuple[str, int, float, Path]] = []
-    for n in ([] if a.no_serial else [0]) + sizes:
+    for n in ([] if a.no_serial or a.serial else [0]) + sizes:
         store = root / f'workers{n}.parquet'
         shutil.rmtree(store, ignore_errors=True)
         load0 = os.getloadavg()[0]
@@ -81,9 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for label, n, wall, _ in runs:
         if one is not None and n > 1:
             print(f'{n} workers: {one[2] / wall:.2f} x the throughput of one worker')
-    serial = next((r for r in runs if r[1] == 0), None)
+    serial = a.serial or next((r[3] for r in runs if r[1] == 0), None)
     if serial is not None:
-        base = _plans(serial[3])
+        base = _plans(serial)
         for label, n, _, store in runs:
             if n == 0:
                 continue
