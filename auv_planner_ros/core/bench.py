@@ -469,6 +469,33 @@ def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str]
     return rows, paths, warmup
 
 
+def _runnable(names: Sequence[str], params: Mapping[str, Any],
+              missing: dict[str, str]) -> list[str]:
+    """The planners whose module imports (the others go into ``missing``), options checked:
+    a planner missing, or a bad option, is known before any task is sent."""
+    runnable = []
+    for n in names:
+        try:
+            cls = planner_class(n)
+        except PlannerNotAvailable as e:
+            missing[n] = str(e)
+            continue
+        if params.get(n):
+            build_config(cls.Config, params[n], owner=n)
+        runnable.append(n)
+    return runnable
+
+
+def _bench_tasks(specs: Sequence[str], planners: Sequence[str], scen_names: Sequence[str],
+                 seeds: int, params: Mapping[str, Any], goal_tolerance: float) -> list[BenchTask]:
+    """Terrain-major order: a worker builds each terrain once while its tasks come in."""
+    return [task for t in specs for task in (
+        [BenchTask(REFERENCE_TASK, t, sc, 0) for sc in scen_names]
+        + [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
+                     goal_tolerance)
+           for p in planners for sc in scen_names for s in range(seeds)])]
+
+
 def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
                   planners: str | Sequence[str] | None = None,
                   scenarios: str | Sequence[str] | None = None, seeds: int = 3,
@@ -506,28 +533,13 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
     terrain_s = time.perf_counter() - t0
     placed, notes = place_scenarios(local, scen_names)
 
-    # a planner whose module does not import is missing before any task is sent
     missing: dict[str, str] = {}
-    runnable = []
-    for n in names:
-        try:
-            cls = planner_class(n)
-        except PlannerNotAvailable as e:
-            missing[n] = str(e)
-            continue
-        if params.get(n):
-            build_config(cls.Config, params[n], owner=n)  # a bad option fails before the run
-        runnable.append(n)
+    runnable = _runnable(names, params, missing)
     if workers == 0 and scheduler is None:
         clear_worker_cache()  # warm-ups and terrains are measured afresh in each serial run
     with tempfile.TemporaryDirectory(prefix='auv_bench_') as tmp:
         specs = _terrain_specs(terrain, local, workers, scheduler, Path(tmp))
-        # Terrain-major order: a worker builds each terrain once while its tasks come in.
-        tasks = [task for t in specs for task in (
-            [BenchTask(REFERENCE_TASK, t, sc, 0) for sc in scen_names]
-            + [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
-                         goal_tolerance)
-               for p in runnable for sc in scen_names for s in range(seeds)])]
+        tasks = _bench_tasks(specs, runnable, scen_names, seeds, params, goal_tolerance)
         store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
         summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
                             workers=workers, on_error=_task_failed, progress=progress,
@@ -535,11 +547,9 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         wanted = {t.key for t in tasks}
         stored = [d for d in read_results(store) if d['key'] in wanted]
     rows, paths, warmup = _collect(stored, specs[0], scen_names, missing)
-    refs = {sc.name: r for sc in placed
-            for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]
-            and d['scenario'] == sc.name
-            for r in [LengthBounds(sc.name, d['euclid'], d['octile'], d['any_angle'],
-                                       d['note'] or '')]}
+    refs = {d['scenario']: LengthBounds(d['scenario'], d['euclid'], d['octile'],
+                                        d['any_angle'], d['note'] or '')
+            for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]}
     cpp: list[dict[str, Any]] = []
     if cpp_reference:
         cpp = _cpp_reference(local, placed, [r for r in rows if r.terrain == specs[0]],

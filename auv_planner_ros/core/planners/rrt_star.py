@@ -377,6 +377,25 @@ def tighten(blocked: np.ndarray, path: np.ndarray, *, sweeps: int = 30, tol: flo
     return _tighten(blocked, z, float(risk_weight), p, int(sweeps), float(tol))
 
 
+def _new_tree(start: np.ndarray, cap: int, max_edge: float, h: int, w: int) -> tuple:
+    """(fnode, inode, head, nbx, nby, state, cbest): a tree of the root alone, room for
+    ``cap`` nodes, bucket grid of side ``max_edge`` over an (h, w) grid."""
+    fnode = np.zeros((cap, 5))
+    inode = np.full((cap, 4), -1, dtype=np.int64)
+    nby = int(math.ceil(h / max_edge))
+    nbx = int(math.ceil(w / max_edge))
+    head = np.full(nbx * nby, -1, dtype=np.int64)
+    fnode[0, _X] = start[0]
+    fnode[0, _Y] = start[1]
+    fnode[0, _DOMAIN] = np.inf
+    insert_node(fnode, inode, head, max_edge, nbx, nby, 0)
+    state = np.zeros(5, dtype=np.int64)
+    state[_N] = 1
+    state[_GOAL] = -1
+    state[_SOLVED_AT] = -1
+    return fnode, inode, head, nbx, nby, state, np.array([np.inf])
+
+
 def _grown(fnode: np.ndarray, inode: np.ndarray,
            stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The node tables (and the propagation stack) with twice the rows, same contents."""
@@ -498,20 +517,7 @@ class RRTStarPlanner(BasePlanner):
         # Sized for the seeded chain and a first share of the iterations; grown by doubling
         # between chunks, so a large iteration budget costs nothing until it is used.
         cap = min(cfg.max_iterations, _INITIAL_NODES) + chain + 2 * _CHUNK + 2
-        fnode = np.zeros((cap, 5))
-        inode = np.full((cap, 4), -1, dtype=np.int64)
-        nby = int(math.ceil(h / max_edge))
-        nbx = int(math.ceil(w / max_edge))
-        head = np.full(nbx * nby, -1, dtype=np.int64)
-        fnode[0, _X] = start[0]
-        fnode[0, _Y] = start[1]
-        fnode[0, _DOMAIN] = np.inf
-        insert_node(fnode, inode, head, max_edge, nbx, nby, 0)
-        state = np.zeros(5, dtype=np.int64)
-        state[_N] = 1
-        state[_GOAL] = -1
-        state[_SOLVED_AT] = -1
-        cbest = np.array([np.inf])
+        fnode, inode, head, nbx, nby, state, cbest = _new_tree(start, cap, max_edge, h, w)
         if seed_path is not None:
             _seed_tree(fnode, inode, head, nbx, nby, state, cbest, seed_path, max_edge,
                        grid.elevation, grid.risk_weight)
@@ -544,14 +550,22 @@ class RRTStarPlanner(BasePlanner):
             chunk_s = time.perf_counter() - now
         info.update(iterations=int(state[_ITER]), expansions=int(state[_N]),
                     tree_nodes=int(state[_N]), rewires=int(state[_REWIRES]),
-                    solved_at_iteration=int(state[_SOLVED_AT]), stopped_by=stopped_by)
+                    solved_at_iteration=int(state[_SOLVED_AT]), stopped_by=stopped_by,
+                    node_capacity=int(fnode.shape[0]))
         if state[_GOAL] < 0:
             return failure(start, f'no path found in {int(state[_ITER])} iterations '
                            f'(stopped by the {stopped_by} budget)', **info)
-        info['node_capacity'] = int(fnode.shape[0])
         path = _tree_path(fnode, inode, int(state[_GOAL]))
         info['tree_cost'] = float(fnode[state[_GOAL], _COST])
         info['tree_length'] = path_length(path)
+        return self._post_process(grid, start, path, info)
+
+    def _post_process(self, grid, start: np.ndarray, path: np.ndarray,
+                      info: dict) -> tuple[np.ndarray, bool, dict]:
+        """String pulling (not under a risk weight: it may cross higher ground), then vertex
+        tightening; both only shorten and never add a blocked segment."""
+        cfg = self.config
+        blocked = grid.blocked
         if grid.risk_weight <= 0.0:
             path = shortcut(blocked, path)
         if cfg.tighten_sweeps > 0:
