@@ -12,19 +12,11 @@ from node_harness import cmd_rate, NodeProcess, obstacle_terrain, plan_points, P
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.errors import PlannerNotAvailable
 from auv_planner_ros.core.geometry import path_is_free
-from auv_planner_ros.core.planners import planner_class
 from auv_planner_ros.core.terrain import Terrain
 
 EXE = 'astar_planner'
 RATE = 40.0
-
-try:
-    planner_class('astar')
-except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
-    pytest.skip(f'astar is not built yet: {e}', allow_module_level=True)
-
 
 @pytest.fixture(scope='module')
 def node(tmp_path_factory, ros_domains):
@@ -180,4 +172,3 @@ def test_map_replaced_mid_run_replans_on_the_new_map(node):
     assert len(crossing) and np.all(crossing[:, 0] < 13.5), crossing
     assert path_is_free(second.unsafe_u8, track[len(track) // 2:])
     assert_alive(proc, probe)
-

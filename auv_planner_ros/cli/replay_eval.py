@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from . import positive_float
 from .plan import add_geo_output_arguments, write_geo_outputs
 
 __all__ = ['register', 'run', 'MapCase', 'collect_cases', 'DEFAULT_PLANNERS']
@@ -133,6 +134,20 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _write_tables(out: Path, rows: list[dict[str, Any]], bag: Path) -> str:
+    """``metrics.csv`` and ``metrics.md`` in ``out``; the markdown table."""
+    with open(out / 'metrics.csv', 'w', newline='') as fh:
+        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, '') for k in _COLUMNS})
+    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
+    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
+    table = '\n'.join(lines) + '\n'
+    (out / 'metrics.md').write_text(f'# replay-eval of {bag}\n\n' + table)
+    return table
+
+
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import AuvPlannerError
     from ..core.metrics import evaluate_path
@@ -203,16 +218,7 @@ def run(args: argparse.Namespace) -> int:
                        goal=np.array([g for _, g in case.goals], dtype=float))
     if not rows:
         raise ValueError(f'{args.bag}: no map with a goal to evaluate')
-    with open(out / 'metrics.csv', 'w', newline='') as fh:
-        w = csv.DictWriter(fh, fieldnames=_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, '') for k in _COLUMNS})
-    lines = ['| ' + ' | '.join(_COLUMNS) + ' |', '|' + '---|' * len(_COLUMNS)]
-    lines += ['| ' + ' | '.join(_fmt(r.get(k, '')) for k in _COLUMNS) + ' |' for r in rows]
-    table = '\n'.join(lines) + '\n'
-    (out / 'metrics.md').write_text(f'# replay-eval of {args.bag}\n\n' + table)
-    print(table, end='')
+    print(_write_tables(out, rows, args.bag), end='')
     print(f'wrote {out / "metrics.csv"}, {out / "metrics.md"} and {len(cases)} figure(s)')
     if geo_plans:
         for f in write_geo_outputs(args, geo_plans[0]['terrain'], geo_plans):
@@ -255,7 +261,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--out', type=Path, required=True, help='output directory')
     p.add_argument('--tau', type=float, default=0.6,
                    help='unsafe threshold on cell value / 100 (default 0.6, as the nodes)')
-    p.add_argument('--goal-tolerance', type=float, default=2.0,
+    p.add_argument('--goal-tolerance', type=positive_float, default=2.0,
                    help='success radius in cells (default 2)')
     p.add_argument('--seed', type=int, default=0, help='planner seed (default 0)')
     p.add_argument('--skip-damaged-chunks', action='store_true',

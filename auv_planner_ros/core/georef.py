@@ -44,11 +44,12 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import MapFormatError
+from .geometry import path_length
 
 __all__ = ['GeoGrid', 'MetricGrid', 'PROJECTIONS', 'WGS84', 'MAX_CELLS', 'transformer',
            'local_crs', 'finest_spacing', 'to_metric', 'check_cells', 'path_feature',
            'plan_feature', 'write_geojson', 'write_waypoints', 'read_geojson_lines',
-           'describe_crs', 'DEFAULT_SPEED']
+           'DEFAULT_SPEED']
 
 # m/s: the vehicle model's default largest surge (core.vehicle), for a plan's duration.
 DEFAULT_SPEED = 1.0
@@ -118,12 +119,6 @@ def transformer(src: str, dst: str):
     """A cached pyproj Transformer between two CRS strings, in (x, y) = (lon, lat) order."""
     from pyproj import Transformer
     return Transformer.from_crs(_crs(src), _crs(dst), always_xy=True)
-
-
-def describe_crs(crs: str) -> str:
-    """A short readable name of a CRS (its name, then the string it was given as)."""
-    c = _crs(crs)
-    return f'{c.name} ({crs})' if c.name and c.name != 'unknown' else crs
 
 
 # ------------------------------------------------------------------------ the local projection
@@ -298,7 +293,7 @@ def path_feature(terrain: Any, path: np.ndarray, **properties: Any) -> dict[str,
     lonlat = terrain.to_geographic(p)
     props = dict(properties)
     if 'length_m' not in props:
-        props['length_m'] = float(np.sum(np.hypot(*np.diff(p, axis=0).T)) * terrain.resolution)
+        props['length_m'] = path_length(p) * terrain.resolution
     coords = [[round(float(lo), 9), round(float(la), 9)] for lo, la in lonlat]
     if len(coords) == 1:
         coords = coords * 2  # a LineString needs two positions
@@ -310,7 +305,7 @@ def plan_feature(terrain: Any, path: np.ndarray, *, planner: str, success: bool,
                  speed: float = DEFAULT_SPEED, **extra: Any) -> dict[str, Any]:
     """:func:`path_feature` of a plan: planner, success, length (m), duration (s) at ``speed``."""
     p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    length = float(np.sum(np.hypot(*np.diff(p, axis=0).T)) * terrain.resolution)
+    length = path_length(p) * terrain.resolution
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f'speed must be a positive number of m/s, got {speed}')
     return path_feature(terrain, p, planner=planner, success=bool(success), length_m=length,

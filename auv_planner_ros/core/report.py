@@ -158,7 +158,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]],
     sep = ['---:' if a == 'r' else ':---' for a in align]
     out = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(sep) + ' |']
     out += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return out
+    return out + ['']
 
 
 def _name(p: str) -> str:
@@ -267,7 +267,6 @@ def _table1_main(ctx: ReportContext) -> list[str]:
             _pair(_f_time(c.time_s), _f_time(paper_table1(paper, p, 'time_s'))),
         ])
     L += _md_table(head, body)
-    L.append('')
     beats = [(p, c.time_s < paper_table1(paper, p, 'time_s'))
              for p, c in table1_rows(results) if math.isfinite(paper_table1(paper, p, 'time_s'))]
     if beats:
@@ -288,8 +287,9 @@ def _table1_more(ctx: ReportContext) -> list[str]:
     results = ctx.results
     L = ['### Table 1, continued: what the paper did not report', '']
     L.append("Optimality = length / the scenario's shortest safe length: *octile* is A*'s "
-             "optimum on the 8-connected grid, *any-angle* is Theta*'s length (the tighter "
-             'practical bound). Turning = total heading change (rad) after resampling at 1 '
+             "optimum on the 8-connected grid, *any-angle* is the exact any-angle optimum "
+             '(`optimal_any_angle`, the lower bound: no collision-free path scores below 1). '
+             'Turning = total heading change (rad) after resampling at 1 '
              'cell, independent of how densely a path is sampled (the smoothness column is '
              'not). Warm-up = first construction + plan in a fresh process, excluded from '
              'the times.')
@@ -304,9 +304,7 @@ def _table1_more(ctx: ReportContext) -> list[str]:
                      _f_num(c.max_turn, 2), _f_num(c.min_clearance, 2),
                      _f_time(results.warmup.get(p, math.nan)), str(c.n),
                      _seed_dependent(results, p)])
-    L += _md_table(head, body)
-    L.append('')
-    return L
+    return L + _md_table(head, body)
 
 
 def table2_section(ctx: ReportContext) -> list[str]:
@@ -319,7 +317,8 @@ def table2_section(ctx: ReportContext) -> list[str]:
         L.append('')
         if ref is not None:
             L.append(f'Euclidean bound {_f_len(ref.euclid)}, octile optimum '
-                     f'{_f_len(ref.octile)}, any-angle {_f_len(ref.any_angle)}.')
+                     f'{_f_len(ref.octile)}, exact any-angle optimum {_f_len(ref.exact)} '
+                     f"(Theta*'s {_f_len(ref.any_angle)} is an upper bound).")
             L.append('')
         head = ['Planner', 'Length', 'Time (s)', 'Collision rate', 'Success']
         body = []
@@ -339,7 +338,6 @@ def table2_section(ctx: ReportContext) -> list[str]:
                          _pair(_f_rate(c.collision_rate), _f_rate(pc)),
                          f'{100 * c.success_rate:.0f} %'])
         L += _md_table(head, body)
-        L.append('')
     return L
 
 
@@ -368,7 +366,6 @@ def per_scenario_section(ctx: ReportContext) -> list[str]:
                     cells.append(fmt(c.time_s if fmt is _f_time else c.collision_rate))
             body.append(cells)
         L += _md_table(['Planner'] + scen, body)
-        L.append('')
     return L + _spread(ctx)
 
 
@@ -388,9 +385,7 @@ def _spread(ctx: ReportContext) -> list[str]:
             rng = f'{min(ok):.1f} – {max(ok):.1f}' if ok else '—'
             cells.append(f'{rng} ({len(ok)}/{len(rows)})')
         body.append(cells)
-    L += _md_table(['Planner'] + ctx.scenarios, body)
-    L.append('')
-    return L
+    return L + _md_table(['Planner'] + ctx.scenarios, body)
 
 
 def bounds_section(ctx: ReportContext) -> list[str]:
@@ -399,21 +394,21 @@ def bounds_section(ctx: ReportContext) -> list[str]:
     L = ['## Lower bounds', '']
     L.append('Per scenario as run here: the straight line (no path that reaches the goal is '
              "shorter, up to the goal tolerance), A*'s octile optimum (the shortest safe "
-             "8-connected path) and Theta*'s any-angle length (shortest safe path found with "
-             'any-angle moves; the true any-angle optimum lies between it and the straight '
-             'line).')
+             "8-connected path), the exact any-angle optimum (`optimal_any_angle`: the shortest "
+             'path of segments that pass the shared line of sight; no collision-free path of '
+             "any planner is shorter) and Theta*'s any-angle length, a feasible upper bound of "
+             'that optimum.')
     L.append('')
-    head = ['Scenario', 'Start', 'Goal', 'Euclidean', 'Octile (A*)', 'Any-angle (Theta*)',
-            'Octile / Euclidean']
+    head = ['Scenario', 'Start', 'Goal', 'Euclidean', 'Exact any-angle (lower bound)',
+            'Theta* (upper bound)', 'Octile (A*)', 'Octile / Euclidean']
     body = []
     for sc in results.scenarios:
         ref = results.bounds.get(sc.name) or LengthBounds(
             sc.name, sc.euclid, math.nan, math.nan)
         body.append([sc.name, _pt(sc.start), _pt(sc.goal), _f_len(ref.euclid),
-                     _f_len(ref.octile), _f_len(ref.any_angle),
+                     _f_len(ref.exact), _f_len(ref.any_angle), _f_len(ref.octile),
                      _f_num(ref.octile / ref.euclid if ref.euclid else math.nan)])
     L += _md_table(head, body)
-    L.append('')
     notes = [f'{s}: {r.note}' for s, r in results.bounds.items() if r.note]
     for n in meta.get('scenario_notes', []) + notes:
         L.append(f'- {n}')
@@ -429,7 +424,6 @@ def _below_bounds(ctx: ReportContext) -> list[str]:
     L += _md_table(head, [[f.table, _name(f.planner), f.scenario, _f_len(f.length),
                            _f_len(f.bound), _f_len(f.deficit)] for f in ctx.flags],
                    align='lllrrr')
-    L.append('')
     tol = float(ctx.meta.get('goal_tolerance', 2.0))
     ours_bad = [r for r in ctx.results.rows
                 if r.success and r.length < r.euclid - tol - BOUND_TOLERANCE]
@@ -473,9 +467,7 @@ def cpp_section(ctx: ReportContext) -> list[str]:
              '-O2) on the same grid and queries in the same run; ours = median plan time, '
              'reference = fastest of its repeats.')
     L.append('')
-    L += _cpp_table(ctx.results.cpp_reference)
-    L.append('')
-    return L
+    return L + _cpp_table(ctx.results.cpp_reference)
 
 
 def figures_section(ctx: ReportContext) -> list[str]:
@@ -556,7 +548,7 @@ def _pt(p: Sequence[float]) -> str:
 def _cpp_table(rows: Sequence[dict[str, Any]]) -> list[str]:
     errors = [d['error'] for d in rows if d.get('error')]
     if errors:
-        return [f'The yardstick could not run: {e}' for e in errors]
+        return [f'The yardstick could not run: {e}' for e in errors] + ['']
     head = ['Scenario', 'Planner', 'Ours (ms)', 'Reference', 'Reference (ms)',
             'Ours / reference', 'Length ours / reference']
     body = []

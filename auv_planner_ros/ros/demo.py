@@ -50,7 +50,7 @@ class DemoConfig:
                           choices=tuple(SCENARIOS))
     rate_hz: float = param(50.0, 'control loop rate of hybrid_planner (Hz)', low=1.0,
                            high=1000.0)
-    time_scale: float = param(20.0, 'simulated seconds per wall second', low=0.1, high=1000.0)
+    time_scale: float = param(20.0, 'simulated seconds per wall second', low=0.1, high=100.0)
     max_surge: float = param(1.0, 'vehicle surge limit (m/s, simulated)', low=0.01, high=20.0)
     timeout: float = param(240.0, 'give up after this many wall seconds', low=1.0,
                            high=86400.0)
@@ -164,7 +164,9 @@ def _summary(hp: HybridPlannerNode, terrain, sc, wall: float,
         'length_m': m.length * terrain.resolution, 'euclid_m': m.euclid * terrain.resolution,
         'collision_rate': m.collision_rate, 'min_clearance_cells': m.min_clearance,
         'final_distance_m': m.final_distance * terrain.resolution,
-        'wall_time_s': wall, 'simulated_time_s': wall * opts.time_scale,
+        'wall_time_s': wall,
+        # the model advances one period x time_scale per tick, whatever the wall clock did
+        'simulated_time_s': int(d['ticks']) / opts.rate_hz * opts.time_scale,
         'rate_hz': opts.rate_hz, 'ticks': int(d['ticks']),
         'ticks_late': int(d['ticks_late']), 'ticks_on_time_pct': float(d['ticks_on_time_pct']),
         'tick_compute_p99_ms': float(d['tick_compute_p99_ms']),
