@@ -225,6 +225,15 @@ class PlannerNode(Node):
         self._pending_goal = msg
         self._counters['goals_received'] += 1
 
+    def _take_goal(self) -> PoseStamped | None:
+        """The goal received since the last tick. While the first map is still being
+        converted the goal waits for it: that map has been received, so the goal is not one
+        sent before any map (those are refused)."""
+        if self.ctrl.terrain is None and self._map_job is not None:
+            return None
+        goal, self._pending_goal = self._pending_goal, None
+        return goal
+
     def _on_odom(self, msg: Odometry) -> None:
         now = time.monotonic()
         src = self.ctrl.pose_source
@@ -245,9 +254,9 @@ class PlannerNode(Node):
         now = time.monotonic()
         self.stats.tick_started(now, period=1.0 / self.cfg['rate_hz'],
                                 late_fraction=self.cfg['late_fraction'])
-        goal, self._pending_goal = self._pending_goal, None
         try:
             out = self._adopt_map()
+            goal = self._take_goal()
             out = out.merge(self.ctrl.tick(now, None if goal is None else goal_request(goal)))
         except Exception as e:  # noqa: BLE001 — the loop must survive anything one tick does
             out = self.ctrl.fail(f'tick failed: {type(e).__name__}: {e}', State.ERROR)
