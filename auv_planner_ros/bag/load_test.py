@@ -34,7 +34,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=60.0, help='seconds of publishing')
     ap.add_argument('--rate', type=float, default=1000.0, help='cmd_vel rate (Hz)')
@@ -43,16 +43,60 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--compression', default='none', choices=('none', 'zstd', 'lz4'))
     ap.add_argument('--domain', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '0')))
     ap.add_argument('--json', type=Path, default=None, help='also write the result here')
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _summary(args: argparse.Namespace, published: dict, n_cmd: int, cpu_window: float,
+             status: int, usage, rec_wall: float) -> dict:
+    """What was published against what the bag holds, and what recording cost."""
+    from geometry_msgs.msg import Twist
+    from rclpy.serialization import deserialize_message
+
+    from .reader import BagReader
+
+    reader = BagReader(args.out)
+    seen = [int(deserialize_message(m.data, Twist).linear.x)
+            for m in reader.messages(['/cmd_vel'])]
+    result = {
+        'duration_s': args.duration, 'rate_hz': args.rate, 'map_cells': args.map_size ** 2,
+        'published_cmd_vel': published['cmd_vel'], 'published_map': published['map'],
+        'recorded_cmd_vel': len(seen), 'recorded_map': reader.counts.get('/map', 0),
+        'lost_cmd_vel': len(set(range(n_cmd)) - set(seen)),
+        'duplicates': len(seen) - len(set(seen)),
+        'achieved_rate_hz': published['cmd_vel'] / published['wall_s'],
+        'recorder_cpu_cores': cpu_window,
+        'recorder_cpu_cores_incl_startup': (usage.ru_utime + usage.ru_stime) / rec_wall,
+        'recorder_cpu_s': usage.ru_utime + usage.ru_stime, 'recorder_wall_s': rec_wall,
+        'recorder_max_rss_mb': usage.ru_maxrss / 1024,
+        'recorder_exit': os.waitstatus_to_exitcode(status),
+        'bag_mb': sum(f.stat().st_size for f in reader.files) / 2 ** 20,
+        'bag_complete': reader.complete, 'compression': args.compression,
+    }
+    return result
+
+
+def _empty_map(size: int):
+    """An all-free ``size`` x ``size`` OccupancyGrid in frame ``map``."""
+    from nav_msgs.msg import OccupancyGrid
+
+    grid = OccupancyGrid()
+    grid.header.frame_id = 'map'
+    grid.info.width = grid.info.height = size
+    grid.info.resolution = 1.0
+    grid.info.origin.orientation.w = 1.0
+    grid.data = bytes(size ** 2)  # int8[] accepts a bytes buffer
+    return grid
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
 
     import rclpy
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import OccupancyGrid
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message, serialize_message
-
-    from .reader import BagReader
+    from rclpy.serialization import serialize_message
 
     if args.out.exists():
         shutil.rmtree(args.out)
@@ -70,13 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     map_pub = node.create_publisher(OccupancyGrid, 'map', QoSProfile(
         depth=1, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    grid = OccupancyGrid()
-    grid.header.frame_id = 'map'
-    grid.info.width = grid.info.height = args.map_size
-    grid.info.resolution = 1.0
-    grid.info.origin.orientation.w = 1.0
-    grid.data = bytes(args.map_size ** 2)  # int8[] accepts a bytes buffer
-    map_cdr = serialize_message(grid)
+    map_cdr = serialize_message(_empty_map(args.map_size))
     end = time.monotonic() + 30
     while (cmd_pub.get_subscription_count() == 0 or map_pub.get_subscription_count() == 0):
         if time.monotonic() > end or rec.poll() is not None:
@@ -121,24 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     node.destroy_node()
     rclpy.try_shutdown()
 
-    reader = BagReader(args.out)
-    seen = [int(deserialize_message(m.data, Twist).linear.x)
-            for m in reader.messages(['/cmd_vel'])]
-    result = {
-        'duration_s': args.duration, 'rate_hz': args.rate, 'map_cells': args.map_size ** 2,
-        'published_cmd_vel': published['cmd_vel'], 'published_map': published['map'],
-        'recorded_cmd_vel': len(seen), 'recorded_map': reader.counts.get('/map', 0),
-        'lost_cmd_vel': len(set(range(n_cmd)) - set(seen)),
-        'duplicates': len(seen) - len(set(seen)),
-        'achieved_rate_hz': published['cmd_vel'] / published['wall_s'],
-        'recorder_cpu_cores': cpu_window,
-        'recorder_cpu_cores_incl_startup': (usage.ru_utime + usage.ru_stime) / rec_wall,
-        'recorder_cpu_s': usage.ru_utime + usage.ru_stime, 'recorder_wall_s': rec_wall,
-        'recorder_max_rss_mb': usage.ru_maxrss / 1024,
-        'recorder_exit': os.waitstatus_to_exitcode(status),
-        'bag_mb': sum(f.stat().st_size for f in reader.files) / 2 ** 20,
-        'bag_complete': reader.complete, 'compression': args.compression,
-    }
+    result = _summary(args, published, n_cmd, cpu_window, status, usage, rec_wall)
     line = json.dumps(result)
     print(line)
     if args.json:

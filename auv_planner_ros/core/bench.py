@@ -40,12 +40,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 import datetime
-import importlib.metadata
 import json
 import math
 import os
 from pathlib import Path
-import platform
 import tempfile
 import time
 from typing import Any, Mapping, Sequence
@@ -57,6 +55,7 @@ from scipy import ndimage
 from .errors import PlannerNotAvailable
 from .geometry import path_length
 from .jsonsafe import json_safe
+from .machine import machine_info
 from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
@@ -385,44 +384,6 @@ def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     # unavailable: Theta* is an upper bound, so a ratio to it can fall below 1).
     exact = ref.exact if math.isfinite(ref.exact) else ref.any_angle
     return replace(row, optimality=ratio(ref.octile), optimality_any_angle=ratio(exact))
-
-
-# --------------------------------------------------------------------------- machine
-def _read(path: str) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError:
-        return ''
-
-
-def _version(dist: str) -> str:
-    try:
-        return importlib.metadata.version(dist)
-    except importlib.metadata.PackageNotFoundError:
-        return 'not installed'
-
-
-def machine_info() -> dict[str, Any]:
-    """CPU model, cores, RAM, OS and the versions that shape the timings."""
-    cpu = platform.processor() or platform.machine()
-    for line in _read('/proc/cpuinfo').splitlines():
-        if line.startswith('model name'):
-            cpu = line.split(':', 1)[1].strip()
-            break
-    ram_gb = math.nan
-    for line in _read('/proc/meminfo').splitlines():
-        if line.startswith('MemTotal:'):
-            ram_gb = int(line.split()[1]) / 1024 ** 2
-            break
-    return {
-        'cpu': cpu,
-        'cores': os.cpu_count() or 1,
-        'ram_gb': round(ram_gb, 1),
-        'os': f'{platform.system()} {platform.release()}',
-        'python': platform.python_version(),
-        'versions': {d: _version(d) for d in (
-            'auv_planner_ros', 'numpy', 'scipy', 'numba', 'torch', 'matplotlib')},
-    }
 
 
 # --------------------------------------------------------------------------- the run

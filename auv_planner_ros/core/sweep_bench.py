@@ -61,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .sweep import THREAD_VARS
     for k in THREAD_VARS:
         os.environ[k] = '1'
-    from .bench import machine_info, run_benchmark
+    from .bench import run_benchmark
+    from .machine import machine_info
 
     specs = [f'seabed:{k}:{a.size}' for k in range(a.seabeds)]
     sizes = [int(w) for w in a.workers.split(',') if w.strip()]

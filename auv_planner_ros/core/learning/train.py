@@ -30,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..machine import cpu_model
 from .dataset import build_dataset, DatasetSpec, Samples
 from .model import ModelConfig, STTransformer
 from .weights import save_weights
@@ -112,15 +113,7 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
 def environment(threads: int) -> dict[str, Any]:
     """What the weights depend on besides the seed: CPU, torch threads, library versions
     (same machine + seed + threads gives byte-identical weights)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                cpu = line.split(':', 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {'cpu': cpu, 'cpu_count': os.cpu_count(), 'torch_threads': int(threads),
+    return {'cpu': cpu_model(), 'cpu_count': os.cpu_count(), 'torch_threads': int(threads),
             'torch': torch.__version__, 'numpy': np.__version__, 'numba': numba.__version__,
             'python': platform.python_version(), 'machine': platform.machine()}
 
