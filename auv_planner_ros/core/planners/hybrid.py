@@ -93,7 +93,6 @@ __all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'NavigationFie
            'shield_step']  # NavigationField: re-exported from .navigation_field
 
 
-
 @dataclass(frozen=True)
 class HybridConfig:
     """Parameters of the hybrid law (paper §3.3-3.4) and of the safety shield (ours)."""
@@ -444,6 +443,15 @@ class HybridStepper:
         elif abs(wx - w[0]) + abs(wy - w[1]) > 1e-9:
             self._shield_turns += 1
         new = np.array((p[0] + wx, p[1] + wy))
+        self._note_progress(new)
+        return new
+
+    def _note_progress(self, new: np.ndarray) -> None:
+        """Progress on the cost-to-go and stagnation after a shielded step to ``new``:
+        a stalled or stagnating vehicle is guided out by the navigation field."""
+        cfg = self.config
+        nav = self._nav
+        assert nav is not None
         value = nav.value(new)
         if nav.version != self._nav_version:
             # A re-planned field measures progress on a new scale.
@@ -468,7 +476,6 @@ class HybridStepper:
             if self._stagnations > 1:
                 nav.switch_to_fine('repeated stagnation')
             self._escape_left = cfg.escape_steps
-        return new
 
     def _recover(self, p: np.ndarray) -> np.ndarray:
         """Lead a position supplied inside unsafe (or cut-off) terrain to the nearest safe,
