@@ -18,6 +18,7 @@ from auv_planner_ros.core.terrain import Terrain
 EXE = 'astar_planner'
 RATE = 40.0
 
+
 @pytest.fixture(scope='module')
 def node(tmp_path_factory, ros_domains):
     domain = ros_domains.take()

@@ -19,6 +19,7 @@ from auv_planner_ros.ros.conversions import yaw_to_quaternion
 EXE = 'astar_planner'
 ENDS = ((35.0, 35.0), (3.0, 3.0))
 
+
 @pytest.fixture(scope='module')
 def node(tmp_path_factory, ros_domains):
     domain = ros_domains.take()

@@ -74,8 +74,8 @@ def test_pruned_search_equals_the_unpruned_visibility_graph(scenario):
 
 def test_no_collision_free_path_beats_the_exact_bound():
     res = run_benchmark('seabed:0:128', planners=['optimal_any_angle', 'theta_star', 'astar',
-                                                   'rrt_star', 'hybrid_apf_st',
-                                                   'greedy_heading'],
+                                                  'rrt_star', 'hybrid_apf_st',
+                                                  'greedy_heading'],
                         scenarios='all', seeds=2, progress=False)
     checked = 0
     for row in res.rows:

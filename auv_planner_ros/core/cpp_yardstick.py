@@ -157,7 +157,7 @@ def run_yardstick(terrain: Terrain, queries: Sequence[tuple[Sequence[float], Seq
         if len(f) != 8 or f[0] != 'astar' or f[4] != 'dijkstra':
             raise YardstickUnavailable(f'unexpected reference output line: {" ".join(f)!r}')
         results.append(YardstickResult(s, g, _length(f[1]), int(f[2]), float(f[3]), _length(f[5]),
-                                 int(f[6]), float(f[7])))
+                                       int(f[6]), float(f[7])))
     return results
 
 

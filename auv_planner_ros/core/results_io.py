@@ -80,8 +80,8 @@ def load_results(out_dir: Path | str) -> BenchResults:
     rows = [BenchRow.from_dict(d) for d in doc['rows']]
     scen = [Scenario(s['name'], tuple(s['start']), tuple(s['goal'])) for s in doc['scenarios']]
     refs = {k: LengthBounds(v['scenario'], _nan(v['euclid']), _nan(v['octile']),
-                                _nan(v['any_angle']), v.get('note', ''),
-                                _nan(v.get('exact')))
+                            _nan(v['any_angle']), v.get('note', ''),
+                            _nan(v.get('exact')))
             # 'references' is the key of results written before the rename
             for k, v in doc.get('bounds', doc.get('references', {})).items()}
     paths: dict[str, np.ndarray] = {}

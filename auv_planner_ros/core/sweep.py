@@ -37,7 +37,7 @@ __all__ = ['SweepStore', 'SweepSummary', 'run_sweep', 'worker_cached', 'clear_wo
            'read_results', 'default_workers', 'thread_limit', 'THREAD_VARS']
 
 THREAD_VARS = ('OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'OPENBLAS_NUM_THREADS',
-                'NUMBA_NUM_THREADS')
+               'NUMBA_NUM_THREADS')
 
 
 def default_workers() -> int:

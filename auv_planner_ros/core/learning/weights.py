@@ -173,8 +173,8 @@ class Predictor:
         # One compiled call for features, forward and decoding: the control loop pays one
         # dispatch per step instead of several Python hops.
         return predict(np.ascontiguousarray(window, dtype=np.float64).reshape(-1, 2),
-                        np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
-                        self.kernel_args)
+                       np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
+                       self.kernel_args)
 
 
 _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}

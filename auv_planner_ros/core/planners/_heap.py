@@ -93,4 +93,3 @@ def heap_pop(keys, nodes, size):
         keys[i] = key
         nodes[i] = node
     return top_key, top_node, size
-

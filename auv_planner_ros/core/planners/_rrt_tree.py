@@ -22,7 +22,6 @@ _PARENT, _CHILD, _SIBLING, _NEXT = 0, 1, 2, 3
 _N, _GOAL, _ITER, _SOLVED_AT, _REWIRES = 0, 1, 2, 3, 4
 
 
-
 @njit(cache=True, nogil=True)
 def _bucket(x, y, bucket_size, nbx, nby):
     bx = min(max(int(x / bucket_size), 0), nbx - 1)

@@ -81,7 +81,6 @@ def farthest_visible(blocked, px, py, pts):
     return -1
 
 
-
 class NavigationField:
     """Cost-to-go to the goal, coarse first, full resolution on demand; carrot queries."""
 

@@ -68,6 +68,7 @@ _EXTENT_BISECTIONS = 6  # resolution 1/64 of an edge when an extension is cut sh
 _MIN_EXTENSION = 1.0  # cells: shorter extensions add nodes without exploring
 _GUIDE_STEP = 2.0  # cells between guide-path points sampled around
 
+
 @njit(cache=True, nogil=True)
 def _edge_cost(elevation, risk_weight, x0, y0, x1, y1):
     factor = segment_risk_factor(elevation, risk_weight, x0, y0, x1, y1)
@@ -268,7 +269,7 @@ def _seed_tree(fnode, inode, head, nbx, nby, state, cbest, path, max_edge, eleva
             inode[v, _CHILD] = -1
             inode[v, _SIBLING] = -1
             attach(fnode, inode, v, prev,
-                    _edge_cost(elevation, risk_weight, fnode[prev, _X], fnode[prev, _Y], x, y))
+                   _edge_cost(elevation, risk_weight, fnode[prev, _X], fnode[prev, _Y], x, y))
             insert_node(fnode, inode, head, max_edge, nbx, nby, v)
             prev = v
     state[_GOAL] = prev

@@ -102,7 +102,6 @@ def score_polyline(poly, m, cum, unsafe, clearance, margin, out):
     out[3] = deficit * 0.5
 
 
-
 def score_polylines(terrain: Terrain, polylines, margin: float) -> np.ndarray:
     """(P, 4) per polyline: length, unsafe samples, samples, clearance deficit.
 
@@ -116,7 +115,7 @@ def score_polylines(terrain: Terrain, polylines, margin: float) -> np.ndarray:
         if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2:
             raise ValueError(f'a polyline is (M >= 2, 2), got shape {p.shape}')
         score_polyline(p, len(p), np.empty(len(p)), terrain.unsafe_u8, terrain.clearance,
-                        float(margin), out[i])
+                       float(margin), out[i])
     return out[:, :4]
 
 
