@@ -28,12 +28,12 @@ demo: setup
 	$(VENV)/bin/demo
 
 bench: setup
-	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 \
+	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 \
 	    --out bench_out --docs docs --reference
 
 # The same protocol on the shipped real bathymetry tile (NOAA ETOPO), tables only.
 bench-etopo: setup
-	$(VENV)/bin/auv-planner bench --planners all --scenarios all --seeds 3 --terrain etopo \
+	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 --terrain etopo \
 	    --out bench_out_etopo --docs docs/etopo --no-figures
 
 contract: setup

@@ -54,7 +54,8 @@ def test_tiny_run_rows_and_metrics(tiny):
     assert ref.euclid <= ref.octile
     for r in res.rows_for('astar'):
         assert r.success and r.collision_rate == 0.0
-        assert r.optimality == pytest.approx(1.0)
+        assert r.optimality_octile == pytest.approx(1.0)
+        assert r.optimality >= 1.0 - 1e-9  # the exact any-angle optimum is a lower bound
 
 
 def test_report_has_both_tables_with_paper_values(tiny):

@@ -84,9 +84,11 @@ def test_no_collision_free_path_beats_the_exact_bound():
         assert res.bounds[row.scenario].any_angle >= exact - 1e-9  # Theta*: an upper bound
         if row.success and row.collision_rate == 0.0:
             assert row.length >= exact - 1e-6, (row.planner, row.scenario, row.length, exact)
-            assert row.optimality_any_angle >= 1.0 - 1e-9
+            assert row.optimality >= 1.0 - 1e-9
             checked += 1
     assert checked >= 20
+    assert res.meta['bound_check']['checked'] == checked
+    assert res.meta['bound_check']['violations'] == []
 
 
 def test_greedy_heading_takes_the_safe_heading_closest_to_the_goal():

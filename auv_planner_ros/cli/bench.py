@@ -1,8 +1,9 @@
 """`auv-planner bench`: the paper's Tables 1 and 2 re-measured, with figures.
 
 Thin front of :func:`core.bench.run_benchmark`, :mod:`core.report` and :mod:`core.figures`;
-``make bench`` runs ``auv-planner bench --planners all --scenarios all --seeds 3 --out bench_out
---docs docs``.
+``make bench`` runs ``auv-planner bench --planners all,ablations --scenarios all --seeds 3
+--out bench_out --docs docs --reference``. Exit status 3 when a collision-free path beats its
+scenario's exact any-angle optimum (after everything is written).
 """
 from __future__ import annotations
 
@@ -31,7 +32,10 @@ def register(subparsers) -> None:
                     "results.json, paths.npz, report.md (the paper's Tables 1 and 2 with its "
                     'values beside ours) and figures/ into --out.')
     p.add_argument('--planners', default='all', type=name_list,
-                   help='"all" (the 13, default) or a comma list of registry names')
+                   help='"all" (every registry planner, default), "ablations" (the learned '
+                        'planners and their ablations) or a comma list of registry names and '
+                        'variants NAME[KEY=VALUE,...], e.g. all,ablations or '
+                        '"astar,hybrid_apf_st[w2=0]"')
     p.add_argument('--scenarios', default='all', type=name_list,
                    help='"all" (the five, default) or a comma list: diagonal,cross,medium,'
                         'reverse,long')
@@ -149,9 +153,17 @@ def run(args: argparse.Namespace) -> int:
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
     sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
+    bad = results.meta['bound_check']['violations']
     print(f'\nwrote {args.out}/ (results.parquet, results.csv, results.json, paths.npz, '
           'report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
+    if bad:
+        # everything is written first, so the offending paths can be inspected
+        for v in bad:
+            print(f'auv-planner bench: error: {v["planner"]} on {v["terrain"]}/{v["scenario"]}'
+                  f'/{v["seed"]}: collision-free path of length {v["length"]:.6f} is shorter '
+                  f'than the exact any-angle optimum {v["exact"]:.6f}', file=sys.stderr)
+        return 3
     return 0

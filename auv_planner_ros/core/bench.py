@@ -20,13 +20,16 @@ the numbers can be checked and repeated:
 - **Repeats and seeds.** Every (planner, scenario) is planned once per seed ``0 .. N-1``.
   Stochastic planners draw a different run per seed; deterministic ones return the same path,
   so for them the N runs are timing repeats. A cell's time is the median over its N runs.
-- **Metrics.** Every field of :func:`core.metrics.evaluate_path` per run. ``optimality`` divides
-  by the scenario's *octile* reference: A*'s optimum on the 8-connected grid (DESIGN.md
-  grid semantics, no risk weight, no clearance margin), the shortest safe path among grid
-  paths. ``optimality_any_angle`` divides by the exact any-angle optimum
-  (``optimal_any_angle``: the shortest path whose segments pass the shared line of sight), so
-  no collision-free path scores below 1; Theta*'s length is kept as what it is, a feasible
-  upper bound of that optimum.
+- **Metrics.** Every field of :func:`core.metrics.evaluate_path` per run. ``optimality``
+  divides by the scenario's exact any-angle optimum (``optimal_any_angle``: the shortest path
+  whose segments pass the shared line of sight), the lower bound of every table: no
+  collision-free path may score below 1, and :func:`bound_violations` lists any that does
+  (the CLI then fails). ``optimality_octile`` divides by A*'s optimum on the 8-connected grid
+  (DESIGN.md grid semantics, no risk weight, no clearance margin). Theta*'s length is kept
+  as what it is, a feasible upper bound of the exact optimum.
+- **Variants.** A row is a planner or a variant of one (``hybrid_apf_st[w2=0]``, see
+  :mod:`core.variants`): ``--planners all,ablations`` adds the ablations of the learned
+  planners, run on the same episodes as every other row.
 - **Isolation.** One task per (planner, terrain, scenario, seed) on :mod:`core.sweep`:
   ``workers=0`` runs in this process; ``workers=N`` on an embedded Dask ``LocalCluster`` of N
   single-threaded worker processes; ``scheduler=ADDRESS`` on an existing Dask cluster. Workers
@@ -52,8 +55,9 @@ import uuid
 import numpy as np
 from scipy import ndimage
 
+from .bounds import (bound_check, bound_violations, EXACT_TOLERANCE, length_bounds,
+                     LengthBounds)
 from .errors import PlannerNotAvailable
-from .geometry import path_length
 from .jsonsafe import json_safe
 from .machine import machine_info
 from .metrics import evaluate_path
@@ -62,18 +66,17 @@ from .planners import make_planner, planner_class, PLANNERS
 from .scenarios import scaled_scenario, Scenario, SCENARIO_GRID, SCENARIOS
 from .sweep import clear_worker_cache, read_results, run_sweep, worker_cached
 from .terrain import Terrain
+from .variants import params_json, resolve_variants, variant_order
 from .warmup import warm_up
 
 __all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_terrain',
            'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'BenchTask', 'bench_task', 'DEFAULT_TERRAIN',
-           'GOAL_TOLERANCE']
+           'GOAL_TOLERANCE', 'bound_violations', 'bound_check', 'bench_tasks',
+           'EXACT_TOLERANCE', 'REFERENCE_TASK']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
-# Options of the grid planners that would change their cost model; the bounds turn them
-# off so that "octile optimum" means exactly the DESIGN.md graph.
-_BOUNDS_OFF = {'risk_weight': 0.0, 'clearance': 0}
 
 
 @dataclass(frozen=True)
@@ -91,8 +94,8 @@ class BenchRow:
     max_turn: float
     min_clearance: float
     euclid: float
-    optimality: float            # length / octile (A*) reference
-    optimality_any_angle: float  # length / exact any-angle optimum (optimal_any_angle)
+    optimality: float          # length / the exact any-angle optimum (the lower bound)
+    optimality_octile: float   # length / A*'s octile optimum (the shortest grid path)
     final_distance: float
     n_points: int
     time_s: float
@@ -123,17 +126,6 @@ class BenchRow:
         return json.loads(self.info or '{}')
 
 
-@dataclass(frozen=True)
-class LengthBounds:
-    """The bounds a scenario's path lengths are judged against (cells)."""
-    scenario: str
-    euclid: float      # straight line: no successful path is shorter (minus the tolerance)
-    octile: float      # A*'s optimum on the 8-connected grid: the shortest safe grid path
-    any_angle: float   # Theta*'s any-angle length: a feasible upper bound of the optimum
-    note: str = ''
-    exact: float = math.nan  # optimal_any_angle: the exact shortest safe any-angle length
-
-
 @dataclass
 class BenchResults:
     """Everything a benchmark run produced; ``report`` writes and reads it."""
@@ -150,9 +142,11 @@ class BenchResults:
 
     @property
     def planners(self) -> list[str]:
-        """Planners with at least one row, in the paper's table order."""
+        """Planners and variants with at least one row: the paper's table order, then the
+        ablations, then other variants in the order requested."""
         have = {r.planner for r in self.rows}
-        return [p for p in PLANNERS if p in have]
+        given = list(self.meta.get('planners_requested') or [])
+        return sorted(have, key=lambda p: variant_order(p, given))
 
     def rows_for(self, planner: str, scenario: str | None = None) -> list[BenchRow]:
         return [r for r in self.rows
@@ -179,8 +173,9 @@ def _resolve(spec: str | Sequence[str] | None, known: Sequence[str], kind: str) 
 
 
 def resolve_planners(spec: str | Sequence[str] | None) -> list[str]:
-    """``all`` / None, or a comma list / sequence of registry names, in table order."""
-    return _resolve(spec, PLANNERS, 'planner')
+    """``all`` / None, ``ablations``, or a comma list / sequence of registry names and
+    variants (``hybrid_apf_st[w2=0]``): their labels, in table order."""
+    return [v.label for v in resolve_variants(spec)]
 
 
 def resolve_scenarios(spec: str | Sequence[str] | None) -> list[str]:
@@ -232,16 +227,21 @@ def place_scenarios(terrain: Terrain, names: Sequence[str]) -> tuple[list[Scenar
 @dataclass(frozen=True)
 class BenchTask:
     """One plan of the sweep (or, ``planner == REFERENCE_TASK``, one scenario's references)."""
-    planner: str
+    planner: str          # the registry name
     terrain: str          # a spec for build_terrain, rebuilt on the worker
     scenario: str
     seed: int
     params: str = '{}'    # JSON of the planner's non-default options
     goal_tolerance: float = GOAL_TOLERANCE
+    label: str = ''       # the row's name: a variant label, or '' for the planner itself
+
+    @property
+    def row_name(self) -> str:
+        return self.label or self.planner
 
     @property
     def key(self) -> str:
-        return (f'{self.planner}|{self.terrain}|{self.scenario}|{self.seed}|{self.params}|'
+        return (f'{self.row_name}|{self.terrain}|{self.scenario}|{self.seed}|{self.params}|'
                 f'{self.goal_tolerance:g}')
 
 
@@ -287,7 +287,7 @@ def _row_dict(row: BenchRow, task: BenchTask, path: np.ndarray | None = None,
 def _task_failed(task: BenchTask, message: str) -> dict[str, Any]:
     """The row of a task that could not run (its worker died, say): typed like the others."""
     sc = Scenario(task.scenario, (0.0, 0.0), (0.0, 0.0))
-    return _row_dict(_failed_row(task.planner, sc, task.seed, f'error: {message}', math.nan),
+    return _row_dict(_failed_row(task.row_name, sc, task.seed, f'error: {message}', math.nan),
                      task)
 
 
@@ -314,63 +314,30 @@ def bench_task(task: BenchTask) -> dict[str, Any]:
         planner, warm = worker_cached(('planner', task.planner, task.params),
                                       lambda: _warm_planner(task, terrain, sc))
     except PlannerNotAvailable as e:
-        return _row_dict(_failed_row(task.planner, sc, task.seed, str(e), 0.0), task,
+        return _row_dict(_failed_row(task.row_name, sc, task.seed, str(e), 0.0), task,
                          missing=str(e))
     except Exception as e:  # noqa: BLE001 - a broken planner must not stop the bench
-        why = f'{task.planner!r} failed to construct or warm up: {type(e).__name__}: {e}'
-        return _row_dict(_failed_row(task.planner, sc, task.seed, why, 0.0), task,
+        why = f'{task.row_name!r} failed to construct or warm up: {type(e).__name__}: {e}'
+        return _row_dict(_failed_row(task.row_name, sc, task.seed, why, 0.0), task,
                          missing=why)
     warmup = math.nan if warm is None else warm
     t0 = time.perf_counter()
     try:
         res = planner.plan(terrain, sc.start, sc.goal, seed=int(task.seed))
     except Exception as e:  # noqa: BLE001
-        return _row_dict(_failed_row(task.planner, sc, task.seed,
+        return _row_dict(_failed_row(task.row_name, sc, task.seed,
                                      f'error: {type(e).__name__}: {e}',
                                      time.perf_counter() - t0), task, warmup_s=warmup)
     m = evaluate_path(terrain, res.path, sc.goal, task.goal_tolerance, start=sc.start)
     row = BenchRow(
-        planner=task.planner, scenario=sc.name, seed=int(task.seed), success=m.success,
+        planner=task.row_name, scenario=sc.name, seed=int(task.seed), success=m.success,
         planner_success=bool(res.success), length=m.length, smoothness=m.smoothness,
         collision_rate=m.collision_rate, turning=m.turning, max_turn=m.max_turn,
         min_clearance=m.min_clearance, euclid=m.euclid, optimality=math.nan,
-        optimality_any_angle=math.nan, final_distance=m.final_distance,
+        optimality_octile=math.nan, final_distance=m.final_distance,
         n_points=m.n_points, time_s=float(res.time_s), reason=res.reason,
         info=_scalar_info(res.info))
     return _row_dict(row, task, res.path, warmup)
-
-
-# --------------------------------------------------------------------------- length bounds
-def length_bounds(terrain: Terrain,
-                  scenarios: Sequence[Scenario]) -> dict[str, LengthBounds]:
-    """Per scenario: the straight line, A*'s octile optimum, Theta*'s any-angle length (an
-    upper bound) and the exact any-angle optimum (``optimal_any_angle``: the lower bound)."""
-    names = ('astar', 'theta_star', 'optimal_any_angle')
-    planners: dict[str, Any] = {}
-    notes: dict[str, str] = {}
-    for name in names:
-        try:
-            cls = planner_class(name)
-            specs = {s.name for s in cls.param_specs()}
-            planners[name] = cls(**{k: v for k, v in _BOUNDS_OFF.items() if k in specs})
-        except Exception as e:  # noqa: BLE001 - a missing planner leaves NaN, says why
-            notes[name] = f'{name} unavailable: {e}'
-    out: dict[str, LengthBounds] = {}
-    for sc in scenarios:
-        lengths = {}
-        why = list(notes.values())
-        for name in names:
-            lengths[name] = math.nan
-            if name in planners:
-                res = planners[name].plan(terrain, sc.start, sc.goal, seed=0)
-                if res.success:
-                    lengths[name] = path_length(res.path)
-                else:
-                    why.append(f'{name}: {res.reason}')
-        out[sc.name] = LengthBounds(sc.name, sc.euclid, lengths['astar'],
-                                    lengths['theta_star'], '; '.join(why),
-                                    lengths['optimal_any_angle'])
-    return out
 
 
 def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
@@ -380,10 +347,9 @@ def _with_optimality(row: BenchRow, ref: LengthBounds | None) -> BenchRow:
     def ratio(den: float) -> float:
         return row.length / den if math.isfinite(den) and den > 0 else math.nan
 
-    # "any-angle" optimality divides by the exact optimum (Theta*'s length only when that is
-    # unavailable: Theta* is an upper bound, so a ratio to it can fall below 1).
-    exact = ref.exact if math.isfinite(ref.exact) else ref.any_angle
-    return replace(row, optimality=ratio(ref.octile), optimality_any_angle=ratio(exact))
+    # Only the exact optimum is a lower bound; without it optimality stays NaN (Theta*'s
+    # length is an upper bound, and a ratio to it can fall below 1).
+    return replace(row, optimality=ratio(ref.exact), optimality_octile=ratio(ref.octile))
 
 
 # --------------------------------------------------------------------------- the run
@@ -409,14 +375,19 @@ def _nan_of(v: Any) -> float:
     return math.nan if v is None else float(v)
 
 
-def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
-             missing: dict[str, str]) -> tuple[list[BenchRow], dict[str, np.ndarray],
-                                               dict[str, float]]:
-    """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
-    refs = {(d['terrain'], d['scenario']): LengthBounds(
+def _stored_bounds(stored: list[dict[str, Any]]) -> dict[tuple[str, str], LengthBounds]:
+    """The length bounds of the stored reference tasks, by (terrain, scenario)."""
+    return {(d['terrain'], d['scenario']): LengthBounds(
         d['scenario'], d['euclid'], d['octile'], d['any_angle'], d['note'] or '',
         _nan_of(d.get('exact')))
         for d in stored if d['planner'] == REFERENCE_TASK and not d.get('error')}
+
+
+def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
+             missing: dict[str, str], labels: Sequence[str]
+             ) -> tuple[list[BenchRow], dict[str, np.ndarray], dict[str, float]]:
+    """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
+    refs = _stored_bounds(stored)
     names = {f.name for f in fields(BenchRow)}
     rows, paths, warmup = [], {}, {}
     for d in stored:
@@ -436,39 +407,42 @@ def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str]
             paths[path_key(row.planner, row.scenario, row.seed)] = np.column_stack(
                 [d['path_x'], d['path_y']]).astype(np.float64)
     rows = [r for r in rows if r.planner not in missing]
-    order = {p: i for i, p in enumerate(PLANNERS)}
     sorder = {s: i for i, s in enumerate(scen_names)}
-    rows.sort(key=lambda r: (r.terrain != first, r.terrain, order[r.planner],
+    rows.sort(key=lambda r: (r.terrain != first, r.terrain, variant_order(r.planner, labels),
                              sorder[r.scenario], r.seed))
-    paths = {k: v for k, v in paths.items() if k.split('/')[0] not in missing}
+    paths = {k: v for k, v in paths.items() if k.rsplit('/', 2)[0] not in missing}
     return rows, paths, warmup
 
 
-def _runnable(names: Sequence[str], params: Mapping[str, Any],
-              missing: dict[str, str]) -> list[str]:
-    """The planners whose module imports (the others go into ``missing``), options checked:
-    a planner missing, or a bad option, is known before any task is sent."""
+def _runnable(labels: Sequence[str], params: Mapping[str, Any],
+              missing: dict[str, str]) -> list[tuple[str, str, str]]:
+    """(label, planner, options JSON) of the rows whose planner imports (the others go into
+    ``missing``), options checked: a missing planner or a bad option is known before any
+    task is sent. A variant's options go over the planner's ``params``."""
     runnable = []
-    for n in names:
+    for v in resolve_variants(list(labels)):
         try:
-            cls = planner_class(n)
+            cls = planner_class(v.planner)
         except PlannerNotAvailable as e:
-            missing[n] = str(e)
+            missing[v.label] = str(e)
             continue
-        if params.get(n):
-            build_config(cls.Config, params[n], owner=n)
-        runnable.append(n)
+        opts = json.loads(params_json(v, params.get(v.planner)))
+        if opts:
+            build_config(cls.Config, opts, owner=v.label)
+        runnable.append((v.label, v.planner, json.dumps(opts, sort_keys=True)))
     return runnable
 
 
-def _bench_tasks(specs: Sequence[str], planners: Sequence[str], scen_names: Sequence[str],
-                 seeds: int, params: Mapping[str, Any], goal_tolerance: float) -> list[BenchTask]:
-    """Terrain-major order: a worker builds each terrain once while its tasks come in."""
+def bench_tasks(specs: Sequence[str], rows: Sequence[tuple[str, str, str]],
+                scen_names: Sequence[str], seeds: int, goal_tolerance: float = GOAL_TOLERANCE,
+                *, bounds: bool = True) -> list[BenchTask]:
+    """The tasks of (label, planner, options JSON) rows x terrains x scenarios x seeds, with
+    one length-bound task per (terrain, scenario) when ``bounds``. Terrain-major order: a
+    worker builds each terrain once while its tasks come in."""
     return [task for t in specs for task in (
-        [BenchTask(REFERENCE_TASK, t, sc, 0) for sc in scen_names]
-        + [BenchTask(p, t, sc, s, json.dumps(params.get(p, {}), sort_keys=True),
-                     goal_tolerance)
-           for p in planners for sc in scen_names for s in range(seeds)])]
+        [BenchTask(REFERENCE_TASK, t, sc, 0) for sc in scen_names if bounds]
+        + [BenchTask(p, t, sc, s, opts, goal_tolerance, '' if label == p else label)
+           for label, p, opts in rows for sc in scen_names for s in range(seeds)])]
 
 
 def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
@@ -514,18 +488,16 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         clear_worker_cache()  # warm-ups and terrains are measured afresh in each serial run
     with tempfile.TemporaryDirectory(prefix='auv_bench_') as tmp:
         specs = _terrain_specs(terrain, local, workers, scheduler, Path(tmp))
-        tasks = _bench_tasks(specs, runnable, scen_names, seeds, params, goal_tolerance)
+        tasks = bench_tasks(specs, runnable, scen_names, seeds, goal_tolerance)
         store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
         summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
                             workers=workers, on_error=_task_failed, progress=progress,
                             desc='bench')
         wanted = {t.key for t in tasks}
         stored = [d for d in read_results(store) if d['key'] in wanted]
-    rows, paths, warmup = _collect(stored, specs[0], scen_names, missing)
-    refs = {d['scenario']: LengthBounds(d['scenario'], d['euclid'], d['octile'],
-                                        d['any_angle'], d['note'] or '',
-                                        _nan_of(d.get('exact')))
-            for d in stored if d['planner'] == REFERENCE_TASK and d['terrain'] == specs[0]}
+    rows, paths, warmup = _collect(stored, specs[0], scen_names, missing, names)
+    all_refs = _stored_bounds(stored)
+    refs = {s: b for (t, s), b in all_refs.items() if t == specs[0]}
     cpp: list[dict[str, Any]] = []
     if cpp_reference:
         cpp = _cpp_reference(local, placed, [r for r in rows if r.terrain == specs[0]],
@@ -543,6 +515,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         'goal_tolerance': goal_tolerance,
         'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
         'wall_s': time.perf_counter() - wall0, 'command': command, 'machine': machine_info(),
+        'bound_check': bound_check(rows, all_refs),
     }
     return BenchResults(rows=rows, scenarios=placed, bounds=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,

@@ -23,14 +23,19 @@ from typing import Any, Callable, Iterable, Sequence
 from .bench import BenchResults, BenchRow, LengthBounds
 from .paper import (BOUND_TOLERANCE, BoundFlag, paper_bound_flags, paper_results, paper_table1,
                     paper_table2)
-from .planners import DISPLAY_NAMES, PLANNERS
+from .planners import PLANNERS
+from .report_ablations import ablation_section, bound_check_section
+from .report_format import (f_len as _f_len, f_num as _f_num, f_rate as _f_rate,
+                            f_smooth as _f_smooth, f_time as _f_time, md_table as _md_table,
+                            name as _name, pair as _pair)
 from .scenarios import SCENARIOS
 
 __all__ = ['CellStats', 'summarize', 'table1_rows',
            'ReportContext', 'report_context', 'render_report', 'write_report', 'SECTIONS',
            'headline_sections', 'intro_section', 'table1_section', 'table2_section',
            'per_scenario_section', 'bounds_section', 'missing_section', 'failed_section',
-           'cpp_section', 'figures_section', 'method_section', 'TABLE2_PLANNERS']
+           'cpp_section', 'figures_section', 'method_section', 'TABLE2_PLANNERS',
+           'ablation_section', 'bound_check_section']
 
 # the five rows of the paper's Table 2
 TABLE2_PLANNERS = ('st_transformer', 'hybrid_apf_st', 'apf', 'theta_star_apf', 'theta_star')
@@ -49,8 +54,8 @@ class CellStats:
     turning: float
     max_turn: float
     min_clearance: float
-    optimality: float
-    optimality_any_angle: float
+    optimality: float          # / the exact any-angle optimum
+    optimality_octile: float   # / A*'s octile optimum
     scenarios_with_success: int = 0
 
 
@@ -75,7 +80,7 @@ def _cell(rows: Sequence[BenchRow]) -> CellStats:
         max_turn=max((r.max_turn for r in ok), default=math.nan),
         min_clearance=min(clear) if clear else math.nan,
         optimality=_mean(r.optimality for r in ok),
-        optimality_any_angle=_mean(r.optimality_any_angle for r in ok),
+        optimality_octile=_mean(r.optimality_octile for r in ok),
         scenarios_with_success=1 if ok else 0,
     )
 
@@ -107,62 +112,17 @@ def summarize(results: BenchResults) -> dict[tuple[str, str], CellStats]:
             min_clearance=min((c.min_clearance for c in cells
                                if math.isfinite(c.min_clearance)), default=math.nan),
             optimality=_mean(c.optimality for c in cells),
-            optimality_any_angle=_mean(c.optimality_any_angle for c in cells),
+            optimality_octile=_mean(c.optimality_octile for c in cells),
             scenarios_with_success=sum(c.scenarios_with_success for c in cells),
         )
     return out
 
 
 def table1_rows(results: BenchResults) -> list[tuple[str, CellStats]]:
-    """(planner, average cell) in the paper's table order."""
+    """(planner, average cell) in the paper's table order: registry planners only (their
+    variants have the ablation table)."""
     s = summarize(results)
-    return [(p, s[(p, '*')]) for p in results.planners if (p, '*') in s]
-
-
-# --------------------------------------------------------------------------- formatting
-def _f_len(v: float) -> str:
-    return f'{v:.2f}' if math.isfinite(v) else '—'
-
-
-def _f_smooth(v: float) -> str:
-    if not math.isfinite(v):
-        return '—'
-    return f'{v:.3g}' if (v == 0 or abs(v) < 1e-3 or abs(v) >= 1e3) else f'{v:.4f}'
-
-
-def _f_rate(v: float) -> str:
-    return f'{v:.3f}' if math.isfinite(v) else '—'
-
-
-def _f_time(v: float) -> str:
-    if not math.isfinite(v):
-        return '—'
-    if v >= 100:
-        return f'{v:.0f}'
-    if v >= 0.01:
-        return f'{v:.3f}'
-    return f'{v:.2g}'
-
-
-def _f_num(v: float, digits: int = 3) -> str:
-    return f'{v:.{digits}f}' if math.isfinite(v) else '—'
-
-
-def _pair(ours: str, paper: str, flagged: bool = False) -> str:
-    return f'{ours} / {paper}{" ⚠" if flagged else ""}'
-
-
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]],
-              align: Sequence[str] | None = None) -> list[str]:
-    align = align or (['l'] + ['r'] * (len(header) - 1))
-    sep = ['---:' if a == 'r' else ':---' for a in align]
-    out = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(sep) + ' |']
-    out += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return out + ['']
-
-
-def _name(p: str) -> str:
-    return DISPLAY_NAMES.get(p, p)
+    return [(p, s[(p, '*')]) for p in results.planners if p in PLANNERS and (p, '*') in s]
 
 
 # --------------------------------------------------------------------------- the report
@@ -207,8 +167,10 @@ def render_report(results: BenchResults, *, figures: Sequence[str] = (),
 
 
 def headline_sections(ctx: ReportContext) -> list[str]:
-    """Table 1, and the C++ comparison and missing planners when there are any (stdout)."""
-    return table1_section(ctx) + cpp_section(ctx) + missing_section(ctx)
+    """Table 1, the ablations, the exact-bound check, and the C++ comparison and missing
+    planners when there are any (stdout)."""
+    return (table1_section(ctx) + ablation_section(ctx) + bound_check_section(ctx)
+            + cpp_section(ctx) + missing_section(ctx))
 
 
 def intro_section(ctx: ReportContext) -> list[str]:
@@ -286,21 +248,21 @@ def _table1_main(ctx: ReportContext) -> list[str]:
 def _table1_more(ctx: ReportContext) -> list[str]:
     results = ctx.results
     L = ['### Table 1, continued: what the paper did not report', '']
-    L.append("Optimality = length / the scenario's shortest safe length: *octile* is A*'s "
-             "optimum on the 8-connected grid, *any-angle* is the exact any-angle optimum "
-             '(`optimal_any_angle`, the lower bound: no collision-free path scores below 1). '
-             'Turning = total heading change (rad) after resampling at 1 '
+    L.append("Optimality = length / the scenario's exact any-angle optimum "
+             '(`optimal_any_angle`, the lower bound of every table: no collision-free path '
+             "scores below 1); the octile column divides by A*'s optimum on the 8-connected "
+             'grid instead. Turning = total heading change (rad) after resampling at 1 '
              'cell, independent of how densely a path is sampled (the smoothness column is '
              'not). Warm-up = first construction + plan in a fresh process, excluded from '
              'the times.')
     L.append('')
-    head = ['Planner', 'Success', 'Optimality (octile)', 'Optimality (any-angle)',
+    head = ['Planner', 'Success', 'Optimality (÷ exact)', 'Optimality (÷ octile)',
             'Turning (rad)', 'Max turn (rad)', 'Min clearance (cells)', 'Warm-up (s)', 'Runs',
             'Seed-dependent']
     body = []
     for p, c in table1_rows(results):
         body.append([_name(p), f'{100 * c.success_rate:.0f} %', _f_num(c.optimality),
-                     _f_num(c.optimality_any_angle), _f_num(c.turning, 2),
+                     _f_num(c.optimality_octile), _f_num(c.turning, 2),
                      _f_num(c.max_turn, 2), _f_num(c.min_clearance, 2),
                      _f_time(results.warmup.get(p, math.nan)), str(c.n),
                      _seed_dependent(results, p)])
@@ -514,8 +476,9 @@ def method_section(ctx: ReportContext) -> list[str]:
 
 # The report's sections, in order; each returns its lines (none when it has nothing to say).
 SECTIONS: tuple[Callable[[ReportContext], list[str]], ...] = (
-    intro_section, table1_section, table2_section, per_scenario_section, bounds_section,
-    missing_section, failed_section, cpp_section, figures_section, method_section)
+    intro_section, table1_section, ablation_section, table2_section, per_scenario_section,
+    bounds_section, bound_check_section, missing_section, failed_section, cpp_section,
+    figures_section, method_section)
 
 
 def _partial(c: CellStats, n_scenarios: int) -> str:

@@ -1,0 +1,141 @@
+"""Report sections of the ablations and of the exact-bound check (see :mod:`core.report`).
+
+The ablation table puts the learned planners beside their ablations (:data:`core.variants.
+ABLATIONS`) on the same episodes, then each learned-against-ablation pair as paired ratios
+with 95 % bootstrap intervals (:mod:`core.ablations`). The bound check lists every
+collision-free path shorter than its scenario's exact any-angle optimum (there should be none).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, TYPE_CHECKING
+
+from .ablations import comparisons, excludes_one, variant_summary
+from .bounds import bound_check, EXACT_TOLERANCE
+from .report_format import f_len, f_num, f_rate, f_time, md_table, name
+from .variants import ABLATION_NOTES, ABLATIONS
+
+if TYPE_CHECKING:
+    from .bench import BenchResults
+    from .report import ReportContext
+
+__all__ = ['ablation_section', 'bound_check_section', 'run_bound_check', 'ratio_cell',
+           'verdict_lines']
+
+
+def ratio_cell(pair: Mapping[str, Any] | None, digits: int = 4) -> str:
+    """``ratio (lo–hi)``, bold when the interval excludes 1."""
+    if not pair:
+        return '—'
+    if not pair['b_mean'] > 1e-9:  # nothing to divide by: say what both sides are
+        return 'both 0' if not pair['a_mean'] > 1e-9 else f'{pair["a_mean"]:.3g} vs 0'
+    lo, hi = pair['ci95']
+    text = f'{f_num(pair["ratio"], digits)} ({f_num(lo, digits)}–{f_num(hi, digits)})'
+    return f'**{text}**' if excludes_one(pair) else text
+
+
+def verdict_lines(paired: Mapping[str, Any]) -> list[str]:
+    """Plain sentences: does each learned configuration beat its ablation?"""
+    out = []
+    for key, c in paired.items():
+        a, b = key.split(' / ')
+        if not any(m in c for m in ('length', 'turning', 'collision_rate')):
+            continue
+        # the hybrid is collision-free by construction: its claim is shorter and smoother;
+        # the standalone model's claim is fewer collisions
+        judged = ('length', 'turning') if a.startswith('hybrid') else ('collision_rate',)
+        usable = [m for m in judged if m in c and c[m]['b_mean'] > 1e-9]
+        better = [m for m in usable if c[m]['ci95'][1] < 1.0]
+        worse = [m for m in usable if c[m]['ci95'][0] > 1.0]
+        if better and not worse:
+            what = 'better (' + ', '.join(better) + ': interval below 1)'
+        elif worse and not better:
+            what = 'worse (' + ', '.join(worse) + ': interval above 1)'
+        elif worse and better:
+            what = ('mixed: better on ' + ', '.join(better) + ', worse on '
+                    + ', '.join(worse))
+        else:
+            what = 'not distinguishable (every interval contains 1)'
+        out.append(f'- `{a}` against `{b}`, judged on {" and ".join(judged)}: {what}.')
+    return out
+
+
+def ablation_section(ctx: 'ReportContext') -> list[str]:
+    """The learned planners beside their ablations, and the paired comparisons."""
+    rows = ctx.results.rows
+    have = [a for a in ABLATIONS if any(r.planner == a for r in rows)]
+    if sum(1 for a in have if a not in ('hybrid_apf_st', 'st_transformer',
+                                        'greedy_heading')) == 0:
+        return []
+    terrains = {r.terrain for r in rows}
+    L = ['## Ablations of the learned planners, paired by episode', '']
+    L.append(f'The same {len(ctx.scenarios)} scenario(s) on {len(terrains)} terrain(s) for '
+             'every row: an episode is one (terrain, scenario), its value the mean over the '
+             'seeds run (the learned planners are deterministic, so their seeds repeat one '
+             'path). Optimality divides by the exact any-angle optimum. Held-out statistics '
+             '(50 seabeds never used in training) are in the model card, '
+             '`auv_planner_ros/data/st_transformer.card.json`.')
+    L.append('')
+    head = ['Variant', 'What it is', 'Success', 'Mean collision rate', 'Collision-free episodes',
+            'Mean length', 'Optimality (÷ exact)', 'Turning (rad)', 'Max turn (rad)',
+            'Time (s, median)']
+    body = []
+    for a in have:
+        s = variant_summary(rows, a)
+        body.append([f'`{a}`', ABLATION_NOTES.get(a, name(a)),
+                     f'{100 * s["success_rate"]:.0f} %', f_rate(s['collision_rate_mean']),
+                     f'{s["collision_free_episodes"]}/{s["episodes"]}', f_len(s['length_mean']),
+                     f_num(s['optimality_mean'], 4), f_num(s['turning_mean'], 2),
+                     f_num(s['max_turn_max'], 2), f_time(s['time_median_s'])])
+    L += md_table(head, body, align='llrrrrrrrr')
+    paired = comparisons(rows)
+    if paired:
+        L.append('Paired ratios, learned / ablation (mean over common episodes, 95 % '
+                 'bootstrap interval over episodes; **bold**: the interval excludes 1):')
+        L.append('')
+        head = ['Learned / ablation', 'Length', 'Turning', 'Collision rate',
+                'Collision-free episodes', 'Episodes']
+        body = [[f'`{k}`', ratio_cell(c.get('length')), ratio_cell(c.get('turning'), 3),
+                 ratio_cell(c.get('collision_rate'), 3),
+                 ' vs '.join(str(n) for n in c['collision_free_episodes']),
+                 str(c['common_episodes'])] for k, c in paired.items()]
+        L += md_table(head, body, align='lrrrrr')
+        L += verdict_lines(paired) + ['']
+    return L
+
+
+def run_bound_check(results: 'BenchResults') -> dict[str, Any]:
+    """The run's exact-bound check: from its metadata, else recomputed from its rows (a
+    results file of one terrain written before the check existed)."""
+    if results.meta.get('bound_check'):
+        return results.meta['bound_check']
+    terrains = {r.terrain for r in results.rows}
+    bounds = {(t, s): b for t in terrains for s, b in results.bounds.items()}
+    return bound_check(results.rows, bounds if len(terrains) == 1 else {})
+
+
+def bound_check_section(ctx: 'ReportContext') -> list[str]:
+    """Every collision-free path checked against its exact optimum; any that beats it, loud."""
+    check = run_bound_check(ctx.results)
+    L = ['## Exact-bound check', '']
+    bad = check.get('violations', [])
+    tol = check.get('tolerance', EXACT_TOLERANCE)
+    if not bad:
+        L.append(f'{check.get("checked", 0)} successful collision-free paths checked against '
+                 "their scenario's exact any-angle optimum (relative tolerance "
+                 f'{tol:g}): none is shorter.')
+        return L + ['']
+    L.append(f'**FAILED: {len(bad)} of {check.get("checked", 0)} collision-free paths are '
+             'shorter than the exact any-angle optimum** (relative tolerance '
+             f'{tol:g}); a planner, the line of sight or `optimal_any_angle` is wrong:')
+    L.append('')
+    L += md_table(['Planner', 'Terrain', 'Scenario', 'Seed', 'Length', 'Gap to goal',
+                   'Exact optimum'],
+                  [[f'`{v["planner"]}`', v['terrain'], v['scenario'], str(v['seed']),
+                    f'{v["length"]:.6f}', f_num(_nan(v.get('final_distance')), 6),
+                    f'{v["exact"]:.6f}'] for v in bad], align='llllrrr')
+    return L
+
+
+def _nan(v: Any) -> float:
+    return math.nan if v is None else float(v)

@@ -1,0 +1,54 @@
+"""Cell formatting shared by the benchmark report's sections (numbers, Markdown tables)."""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from .variants import display_name
+
+__all__ = ['f_len', 'f_smooth', 'f_rate', 'f_time', 'f_num', 'pair', 'md_table', 'name']
+
+
+def f_len(v: float) -> str:
+    return f'{v:.2f}' if math.isfinite(v) else '—'
+
+
+def f_smooth(v: float) -> str:
+    if not math.isfinite(v):
+        return '—'
+    return f'{v:.3g}' if (v == 0 or abs(v) < 1e-3 or abs(v) >= 1e3) else f'{v:.4f}'
+
+
+def f_rate(v: float) -> str:
+    return f'{v:.3f}' if math.isfinite(v) else '—'
+
+
+def f_time(v: float) -> str:
+    if not math.isfinite(v):
+        return '—'
+    if v >= 100:
+        return f'{v:.0f}'
+    if v >= 0.01:
+        return f'{v:.3f}'
+    return f'{v:.2g}'
+
+
+def f_num(v: float, digits: int = 3) -> str:
+    return f'{v:.{digits}f}' if math.isfinite(v) else '—'
+
+
+def pair(ours: str, paper: str, flagged: bool = False) -> str:
+    return f'{ours} / {paper}{" ⚠" if flagged else ""}'
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[str]],
+             align: Sequence[str] | None = None) -> list[str]:
+    align = align or (['l'] + ['r'] * (len(header) - 1))
+    sep = ['---:' if a == 'r' else ':---' for a in align]
+    out = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(sep) + ' |']
+    out += ['| ' + ' | '.join(r) + ' |' for r in rows]
+    return out + ['']
+
+
+def name(p: str) -> str:
+    return display_name(p)
