@@ -17,7 +17,7 @@ from typing import NoReturn
 __all__ = ['main', 'positive_float', 'positive_int', 'nonnegative_int', 'name_list']
 
 # subcommand module names, in --help order
-_COMMANDS = ('plan', 'terrain', 'bench', 'train', 'replay_eval', 'bag', 'figure')
+_COMMANDS = ('plan', 'terrain', 'bench', 'evaluate', 'train', 'replay_eval', 'bag', 'figure')
 
 
 class _Parser(argparse.ArgumentParser):

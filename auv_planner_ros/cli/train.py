@@ -84,16 +84,14 @@ def _tqdm_factory(desc: str, total: int):
 
 
 def _heldout_evaluator(args: argparse.Namespace, progress):
-    from ..core.learning.evaluate import default_configs, evaluate_planners
+    import tempfile
+
+    from ..training.evaluate import evaluate_heldout
 
     def heldout(weights: Path) -> dict:
-        bar = progress('held-out seabeds', args.eval_seeds) if progress else None
-        res = evaluate_planners(default_configs(str(weights)),
-                                seeds=tuple(range(1, args.eval_seeds + 1)),
-                                size=args.eval_size, progress=bar.update if bar else None)
-        if bar is not None:
-            bar.close()
-        return res
+        with tempfile.TemporaryDirectory(prefix='heldout_') as tmp:
+            return evaluate_heldout([weights], seabeds=args.eval_seeds, size=args.eval_size,
+                                    out=tmp, progress=progress is not None)
 
     return heldout
 

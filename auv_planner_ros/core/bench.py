@@ -73,7 +73,7 @@ __all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_t
            'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'BenchTask', 'bench_task', 'DEFAULT_TERRAIN',
            'GOAL_TOLERANCE', 'bound_violations', 'bound_check', 'bench_tasks',
-           'EXACT_TOLERANCE', 'REFERENCE_TASK']
+           'EXACT_TOLERANCE', 'REFERENCE_TASK', 'collect_rows', 'failed_task_row']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
@@ -284,7 +284,7 @@ def _row_dict(row: BenchRow, task: BenchTask, path: np.ndarray | None = None,
     return d
 
 
-def _task_failed(task: BenchTask, message: str) -> dict[str, Any]:
+def failed_task_row(task: BenchTask, message: str) -> dict[str, Any]:
     """The row of a task that could not run (its worker died, say): typed like the others."""
     sc = Scenario(task.scenario, (0.0, 0.0), (0.0, 0.0))
     return _row_dict(_failed_row(task.row_name, sc, task.seed, f'error: {message}', math.nan),
@@ -383,7 +383,7 @@ def _stored_bounds(stored: list[dict[str, Any]]) -> dict[tuple[str, str], Length
         for d in stored if d['planner'] == REFERENCE_TASK and not d.get('error')}
 
 
-def _collect(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
+def collect_rows(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
              missing: dict[str, str], labels: Sequence[str]
              ) -> tuple[list[BenchRow], dict[str, np.ndarray], dict[str, float]]:
     """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
@@ -491,11 +491,11 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         tasks = bench_tasks(specs, runnable, scen_names, seeds, goal_tolerance)
         store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
         summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
-                            workers=workers, on_error=_task_failed, progress=progress,
+                            workers=workers, on_error=failed_task_row, progress=progress,
                             desc='bench')
         wanted = {t.key for t in tasks}
         stored = [d for d in read_results(store) if d['key'] in wanted]
-    rows, paths, warmup = _collect(stored, specs[0], scen_names, missing, names)
+    rows, paths, warmup = collect_rows(stored, specs[0], scen_names, missing, names)
     all_refs = _stored_bounds(stored)
     refs = {s: b for (t, s), b in all_refs.items() if t == specs[0]}
     cpp: list[dict[str, Any]] = []

@@ -8,6 +8,7 @@ collision-free path shorter than its scenario's exact any-angle optimum (there s
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, Mapping, TYPE_CHECKING
 
 from .ablations import comparisons, excludes_one, variant_summary
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
     from .report import ReportContext
 
 __all__ = ['ablation_section', 'bound_check_section', 'run_bound_check', 'ratio_cell',
-           'verdict_lines']
+           'verdict_lines', 'ablation_tables', 'heldout_markdown']
 
 
 def ratio_cell(pair: Mapping[str, Any] | None, digits: int = 4) -> str:
@@ -60,6 +61,36 @@ def verdict_lines(paired: Mapping[str, Any]) -> list[str]:
     return out
 
 
+def ablation_tables(summaries: Mapping[str, Mapping[str, Any]],
+                    paired: Mapping[str, Any]) -> list[str]:
+    """The variants' table and the paired-ratio table, from :func:`core.ablations.
+    variant_summary` per label and :func:`core.ablations.comparisons`."""
+    head = ['Variant', 'What it is', 'Success', 'Mean collision rate', 'Collision-free episodes',
+            'Mean length', 'Optimality (÷ exact)', 'Turning (rad)', 'Max turn (rad)',
+            'Time (s, median)']
+    body = []
+    for a, s in summaries.items():
+        body.append([f'`{a}`', ABLATION_NOTES.get(a, name(a)),
+                     f'{100 * s["success_rate"]:.1f} %', f_rate(s['collision_rate_mean']),
+                     f'{s["collision_free_episodes"]}/{s["episodes"]}', f_len(s['length_mean']),
+                     f_num(_nan(s.get('optimality_mean')), 4), f_num(s['turning_mean'], 2),
+                     f_num(s['max_turn_max'], 2), f_time(s['time_median_s'])])
+    L = md_table(head, body, align='llrrrrrrrr')
+    if not paired:
+        return L
+    L.append('Paired ratios, learned / ablation (mean over common episodes, 95 % '
+             'bootstrap interval over episodes; **bold**: the interval excludes 1):')
+    L.append('')
+    head = ['Learned / ablation', 'Length', 'Turning', 'Collision rate',
+            'Collision-free episodes', 'Episodes']
+    body = [[f'`{k}`', ratio_cell(c.get('length')), ratio_cell(c.get('turning'), 3),
+             ratio_cell(c.get('collision_rate'), 3),
+             ' vs '.join(str(n) for n in c['collision_free_episodes']),
+             str(c['common_episodes'])] for k, c in paired.items()]
+    L += md_table(head, body, align='lrrrrr')
+    return L + verdict_lines(paired) + ['']
+
+
 def ablation_section(ctx: 'ReportContext') -> list[str]:
     """The learned planners beside their ablations, and the paired comparisons."""
     rows = ctx.results.rows
@@ -72,35 +103,49 @@ def ablation_section(ctx: 'ReportContext') -> list[str]:
     L.append(f'The same {len(ctx.scenarios)} scenario(s) on {len(terrains)} terrain(s) for '
              'every row: an episode is one (terrain, scenario), its value the mean over the '
              'seeds run (the learned planners are deterministic, so their seeds repeat one '
-             'path). Optimality divides by the exact any-angle optimum. Held-out statistics '
-             '(50 seabeds never used in training) are in the model card, '
-             '`auv_planner_ros/data/st_transformer.card.json`.')
+             'path). Optimality divides by the exact any-angle optimum; below 1 only for '
+             'paths that cross unsafe ground. With this few episodes the intervals are wide: '
+             'the held-out statistics (50 seabeds never used in training) are in the model '
+             'card, `auv_planner_ros/data/st_transformer.card.json` (`auv-planner evaluate`).')
     L.append('')
-    head = ['Variant', 'What it is', 'Success', 'Mean collision rate', 'Collision-free episodes',
-            'Mean length', 'Optimality (÷ exact)', 'Turning (rad)', 'Max turn (rad)',
-            'Time (s, median)']
+    return L + ablation_tables({a: variant_summary(rows, a) for a in have}, comparisons(rows))
+
+
+def heldout_markdown(block: Mapping[str, Any]) -> str:
+    """The model card's ``heldout`` block as Markdown: the tables of the first weights file,
+    then the spread over weights files when there are several."""
+    env = block.get('environment', {})
+    L = ['# Held-out evaluation of the learned planners and their ablations', '']
+    L.append(f'{block["n_seeds"]} held-out seabeds (seeds {block["seeds"][0]}–'
+             f'{block["seeds"][1]}, {block["size"]}², never used in training) × '
+             f'{len(block["scenarios"])} scenarios = {block["episodes"]} episodes, every '
+             'variant on the same episodes. Weights: '
+             + ', '.join(f'`{Path(p["weights"]).name}` (sha256 {p["weights_sha256"][:12]}…)'
+                         for p in block['per_weights']) + '.')
+    L.append('')
+    L += ablation_tables(block['results'], block['paired'])
+    if 'spread' in block:
+        L += _spread_table(block)
+    v = env.get('versions', {})
+    L.append(f'Measured {block.get("started_utc", "?")} on {env.get("cpu", "?")} '
+             f'({env.get("cpu_count", "?")} cores; {env.get("workers", "?")} worker(s) × '
+             f'{env.get("threads_per_worker", 1)} thread), Python {env.get("python", "?")}, '
+             + ', '.join(f'{k} {x}' for k, x in v.items()) + f'; {block.get("wall_s", 0):.0f} s.'
+             + (f' Command: `{block["command"]}`.' if block.get('command') else ''))
+    return '\n'.join(L) + '\n'
+
+
+def _spread_table(block: Mapping[str, Any]) -> list[str]:
+    n = len(block['per_weights'])
+    L = [f'Spread over the {n} weights files (mean, min – max):', '']
     body = []
-    for a in have:
-        s = variant_summary(rows, a)
-        body.append([f'`{a}`', ABLATION_NOTES.get(a, name(a)),
-                     f'{100 * s["success_rate"]:.0f} %', f_rate(s['collision_rate_mean']),
-                     f'{s["collision_free_episodes"]}/{s["episodes"]}', f_len(s['length_mean']),
-                     f_num(s['optimality_mean'], 4), f_num(s['turning_mean'], 2),
-                     f_num(s['max_turn_max'], 2), f_time(s['time_median_s'])])
-    L += md_table(head, body, align='llrrrrrrrr')
-    paired = comparisons(rows)
-    if paired:
-        L.append('Paired ratios, learned / ablation (mean over common episodes, 95 % '
-                 'bootstrap interval over episodes; **bold**: the interval excludes 1):')
-        L.append('')
-        head = ['Learned / ablation', 'Length', 'Turning', 'Collision rate',
-                'Collision-free episodes', 'Episodes']
-        body = [[f'`{k}`', ratio_cell(c.get('length')), ratio_cell(c.get('turning'), 3),
-                 ratio_cell(c.get('collision_rate'), 3),
-                 ' vs '.join(str(n) for n in c['collision_free_episodes']),
-                 str(c['common_episodes'])] for k, c in paired.items()]
-        L += md_table(head, body, align='lrrrrr')
-        L += verdict_lines(paired) + ['']
+    for pair, ms in block['spread']['paired'].items():
+        for m, d in ms.items():
+            r = d['ratio']
+            body.append([f'`{pair}`', m, f'{r["mean"]:.4f}', f'{r["min"]:.4f} – {r["max"]:.4f}',
+                         f'{d["ci95_high"]["max"]:.4f}'])
+    L += md_table(['Learned / ablation', 'Metric', 'Ratio (mean)', 'Ratio (min – max)',
+                   'Largest CI upper bound'], body, align='llrrr')
     return L
 
 
