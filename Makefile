@@ -7,7 +7,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 STAMP := $(VENV)/.stamp-setup
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench bench-etopo contract colcon clean
+.PHONY: setup test demo bench bench-etopo evaluate contract colcon clean
 
 setup: $(STAMP)
 
@@ -29,15 +29,24 @@ demo: setup
 
 bench: setup
 	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 \
-	    --out bench_out --docs docs --reference
+	    --out bench_out --docs docs --reference --readme README.md
 
 # The same protocol on the shipped real bathymetry tile (NOAA ETOPO), tables only.
 bench-etopo: setup
 	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 --terrain etopo \
 	    --out bench_out_etopo --docs docs/etopo --no-figures
 
+# The learned planners against their ablations on 50 held-out seabeds x 5 scenarios (paired
+# bootstrap intervals): the model card's heldout section, docs/heldout.md and the README's block.
+# Resumes from heldout_out/ when interrupted; WEIGHTS="a.pt b.pt c.pt" evaluates several.
+WEIGHTS ?= auv_planner_ros/data/st_transformer.pt
+evaluate: setup
+	$(VENV)/bin/auv-planner evaluate --weights $(WEIGHTS) --seabeds 50 --out heldout_out \
+	    --card auv_planner_ros/data/st_transformer.card.json --docs docs/heldout.md \
+	    --readme README.md
+
 contract: setup
 	$(PY) ../shared/checks/contract.py
 
 clean:
-	rm -rf build install log bench_out bench_out_etopo .pytest_cache *.egg-info
+	rm -rf build install log bench_out bench_out_etopo heldout_out .pytest_cache *.egg-info

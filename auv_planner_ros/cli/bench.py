@@ -60,6 +60,10 @@ def register(subparsers) -> None:
                    help='results directory (default bench_out)')
     p.add_argument('--docs', type=Path, default=None,
                    help='also write DIR/benchmarks.md and DIR/figures/*.png (the repo: docs)')
+    p.add_argument('--readme', type=Path, default=None,
+                   help="also regenerate the README's Table 1 and ablation blocks "
+                        '(<!-- begin bench-table1 --> ... <!-- end bench-table1 -->, '
+                        'bench-ablations) from this run')
     p.add_argument('--reference', action='store_true',
                    help='also compile and run the C++ A*/Dijkstra yardstick on the same grid '
                         'and queries; prints our time / reference time per query')
@@ -99,6 +103,8 @@ def _command(args: argparse.Namespace) -> str:
         parts += ['--seabeds', str(args.seabeds)]
     if args.docs is not None:
         parts += ['--docs', str(args.docs)]
+    if args.readme is not None:
+        parts += ['--readme', str(args.readme)]
     if args.reference:
         parts += ['--reference', '--reference-repeats', str(args.reference_repeats)]
     if args.goal_tolerance != 2.0:
@@ -110,7 +116,8 @@ def _command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.bench import build_terrain, run_benchmark
-    from ..core.report import headline_sections, report_context, write_report
+    from ..core.report import headline_sections, readme_blocks, report_context, write_report
+    from ..core.report_format import update_marked
     from ..core.results_io import write_results
 
     if args.seeds < 1:
@@ -152,12 +159,16 @@ def run(args: argparse.Namespace) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
-    sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
+    ctx = report_context(results)
+    if args.readme is not None:
+        update_marked(args.readme, readme_blocks(ctx))
+    sys.stdout.write('\n'.join(headline_sections(ctx)).rstrip() + '\n')
     bad = results.meta['bound_check']['violations']
     print(f'\nwrote {args.out}/ (results.parquet, results.csv, results.json, paths.npz, '
           'report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
+          + (f', {args.readme}' if args.readme is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
     if bad:
         # everything is written first, so the offending paths can be inspected

@@ -55,6 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="model card to store the figures in (its 'heldout' section)")
     p.add_argument('--docs', type=Path, default=None,
                    help='also write the held-out tables as Markdown to this file')
+    p.add_argument('--readme', type=Path, default=None,
+                   help="also regenerate the README's held-out block "
+                        '(<!-- begin heldout --> ... <!-- end heldout -->)')
     p.add_argument('--workers', type=nonnegative_int, default=DEFAULT_WORKERS,
                    help='Dask LocalCluster worker processes (0 = in this process); default '
                         'one per core')
@@ -66,12 +69,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run_from_args(args: argparse.Namespace) -> int:
     """Run the evaluation an argument namespace describes; print the headline tables."""
     from ..core.report_ablations import heldout_markdown
+    from ..core.report_format import update_marked
     from ..training.evaluate import evaluate_heldout, update_card
     command = ' '.join(shlex.quote(str(a)) for a in [
         'auv-planner', 'evaluate', '--weights', *args.weights, '--seabeds', args.seabeds,
         '--first-seed', args.first_seed, '--size', args.size, '--scenarios', args.scenarios,
         '--out', args.out, *(['--card', args.card] if args.card else []),
-        *(['--docs', args.docs] if args.docs else []), '--workers', args.workers,
+        *(['--docs', args.docs] if args.docs else []),
+        *(['--readme', args.readme] if args.readme else []), '--workers', args.workers,
         *(['--scheduler', args.scheduler] if args.scheduler else [])])
     block = evaluate_heldout(args.weights, seabeds=args.seabeds, first_seed=args.first_seed,
                              size=args.size, scenarios=args.scenarios, out=args.out,
@@ -83,7 +88,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     if args.docs is not None:
         args.docs.parent.mkdir(parents=True, exist_ok=True)
         args.docs.write_text(text)
+    if args.readme is not None:
+        update_marked(args.readme, {'heldout': text.split('\n', 2)[2].splitlines()})
     sys.stdout.write(text)
     print(f'wrote {args.out}/heldout.json' + (f', {args.card}' if args.card else '')
-          + (f', {args.docs}' if args.docs else '') + f' in {block["wall_s"]:.0f} s')
+          + (f', {args.docs}' if args.docs else '') + (f', {args.readme}' if args.readme else '')
+          + f' in {block["wall_s"]:.0f} s')
     return 0

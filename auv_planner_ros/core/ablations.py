@@ -13,31 +13,20 @@ from __future__ import annotations
 
 import math
 import statistics
-from typing import Any, Iterable, Mapping, Protocol, Sequence
+from typing import Any, Iterable, Mapping, Sequence, TYPE_CHECKING
 
 import numpy as np
 
 from .variants import ABLATION_PAIRS
+
+if TYPE_CHECKING:  # the benchmark's row (for typing only)
+    from .bench import BenchRow
 
 __all__ = ['paired_ratio', 'episode_values', 'compare', 'comparisons', 'variant_summary',
            'spread', 'PAIRED_METRICS', 'excludes_one']
 
 # The metrics every learned-against-ablation pair is compared on.
 PAIRED_METRICS = ('length', 'turning', 'collision_rate')
-
-
-class _Row(Protocol):
-    planner: str
-    terrain: str
-    scenario: str
-    seed: int
-    success: bool
-    length: float
-    turning: float
-    max_turn: float
-    collision_rate: float
-    optimality: float
-    time_s: float
 
 
 def paired_ratio(a: Sequence[float], b: Sequence[float], *, n_boot: int = 4000,
@@ -65,7 +54,7 @@ def excludes_one(pair: Mapping[str, Any]) -> bool:
     return math.isfinite(lo) and math.isfinite(hi) and (hi < 1.0 or lo > 1.0)
 
 
-def _metric(r: _Row, metric: str) -> float:
+def _metric(r: BenchRow, metric: str) -> float:
     # length and turning describe a path that reached the goal; a failed run has none
     if metric in ('length', 'turning', 'max_turn') and not r.success:
         return math.nan
@@ -73,7 +62,8 @@ def _metric(r: _Row, metric: str) -> float:
     return v if math.isfinite(v) else math.nan
 
 
-def episode_values(rows: Iterable[_Row], label: str, metric: str) -> dict[tuple[str, str], float]:
+def episode_values(rows: Iterable[BenchRow], label: str,
+                   metric: str) -> dict[tuple[str, str], float]:
     """(terrain, scenario) -> the label's mean of ``metric`` over that episode's seeds."""
     by: dict[tuple[str, str], list[float]] = {}
     for r in rows:
@@ -83,7 +73,7 @@ def episode_values(rows: Iterable[_Row], label: str, metric: str) -> dict[tuple[
             for k, v in by.items()}
 
 
-def compare(rows: Sequence[_Row], a: str, b: str,
+def compare(rows: Sequence[BenchRow], a: str, b: str,
             metrics: Sequence[str] = PAIRED_METRICS) -> dict[str, Any]:
     """``a`` against ``b`` on every metric, paired by episode (see the module docstring),
     plus both sides' collision-free episode counts over their common episodes."""
@@ -102,7 +92,7 @@ def compare(rows: Sequence[_Row], a: str, b: str,
     return out
 
 
-def comparisons(rows: Sequence[_Row],
+def comparisons(rows: Sequence[BenchRow],
                 pairs: Sequence[tuple[str, str]] = ABLATION_PAIRS) -> dict[str, Any]:
     """``'A / B' -> compare(rows, A, B)`` for every pair whose both sides have rows."""
     have = {r.planner for r in rows}
@@ -114,7 +104,7 @@ def _mean(values: Iterable[float]) -> float:
     return statistics.fmean(v) if v else math.nan
 
 
-def variant_summary(rows: Sequence[_Row], label: str) -> dict[str, Any]:
+def variant_summary(rows: Sequence[BenchRow], label: str) -> dict[str, Any]:
     """One variant over its runs: success, collisions, length, turning, largest turn, time."""
     rs = [r for r in rows if r.planner == label]
     cr = episode_values(rs, label, 'collision_rate')

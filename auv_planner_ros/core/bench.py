@@ -258,8 +258,12 @@ def _worker_terrain(spec: str) -> Terrain:
 
 
 def _placed(spec: str, scenario: str) -> Scenario:
-    return worker_cached(('placed', spec, scenario),
-                         lambda: place_scenarios(_worker_terrain(spec), [scenario])[0][0])[0]
+    # one cache entry per terrain for all its scenarios: the worker cache is small, and an
+    # entry per scenario would push the warmed-up planners out of it on every new terrain
+    placed = worker_cached(('placed', spec), lambda: {})[0]
+    if scenario not in placed:
+        placed[scenario] = place_scenarios(_worker_terrain(spec), [scenario])[0][0]
+    return placed[scenario]
 
 
 def _scalar_info(info: dict[str, Any]) -> str:

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Mapping, Protocol, Sequence
+from typing import Any, Mapping, Sequence, TYPE_CHECKING
 
 from .geometry import path_length
 from .planners import planner_class
 from .scenarios import Scenario
 from .terrain import Terrain
+
+if TYPE_CHECKING:  # the benchmark's row; bench imports this module
+    from .bench import BenchRow
 
 __all__ = ['LengthBounds', 'length_bounds', 'bound_violations', 'bound_check',
            'EXACT_TOLERANCE']
@@ -24,17 +27,6 @@ __all__ = ['LengthBounds', 'length_bounds', 'bound_violations', 'bound_check',
 # Options of the grid planners that would change their cost model; the bounds turn them
 # off so that "octile optimum" means exactly the DESIGN.md graph.
 _BOUNDS_OFF = {'risk_weight': 0.0, 'clearance': 0}
-
-
-class _Row(Protocol):
-    planner: str
-    terrain: str
-    scenario: str
-    seed: int
-    success: bool
-    collision_rate: float
-    length: float
-    final_distance: float
 
 
 @dataclass(frozen=True)
@@ -87,8 +79,8 @@ def length_bounds(terrain: Terrain,
 EXACT_TOLERANCE = 1e-6
 
 
-def bound_violations(rows: Sequence[_Row],
-                     bounds: Mapping[tuple[str, str], LengthBounds]) -> list[_Row]:
+def bound_violations(rows: Sequence[BenchRow],
+                     bounds: Mapping[tuple[str, str], LengthBounds]) -> list[BenchRow]:
     """The successful collision-free rows shorter than their scenario's exact any-angle
     optimum (``bounds`` keyed by (terrain, scenario)): each one means a planner, the line
     of sight or the exact planner is wrong. A path ending short of the goal counts its gap."""
@@ -104,7 +96,7 @@ def bound_violations(rows: Sequence[_Row],
     return out
 
 
-def bound_check(rows: Sequence[_Row],
+def bound_check(rows: Sequence[BenchRow],
                 bounds: Mapping[tuple[str, str], LengthBounds]) -> dict[str, Any]:
     """The exact-bound check of a run, as the report and the CLI read it: how many
     collision-free successful paths were checked, and every one that beats its bound."""

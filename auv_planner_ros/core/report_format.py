@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from pathlib import Path
+from typing import Mapping, Sequence
 
 from .variants import display_name
 
-__all__ = ['f_len', 'f_smooth', 'f_rate', 'f_time', 'f_num', 'pair', 'md_table', 'name']
+__all__ = ['f_len', 'f_smooth', 'f_rate', 'f_time', 'f_num', 'pair', 'md_table', 'name',
+           'replace_marked', 'update_marked']
 
 
 def f_len(v: float) -> str:
@@ -52,3 +54,23 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[str]],
 
 def name(p: str) -> str:
     return display_name(p)
+
+
+def replace_marked(text: str, block: str, lines: Sequence[str]) -> str:
+    """``text`` with the lines between ``<!-- begin BLOCK -->`` and ``<!-- end BLOCK -->``
+    replaced (the markers stay): how a command keeps its figures in the README current."""
+    begin, end = f'<!-- begin {block} -->', f'<!-- end {block} -->'
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise ValueError(f'no "{begin}" ... "{end}" block to regenerate')
+    body = '\n'.join(lines).strip('\n')
+    return text[:i + len(begin)] + '\n' + body + '\n' + text[j:]
+
+
+def update_marked(path: Path | str, blocks: Mapping[str, Sequence[str]]) -> None:
+    """Regenerate the named blocks of a Markdown file in place (every block must exist)."""
+    p = Path(path)
+    text = p.read_text()
+    for block, lines in blocks.items():
+        text = replace_marked(text, block, lines)
+    p.write_text(text)
