@@ -162,3 +162,15 @@ def test_heldout_evaluation_pairs_the_episodes_and_writes_the_card(tmp_path: Pat
     assert 'describes weights' in capsys.readouterr().err
     assert json.loads(other.read_text()) == {'weights_sha256': 'f' * 64}
     assert math.isfinite(block['results']['greedy_heading']['length_mean'])
+
+
+def test_readme_blocks_are_replaced_between_their_markers(tmp_path: Path):
+    from auv_planner_ros.core.report_format import replace_marked, update_marked
+    text = 'intro\n<!-- begin t -->\nold\n<!-- end t -->\noutro\n'
+    assert replace_marked(text, 't', ['new', 'rows']) == (
+        'intro\n<!-- begin t -->\nnew\nrows\n<!-- end t -->\noutro\n')
+    f = tmp_path / 'README.md'
+    f.write_text(text)
+    with pytest.raises(ValueError, match='begin missing'):
+        update_marked(f, {'missing': ['x']})
+    assert f.read_text() == text   # nothing written when a block is missing

@@ -6,6 +6,7 @@ runs it on the shipped weights and stores the figures in the model card.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import shlex
 import sys
@@ -66,13 +67,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
+def _shown(path: Path) -> str:
+    rel = os.path.relpath(path)
+    return str(path) if rel.startswith('..') else rel
+
+
 def run_from_args(args: argparse.Namespace) -> int:
     """Run the evaluation an argument namespace describes; print the headline tables."""
     from ..core.report_ablations import heldout_markdown
     from ..core.report_format import update_marked
     from ..training.evaluate import evaluate_heldout, update_card
     command = ' '.join(shlex.quote(str(a)) for a in [
-        'auv-planner', 'evaluate', '--weights', *args.weights, '--seabeds', args.seabeds,
+        'auv-planner', 'evaluate', '--weights', *(_shown(w) for w in args.weights),
+        '--seabeds', args.seabeds,
         '--first-seed', args.first_seed, '--size', args.size, '--scenarios', args.scenarios,
         '--out', args.out, *(['--card', args.card] if args.card else []),
         *(['--docs', args.docs] if args.docs else []),

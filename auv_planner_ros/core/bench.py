@@ -59,7 +59,7 @@ from .bounds import (bound_check, bound_violations, EXACT_TOLERANCE, length_boun
                      LengthBounds)
 from .errors import PlannerNotAvailable
 from .jsonsafe import json_safe
-from .machine import machine_info
+from .machine import load_average, machine_info
 from .metrics import evaluate_path
 from .params import build_config
 from .planners import make_planner, planner_class, PLANNERS
@@ -388,8 +388,8 @@ def _stored_bounds(stored: list[dict[str, Any]]) -> dict[tuple[str, str], Length
 
 
 def collect_rows(stored: list[dict[str, Any]], first: str, scen_names: Sequence[str],
-             missing: dict[str, str], labels: Sequence[str]
-             ) -> tuple[list[BenchRow], dict[str, np.ndarray], dict[str, float]]:
+                 missing: dict[str, str], labels: Sequence[str]
+                 ) -> tuple[list[BenchRow], dict[str, np.ndarray], dict[str, float]]:
     """Rows (optimality per terrain and scenario), the first terrain's paths, warm-ups."""
     refs = _stored_bounds(stored)
     names = {f.name for f in fields(BenchRow)}
@@ -478,6 +478,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
     if stray:
         raise ValueError(f'parameters for unknown planner(s) {", ".join(stray)}')
     started = datetime.datetime.now(datetime.timezone.utc)
+    load_start = load_average()
     wall0 = time.perf_counter()
     t0 = time.perf_counter()
     first = terrain if isinstance(terrain, (str, Terrain)) else list(terrain)[0]
@@ -520,6 +521,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
         'wall_s': time.perf_counter() - wall0, 'command': command, 'machine': machine_info(),
         'bound_check': bound_check(rows, all_refs),
+        'load_average': [load_start, load_average()],
     }
     return BenchResults(rows=rows, scenarios=placed, bounds=refs, warmup=warmup,
                         missing={n: missing[n] for n in names if n in missing}, meta=meta,

@@ -12,7 +12,7 @@ from pathlib import Path
 import platform
 from typing import Any
 
-__all__ = ['cpu_model', 'machine_info', 'version']
+__all__ = ['cpu_model', 'machine_info', 'version', 'load_average']
 
 
 def _read(path: str) -> str:
@@ -36,6 +36,12 @@ def cpu_model() -> str:
         if line.startswith('model name'):
             return line.split(':', 1)[1].strip()
     return platform.processor() or platform.machine()
+
+
+def load_average() -> float:
+    """The 1-minute load average (NaN where the OS has none): a timing is only as good as
+    the machine was quiet, so reports state it."""
+    return round(os.getloadavg()[0], 1) if hasattr(os, 'getloadavg') else math.nan
 
 
 def machine_info() -> dict[str, Any]:

@@ -485,8 +485,10 @@ def method_section(ctx: ReportContext) -> list[str]:
              f'{m.get("ram_gb", "?")} GB RAM, {m.get("os", "?")}')
     L.append(f'- Python {m.get("python", "?")}; '
              + ', '.join(f'{k} {v}' for k, v in vers.items()))
+    load = meta.get('load_average') or ['?', '?']
     L.append(f'- Date: {meta.get("started_utc", "?")}; wall time of the run '
-             f'{meta.get("wall_s", math.nan):.0f} s')
+             f'{meta.get("wall_s", math.nan):.0f} s; 1-minute load average {load[0]} at the '
+             f'start, {load[1]} at the end (other work on the machine inflates the times)')
     if meta.get('command'):
         L.append(f'- Command: `{meta["command"]}`')
     L.append('')

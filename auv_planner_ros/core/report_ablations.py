@@ -65,17 +65,20 @@ def ablation_tables(summaries: Mapping[str, Mapping[str, Any]],
                     paired: Mapping[str, Any]) -> list[str]:
     """The variants' table and the paired-ratio table, from :func:`core.ablations.
     variant_summary` per label and :func:`core.ablations.comparisons`."""
+    # optimality needs the exact bound, which the held-out evaluation does not compute
+    opt = any(math.isfinite(_nan(s.get('optimality_mean'))) for s in summaries.values())
     head = ['Variant', 'What it is', 'Success', 'Mean collision rate', 'Collision-free episodes',
-            'Mean length', 'Optimality (÷ exact)', 'Turning (rad)', 'Max turn (rad)',
-            'Time (s, median)']
+            'Mean length'] + (['Optimality (÷ exact)'] if opt else []) + [
+            'Turning (rad)', 'Max turn (rad)', 'Time (s, median)']
     body = []
     for a, s in summaries.items():
         body.append([f'`{a}`', ABLATION_NOTES.get(a, name(a)),
                      f'{100 * s["success_rate"]:.1f} %', f_rate(s['collision_rate_mean']),
-                     f'{s["collision_free_episodes"]}/{s["episodes"]}', f_len(s['length_mean']),
-                     f_num(_nan(s.get('optimality_mean')), 4), f_num(s['turning_mean'], 2),
-                     f_num(s['max_turn_max'], 2), f_time(s['time_median_s'])])
-    L = md_table(head, body, align='llrrrrrrrr')
+                     f'{s["collision_free_episodes"]}/{s["episodes"]}', f_len(s['length_mean'])]
+                    + ([f_num(_nan(s.get('optimality_mean')), 4)] if opt else [])
+                    + [f_num(s['turning_mean'], 2), f_num(s['max_turn_max'], 2),
+                       f_time(s['time_median_s'])])
+    L = md_table(head, body, align='ll' + 'r' * (len(head) - 2))
     if not paired:
         return L
     L.append('Paired ratios, learned / ablation (mean over common episodes, 95 % '
@@ -127,9 +130,12 @@ def heldout_markdown(block: Mapping[str, Any]) -> str:
     if 'spread' in block:
         L += _spread_table(block)
     v = env.get('versions', {})
+    load = env.get('load_average') or {}
     L.append(f'Measured {block.get("started_utc", "?")} on {env.get("cpu", "?")} '
              f'({env.get("cpu_count", "?")} cores; {env.get("workers", "?")} worker(s) × '
-             f'{env.get("threads_per_worker", 1)} thread), Python {env.get("python", "?")}, '
+             f'{env.get("threads_per_worker", 1)} thread; load average '
+             f'{load.get("start", "?")} at the start, {load.get("end", "?")} at the end: '
+             'times under load are inflated), Python ' f'{env.get("python", "?")}, '
              + ', '.join(f'{k} {x}' for k, x in v.items()) + f'; {block.get("wall_s", 0):.0f} s.'
              + (f' Command: `{block["command"]}`.' if block.get('command') else ''))
     return '\n'.join(L) + '\n'

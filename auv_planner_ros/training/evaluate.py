@@ -35,7 +35,7 @@ from ..core.bench import (bench_task, bench_tasks, BenchRow, collect_rows, faile
                           resolve_scenarios)
 from ..core.jsonsafe import json_safe
 from ..core.learning.weights import sha256_file
-from ..core.machine import cpu_model, version
+from ..core.machine import cpu_model, load_average, version
 from ..core.sweep import default_workers, read_results, run_sweep
 from ..core.variants import ABLATIONS, params_json, parse_variant, variant_label
 
@@ -144,8 +144,9 @@ def _spread_of(per: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _environment(summary: Any) -> dict[str, Any]:
+def _environment(summary: Any, load_start: float) -> dict[str, Any]:
     return {'cpu': cpu_model(), 'cpu_count': os.cpu_count(),
+            'load_average': {'start': load_start, 'end': load_average()},
             'workers': summary.workers or 1, 'threads_per_worker': 1,
             'scheduler': summary.scheduler or ('in-process' if not summary.workers else ''),
             'versions': {d: version(d) for d in ('auv_planner_ros', 'torch', 'numpy', 'numba',
@@ -178,6 +179,7 @@ def evaluate_heldout(weights: Sequence[str | os.PathLike] | str | os.PathLike = 
     ws = ws or [SHIPPED_WEIGHTS]
     t0 = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc)
+    load_start = load_average()
     rows, maps, summary = heldout_rows(ws, seabeds=seabeds, first_seed=first_seed, size=size,
                                        scenarios=scenarios, out=Path(out), workers=workers,
                                        scheduler=scheduler, progress=progress)
@@ -191,7 +193,7 @@ def evaluate_heldout(weights: Sequence[str | os.PathLike] | str | os.PathLike = 
     }
     block.update(summarize_heldout(rows, maps, ws))
     block.update({
-        'environment': _environment(summary), 'command': command,
+        'environment': _environment(summary, load_start), 'command': command,
         'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
         'tasks': {'total': summary.total, 'resumed': summary.skipped,
                   'computed': summary.computed, 'failed': summary.failed},
