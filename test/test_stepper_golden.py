@@ -47,9 +47,11 @@ def _digest(path: np.ndarray) -> str:
 
 
 def _record(path: np.ndarray, info: dict, ok: bool) -> dict:
+    # The stepper's counters too (wall times, '*_s', are not the law's).
+    stats = {k: round(v, 9) if isinstance(v, float) else v for k, v in info.items()
+             if isinstance(v, (bool, int, float, str)) and not k.endswith('_s')}
     return {'sha256': _digest(path), 'points': int(len(path)),
-            'length': round(float(path_length(path)), 9), 'success': bool(ok),
-            'steps': int(info.get('steps', -1)), 'status': str(info.get('status', ''))}
+            'length': round(float(path_length(path)), 9), 'success': bool(ok), 'info': stats}
 
 
 def _closed_loop(planner, terrain, start, goal) -> np.ndarray:
