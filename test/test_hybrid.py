@@ -243,7 +243,7 @@ def test_prepare_computes_the_full_field_ahead_and_changes_no_step():
     assert ref.success and ref.info['fine_field']  # this episode needs the full field
     follow = SteppedReference(planner.make_stepper(), max_steps=planner.config.max_steps)
     follow.reset(terrain, s.start, s.goal)
-    nav = follow.stepper._nav
+    nav = follow.stepper.law.nav
     assert nav.fine_computations == 1 and not nav.using_fine  # ready, not yet in use
     follow.advance(progress=0.0, trail_length=0.0, lead=math.inf, max_steps=10 ** 6,
                    time_budget=math.inf)

@@ -79,11 +79,11 @@ class GreedyHeadingStepper(SteppingLaw):
         super().__init__()
         self.config = cfg = config if config is not None else GreedyHeadingConfig()
         self.step_size = float(cfg.eta)
-        self._steps = self._fallbacks = 0
+        self._fallbacks = 0
 
     def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked = terrain.unsafe_u8
-        self._steps = self._fallbacks = 0
+        self._fallbacks = 0
         if math.hypot(*(self._goal - self._p)) <= self.config.goal_reach:
             self._status = StepStatus.REACHED
 
@@ -95,7 +95,6 @@ class GreedyHeadingStepper(SteppingLaw):
         new = self.clamp(np.array((nx, ny)))
         self._v = new - self._p
         self._p = new
-        self._steps += 1
         self._fallbacks += int(fb)
         self._forces = {'direction': self._v / max(1e-12, math.hypot(*self._v))}
         if math.hypot(*(self._goal - new)) <= cfg.goal_reach:

@@ -74,23 +74,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Sequence
+from typing import Any
 
-from numba import njit
 import numpy as np
 
-from .apf import apf_force, attraction_xy, repulsion_xy, StagnationDetector
-from .base import StepOutcome, StepStatus
+from .apf import apf_force, StagnationDetector
+from .base import StepStatus
+from .hybrid_shield import shield_step, ShieldedLaw, unit
 from .navigation_field import NavigationField
-from .st_transformer import ModelStepperPlanner, prediction_ok, TrajectoryWindow
+from .st_transformer import ModelStepperPlanner, prediction_ok
+from .stepping import SteppingLaw, TrajectoryWindow
 from ..errors import ParameterError
-from ..geometry import segment_is_free
 from ..learning.weights import Predictor, predictor_for
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'NavigationField',
-           'shield_step']  # NavigationField: re-exported from .navigation_field
+__all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'PaperLaw', 'ShieldedLaw',
+           'NavigationField', 'shield_step']  # re-exported: .navigation_field, .hybrid_shield
 
 
 @dataclass(frozen=True)
@@ -159,190 +159,129 @@ class HybridConfig:
                 f'w3={self.w3}')
 
 
-# --------------------------------------------------------------------------- compiled kernels
-@njit(cache=True, nogil=True)
-def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
-    """The free displacement closest in heading to (wx, wy): (wx', wy', ok).
+# --------------------------------------------------------------------------- the laws
+class PaperLaw:
+    """The paper's law of one episode (``shield=False``), §3.3-3.4 exactly: no collision
+    checks, a seeded random kick on stagnation, STUCK after ``max_perturbations`` kicks.
 
-    Tries the displacement itself (length at least ``min_len``), then rotations by
-    +-angle_step, +-2 angle_step, ... up to 180 degrees; each candidate's whole segment must
-    pass the shared line-of-sight test. Then the same at half length. ``ok`` False: none is
-    free.
+    Part of its :class:`HybridStepper` (``host``), like :class:`.hybrid_shield.ShieldedLaw`:
+    it reads the host's state and learned direction and writes its velocity, forces and
+    status; the kicks and their random generator are its own.
     """
-    n = math.sqrt(wx * wx + wy * wy)
-    if n < 1e-12:
-        return 0.0, 0.0, False
-    length = max(n, min_len)
-    ux = wx / n
-    uy = wy / n
-    k_max = int(math.ceil(math.pi / angle_step))
-    for scale in (1.0, 0.5):
-        ll = length * scale
-        for k in range(0, k_max + 1):
-            for sgn in (1.0, -1.0):
-                if k == 0 and sgn < 0:
-                    continue
-                a = sgn * k * angle_step
-                ca = math.cos(a)
-                sa = math.sin(a)
-                dx = ll * (ux * ca - uy * sa)
-                dy = ll * (ux * sa + uy * ca)
-                if segment_is_free(blocked, px, py, px + dx, py + dy):
-                    return dx, dy, True
-    return 0.0, 0.0, False
 
+    def __init__(self, host: HybridStepper) -> None:
+        self.host = host
+        self.kicks = 0
+        self.rng = np.random.default_rng(0)
 
-@njit(cache=True, nogil=True)
-def _shielded_law(grad_x, grad_y, blocked, px, py, vx, vy, cx, cy, dist_goal, dlx, dly, dgx,
-                  dgy, w1, w2, w3, lambda_att, lambda_rep, rep_gain, d_th, gain_far, beta, eta,
-                  min_speed, angle_step):
-    """One shielded hybrid step, compiled: the blend, the momentum update and the heading
-    search. The APF terms are :mod:`.apf`'s kernels, with the attraction aimed at the carrot
-    (cx, cy) and scaled by ``gain_far`` while the *goal* is farther than ``d_th``."""
-    fax, fay = attraction_xy(px, py, cx, cy, np.inf, 1.0)
-    if dist_goal > d_th:
-        fax *= gain_far
-        fay *= gain_far
-    frx, fry = repulsion_xy(grad_x, grad_y, blocked, rep_gain, px, py)
-    fx = lambda_att * fax - lambda_rep * frx
-    fy = lambda_att * fay - lambda_rep * fry
-    n = math.hypot(fx, fy)
-    ux, uy = (fx / n, fy / n) if n > 0.0 else (0.0, 0.0)
-    n = math.hypot(dlx, dly)
-    lx, ly = (dlx / n, dly / n) if n > 0.0 else (0.0, 0.0)
-    dfx = w1 * ux + w2 * lx + w3 * dgx
-    dfy = w1 * uy + w2 * ly + w3 * dgy
-    n = math.hypot(dfx, dfy)
-    hx, hy = (dfx / n, dfy / n) if n > 0.0 else (0.0, 0.0)
-    nvx = beta * vx + (1.0 - beta) * hx
-    nvy = beta * vy + (1.0 - beta) * hy
-    speed = math.hypot(nvx, nvy)
-    if speed < min_speed:
-        if speed > 0.0:
-            nvx *= min_speed / speed
-            nvy *= min_speed / speed
-        else:
-            nvx = hx * min_speed
-            nvy = hy * min_speed
-    wx, wy, ok = shield_step(blocked, px, py, eta * nvx, eta * nvy, angle_step, min_speed * eta)
-    return wx, wy, ok, nvx, nvy, fax, fay, frx, fry, fx, fy, dfx, dfy
+    def begin(self, seed: int) -> StepStatus:
+        h = self.host
+        self.rng = np.random.default_rng(seed)
+        return (StepStatus.REACHED if np.hypot(*(h._goal - h._p)) <= h.config.goal_reach
+                else StepStatus.RUNNING)
+
+    def prepare(self) -> None:
+        """Nothing to compute ahead."""
+
+    def at_goal(self, p: np.ndarray) -> bool:
+        h = self.host
+        return math.hypot(h._goal[0] - p[0], h._goal[1] - p[1]) <= h.config.goal_reach
+
+    def next_position(self, p: np.ndarray) -> np.ndarray:
+        h = self.host
+        cfg = h.config
+        assert h._terrain is not None
+        d_goal = unit(h._goal - p)
+        f_att, f_rep, f_apf = apf_force(h._terrain, p, h._goal, cfg)
+        d_learned = h.learned(p, d_goal)
+        d_final = cfg.w1 * f_apf + cfg.w2 * d_learned + cfg.w3 * d_goal
+        h._v = cfg.beta * h._v + (1.0 - cfg.beta) * unit(d_final)
+        new = p + cfg.eta * h._v
+        if h._stag.push(new):
+            h._stagnations += 1
+            if self.kicks >= cfg.max_perturbations:
+                h._status = StepStatus.STUCK
+            else:
+                self.kicks += 1
+                a = self.rng.uniform(0.0, 2.0 * math.pi)
+                new = new + cfg.perturbation * np.array((math.cos(a), math.sin(a)))
+        h._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
+                     'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final}
+        return new
+
+    def stats(self) -> dict[str, Any]:
+        return {'perturbations': self.kicks}
 
 
 # --------------------------------------------------------------------------- stepper
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = math.hypot(v[0], v[1])
-    return v / n if n > 0.0 and math.isfinite(n) else np.zeros(2)
-
-
-class HybridStepper:
+class HybridStepper(SteppingLaw):
     """The hybrid law one step at a time (the Stepper protocol); see the module docstring.
 
-    ``velocity`` is the last step's displacement (cells/step, = eta v); a supplied velocity is
-    read in the same unit.
+    The law itself is an object chosen by ``shield`` (:class:`PaperLaw` or
+    :class:`.hybrid_shield.ShieldedLaw`), made fresh at each reset (``law``); what both
+    share -- the learned direction, momentum state, the trail the model reads, stagnation
+    detection -- is here. ``velocity`` is the last step's displacement (cells/step,
+    = eta v); a supplied velocity is read in the same unit.
     """
 
     def __init__(self, config: HybridConfig | None = None,
                  predictor: Predictor | None = None) -> None:
+        super().__init__()
         self.config = cfg = config if config is not None else HybridConfig()
         self.predictor = predictor if predictor is not None else predictor_for(cfg)
-        self.step_size = float(cfg.eta)
-        self._window = TrajectoryWindow(self.predictor.cfg.window)
+        self.step_size = self.velocity_scale = float(cfg.eta)
+        self._law_type = ShieldedLaw if cfg.shield else PaperLaw
+        self._trail = TrajectoryWindow(self.predictor.cfg.window)
         self._stag = StagnationDetector(cfg.stagnation_window, cfg.stagnation_var)
-        self._terrain: Terrain | None = None
-        self._nav: NavigationField | None = None
-        self._status = StepStatus.RUNNING
-        self._p = np.zeros(2)
-        self._v = np.zeros(2)
-        self._start = np.zeros(2)
-        self._goal = np.zeros(2)
-        self._forces: dict[str, np.ndarray] = {}
+        self._blocked = np.zeros((0, 0), dtype=np.uint8)
         self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self.law: PaperLaw | ShieldedLaw = self._law_type(self)
+        self._fallbacks = self._stagnations = self._inferences = 0
+        self._learned_last: np.ndarray | None = None
 
     def prepare(self) -> None:
         """After :meth:`reset`: compute now what a later step might otherwise compute on the
         spot -- the full-resolution navigation field, the shield's last resort -- so that no
         step pays it. Optional (the same path either way); the node's episode worker calls it
         (:class:`..follower.SteppedReference`), ``plan()`` does not."""
-        if self._nav is not None:
-            self._nav.prepare_fine()
+        self.law.prepare()
 
-    def _reset_counters(self) -> None:
-        self._steps = self._fallbacks = self._kicks = self._stagnations = 0
-        self._shield_turns = self._recoveries = self._escape_left = self._stalls = 0
-        self._best_value = math.inf
-        self._since_progress = 0
-        self._nav_version = 0
-        self._inferences = 0
-        self._learned_last: np.ndarray | None = None
-
-    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
-              seed: int = 0) -> None:
-        cfg = self.config
-        self._terrain = terrain
+    def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked = terrain.unsafe_u8
         self.predictor.bind(terrain)
-        self._start = np.array(start, dtype=np.float64).reshape(2)
-        self._goal = np.array(goal, dtype=np.float64).reshape(2)
-        self._p = self._start.copy()
-        self._v = np.zeros(2)
-        self._window.reset(self._p)
         self._stag.reset()
-        self._rng = np.random.default_rng(seed)
         self._reset_counters()
-        self._forces = {}
-        self._status = StepStatus.RUNNING
-        self._nav = None
-        if cfg.shield:
-            if not terrain.is_safe_point(self._goal):
-                self._status = StepStatus.STUCK
-                return
-            self._nav = NavigationField(terrain, self._start, self._goal,
-                                        nav_cells=cfg.nav_cells,
-                                        block_fraction=cfg.nav_block_fraction)
-            if np.array_equal(self._p, self._goal):
-                self._status = StepStatus.REACHED
-        elif np.hypot(*(self._goal - self._p)) <= cfg.goal_reach:
-            self._status = StepStatus.REACHED
+        self._status = self.law.begin(seed)
 
-    # ----------------------------------------------------------------- the step
-    def step(self, position: Sequence[float] | None = None,
-             velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._terrain is None:
-            raise RuntimeError('HybridStepper.step() called before reset()')
-        cfg = self.config
-        if position is not None:
-            self._p = np.array(position, dtype=np.float64).reshape(2)
-            self._window.replace_last(self._p)
-            if self._status is StepStatus.REACHED and not self._at_goal(self._p):
-                self._status = StepStatus.RUNNING  # pushed off the goal: go back
-        if velocity is not None:
-            self._v = np.array(velocity, dtype=np.float64).reshape(2) / cfg.eta
-        if self._status is not StepStatus.RUNNING:
-            return StepOutcome(self._p.copy(), cfg.eta * self._v, self._status, self._forces)
-        new = self._shielded(self._p) if cfg.shield else self._paper(self._p)
-        new[0] = min(max(new[0], 0.0), self._terrain.width - 1.0)
-        new[1] = min(max(new[1], 0.0), self._terrain.height - 1.0)
-        self._v = (new - self._p) / cfg.eta
+    def _at_goal(self) -> bool:
+        return self.law.at_goal(self._p)
+
+    def _on_position(self, moved: bool) -> None:
+        self._resume_if_off_goal()  # pushed off the goal: go back
+
+    def _advance(self) -> None:
+        p = self._p.copy()
+        new = self.clamp(self.law.next_position(p))
+        self._v = (new - p) / self.config.eta
         self._p = new
-        self._window.push(new)
-        self._steps += 1
-        if self._status is StepStatus.RUNNING and self._at_goal(new):
+        assert self._trail is not None
+        self._trail.push(new)
+        if self._status is StepStatus.RUNNING and self.law.at_goal(new):
             self._status = StepStatus.REACHED
-        return StepOutcome(new.copy(), cfg.eta * self._v, self._status, self._forces)
 
-    def _at_goal(self, p: np.ndarray) -> bool:
-        if self.config.shield:
-            return bool(p[0] == self._goal[0] and p[1] == self._goal[1])
-        return math.hypot(self._goal[0] - p[0], self._goal[1] - p[1]) <= self.config.goal_reach
-
-    def _learned(self, p: np.ndarray, d_goal: np.ndarray) -> np.ndarray:
+    def learned(self, p: np.ndarray, d_goal: np.ndarray) -> np.ndarray:
+        """d_learned at ``p``: the model's direction, or ``d_goal`` when the prediction is
+        invalid; held between inferences (``model_every``), zero for the ablation w2 = 0."""
         if self.config.w2 == 0.0:
             return np.zeros(2)  # the ablation: no learned term, so no inference either
         every = self.config.model_every
         if every > 1 and self._learned_last is not None and self._steps % every:
             return self._learned_last  # between inferences: the last learned direction
         self._inferences += 1
-        p_hat = self.predictor.predict(self._window.view(), self._start, self._goal)
+        assert self._trail is not None
+        p_hat = self.predictor.predict(self._trail.view(), self._start, self._goal)
         if prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
                          backward_cos=self.config.backward_cos):
             self._learned_last = p_hat - p
@@ -351,171 +290,6 @@ class HybridStepper:
             self._learned_last = d_goal.copy()
         return self._learned_last
 
-    def _paper(self, p: np.ndarray) -> np.ndarray:
-        """§3.3-3.4 exactly: no collision checks."""
-        cfg = self.config
-        assert self._terrain is not None
-        to_goal = self._goal - p
-        d_goal = _unit(to_goal)
-        f_att, f_rep, f_apf = apf_force(self._terrain, p, self._goal, cfg)
-        d_learned = self._learned(p, d_goal)
-        d_final = cfg.w1 * f_apf + cfg.w2 * d_learned + cfg.w3 * d_goal
-        self._v = cfg.beta * self._v + (1.0 - cfg.beta) * _unit(d_final)
-        new = p + cfg.eta * self._v
-        if self._stag.push(new):
-            self._stagnations += 1
-            if self._kicks >= cfg.max_perturbations:
-                self._status = StepStatus.STUCK
-            else:
-                self._kicks += 1
-                a = self._rng.uniform(0.0, 2.0 * math.pi)
-                new = new + cfg.perturbation * np.array((math.cos(a), math.sin(a)))
-        self._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
-                        'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final}
-        return new
-
-    def _shielded(self, p: np.ndarray) -> np.ndarray:
-        cfg = self.config
-        nav = self._nav
-        terrain = self._terrain
-        assert nav is not None and terrain is not None
-        if not terrain.is_safe_point(p):
-            return self._recover(p)
-        if nav.fine is not None:
-            r, c = terrain.nearest_cell(p)
-            if not math.isfinite(nav.fine[r, c]):
-                return self._recover(p)  # a safe pocket cut off from the goal
-        to_goal = self._goal - p
-        dist = math.hypot(to_goal[0], to_goal[1])
-        if dist <= cfg.arrive_radius and segment_is_free(self._blocked, p[0], p[1],
-                                                         self._goal[0], self._goal[1]):
-            # Arrival: straight at the visible goal, landing exactly on it (momentum and the
-            # other terms could otherwise make the vehicle circle it).
-            u = _unit(to_goal)
-            self._forces = {'d_goal': u}
-            if dist <= cfg.eta:
-                return self._goal.copy()
-            self._v = u
-            return p + cfg.eta * u
-        carrot = nav.carrot(p, cfg.lookahead)
-        if carrot is None:
-            # Even the full field sees no way on: the goal is unreachable from here.
-            self._status = StepStatus.STUCK
-            return p.copy()
-        d_goal = _unit(to_goal)
-        to_carrot = carrot - p
-        self._escape_left_used = self._escape_left > 0
-        if self._escape_left > 0:
-            self._escape_left -= 1
-            u = _unit(to_carrot)
-            self._v = u
-            w = u * min(cfg.eta, math.hypot(to_carrot[0], to_carrot[1]))
-            self._forces = {'carrot': carrot, 'd_goal': d_goal, 'd_final': u}
-        else:
-            d_learned = self._learned(p, d_goal)
-            gx, gy = terrain.gradient
-            (wx, wy, ok, vx, vy, fax, fay, frx, fry, fx, fy, dfx, dfy) = _shielded_law(
-                gx, gy, self._blocked, p[0], p[1], self._v[0], self._v[1], carrot[0],
-                carrot[1], dist, d_learned[0], d_learned[1], d_goal[0], d_goal[1], cfg.w1,
-                cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep, cfg.rep_gain_above_tau,
-                cfg.d_th, cfg.att_gain_far, cfg.beta, cfg.eta, cfg.min_speed,
-                math.radians(cfg.shield_angle))
-            self._v = np.array((vx, vy))
-            w = (cfg.eta * vx, cfg.eta * vy)
-            terms = np.array(((fax, fay), (frx, fry), (fx, fy), (dfx, dfy)))
-            self._forces = {'f_att': terms[0], 'f_rep': terms[1], 'f_apf': terms[2],
-                            'd_learned': d_learned, 'd_goal': d_goal, 'd_final': terms[3],
-                            'carrot': carrot}
-        if self._escape_left_used:
-            wx, wy, ok = shield_step(self._blocked, p[0], p[1], w[0], w[1],
-                                     math.radians(cfg.shield_angle), cfg.min_speed * cfg.eta)
-        if not ok:
-            # Boxed in at this step length: head straight for the (visible) carrot.
-            nav.switch_to_fine('no safe heading')
-            carrot = nav.carrot(p, cfg.lookahead)
-            if carrot is None:
-                self._status = StepStatus.STUCK
-                return p.copy()
-            u = carrot - p
-            lim = min(cfg.eta, math.hypot(u[0], u[1]))
-            wx, wy = _unit(u) * lim
-            self._escape_left = cfg.escape_steps
-        elif abs(wx - w[0]) + abs(wy - w[1]) > 1e-9:
-            self._shield_turns += 1
-        new = np.array((p[0] + wx, p[1] + wy))
-        self._note_progress(new)
-        return new
-
-    def _note_progress(self, new: np.ndarray) -> None:
-        """Progress on the cost-to-go and stagnation after a shielded step to ``new``:
-        a stalled or stagnating vehicle is guided out by the navigation field."""
-        cfg = self.config
-        nav = self._nav
-        assert nav is not None
-        value = nav.value(new)
-        if nav.version != self._nav_version:
-            # A re-planned field measures progress on a new scale.
-            self._nav_version = nav.version
-            self._best_value = math.inf
-        if value < self._best_value - 1e-9:
-            self._best_value = value
-            self._since_progress = 0
-        else:
-            self._since_progress += 1
-            if self._since_progress > cfg.stall_steps:
-                # No progress on the cost-to-go: guided out by the full-resolution field,
-                # for good if it happens again there.
-                self._stalls += 1
-                self._escape_left = cfg.escape_steps if not nav.using_fine else cfg.max_steps
-                nav.switch_to_fine('no progress')
-                self._best_value = nav.value(new)
-                self._since_progress = 0
-        if self._stag.push(new):
-            # First follow the carrot alone; only a repeated stagnation costs the full field.
-            self._stagnations += 1
-            if self._stagnations > 1:
-                nav.switch_to_fine('repeated stagnation')
-            self._escape_left = cfg.escape_steps
-
-    def _recover(self, p: np.ndarray) -> np.ndarray:
-        """Lead a position supplied inside unsafe (or cut-off) terrain to the nearest safe,
-        reachable cell centre within a few cells."""
-        assert self._nav is not None and self._terrain is not None
-        self._recoveries += 1
-        fine = self._nav.fine if self._nav.fine is not None else None
-        if fine is None:
-            self._nav.switch_to_fine('recovery from unsafe terrain')
-            fine = self._nav.fine
-        assert fine is not None
-        r, c = self._terrain.nearest_cell(p)
-        h, w = fine.shape
-        for rad in (1, 2, 3, 4, 6, 8):
-            r0, r1 = max(0, r - rad), min(h, r + rad + 1)
-            c0, c1 = max(0, c - rad), min(w, c + rad + 1)
-            win = fine[r0:r1, c0:c1]
-            ok = np.isfinite(win)
-            if ok.any():
-                rr, cc = np.nonzero(ok)
-                d = np.hypot(rr + r0 - p[1], cc + c0 - p[0])
-                i = int(np.argmin(d))
-                self._forces = {}
-                return np.array((float(cc[i] + c0), float(rr[i] + r0)))
-        self._status = StepStatus.STUCK
-        return p.copy()
-
-    # ----------------------------------------------------------------- protocol
-    @property
-    def status(self) -> StepStatus:
-        return self._status
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._p.copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        return self.config.eta * self._v
-
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
         """The terms of the last step: f_att, f_rep, f_apf, d_learned, d_goal, d_final and,
@@ -523,19 +297,9 @@ class HybridStepper:
         return self._forces
 
     def stats(self) -> dict[str, Any]:
-        out: dict[str, Any] = {'fallbacks': self._fallbacks, 'stagnations': self._stagnations,
-                               'hybrid_steps': self._steps, 'inferences': self._inferences}
-        if self.config.shield:
-            nav = self._nav
-            out.update({'shield_turns': self._shield_turns, 'recoveries': self._recoveries,
-                        'stalls': self._stalls, 'local_fields': nav.local_fields
-                        if nav and nav.factor > 1 else 0,
-                        'coarse_repairs': nav.repairs if nav and nav.factor > 1 else 0,
-                        'nav_factor': nav.factor if nav else 0,
-                        'fine_field': nav.fine_reason if nav else ''})
-        else:
-            out['perturbations'] = self._kicks
-        return out
+        return {'fallbacks': self._fallbacks, 'stagnations': self._stagnations,
+                'hybrid_steps': self._steps, 'inferences': self._inferences,
+                **self.law.stats()}
 
 
 class HybridAPFSTPlanner(ModelStepperPlanner):

@@ -26,12 +26,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, ClassVar, Sequence
+from typing import Any, ClassVar
 
 from numba import njit
 import numpy as np
 
-from .base import finish_rollout, StepOutcome, StepperPlanner, StepStatus
+from .base import finish_rollout, StepperPlanner, StepStatus
+from .stepping import SteppingLaw, TrajectoryWindow, window_push
 from ..geometry import point_is_free, segment_is_free
 from ..learning.weights import predict, Predictor, predictor_for
 from ..params import param
@@ -62,50 +63,6 @@ class STTransformerConfig:
                              'accepted prediction (as a displacement) is held, and still '
                              'checked like a fresh one', low=1, high=100)
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
-
-
-@njit(cache=True, nogil=True)
-def _window_push(buf, fill, x, y):
-    size = buf.shape[0]
-    for i in range(size - 1):
-        buf[i, 0] = buf[i + 1, 0]
-        buf[i, 1] = buf[i + 1, 1]
-    buf[size - 1, 0] = x
-    buf[size - 1, 1] = y
-    fill[0] = min(fill[0] + 1, size)
-
-
-class TrajectoryWindow:
-    """The last ``size`` positions, oldest first: a fixed buffer, O(size) per push.
-
-    ``buf`` and the one-element ``fill`` are what compiled code reads and pushes to
-    (:func:`_window_push`); the valid rows are ``buf[size - fill[0]:]``.
-    """
-
-    __slots__ = ('buf', 'fill', 'size')
-
-    def __init__(self, size: int) -> None:
-        self.size = int(size)
-        self.buf = np.zeros((self.size, 2))
-        self.fill = np.zeros(1, dtype=np.int64)
-
-    @property
-    def n(self) -> int:
-        return int(self.fill[0])
-
-    def reset(self, p: Sequence[float]) -> None:
-        self.fill[0] = 0
-        self.push(p)
-
-    def push(self, p: Sequence[float]) -> None:
-        _window_push(self.buf, self.fill, float(p[0]), float(p[1]))
-
-    def replace_last(self, p: Sequence[float]) -> None:
-        self.buf[-1, 0] = p[0]
-        self.buf[-1, 1] = p[1]
-
-    def view(self) -> np.ndarray:
-        return self.buf[self.size - self.n:]
 
 
 @njit(cache=True, nogil=True)
@@ -181,7 +138,7 @@ def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal
     fst[1] = ny
     fst[2] = nx - p[0]
     fst[3] = ny - p[1]
-    _window_push(buf, fill, nx, ny)
+    window_push(buf, fill, nx, ny)
     ist[_STEPS] += 1
     if math.hypot(goal[0] - nx, goal[1] - ny) <= goal_reach:
         ist[_REACHED] = 1
@@ -209,69 +166,59 @@ def _st_rollout(points, buf, fill, ist, fst, forces, start, goal, blocked, pargs
     return n
 
 
-class STTransformerStepper:
+class STTransformerStepper(SteppingLaw):
     """Follows the model's predicted direction with step ``eta`` (the Stepper protocol).
 
-    State: position and velocity (the last step's displacement, cells/step). A supplied
-    ``position`` replaces the current one (closed loop on a measured pose). Each step is one
-    compiled call (:func:`_st_step`: features, forward, validity test, fallback), and
-    :meth:`run` is the same kernel in a compiled loop: a ``plan()`` rollout pays no Python per
-    step.
+    State (:class:`.stepping.SteppingLaw`): position and velocity (the last step's
+    displacement, cells/step), then the held prediction. A supplied ``position`` replaces the
+    current one (closed loop on a measured pose). Each step is one compiled call
+    (:func:`_st_step`: features, forward, validity test, fallback), and :meth:`run` is the same
+    kernel in a compiled loop: a ``plan()`` rollout pays no Python per step. Once REACHED it
+    stays so (the kernel's flag).
     """
+
+    state_size = 7  # the kernel's ``fst``
 
     def __init__(self, config: STTransformerConfig | None = None,
                  predictor: Predictor | None = None) -> None:
+        super().__init__()
         self.config = cfg = config if config is not None else STTransformerConfig()
         self.predictor = predictor if predictor is not None else predictor_for(cfg)
         self.step_size = float(cfg.eta)
-        self._window = TrajectoryWindow(self.predictor.cfg.window)
-        self._terrain: Terrain | None = None
+        self._trail = TrajectoryWindow(self.predictor.cfg.window)
         self._ist = np.zeros(4, dtype=np.int64)
-        self._fst = np.zeros(7)
         self._f = np.zeros((3, 2))
-        self._start = np.zeros(2)
-        self._goal = np.zeros(2)
-        self._forces: dict[str, np.ndarray] = {}
 
-    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
-              seed: int = 0) -> None:
-        self._terrain = terrain
+    def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked = terrain.unsafe_u8
         self.predictor.bind(terrain)
         self._pargs = self.predictor.kernel_args
-        self._start = np.array(start, dtype=np.float64).reshape(2)
-        self._goal = np.array(goal, dtype=np.float64).reshape(2)
-        self._fst[:] = 0.0
-        self._fst[0:2] = self._start
         self._ist[:] = 0
-        self._window.reset(self._start)
-        self._forces = {}
         if math.hypot(*(self._goal - self._start)) <= self.config.goal_reach:
             self._ist[_REACHED] = 1
+        self._sync()
 
     def _kernel_args(self) -> tuple:
         cfg = self.config
-        w = self._window
-        return (w.buf, w.fill, self._ist, self._fst, self._f, self._start, self._goal,
+        w = self._trail
+        assert w is not None
+        return (w.buf, w.fill, self._ist, self._state, self._f, self._start, self._goal,
                 self._blocked, self._pargs, float(cfg.eta), float(cfg.goal_reach),
                 float(cfg.backward_cos), float(cfg.min_displacement),
                 bool(cfg.fallback_on_unsafe), int(cfg.model_every))
 
-    def step(self, position: Sequence[float] | None = None,
-             velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._terrain is None:
-            raise RuntimeError('STTransformerStepper.step() called before reset()')
-        if position is not None:
-            self._fst[0:2] = np.asarray(position, dtype=np.float64).reshape(2)
-            self._window.replace_last(self._fst[0:2])
-        if velocity is not None:
-            self._fst[2:4] = np.asarray(velocity, dtype=np.float64).reshape(2)
-        if self.status is StepStatus.RUNNING:
-            _st_step(*self._kernel_args())
-            f = self._f
+    def _sync(self) -> None:
+        """The kernel's flags and force buffer as the protocol's status and forces."""
+        if self._ist[_REACHED]:
+            self._status = StepStatus.REACHED
+        f = self._f
+        if self._ist[_STEPS]:
             self._forces = {'d_learned': f[0].copy(), 'd_goal': f[1].copy(),
                             'direction': f[2].copy()}
-        return StepOutcome(self.position, self.velocity, self.status, self._forces)
+
+    def _advance(self) -> None:
+        _st_step(*self._kernel_args())
+        self._sync()
 
     def run(self, max_steps: int) -> tuple[np.ndarray, int]:
         """Step until the goal is reached or ``max_steps``, in one compiled loop (after
@@ -279,26 +226,13 @@ class STTransformerStepper:
         if self._terrain is None:
             raise RuntimeError('STTransformerStepper.run() called before reset()')
         points = np.empty((max_steps + 2, 2))
-        points[0] = self._fst[0:2]
+        points[0] = self._p
         if self.status is not StepStatus.RUNNING:
             return points, 1
         n = _st_rollout(points, *self._kernel_args(), int(max_steps))
-        f = self._f
-        self._forces = {'d_learned': f[0].copy(), 'd_goal': f[1].copy(),
-                        'direction': f[2].copy()}
+        self._steps = int(self._ist[_STEPS])
+        self._sync()
         return points, n
-
-    @property
-    def status(self) -> StepStatus:
-        return StepStatus.REACHED if self._ist[_REACHED] else StepStatus.RUNNING
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._fst[0:2].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        return self._fst[2:4].copy()
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:

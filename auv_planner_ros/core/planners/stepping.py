@@ -2,39 +2,115 @@
 
 A law (the Stepper protocol of :mod:`.base`) keeps a position, a velocity, a status and the
 force terms of its last step; ``step`` may be handed a measured position and velocity first,
-and must not run before ``reset``. :class:`SteppingLaw` does that once; a law implements
-``_begin`` (after the common reset) and ``_advance`` (one step from ``self._p``).
+and must not run before ``reset``. :class:`SteppingLaw` does that once, for every stepper of the
+package (``apf``, the guided APF trackers, ``st_transformer``, ``hybrid_apf_st``,
+``greedy_heading``); a law implements ``_begin`` (after the common reset) and ``_advance`` (one
+step from the current state while RUNNING), and optionally ``_on_position`` (a measured
+position arrived).
+
+The state is one float64 vector, ``[x, y, vx, vy, <the law's own entries>]``
+(``state_size`` long), because the compiled step kernels update it in place: ``_p`` and ``_v``
+are views of its first four entries, and assigning to them writes into it. A law whose model
+reads the recent positions keeps them in a :class:`TrajectoryWindow` (``self._trail``): the
+base resets it at ``reset`` and puts a measured position in its last row; a step pushes the
+new position (a compiled step does it itself).
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
+from numba import njit
 import numpy as np
 
 from .base import StepOutcome, StepStatus
 from ..terrain import Terrain
 
-__all__ = ['SteppingLaw']
+__all__ = ['SteppingLaw', 'TrajectoryWindow', 'window_push']
+
+
+@njit(cache=True, nogil=True)
+def window_push(buf, fill, x, y):
+    """Push (x, y) onto a :class:`TrajectoryWindow`'s ``buf`` / ``fill`` (compiled callers)."""
+    size = buf.shape[0]
+    for i in range(size - 1):
+        buf[i, 0] = buf[i + 1, 0]
+        buf[i, 1] = buf[i + 1, 1]
+    buf[size - 1, 0] = x
+    buf[size - 1, 1] = y
+    fill[0] = min(fill[0] + 1, size)
+
+
+class TrajectoryWindow:
+    """The last ``size`` positions, oldest first: a fixed buffer, O(size) per push.
+
+    ``buf`` and the one-element ``fill`` are what compiled code reads and pushes to
+    (:func:`window_push`); the valid rows are ``buf[size - fill[0]:]``.
+    """
+
+    __slots__ = ('buf', 'fill', 'size')
+
+    def __init__(self, size: int) -> None:
+        self.size = int(size)
+        self.buf = np.zeros((self.size, 2))
+        self.fill = np.zeros(1, dtype=np.int64)
+
+    @property
+    def n(self) -> int:
+        return int(self.fill[0])
+
+    def reset(self, p: Sequence[float]) -> None:
+        self.fill[0] = 0
+        self.push(p)
+
+    def push(self, p: Sequence[float]) -> None:
+        window_push(self.buf, self.fill, float(p[0]), float(p[1]))
+
+    def replace_last(self, p: Sequence[float]) -> None:
+        self.buf[-1, 0] = p[0]
+        self.buf[-1, 1] = p[1]
+
+    def view(self) -> np.ndarray:
+        return self.buf[self.size - self.n:]
 
 
 class SteppingLaw:
     """Base of the stepping laws: ``reset`` / ``step`` / ``status`` / ``position`` / ...
 
     ``velocity_scale``: the stored velocity times this is the velocity the protocol reports (in
-    cells/step); a supplied velocity is divided by it.
+    cells/step); a supplied velocity is divided by it. ``state_size``: length of the state
+    vector (at least 4). ``_steps`` counts the steps taken since the reset.
     """
 
     step_size: float = 1.0
     velocity_scale: float = 1.0
+    state_size: ClassVar[int] = 4
 
     def __init__(self) -> None:
         self._terrain: Terrain | None = None
         self._status = StepStatus.RUNNING
-        self._p = np.zeros(2)
-        self._v = np.zeros(2)
+        self._state = np.zeros(max(4, self.state_size))
         self._start = np.zeros(2)
         self._goal = np.zeros(2)
         self._forces: dict[str, np.ndarray] = {}
+        self._trail: TrajectoryWindow | None = None
+        self._steps = 0
+
+    # ----------------------------------------------------------------- the state's views
+    @property
+    def _p(self) -> np.ndarray:
+        return self._state[0:2]
+
+    @_p.setter
+    def _p(self, value: Sequence[float]) -> None:
+        self._state[0:2] = value
+
+    @property
+    def _v(self) -> np.ndarray:
+        return self._state[2:4]
+
+    @_v.setter
+    def _v(self, value: Sequence[float]) -> None:
+        self._state[2:4] = value
 
     # ----------------------------------------------------------------- what a law implements
     def _begin(self, terrain: Terrain, seed: int) -> None:
@@ -44,8 +120,17 @@ class SteppingLaw:
         """One step from ``self._p`` / ``self._v`` while RUNNING: update them and the status."""
         raise NotImplementedError
 
-    def _on_position(self, p: np.ndarray) -> None:
-        """A measured position replaced ``self._p`` (before the step)."""
+    def _on_position(self, moved: bool) -> None:
+        """A measured position replaced ``self._p`` (``moved``: it differs from the law's own)."""
+
+    def _at_goal(self) -> bool:
+        """Whether ``self._p`` counts as arrived (for :meth:`_resume_if_off_goal`)."""
+        raise NotImplementedError
+
+    def _resume_if_off_goal(self) -> None:
+        """REACHED, but a measured position is off the goal again: back to RUNNING."""
+        if self._status is StepStatus.REACHED and not self._at_goal():
+            self._status = StepStatus.RUNNING
 
     # ----------------------------------------------------------------- the protocol
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
@@ -53,10 +138,13 @@ class SteppingLaw:
         self._terrain = terrain
         self._start = np.array(start, dtype=np.float64).reshape(2)
         self._goal = np.array(goal, dtype=np.float64).reshape(2)
-        self._p = self._start.copy()
-        self._v = np.zeros(2)
+        self._state[:] = 0.0
+        self._p = self._start
         self._forces = {}
+        self._steps = 0
         self._status = StepStatus.RUNNING
+        if self._trail is not None:
+            self._trail.reset(self._start)
         self._begin(terrain, seed)
 
     def step(self, position: Sequence[float] | None = None,
@@ -64,12 +152,17 @@ class SteppingLaw:
         if self._terrain is None:
             raise RuntimeError(f'{type(self).__name__}.step() called before reset()')
         if position is not None:
-            self._p = np.array(position, dtype=np.float64).reshape(2)
-            self._on_position(self._p)
+            p = np.array(position, dtype=np.float64).reshape(2)
+            moved = bool(p[0] != self._p[0] or p[1] != self._p[1])
+            self._p = p
+            if self._trail is not None:
+                self._trail.replace_last(p)
+            self._on_position(moved)
         if velocity is not None:
             self._v = np.array(velocity, dtype=np.float64).reshape(2) / self.velocity_scale
         if self._status is StepStatus.RUNNING:
             self._advance()
+            self._steps += 1
         return StepOutcome(self._p.copy(), self.velocity, self._status, self._forces)
 
     def clamp(self, p: np.ndarray) -> np.ndarray:

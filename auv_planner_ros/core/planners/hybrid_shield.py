@@ -1,0 +1,317 @@
+"""The hybrid's shielded law (``shield=True``): safe headings, navigation field, carrot, escape.
+
+What it adds to the paper's law, and why, is told in :mod:`.hybrid`'s docstring (items 1-6);
+this module is its code: the compiled heading search (:func:`shield_step`) and blend
+(:func:`shielded_blend`), and :class:`ShieldedLaw`, the law object a :class:`.hybrid.HybridStepper`
+runs when its config has ``shield`` on.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, TYPE_CHECKING
+
+from numba import njit
+import numpy as np
+
+from .apf import attraction_xy, repulsion_xy
+from .base import StepStatus
+from .navigation_field import NavigationField
+from ..geometry import segment_is_free
+
+if TYPE_CHECKING:
+    from .hybrid import HybridStepper
+
+__all__ = ['ShieldedLaw', 'shield_step', 'shielded_blend', 'unit']
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """``v`` over its length; zero when that is zero or not finite."""
+    n = math.hypot(v[0], v[1])
+    return v / n if n > 0.0 and math.isfinite(n) else np.zeros(2)
+
+
+# --------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, nogil=True)
+def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
+    """The free displacement closest in heading to (wx, wy): (wx', wy', ok).
+
+    Tries the displacement itself (length at least ``min_len``), then rotations by
+    +-angle_step, +-2 angle_step, ... up to 180 degrees; each candidate's whole segment must
+    pass the shared line-of-sight test. Then the same at half length. ``ok`` False: none is
+    free.
+    """
+    n = math.sqrt(wx * wx + wy * wy)
+    if n < 1e-12:
+        return 0.0, 0.0, False
+    length = max(n, min_len)
+    ux = wx / n
+    uy = wy / n
+    k_max = int(math.ceil(math.pi / angle_step))
+    for scale in (1.0, 0.5):
+        ll = length * scale
+        for k in range(0, k_max + 1):
+            for sgn in (1.0, -1.0):
+                if k == 0 and sgn < 0:
+                    continue
+                a = sgn * k * angle_step
+                ca = math.cos(a)
+                sa = math.sin(a)
+                dx = ll * (ux * ca - uy * sa)
+                dy = ll * (ux * sa + uy * ca)
+                if segment_is_free(blocked, px, py, px + dx, py + dy):
+                    return dx, dy, True
+    return 0.0, 0.0, False
+
+
+# ``params`` of shielded_blend: the weights and gains of HybridConfig, in this order.
+_W1, _W2, _W3, _LAMBDA_ATT, _LAMBDA_REP, _REP_GAIN, _D_TH, _GAIN_FAR, _BETA, _ETA, \
+    _MIN_SPEED, _ANGLE_STEP = range(12)
+# Rows of shielded_blend's ``out``.
+_F_ATT, _F_REP, _F_APF, _D_FINAL, _VELOCITY, _STEP = range(6)
+
+
+@njit(cache=True, nogil=True)
+def shielded_blend(grad_x, grad_y, blocked, p, v, carrot, dist_goal, d_learned, d_goal, params,
+                   out):
+    """One shielded hybrid step, compiled: the blend, the momentum update and the heading
+    search; returns whether a free heading was found. The APF terms are :mod:`.apf`'s
+    kernels, with the attraction aimed at the carrot and scaled by the far gain while the
+    *goal* is farther than d_th. ``out`` (6, 2) receives F_att, F_rep, F_APF, d_final, the
+    new velocity v and the free step taken (rows ``_F_ATT`` ... ``_STEP``)."""
+    px = p[0]
+    py = p[1]
+    fax, fay = attraction_xy(px, py, carrot[0], carrot[1], np.inf, 1.0)
+    if dist_goal > params[_D_TH]:
+        fax *= params[_GAIN_FAR]
+        fay *= params[_GAIN_FAR]
+    frx, fry = repulsion_xy(grad_x, grad_y, blocked, params[_REP_GAIN], px, py)
+    fx = params[_LAMBDA_ATT] * fax - params[_LAMBDA_REP] * frx
+    fy = params[_LAMBDA_ATT] * fay - params[_LAMBDA_REP] * fry
+    n = math.hypot(fx, fy)
+    ux, uy = (fx / n, fy / n) if n > 0.0 else (0.0, 0.0)
+    n = math.hypot(d_learned[0], d_learned[1])
+    lx, ly = (d_learned[0] / n, d_learned[1] / n) if n > 0.0 else (0.0, 0.0)
+    dfx = params[_W1] * ux + params[_W2] * lx + params[_W3] * d_goal[0]
+    dfy = params[_W1] * uy + params[_W2] * ly + params[_W3] * d_goal[1]
+    n = math.hypot(dfx, dfy)
+    hx, hy = (dfx / n, dfy / n) if n > 0.0 else (0.0, 0.0)
+    beta = params[_BETA]
+    min_speed = params[_MIN_SPEED]
+    eta = params[_ETA]
+    nvx = beta * v[0] + (1.0 - beta) * hx
+    nvy = beta * v[1] + (1.0 - beta) * hy
+    speed = math.hypot(nvx, nvy)
+    if speed < min_speed:
+        if speed > 0.0:
+            nvx *= min_speed / speed
+            nvy *= min_speed / speed
+        else:
+            nvx = hx * min_speed
+            nvy = hy * min_speed
+    wx, wy, ok = shield_step(blocked, px, py, eta * nvx, eta * nvy, params[_ANGLE_STEP],
+                             min_speed * eta)
+    out[_F_ATT, 0], out[_F_ATT, 1] = fax, fay
+    out[_F_REP, 0], out[_F_REP, 1] = frx, fry
+    out[_F_APF, 0], out[_F_APF, 1] = fx, fy
+    out[_D_FINAL, 0], out[_D_FINAL, 1] = dfx, dfy
+    out[_VELOCITY, 0], out[_VELOCITY, 1] = nvx, nvy
+    out[_STEP, 0], out[_STEP, 1] = wx, wy
+    return ok
+
+
+# --------------------------------------------------------------------------- the law
+class ShieldedLaw:
+    """The shielded hybrid law of one episode (a fresh one per reset of its stepper).
+
+    It is part of its :class:`.hybrid.HybridStepper` (``host``): it reads the host's config,
+    goal, velocity and learned direction, and writes the host's velocity, forces and status,
+    as the paper's law (:class:`.hybrid.PaperLaw`) does; what only the shield needs -- the
+    navigation field, its progress bookkeeping and the escape countdown -- it keeps itself.
+    """
+
+    def __init__(self, host: HybridStepper) -> None:
+        self.host = host
+        cfg = host.config
+        self.nav: NavigationField | None = None
+        self.shield_turns = self.recoveries = self.stalls = 0
+        self.escape_left = 0
+        self.best_value = math.inf
+        self.since_progress = 0
+        self.nav_version = 0
+        self.angle_step = math.radians(cfg.shield_angle)
+        self.params = np.array([cfg.w1, cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep,
+                                cfg.rep_gain_above_tau, cfg.d_th, cfg.att_gain_far, cfg.beta,
+                                cfg.eta, cfg.min_speed, self.angle_step])
+
+    def begin(self, seed: int) -> StepStatus:
+        """The episode's navigation field; the status it starts in."""
+        h = self.host
+        assert h._terrain is not None
+        if not h._terrain.is_safe_point(h._goal):
+            return StepStatus.STUCK
+        self.nav = NavigationField(h._terrain, h._start, h._goal,
+                                   nav_cells=h.config.nav_cells,
+                                   block_fraction=h.config.nav_block_fraction)
+        return StepStatus.REACHED if np.array_equal(h._p, h._goal) else StepStatus.RUNNING
+
+    def prepare(self) -> None:
+        if self.nav is not None:
+            self.nav.prepare_fine()
+
+    def at_goal(self, p: np.ndarray) -> bool:
+        """Exactly on the goal: the shielded law lands on it."""
+        goal = self.host._goal
+        return bool(p[0] == goal[0] and p[1] == goal[1])
+
+    def next_position(self, p: np.ndarray) -> np.ndarray:
+        h = self.host
+        cfg = h.config
+        nav = self.nav
+        terrain = h._terrain
+        assert nav is not None and terrain is not None
+        if not terrain.is_safe_point(p):
+            return self._recover(p)
+        if nav.fine is not None:
+            r, c = terrain.nearest_cell(p)
+            if not math.isfinite(nav.fine[r, c]):
+                return self._recover(p)  # a safe pocket cut off from the goal
+        to_goal = h._goal - p
+        dist = math.hypot(to_goal[0], to_goal[1])
+        if dist <= cfg.arrive_radius and segment_is_free(h._blocked, p[0], p[1], h._goal[0],
+                                                         h._goal[1]):
+            # Arrival: straight at the visible goal, landing exactly on it (momentum and the
+            # other terms could otherwise make the vehicle circle it).
+            u = unit(to_goal)
+            h._forces = {'d_goal': u}
+            if dist <= cfg.eta:
+                return h._goal.copy()
+            h._v = u
+            return p + cfg.eta * u
+        carrot = nav.carrot(p, cfg.lookahead)
+        if carrot is None:
+            # Even the full field sees no way on: the goal is unreachable from here.
+            h._status = StepStatus.STUCK
+            return p.copy()
+        d_goal = unit(to_goal)
+        if self.escape_left > 0:
+            self.escape_left -= 1
+            wx, wy, ok, w = self._escape_step(p, carrot, d_goal)
+        else:
+            wx, wy, ok, w = self._blended_step(p, carrot, dist, d_goal)
+        if not ok:
+            # Boxed in at this step length: head straight for the (visible) carrot.
+            nav.switch_to_fine('no safe heading')
+            carrot = nav.carrot(p, cfg.lookahead)
+            if carrot is None:
+                h._status = StepStatus.STUCK
+                return p.copy()
+            u = carrot - p
+            lim = min(cfg.eta, math.hypot(u[0], u[1]))
+            wx, wy = unit(u) * lim
+            self.escape_left = cfg.escape_steps
+        elif abs(wx - w[0]) + abs(wy - w[1]) > 1e-9:
+            self.shield_turns += 1
+        new = np.array((p[0] + wx, p[1] + wy))
+        self._note_progress(new)
+        return new
+
+    def _escape_step(self, p: np.ndarray, carrot: np.ndarray,
+                     d_goal: np.ndarray) -> tuple[float, float, bool, np.ndarray]:
+        """Escaping: the carrot alone, no momentum; (step x, y, free?, intended step)."""
+        h = self.host
+        cfg = h.config
+        to_carrot = carrot - p
+        u = unit(to_carrot)
+        h._v = u
+        w = u * min(cfg.eta, math.hypot(to_carrot[0], to_carrot[1]))
+        h._forces = {'carrot': carrot, 'd_goal': d_goal, 'd_final': u}
+        wx, wy, ok = shield_step(h._blocked, p[0], p[1], w[0], w[1], self.angle_step,
+                                 cfg.min_speed * cfg.eta)
+        return wx, wy, ok, w
+
+    def _blended_step(self, p: np.ndarray, carrot: np.ndarray, dist: float,
+                      d_goal: np.ndarray) -> tuple[float, float, bool, np.ndarray]:
+        """The blend of the balanced terms, shielded; (step x, y, free?, intended step)."""
+        h = self.host
+        assert h._terrain is not None
+        d_learned = h.learned(p, d_goal)
+        gx, gy = h._terrain.gradient
+        out = np.empty((6, 2))
+        ok = shielded_blend(gx, gy, h._blocked, p, h._v, carrot, dist, d_learned, d_goal,
+                            self.params, out)
+        vx, vy = out[_VELOCITY]
+        h._v = (vx, vy)
+        eta = h.config.eta
+        w = np.array((eta * vx, eta * vy))
+        h._forces = {'f_att': out[_F_ATT], 'f_rep': out[_F_REP], 'f_apf': out[_F_APF],
+                     'd_learned': d_learned, 'd_goal': d_goal, 'd_final': out[_D_FINAL],
+                     'carrot': carrot}
+        return float(out[_STEP, 0]), float(out[_STEP, 1]), bool(ok), w
+
+    def _note_progress(self, new: np.ndarray) -> None:
+        """Progress on the cost-to-go and stagnation after a shielded step to ``new``:
+        a stalled or stagnating vehicle is guided out by the navigation field."""
+        h = self.host
+        cfg = h.config
+        nav = self.nav
+        assert nav is not None
+        value = nav.value(new)
+        if nav.version != self.nav_version:
+            # A re-planned field measures progress on a new scale.
+            self.nav_version = nav.version
+            self.best_value = math.inf
+        if value < self.best_value - 1e-9:
+            self.best_value = value
+            self.since_progress = 0
+        else:
+            self.since_progress += 1
+            if self.since_progress > cfg.stall_steps:
+                # No progress on the cost-to-go: guided out by the full-resolution field,
+                # for good if it happens again there.
+                self.stalls += 1
+                self.escape_left = cfg.escape_steps if not nav.using_fine else cfg.max_steps
+                nav.switch_to_fine('no progress')
+                self.best_value = nav.value(new)
+                self.since_progress = 0
+        if h._stag.push(new):
+            # First follow the carrot alone; only a repeated stagnation costs the full field.
+            h._stagnations += 1
+            if h._stagnations > 1:
+                nav.switch_to_fine('repeated stagnation')
+            self.escape_left = cfg.escape_steps
+
+    def _recover(self, p: np.ndarray) -> np.ndarray:
+        """Lead a position supplied inside unsafe (or cut-off) terrain to the nearest safe,
+        reachable cell centre within a few cells."""
+        h = self.host
+        assert self.nav is not None and h._terrain is not None
+        self.recoveries += 1
+        fine = self.nav.fine
+        if fine is None:
+            self.nav.switch_to_fine('recovery from unsafe terrain')
+            fine = self.nav.fine
+        assert fine is not None
+        r, c = h._terrain.nearest_cell(p)
+        rows, cols = fine.shape
+        for rad in (1, 2, 3, 4, 6, 8):
+            r0, r1 = max(0, r - rad), min(rows, r + rad + 1)
+            c0, c1 = max(0, c - rad), min(cols, c + rad + 1)
+            ok = np.isfinite(fine[r0:r1, c0:c1])
+            if ok.any():
+                rr, cc = np.nonzero(ok)
+                d = np.hypot(rr + r0 - p[1], cc + c0 - p[0])
+                i = int(np.argmin(d))
+                h._forces = {}
+                return np.array((float(cc[i] + c0), float(rr[i] + r0)))
+        h._status = StepStatus.STUCK
+        return p.copy()
+
+    def stats(self) -> dict[str, Any]:
+        nav = self.nav
+        coarse = nav is not None and nav.factor > 1
+        return {'shield_turns': self.shield_turns, 'recoveries': self.recoveries,
+                'stalls': self.stalls,
+                'local_fields': nav.local_fields if coarse else 0,
+                'coarse_repairs': nav.repairs if coarse else 0,
+                'nav_factor': nav.factor if nav else 0,
+                'fine_field': nav.fine_reason if nav else ''}
