@@ -46,7 +46,8 @@ from typing import Any, Sequence
 from numba import njit
 import numpy as np
 
-from .base import StepOutcome, StepperPlanner, StepStatus
+from .base import StepperPlanner, StepStatus
+from .stepping import SteppingLaw
 from ..params import param
 from ..terrain import Terrain
 
@@ -296,66 +297,52 @@ def _apf_step(grad_x, grad_y, unsafe, state, params):
     return out
 
 
-class APFStepper:
+class APFStepper(SteppingLaw):
     """The paper's APF law advanced one step at a time (the :class:`Stepper` protocol).
 
     State: position p (cells) and velocity ``eta * v`` (cells/step, the displacement of the
-    last step; kept in this form so that feeding a step's outputs back in is exact). Positions
-    are clamped to the grid. Status: REACHED once within ``goal_reach`` of the goal (RUNNING
-    again if a supplied position is farther), STUCK when stagnation recurs after
-    ``max_perturbations`` kicks. The law is one compiled call; stagnation and the seeded kicks
-    stay in Python.
+    last step; kept in this form so that feeding a step's outputs back in is exact), then the
+    goal: the compiled kernel's state vector. Positions are clamped to the grid. Status:
+    REACHED once within ``goal_reach`` of the goal (RUNNING again if a supplied position is
+    farther), STUCK when stagnation recurs after ``max_perturbations`` kicks. The law is one
+    compiled call; stagnation and the seeded kicks stay in Python.
     """
 
+    state_size = 6  # [x, y, wx, wy, goal x, goal y], as _apf_step reads it
+
     def __init__(self, config: APFConfig | None = None) -> None:
+        super().__init__()
         self.config = c = config if config is not None else APFConfig()
         self.step_size = float(c.eta)
         self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
                                  c.eta, c.d_th, c.att_gain_far])
         self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
-        self._status = StepStatus.RUNNING
-        self._state = np.zeros(6)
-        self._terrain: Terrain | None = None
-        self._forces: dict[str, np.ndarray] = {}
-        self._steps = self._kicks = self._stagnations = 0
+        self._kicks = self._stagnations = 0
 
-    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
-              seed: int = 0) -> None:
-        self._terrain = terrain
+    def _begin(self, terrain: Terrain, seed: int) -> None:
         self._grad_x, self._grad_y = terrain.gradient
         self._unsafe = terrain.unsafe_u8
         self._xmax = terrain.width - 1.0
         self._ymax = terrain.height - 1.0
-        st = self._state
-        st[:] = (float(start[0]), float(start[1]), 0.0, 0.0, float(goal[0]), float(goal[1]))
+        self._state[4:6] = self._goal
         self._rng = np.random.default_rng(seed)
         self._stag.reset()
-        self._steps = self._kicks = self._stagnations = 0
-        self._forces = {}
-        self._status = (StepStatus.REACHED if self._goal_distance() <= self.config.goal_reach
-                        else StepStatus.RUNNING)
+        self._kicks = self._stagnations = 0
+        if self._at_goal():
+            self._status = StepStatus.REACHED
 
-    def _goal_distance(self) -> float:
+    def _at_goal(self) -> bool:
         st = self._state
-        return math.hypot(st[4] - st[0], st[5] - st[1])
+        return math.hypot(st[4] - st[0], st[5] - st[1]) <= self.config.goal_reach
 
-    def step(self, position: Sequence[float] | None = None,
-             velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._terrain is None:
-            raise RuntimeError('APFStepper.step() called before reset()')
+    def _on_position(self, moved: bool) -> None:
+        self._resume_if_off_goal()  # moved away from the goal again
+
+    def _advance(self) -> None:
         cfg = self.config
         st = self._state
-        if position is not None:
-            st[0], st[1] = float(position[0]), float(position[1])
-            if self._status is StepStatus.REACHED and self._goal_distance() > cfg.goal_reach:
-                self._status = StepStatus.RUNNING   # moved away from the goal again
-        if velocity is not None:
-            st[2], st[3] = float(velocity[0]), float(velocity[1])
-        if self._status is not StepStatus.RUNNING:
-            return StepOutcome(self.position, self.velocity, self._status, self._forces)
         out = _apf_step(self._grad_x, self._grad_y, self._unsafe, st, self._params)
-        self._steps += 1
-        if self._goal_distance() <= cfg.goal_reach:
+        if self._at_goal():
             self._status = StepStatus.REACHED
         elif self._stag.push_xy(out[0], out[1]):
             self._stagnations += 1
@@ -365,26 +352,10 @@ class APFStepper:
                 # §3.4: a small random perturbation to leave the local minimum.
                 self._kicks += 1
                 a = self._rng.uniform(0.0, 2.0 * math.pi)
-                st[0] = out[0] = min(max(out[0] + cfg.perturbation * math.cos(a), 0.0),
-                                     self._xmax)
-                st[1] = out[1] = min(max(out[1] + cfg.perturbation * math.sin(a), 0.0),
-                                     self._ymax)
+                st[0] = min(max(out[0] + cfg.perturbation * math.cos(a), 0.0), self._xmax)
+                st[1] = min(max(out[1] + cfg.perturbation * math.sin(a), 0.0), self._ymax)
         # One fresh buffer per step, handed out as views: the caller may keep them.
         self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10]}
-        return StepOutcome(out[0:2], out[2:4], self._status, self._forces)
-
-    @property
-    def status(self) -> StepStatus:
-        return self._status
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._state[0:2].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """eta * v: the last step's displacement, cells/step."""
-        return self._state[2:4].copy()
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:

@@ -39,7 +39,8 @@ from numba import njit
 import numpy as np
 
 from .apf import repulsion_xy, StagnationDetector
-from .base import failure, PlanResult, rollout, StepOutcome, StepperPlanner, StepStatus
+from .base import failure, PlanResult, rollout, StepperPlanner, StepStatus
+from .stepping import SteppingLaw
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
 from ..params import param
 from ..terrain import Terrain
@@ -292,7 +293,7 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
 
 
 # --------------------------------------------------------------------------- stepper
-class GuidedAPFStepper:
+class GuidedAPFStepper(SteppingLaw):
     """APF tracking a collision-free guide path, one step at a time (the Stepper protocol).
 
     The guide of an episode is, in this order: the one passed to ``reset(..., guide=)``, the
@@ -307,8 +308,11 @@ class GuidedAPFStepper:
     itself STUCK (the guide always offers a next step), the step budget bounds an episode.
     """
 
+    state_size = 6  # [x, y, wx, wy, cursor arc length, cursor segment], as _track_step reads it
+
     def __init__(self, config: GuidedAPFConfig | None = None, *,
                  guide: np.ndarray | None = None, guide_planner: str | None = None) -> None:
+        super().__init__()
         self.config = config if config is not None else GuidedAPFConfig()
         self.step_size = float(self.config.eta)
         self._guide_in = None if guide is None else as_path(guide)
@@ -317,20 +321,17 @@ class GuidedAPFStepper:
         self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
                                  c.eta, c.lookahead, c.goal_reach, c.rep_cap])
         self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
-        self._status = StepStatus.RUNNING
-        self._state = np.zeros(6)
-        self._terrain: Terrain | None = None
         self.guide = np.empty((0, 2))
         self._length = 0.0
-        self._forces: dict[str, np.ndarray] = {}
-        self._steps = self._fallbacks = self._forced = self._stagnations = self._blocked = 0
+        self._fallbacks = self._forced = self._stagnations = self._blocked = 0
         self._force_left = 0
 
     # ----------------------------------------------------------------- set-up
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
               seed: int = 0, guide: np.ndarray | None = None) -> None:
         """Bind to a terrain, start, goal and guide; ``seed`` goes to the guide planner (the
-        tracking law itself is deterministic). ValueError when there is no usable guide."""
+        tracking law itself is deterministic). ValueError when there is no usable guide (the
+        stepper is then left as it was)."""
         if guide is None:
             guide = self._guide_in
         if guide is None and self.guide_planner:
@@ -349,18 +350,16 @@ class GuidedAPFStepper:
         self._g2 = np.ascontiguousarray(g if len(g) > 1 else np.vstack([g, g]))
         self._cum = arc_lengths(self._g2)
         self._length = float(self._cum[-1])
-        self._terrain = terrain
+        super().reset(terrain, start, goal, seed=seed)
+
+    def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked_u8 = terrain.unsafe_u8
         self._grad_x, self._grad_y = terrain.gradient
         st = self._state
-        st[0], st[1] = float(start[0]), float(start[1])
-        st[2] = st[3] = 0.0
         st[4], st[5] = self._project_global(st[0], st[1])
         self._stag.reset()
         self._force_left = 0
-        self._steps = self._fallbacks = self._forced = self._stagnations = self._blocked = 0
-        self._forces = {}
-        self._status = StepStatus.RUNNING
+        self._fallbacks = self._forced = self._stagnations = self._blocked = 0
         self._finish_if_at_goal()
 
     def _project_global(self, x: float, y: float) -> tuple[float, int]:
@@ -385,28 +384,19 @@ class GuidedAPFStepper:
         return False
 
     # ----------------------------------------------------------------- stepping
-    def step(self, position: Sequence[float] | None = None,
-             velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._terrain is None:
-            raise RuntimeError('GuidedAPFStepper.step() called before reset()')
-        st = self._state
-        if position is not None:
-            px, py = float(position[0]), float(position[1])
-            if px != st[0] or py != st[1]:
-                st[0], st[1] = px, py
-                st[4], st[5] = self._project_global(px, py)
-                if self._status is StepStatus.REACHED and not self._finish_if_at_goal():
-                    self._status = StepStatus.RUNNING
-        if velocity is not None:
-            st[2], st[3] = float(velocity[0]), float(velocity[1])
-        if self._status is not StepStatus.RUNNING:
-            return StepOutcome(self.position, self.velocity, self._status, self._forces)
+    def _on_position(self, moved: bool) -> None:
+        if moved:
+            st = self._state
+            st[4], st[5] = self._project_global(st[0], st[1])
+            if self._status is StepStatus.REACHED and not self._finish_if_at_goal():
+                self._status = StepStatus.RUNNING
+
+    def _advance(self) -> None:
         forced = self._force_left > 0
         if forced:
             self._force_left -= 1
         out, code = _track_step(self._blocked_u8, self._grad_x, self._grad_y, self._g2,
-                                self._cum, st, self._params, forced)
-        self._steps += 1
+                                self._cum, self._state, self._params, forced)
         kind = code & 3
         if kind == _STEP_REJECTED:
             self._fallbacks += 1
@@ -422,20 +412,6 @@ class GuidedAPFStepper:
             self._force_left = self.config.stagnation_window
         self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10],
                         'target': out[10:12]}
-        return StepOutcome(out[0:2], out[2:4], self._status, self._forces)
-
-    @property
-    def status(self) -> StepStatus:
-        return self._status
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._state[0:2].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """eta * v, cells/step."""
-        return self._state[2:4].copy()
 
     @property
     def cursor(self) -> float:
