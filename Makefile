@@ -27,18 +27,22 @@ test: setup
 demo: setup
 	$(VENV)/bin/demo
 
+# Both benchmarks measure afresh (a results folder of other sources would be refused anyway).
 bench: setup
+	rm -rf bench_out
 	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 \
 	    --out bench_out --docs docs --reference --readme README.md
 
 # The same protocol on the shipped real bathymetry tile (NOAA ETOPO), tables only.
 bench-etopo: setup
+	rm -rf bench_out_etopo
 	$(VENV)/bin/auv-planner bench --planners all,ablations --scenarios all --seeds 3 --terrain etopo \
 	    --out bench_out_etopo --docs docs/etopo --no-figures
 
 # The learned planners against their ablations on 50 held-out seabeds x 5 scenarios (paired
 # bootstrap intervals): the model card's heldout section, docs/heldout.md and the README's block.
-# Resumes from heldout_out/ when interrupted; WEIGHTS="a.pt b.pt c.pt" evaluates several.
+# Resumes from heldout_out/ when interrupted (refused after a source change: delete it then);
+# WEIGHTS="a.pt b.pt c.pt" evaluates several, one per training seed.
 WEIGHTS ?= auv_planner_ros/data/st_transformer.pt
 evaluate: setup
 	$(VENV)/bin/auv-planner evaluate --weights $(WEIGHTS) --seabeds 50 --out heldout_out \

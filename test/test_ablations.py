@@ -174,3 +174,14 @@ def test_readme_blocks_are_replaced_between_their_markers(tmp_path: Path):
     with pytest.raises(ValueError, match='begin missing'):
         update_marked(f, {'missing': ['x']})
     assert f.read_text() == text   # nothing written when a block is missing
+
+
+def test_results_of_other_sources_are_not_resumed(tmp_path: Path):
+    from auv_planner_ros.core.bench import claim_results
+    store = tmp_path / 'results.parquet'
+    claim_results(store)                      # a new folder is claimed
+    (store / 'part-x.parquet').write_bytes(b'')
+    claim_results(store)                      # same sources: resumable
+    (store / 'code.stamp').write_text('other sources\n')
+    with pytest.raises(ValueError, match='other package sources'):
+        claim_results(store)

@@ -73,7 +73,8 @@ __all__ = ['BenchRow', 'LengthBounds', 'BenchResults', 'run_benchmark', 'build_t
            'place_scenarios', 'length_bounds', 'resolve_planners', 'resolve_scenarios',
            'machine_info', 'path_key', 'BenchTask', 'bench_task', 'DEFAULT_TERRAIN',
            'GOAL_TOLERANCE', 'bound_violations', 'bound_check', 'bench_tasks',
-           'EXACT_TOLERANCE', 'REFERENCE_TASK', 'collect_rows', 'failed_task_row']
+           'EXACT_TOLERANCE', 'REFERENCE_TASK', 'collect_rows', 'failed_task_row',
+           'claim_results']
 
 DEFAULT_TERRAIN = 'seabed'
 GOAL_TOLERANCE = 2.0
@@ -379,6 +380,27 @@ def _nan_of(v: Any) -> float:
     return math.nan if v is None else float(v)
 
 
+CODE_STAMP = 'code.stamp'
+
+
+def claim_results(folder: str | os.PathLike) -> None:
+    """Make ``folder`` a results folder of this code: resuming is only sound while the
+    package's sources are the ones that wrote the stored rows (a changed planner or metric
+    would mix old rows with new), so a folder written by other sources is refused."""
+    from .._numba_cache import sources_stamp
+    path = Path(folder)
+    stamp = sources_stamp()
+    mark = path / CODE_STAMP
+    if path.is_dir() and any(path.glob('part-*.parquet')):
+        old = mark.read_text().strip() if mark.is_file() else '(none)'
+        if old != stamp:
+            raise ValueError(f'{path} holds results of other package sources (stamp '
+                             f'{old[:12]}, now {stamp[:12]}): delete it or choose another '
+                             'results folder to measure afresh')
+    path.mkdir(parents=True, exist_ok=True)
+    mark.write_text(stamp + '\n')
+
+
 def _stored_bounds(stored: list[dict[str, Any]]) -> dict[tuple[str, str], LengthBounds]:
     """The length bounds of the stored reference tasks, by (terrain, scenario)."""
     return {(d['terrain'], d['scenario']): LengthBounds(
@@ -495,6 +517,7 @@ def run_benchmark(terrain: Terrain | str | Sequence[str] = DEFAULT_TERRAIN, *,
         specs = _terrain_specs(terrain, local, workers, scheduler, Path(tmp))
         tasks = bench_tasks(specs, runnable, scen_names, seeds, goal_tolerance)
         store = Path(results_path) if results_path is not None else Path(tmp) / 'results.parquet'
+        claim_results(store)
         summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
                             workers=workers, on_error=failed_task_row, progress=progress,
                             desc='bench')

@@ -31,8 +31,8 @@ import time
 from typing import Any, Mapping, Sequence
 
 from ..core.ablations import comparisons, spread, variant_summary
-from ..core.bench import (bench_task, bench_tasks, BenchRow, collect_rows, failed_task_row,
-                          resolve_scenarios)
+from ..core.bench import (bench_task, bench_tasks, BenchRow, claim_results, collect_rows,
+                          failed_task_row, resolve_scenarios)
 from ..core.jsonsafe import json_safe
 from ..core.learning.weights import sha256_file
 from ..core.machine import cpu_model, load_average, version
@@ -59,12 +59,17 @@ def _weights_rows(weights: Sequence[Path]) -> tuple[list[tuple[str, str, str]],
     maps: list[dict[str, str]] = []
     for w in weights:
         m = {}
+        sha = sha256_file(w)[:16]
         for a in ABLATIONS:
             v = parse_variant(a)
+            label = v.label
             if a in LEARNED:
                 v = parse_variant(variant_label(a, {'weights': str(w)}))
-            rows.setdefault(v.label, (v.label, v.planner, params_json(v)))
-            m[a] = v.label
+                # the file's content is part of the row's name (and so of its stored key):
+                # new weights at the same path are never mistaken for stored results
+                label = f'{v.label}@{sha}'
+            rows.setdefault(label, (label, v.planner, params_json(v)))
+            m[a] = label
         maps.append(m)
     return list(rows.values()), maps
 
@@ -87,6 +92,7 @@ def heldout_rows(weights: Sequence[Path], *, seabeds: int = HELDOUT_SEABEDS,
     scen = resolve_scenarios(scenarios)
     tasks = bench_tasks(specs, rows, scen, 1, bounds=False)
     store = Path(out) / 'results.parquet'
+    claim_results(store)
     summary = run_sweep(tasks, bench_task, lambda t: t.key, store, scheduler=scheduler,
                         workers=default_workers() if workers is None else workers,
                         on_error=failed_task_row, progress=progress, desc='held-out')
@@ -122,7 +128,7 @@ def _one_weights(rows: Sequence[BenchRow], label_map: Mapping[str, str],
     for a in ABLATIONS:
         rs = [r for r in mine if r.planner == a]
         results[a] = _with_fallbacks(variant_summary(mine, a), rs)
-        results[a]['params'] = parse_variant(label_map[a]).options
+        results[a]['params'] = parse_variant(label_map[a].split('@')[0]).options
     for a in LEARNED:
         results[a]['params'] = {'weights': _shown(weights)}
     return {'weights': _shown(weights), 'weights_sha256': sha256_file(weights),
