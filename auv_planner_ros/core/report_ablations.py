@@ -136,9 +136,18 @@ def heldout_markdown(block: Mapping[str, Any]) -> str:
              f'{env.get("threads_per_worker", 1)} thread; load average '
              f'{load.get("start", "?")} at the start, {load.get("end", "?")} at the end: '
              'times under load are inflated), Python ' f'{env.get("python", "?")}, '
-             + ', '.join(f'{k} {x}' for k, x in v.items()) + f'; {block.get("wall_s", 0):.0f} s.'
+             + ', '.join(f'{k} {x}' for k, x in v.items()) + f'; {block.get("wall_s", 0):.0f} s'
+             + _resumed(block) + '.'
              + (f' Command: `{block["command"]}`.' if block.get('command') else ''))
     return '\n'.join(L) + '\n'
+
+
+def _resumed(block: Mapping[str, Any]) -> str:
+    t = block.get('tasks') or {}
+    if not t.get('resumed'):
+        return ''
+    return (f' ({t["resumed"]} of {t["total"]} plans resumed from the results folder, so the '
+            'machine, load and time above are those of the summarising run, not of the plans)')
 
 
 def _spread_table(block: Mapping[str, Any]) -> list[str]:
