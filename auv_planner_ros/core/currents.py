@@ -43,6 +43,7 @@ from numba import njit
 import numpy as np
 
 from .errors import CurrentsError
+from .geometry import bilinear_cell
 
 __all__ = ['CurrentField', 'BUILTINS', 'uniform', 'shear', 'vortex', 'double_gyre',
            'parse_currents', 'read_currents_netcdf', 'ground_speed', 'segment_time',
@@ -101,13 +102,7 @@ class CurrentField:
 @njit(cache=True, nogil=True)
 def bilinear(a, x, y):
     """Bilinear value of the (H, W) array ``a`` at grid point (x, y), clamped to the grid."""
-    h, w = a.shape
-    x = min(max(x, 0.0), w - 1.0)
-    y = min(max(y, 0.0), h - 1.0)
-    c0 = min(int(x), w - 2)
-    r0 = min(int(y), h - 2)
-    fx = x - c0
-    fy = y - r0
+    _, _, r0, c0, fx, fy = bilinear_cell(a.shape[0], a.shape[1], x, y)
     return ((a[r0, c0] * (1.0 - fx) + a[r0, c0 + 1] * fx) * (1.0 - fy)
             + (a[r0 + 1, c0] * (1.0 - fx) + a[r0 + 1, c0 + 1] * fx) * fy)
 

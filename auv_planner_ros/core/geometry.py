@@ -18,7 +18,7 @@ import numpy as np
 
 __all__ = ['segment_is_free', 'point_is_free', 'path_is_free', 'first_blocked_segment',
            'path_length', 'arc_lengths', 'resample', 'point_at', 'shortcut', 'shortcut_mask',
-           'as_path']
+           'as_path', 'bilinear_cell']
 
 _EPS = 1e-12
 
@@ -29,6 +29,18 @@ def as_path(points) -> np.ndarray:
     if p.ndim != 2 or p.shape[1] != 2:
         raise ValueError(f'a path is an (N, 2) array of [x, y], got shape {p.shape}')
     return p
+
+
+@njit(cache=True, nogil=True)
+def bilinear_cell(h, w, x, y):
+    """Where a bilinear lookup at grid point (x, y) of an (h, w) grid reads, clamped to the
+    grid (h, w >= 2): (x, y) clamped, the top-left corner (r0, c0) of the four cells it
+    blends, and the fractions (fx, fy) of the way to the next column and row."""
+    x = min(max(x, 0.0), w - 1.0)
+    y = min(max(y, 0.0), h - 1.0)
+    c0 = min(int(x), w - 2)
+    r0 = min(int(y), h - 2)
+    return x, y, r0, c0, x - c0, y - r0
 
 
 @njit(cache=True, nogil=True)

@@ -29,9 +29,10 @@ default 200. The guided planners (``guided_apf``) attract to a look-ahead point 
 ahead on a global path instead, which keeps the two terms comparable.
 
 The force terms are small pure functions (``attraction``, ``repulsion``, ``apf_force``,
-``momentum_update``, ``StagnationDetector``) that other control laws (the hybrid APF +
-ST-Transformer) import; their names and signatures are stable. They take a ``cfg`` that is an
-:class:`APFConfig` or any object with the attributes they read (listed per function).
+``momentum_update``, ``StagnationDetector``, ``PerturbationKicks``) that other control laws
+(the hybrid APF + ST-Transformer) import; their names and signatures are stable. They take a
+``cfg`` that is an :class:`APFConfig` or any object with the attributes they read (listed per
+function).
 
 Internally a step is one call of a compiled kernel built from the same compiled force terms
 the public functions wrap (``attraction_xy``, ``repulsion_xy``), so it allocates only its
@@ -48,12 +49,13 @@ import numpy as np
 
 from .base import StepperPlanner, StepStatus
 from .stepping import SteppingLaw
+from ..geometry import bilinear_cell
 from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
-           'StagnationDetector', 'RepulsionField', 'attraction_xy', 'repulsion_xy', 'APFStepper',
-           'APFPlanner']
+           'StagnationDetector', 'PerturbationKicks', 'RepulsionField', 'attraction_xy',
+           'repulsion_xy', 'step_record', 'APFStepper', 'APFPlanner']
 
 
 @dataclass(frozen=True)
@@ -123,13 +125,9 @@ def repulsion_xy(gx, gy, unsafe, gain, px, py):
 
     Bilinear (gx, gy) = grad Z, clamped at the grid edge like ``Terrain.gradient_at``, times
     ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``)."""
-    h, w = gx.shape
-    x = min(max(px, 0.0), w - 1.0)
-    y = min(max(py, 0.0), h - 1.0)
-    c0 = min(int(x), w - 2)
-    r0 = min(int(y), h - 2)
-    fx = x - c0
-    fy = y - r0
+    # The weights are formed as products, not as currents.bilinear's nested blend: the two
+    # orders round differently, and this one is what the APF paths were recorded with.
+    x, y, r0, c0, fx, fy = bilinear_cell(gx.shape[0], gx.shape[1], px, py)
     w00 = (1.0 - fx) * (1.0 - fy)
     w01 = fx * (1.0 - fy)
     w10 = (1.0 - fx) * fy
@@ -257,6 +255,30 @@ class StagnationDetector:
         return False
 
 
+class PerturbationKicks:
+    """§3.4's way out of a stagnation: a random kick of ``size`` cells in a seeded direction,
+    at most ``limit`` per episode (then the law is stuck)."""
+
+    __slots__ = ('size', 'limit', 'count', '_rng')
+
+    def __init__(self, size: float, limit: int) -> None:
+        self.size = float(size)
+        self.limit = int(limit)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.count = 0
+        self._rng = np.random.default_rng(seed)
+
+    def next(self) -> tuple[float, float] | None:
+        """The next kick (dx, dy); None once ``limit`` kicks are spent."""
+        if self.count >= self.limit:
+            return None
+        self.count += 1
+        a = self._rng.uniform(0.0, 2.0 * math.pi)
+        return self.size * math.cos(a), self.size * math.sin(a)
+
+
 # --------------------------------------------------------------------------- stepper
 @njit(cache=True, nogil=True)
 def _apf_step(grad_x, grad_y, unsafe, state, params):
@@ -279,11 +301,18 @@ def _apf_step(grad_x, grad_y, unsafe, state, params):
     h, w = unsafe.shape
     x = min(max(x + wx, 0.0), w - 1.0)
     y = min(max(y + wy, 0.0), h - 1.0)
+    return step_record(state, 10, x, y, wx, wy, ax, ay, rx, ry, fx, fy)
+
+
+@njit(cache=True, nogil=True)
+def step_record(state, size, x, y, wx, wy, ax, ay, rx, ry, fx, fy):
+    """The end of an APF step kernel: the new position and w into ``state[0:4]``, and a fresh
+    record of ``size`` (>= 10) floats [x, y, wx, wy, F_att, F_rep, F_APF, <the caller's>]."""
     state[0] = x
     state[1] = y
     state[2] = wx
     state[3] = wy
-    out = np.empty(10)
+    out = np.empty(size)
     out[0] = x
     out[1] = y
     out[2] = wx
@@ -317,7 +346,8 @@ class APFStepper(SteppingLaw):
         self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
                                  c.eta, c.d_th, c.att_gain_far])
         self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
-        self._kicks = self._stagnations = 0
+        self._kicks = PerturbationKicks(c.perturbation, c.max_perturbations)
+        self._stagnations = 0
 
     def _begin(self, terrain: Terrain, seed: int) -> None:
         self._grad_x, self._grad_y = terrain.gradient
@@ -325,9 +355,9 @@ class APFStepper(SteppingLaw):
         self._xmax = terrain.width - 1.0
         self._ymax = terrain.height - 1.0
         self._state[4:6] = self._goal
-        self._rng = np.random.default_rng(seed)
+        self._kicks.reset(seed)
         self._stag.reset()
-        self._kicks = self._stagnations = 0
+        self._stagnations = 0
         if self._at_goal():
             self._status = StepStatus.REACHED
 
@@ -339,21 +369,18 @@ class APFStepper(SteppingLaw):
         self._resume_if_off_goal()  # moved away from the goal again
 
     def _advance(self) -> None:
-        cfg = self.config
         st = self._state
         out = _apf_step(self._grad_x, self._grad_y, self._unsafe, st, self._params)
         if self._at_goal():
             self._status = StepStatus.REACHED
         elif self._stag.push_xy(out[0], out[1]):
             self._stagnations += 1
-            if self._kicks >= cfg.max_perturbations:
+            kick = self._kicks.next()
+            if kick is None:
                 self._status = StepStatus.STUCK
             else:
-                # §3.4: a small random perturbation to leave the local minimum.
-                self._kicks += 1
-                a = self._rng.uniform(0.0, 2.0 * math.pi)
-                st[0] = min(max(out[0] + cfg.perturbation * math.cos(a), 0.0), self._xmax)
-                st[1] = min(max(out[1] + cfg.perturbation * math.sin(a), 0.0), self._ymax)
+                st[0] = min(max(out[0] + kick[0], 0.0), self._xmax)
+                st[1] = min(max(out[1] + kick[1], 0.0), self._ymax)
         # One fresh buffer per step, handed out as views: the caller may keep them.
         self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10]}
 
@@ -363,7 +390,7 @@ class APFStepper(SteppingLaw):
         return self._forces
 
     def stats(self) -> dict[str, Any]:
-        return {'perturbations': self._kicks, 'stagnations': self._stagnations,
+        return {'perturbations': self._kicks.count, 'stagnations': self._stagnations,
                 'apf_steps': self._steps}
 
 

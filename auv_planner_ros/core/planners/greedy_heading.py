@@ -21,7 +21,7 @@ from numba import njit
 import numpy as np
 
 from .base import StepperPlanner, StepStatus
-from .stepping import SteppingLaw
+from .stepping import candidate_heading, SteppingLaw
 from ..geometry import point_is_free, segment_is_free
 from ..params import param
 from ..terrain import Terrain
@@ -55,20 +55,15 @@ def greedy_step(blocked, px, py, gx, gy, eta, angle_step, backward_cos):
     uy = dy / dist
     inside = not point_is_free(blocked, px, py)
     k_max = int(math.floor(math.acos(max(-1.0, min(1.0, backward_cos))) / angle_step + 1e-9))
-    for k in range(k_max + 1):
-        for sgn in (1.0, -1.0):
-            if k == 0 and sgn < 0:
-                continue
-            a = sgn * k * angle_step
-            ca = math.cos(a)
-            sa = math.sin(a)
-            nx = px + eta * (ux * ca - uy * sa)
-            ny = py + eta * (ux * sa + uy * ca)
-            # As the ST-Transformer's test: entering unsafe terrain is refused; once inside, a
-            # step that ends on a safe cell is the way out.
-            if segment_is_free(blocked, px, py, nx, ny) or (
-                    inside and point_is_free(blocked, nx, ny)):
-                return nx, ny, False
+    for j in range(2 * k_max + 1):
+        hx, hy = candidate_heading(ux, uy, j, angle_step)
+        nx = px + eta * hx
+        ny = py + eta * hy
+        # As the ST-Transformer's test: entering unsafe terrain is refused; once inside, a
+        # step that ends on a safe cell is the way out.
+        if segment_is_free(blocked, px, py, nx, ny) or (
+                inside and point_is_free(blocked, nx, ny)):
+            return nx, ny, False
     return px + eta * ux, py + eta * uy, True
 
 

@@ -38,7 +38,7 @@ from typing import Any, ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from .apf import repulsion_xy, StagnationDetector
+from .apf import repulsion_xy, StagnationDetector, step_record
 from .base import failure, PlanResult, rollout, StepperPlanner, StepStatus
 from .stepping import SteppingLaw
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
@@ -187,6 +187,25 @@ def _at_goal(blocked, guide, x, y, reach):
 
 
 @njit(cache=True, nogil=True)
+def _along_guide(blocked, guide, cum, s, i, x, y, eta):
+    """A step along the guide instead of the law's, from (x, y) with the cursor at (s, i): to
+    the first visible of the guide point eta further, the next guide vertex, the cursor point
+    itself. (x', y', s', i', seen); ``seen`` False: none is visible, it stays put."""
+    s1 = min(s + eta, cum[guide.shape[0] - 1])
+    px, py, i1 = _guide_point(guide, cum, s1, i)
+    nxt = i + 1
+    if segment_is_free(blocked, x, y, px, py):
+        return px, py, s1, i1, True
+    if cum[nxt] < s1 and segment_is_free(blocked, x, y, guide[nxt, 0], guide[nxt, 1]):
+        return guide[nxt, 0], guide[nxt, 1], cum[nxt], min(nxt, guide.shape[0] - 2), True
+    px, py, i1 = _guide_point(guide, cum, s, i)
+    if segment_is_free(blocked, x, y, px, py):
+        return px, py, s, i1, True
+    # Only from a supplied position that does not see the guide.
+    return x, y, s, i, False
+
+
+@njit(cache=True, nogil=True)
 def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
     """One step of the tracking law; updates ``state`` = [x, y, wx, wy, s, i] in place.
 
@@ -240,23 +259,9 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
             if not segment_is_free(blocked, nx, ny, px, py):
                 code = _STEP_REJECTED
     if code != _STEP_APF:
-        # Move along the guide instead, to the first visible of: the guide point eta further,
-        # the next guide vertex, the cursor point itself.
-        s1 = min(s + eta, length)
-        px, py, i1 = _guide_point(guide, cum, s1, i)
-        nxt = i + 1
-        if segment_is_free(blocked, x, y, px, py):
-            nx, ny, s2, i2 = px, py, s1, i1
-        elif cum[nxt] < s1 and segment_is_free(blocked, x, y, guide[nxt, 0], guide[nxt, 1]):
-            nx, ny, s2, i2 = guide[nxt, 0], guide[nxt, 1], cum[nxt], min(nxt, n - 2)
-        else:
-            px, py, i1 = _guide_point(guide, cum, s, i)
-            if segment_is_free(blocked, x, y, px, py):
-                nx, ny, s2, i2 = px, py, s, i1
-            else:
-                # Only from a supplied position that does not see the guide: stay put.
-                nx, ny, s2, i2 = x, y, s, i
-                code += _STEP_BLOCKED
+        nx, ny, s2, i2, seen = _along_guide(blocked, guide, cum, s, i, x, y, eta)
+        if not seen:
+            code += _STEP_BLOCKED
         # The vehicle moved along the guide: carry that motion, capped at one step.
         wx = nx - x
         wy = ny - y
@@ -270,23 +275,9 @@ def _track_step(blocked, grad_x, grad_y, guide, cum, state, params, forced):
         s2 = length
         i2 = n - 2
         code += _STEP_REACHED
-    state[0] = nx
-    state[1] = ny
-    state[2] = wx
-    state[3] = wy
     state[4] = s2
     state[5] = i2
-    out = np.empty(12)
-    out[0] = nx
-    out[1] = ny
-    out[2] = wx
-    out[3] = wy
-    out[4] = ax
-    out[5] = ay
-    out[6] = rx
-    out[7] = ry
-    out[8] = fx
-    out[9] = fy
+    out = step_record(state, 12, nx, ny, wx, wy, ax, ay, rx, ry, fx, fy)
     out[10] = qx
     out[11] = qy
     return out, code

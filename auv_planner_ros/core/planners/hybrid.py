@@ -78,7 +78,7 @@ from typing import Any
 
 import numpy as np
 
-from .apf import apf_force, StagnationDetector
+from .apf import apf_force, PerturbationKicks, StagnationDetector
 from .base import StepStatus
 from .hybrid_shield import shield_step, ShieldedLaw, unit
 from .navigation_field import NavigationField
@@ -166,17 +166,16 @@ class PaperLaw:
 
     Part of its :class:`HybridStepper` (``host``), like :class:`.hybrid_shield.ShieldedLaw`:
     it reads the host's state and learned direction and writes its velocity, forces and
-    status; the kicks and their random generator are its own.
+    status; the kicks (:class:`.apf.PerturbationKicks`, as the standalone APF's) are its own.
     """
 
     def __init__(self, host: HybridStepper) -> None:
         self.host = host
-        self.kicks = 0
-        self.rng = np.random.default_rng(0)
+        self.kicks = PerturbationKicks(host.config.perturbation, host.config.max_perturbations)
 
     def begin(self, seed: int) -> StepStatus:
         h = self.host
-        self.rng = np.random.default_rng(seed)
+        self.kicks.reset(seed)
         return (StepStatus.REACHED if np.hypot(*(h._goal - h._p)) <= h.config.goal_reach
                 else StepStatus.RUNNING)
 
@@ -199,18 +198,17 @@ class PaperLaw:
         new = p + cfg.eta * h._v
         if h._stag.push(new):
             h._stagnations += 1
-            if self.kicks >= cfg.max_perturbations:
+            kick = self.kicks.next()
+            if kick is None:
                 h._status = StepStatus.STUCK
             else:
-                self.kicks += 1
-                a = self.rng.uniform(0.0, 2.0 * math.pi)
-                new = new + cfg.perturbation * np.array((math.cos(a), math.sin(a)))
+                new = new + np.array(kick)
         h._forces = {'f_att': f_att, 'f_rep': f_rep, 'f_apf': f_apf,
                      'd_learned': d_learned, 'd_goal': d_goal, 'd_final': d_final}
         return new
 
     def stats(self) -> dict[str, Any]:
-        return {'perturbations': self.kicks}
+        return {'perturbations': self.kicks.count}
 
 
 # --------------------------------------------------------------------------- stepper

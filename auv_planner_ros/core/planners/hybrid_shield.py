@@ -16,6 +16,7 @@ import numpy as np
 from .apf import attraction_xy, repulsion_xy
 from .base import StepStatus
 from .navigation_field import NavigationField
+from .stepping import candidate_heading
 from ..geometry import segment_is_free
 
 if TYPE_CHECKING:
@@ -49,17 +50,12 @@ def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
     k_max = int(math.ceil(math.pi / angle_step))
     for scale in (1.0, 0.5):
         ll = length * scale
-        for k in range(0, k_max + 1):
-            for sgn in (1.0, -1.0):
-                if k == 0 and sgn < 0:
-                    continue
-                a = sgn * k * angle_step
-                ca = math.cos(a)
-                sa = math.sin(a)
-                dx = ll * (ux * ca - uy * sa)
-                dy = ll * (ux * sa + uy * ca)
-                if segment_is_free(blocked, px, py, px + dx, py + dy):
-                    return dx, dy, True
+        for j in range(2 * k_max + 1):
+            hx, hy = candidate_heading(ux, uy, j, angle_step)
+            dx = ll * hx
+            dy = ll * hy
+            if segment_is_free(blocked, px, py, px + dx, py + dy):
+                return dx, dy, True
     return 0.0, 0.0, False
 
 

@@ -17,6 +17,7 @@ new position (a compiled step does it itself).
 """
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Sequence
 
 from numba import njit
@@ -25,7 +26,7 @@ import numpy as np
 from .base import StepOutcome, StepStatus
 from ..terrain import Terrain
 
-__all__ = ['SteppingLaw', 'TrajectoryWindow', 'window_push']
+__all__ = ['SteppingLaw', 'TrajectoryWindow', 'window_push', 'candidate_heading']
 
 
 @njit(cache=True, nogil=True)
@@ -73,6 +74,32 @@ class TrajectoryWindow:
         return self.buf[self.size - self.n:]
 
 
+class _StateSlice:
+    """A view of entries [lo, hi) of the owner's ``_state``; assigning writes into it."""
+
+    def __init__(self, lo: int, hi: int) -> None:
+        self.lo, self.hi = lo, hi
+
+    def __get__(self, obj: Any, owner: type | None = None) -> np.ndarray:
+        return obj._state[self.lo:self.hi]
+
+    def __set__(self, obj: Any, value: Sequence[float]) -> None:
+        obj._state[self.lo:self.hi] = value
+
+
+@njit(cache=True, nogil=True)
+def candidate_heading(ux, uy, j, angle_step):
+    """The ``j``-th heading a safe-heading search tries around the unit direction (ux, uy):
+    j = 0 the direction itself, then rotations by +angle_step, -angle_step, +2 angle_step,
+    -2 angle_step, ... (in order of deviation, the positive turn first); a unit vector."""
+    k = (j + 1) // 2
+    sgn = 1.0 if j % 2 == 1 or j == 0 else -1.0
+    a = sgn * k * angle_step
+    ca = math.cos(a)
+    sa = math.sin(a)
+    return ux * ca - uy * sa, ux * sa + uy * ca
+
+
 class SteppingLaw:
     """Base of the stepping laws: ``reset`` / ``step`` / ``status`` / ``position`` / ...
 
@@ -95,22 +122,8 @@ class SteppingLaw:
         self._trail: TrajectoryWindow | None = None
         self._steps = 0
 
-    # ----------------------------------------------------------------- the state's views
-    @property
-    def _p(self) -> np.ndarray:
-        return self._state[0:2]
-
-    @_p.setter
-    def _p(self, value: Sequence[float]) -> None:
-        self._state[0:2] = value
-
-    @property
-    def _v(self) -> np.ndarray:
-        return self._state[2:4]
-
-    @_v.setter
-    def _v(self, value: Sequence[float]) -> None:
-        self._state[2:4] = value
+    _p = _StateSlice(0, 2)  # position, cells
+    _v = _StateSlice(2, 4)  # velocity, cells/step over velocity_scale
 
     # ----------------------------------------------------------------- what a law implements
     def _begin(self, terrain: Terrain, seed: int) -> None:
