@@ -84,14 +84,15 @@ class GreedyHeadingStepper(SteppingLaw):
 
     def _advance(self) -> None:
         cfg = self.config
-        nx, ny, fb = greedy_step(self._blocked, self._p[0], self._p[1], self._goal[0],
-                                 self._goal[1], cfg.eta, math.radians(cfg.angle_step),
-                                 cfg.backward_cos)
+        st = self._state  # [x, y, vx, vy]
+        nx, ny, fb = greedy_step(self._blocked, st[0], st[1], self._goal[0], self._goal[1],
+                                 cfg.eta, math.radians(cfg.angle_step), cfg.backward_cos)
         new = self.clamp(np.array((nx, ny)))
-        self._v = new - self._p
-        self._p = new
+        v = new - st[0:2]
+        st[0:2] = new
+        st[2:4] = v
         self._fallbacks += int(fb)
-        self._forces = {'direction': self._v / max(1e-12, math.hypot(*self._v))}
+        self._forces = {'direction': v / max(1e-12, math.hypot(*v))}
         if math.hypot(*(self._goal - new)) <= cfg.goal_reach:
             self._status = StepStatus.REACHED
 

@@ -176,7 +176,7 @@ class SteppingLaw:
         if self._status is StepStatus.RUNNING:
             self._advance()
             self._steps += 1
-        return StepOutcome(self._p.copy(), self.velocity, self._status, self._forces)
+        return StepOutcome(self._state[0:2].copy(), self.velocity, self._status, self._forces)
 
     def clamp(self, p: np.ndarray) -> np.ndarray:
         """``p`` clamped onto the grid (a law's step never leaves it)."""
@@ -195,7 +195,9 @@ class SteppingLaw:
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.velocity_scale * self._v
+        v = self._state[2:4]
+        # A copy where the scale is 1 (the same numbers, at a third of the cost per step).
+        return v.copy() if self.velocity_scale == 1.0 else self.velocity_scale * v
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
