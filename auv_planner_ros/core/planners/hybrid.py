@@ -69,6 +69,9 @@ loop on odometry); a supplied position inside unsafe terrain is led out to the n
 reachable safe cell (``info['recoveries']``). A successful episode ends exactly at the goal.
 Per step: at most one model inference over a bounded window, one APF evaluation, a carrot
 search and the heading test -- independent of the trajectory length.
+
+In code the two laws are two objects, one chosen per episode by ``shield``: :class:`PaperLaw`
+here and :class:`.hybrid_shield.ShieldedLaw`; :class:`HybridStepper` holds what they share.
 """
 from __future__ import annotations
 
