@@ -68,6 +68,12 @@ def register(subparsers) -> None:
                         '(repeatable; VALUE is read as YAML: 3, 0.5, true, text)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--currents', default=None, metavar='SPEC',
+                   help='fly every path in this current (e.g. double_gyre:0.5, see `plan '
+                        '--currents`) beside the time-optimal A* plan: writes currents.md '
+                        '(and DIR/currents_SPEC.md with --docs) instead of the paper tables')
+    p.add_argument('--vehicle-speed', type=positive_float, default=1.0,
+                   help='with --currents: speed through the water, m/s (default 1)')
     p.set_defaults(func=run)
 
 
@@ -101,6 +107,8 @@ def _command(args: argparse.Namespace) -> str:
         parts += ['--goal-tolerance', f'{args.goal_tolerance:g}']
     for item in args.param:
         parts += ['--param', item]
+    if args.currents:
+        parts += ['--currents', args.currents, '--vehicle-speed', f'{args.vehicle_speed:g}']
     return ' '.join(shlex.quote(p) for p in parts)
 
 
@@ -124,6 +132,9 @@ def run(args: argparse.Namespace) -> int:
         size = args.terrain.split(':')[2] if args.terrain.count(':') == 2 else ''
         terrain_spec = [f'seabed:{k}' + (f':{size}' if size else '')
                         for k in range(args.seabeds)]
+    if args.currents:  # the paths flown in a current: core.currents_bench
+        from ..core.currents_bench import bench_command
+        return bench_command(args, terrain_spec, params, _command(args))
     results = run_benchmark(terrain_spec, planners=args.planners, scenarios=args.scenarios,
                             seeds=args.seeds, workers=args.workers, scheduler=args.scheduler,
                             results_path=args.out / 'results.parquet',

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import weakref
 
 from numba import njit
 import numpy as np
@@ -41,8 +42,8 @@ from ..smoothing import densify
 from ..params import param
 from ..terrain import Terrain
 
-__all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'time_shortcut',
-           'time_smooth']
+__all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'goal_time_field',
+           'time_shortcut', 'time_smooth']
 
 COST_MODELS = ('distance', 'time', 'energy')
 _SQRT2 = math.sqrt(2.0)
@@ -51,6 +52,7 @@ _UX = MOVE_DX / _LEN
 _UY = MOVE_DY / _LEN
 # Vertices a shortcut may skip in one pass (passes repeat on the shortened path).
 _WINDOW = 64
+_NO_FIELD = np.empty(0)
 
 
 @dataclass(frozen=True)
@@ -64,16 +66,25 @@ class FlowOptions:
     vehicle_speed: float = param(
         1.0, 'm/s: speed through the water for the time and energy costs', low=0.01,
         high=100.0)
+    goal_field: bool = param(
+        False, "A* with cost 'time'/'energy' in a steady current: use the exact time-to-goal "
+        'field as heuristic, one backward Dijkstra over the whole grid per goal, map and '
+        'current (kept for the next query to that goal, which then only traces it); off: '
+        'octile / (V + max current), cheaper for a single query')
 
 
 @njit(cache=True, nogil=True)
-def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target, use_heuristic, g,
-            came, closed, keys, nodes, size, counters):
+def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w, h, target,
+            use_heuristic, g, came, closed, keys, nodes, size, counters):
     """The search loop; returns ``(size, found)``, ``counters`` = [expanded, refused moves].
 
-    Returns early (not found, heap non-empty) when the next expansion could overflow the heap,
-    so the caller grows it outside the hot loop (see :mod:`.grid_search`).
+    ``hfield`` (one value per cell, or empty for the octile bound times ``hscale``) is the
+    heuristic; ``sign`` -1 searches backwards (the cost of a move is that of its reverse, so g
+    is the time *to* the source). Returns early (not found, heap non-empty) when the next
+    expansion could overflow the heap, so the caller grows it outside the hot loop (see
+    :mod:`.grid_search`).
     """
+    use_field = hfield.shape[0] > 0
     tx = target % w if target >= 0 else 0
     ty = target // w if target >= 0 else 0
     limit = keys.shape[0] - 8
@@ -104,7 +115,7 @@ def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target, use_h
                 c = vy * w + ux
                 mu = 0.25 * (cu[u] + cu[v] + cu[a] + cu[c])
                 mv = 0.25 * (cv[u] + cv[v] + cv[a] + cv[c])
-            s = ground_speed(_UX[k], _UY[k], mu, mv, speed)
+            s = ground_speed(sign * _UX[k], sign * _UY[k], mu, mv, speed)
             if s <= 0.0:
                 counters[1] += 1
                 continue
@@ -116,7 +127,9 @@ def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target, use_h
                 g[v] = gv
                 came[v] = k + 1
                 f = gv
-                if use_heuristic:
+                if use_field:
+                    f += hfield[v]
+                elif use_heuristic:
                     dx = abs(vx - tx)
                     dy = abs(vy - ty)
                     f += (dx + dy + (_SQRT2 - 2.0) * min(dx, dy)) * hscale
@@ -125,8 +138,8 @@ def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target, use_h
 
 
 @njit(cache=True, nogil=True)
-def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, source, target,
-            use_heuristic):
+def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, hfield, sign, source,
+            target, use_heuristic):
     """``(g, came, expanded, refused, found)`` of a best-first search from ``source``."""
     h, w = blocked.shape
     n = h * w
@@ -142,8 +155,9 @@ def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, sourc
     size = heap_push(keys, nodes, 0, 0.0, source)
     counters = np.zeros(2, dtype=np.int64)
     while True:
-        size, found = _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, w, h, target,
-                              use_heuristic, g, came, closed, keys, nodes, size, counters)
+        size, found = _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w,
+                              h, target, use_heuristic, g, came, closed, keys, nodes, size,
+                              counters)
         if found or size == 0:
             return g, came, counters[0], counters[1], found
         keys, nodes = heap_grow(keys, nodes)
@@ -178,13 +192,22 @@ def _shortcut_pass(blocked, u, v, speed, path, window, step):
 @njit(cache=True, nogil=True)
 def _relax(blocked, u, v, speed, path, rounds, step):
     """In place: move interior vertices (pattern search, shrinking steps) while the time of
-    their two legs drops and both legs stay free; returns the number of moves."""
+    their two legs drops and both legs stay free; returns the number of moves.
+
+    Only vertices whose own legs changed in the last round are tried again (a vertex whose
+    neighbours stood still would find the same answer), until the step shrinks and all are.
+    """
     n = path.shape[0]
     moves = 0
     delta = 1.0
+    active = np.ones(n, dtype=np.uint8)
+    nxt = np.zeros(n, dtype=np.uint8)
     for _ in range(rounds):
         moved = 0
+        nxt[:] = 0
         for i in range(1, n - 1):
+            if active[i] == 0:
+                continue
             ax, ay = path[i - 1, 0], path[i - 1, 1]
             bx, by = path[i + 1, 0], path[i + 1, 1]
             x, y = path[i, 0], path[i, 1]
@@ -202,11 +225,17 @@ def _relax(blocked, u, v, speed, path, rounds, step):
                     path[i, 1] = ny
             if path[i, 0] != x or path[i, 1] != y:
                 moved += 1
+                nxt[i - 1] = 1
+                nxt[i] = 1
+                nxt[i + 1] = 1
         moves += moved
         if moved == 0:
             if delta < 0.05:
                 break
             delta *= 0.5
+            active[:] = 1
+        else:
+            active[:] = nxt
     return moves
 
 
@@ -251,8 +280,32 @@ def _field(terrain: Terrain) -> CurrentField:
     return field
 
 
+# (blocked, u, v) weak references and the key of a cached time-to-goal field, newest last.
+_GOAL_FIELDS: list[tuple[tuple, tuple, np.ndarray]] = []
+_GOAL_FIELDS_KEPT = 4
+
+
+def goal_time_field(grid: SearchGrid, field: CurrentField, target: int, *, speed: float,
+                    scale: float) -> np.ndarray:
+    """The exact cost-to-go to flat cell ``target`` from every cell (inf where the goal cannot
+    be reached): a Dijkstra backwards over the reversed moves, each costing what its forward
+    move costs. As an A* heuristic it is exact, so A* expands only cells of optimal paths. Kept
+    per (grid, current, goal, speed, scale) while the grid and the current live."""
+    key = (target, speed, scale, grid.risk_weight)
+    refs = (grid.blocked, field.u, field.v)
+    for wrefs, k, value in _GOAL_FIELDS:
+        if k == key and all(r() is a for r, a in zip(wrefs, refs)):
+            return value
+    g = _search(grid.blocked, grid.elevation, grid.risk_weight, field.u, field.v, speed, scale,
+                0.0, _NO_FIELD, -1.0, target, -1, False)[0]
+    if not any(a.flags.writeable for a in refs):  # a writeable array could change under it
+        _GOAL_FIELDS.append((tuple(weakref.ref(a) for a in refs), key, g))
+        del _GOAL_FIELDS[:-_GOAL_FIELDS_KEPT]
+    return g
+
+
 def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
-                heuristic: bool, cost: str, vehicle_speed: float):
+                heuristic: bool, cost: str, vehicle_speed: float, goal_field: bool = False):
     """``(g, came, expanded, refused, found)`` of the time/energy-cost search (flat cells)."""
     if cost not in COST_MODELS[1:]:
         raise ValueError(f'flow_search cost must be time or energy, got {cost!r}')
@@ -261,12 +314,16 @@ def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
     factor = speed ** 3 if cost == 'energy' else 1.0
     scale = terrain.resolution * factor
     hscale = scale / (speed + field.max_speed)
+    hfield = _NO_FIELD
+    if heuristic and goal_field:
+        hfield = goal_time_field(grid, field, target, speed=speed, scale=scale)
     return _search(grid.blocked, grid.elevation, grid.risk_weight, field.u, field.v, speed,
-                   scale, hscale, source, target, heuristic)
+                   scale, hscale, hfield, 1.0, source, target, heuristic)
 
 
 def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
-              heuristic: bool, cost: str, vehicle_speed: float) -> tuple[np.ndarray, bool, dict]:
+              heuristic: bool, cost: str, vehicle_speed: float,
+              goal_field: bool = False) -> tuple[np.ndarray, bool, dict]:
     """A* (``heuristic``) or Dijkstra for ``cost`` time/energy: ``(path, success, info)``.
 
     ``info['cost']`` is the graph optimum (s, or V^3 s); ``travel_time_s`` and ``energy`` are
@@ -278,7 +335,7 @@ def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.nd
     target = grid.cell_index(goal)
     g, came, expanded, refused, found = flow_search(
         terrain, grid, source, target, heuristic=heuristic, cost=cost,
-        vehicle_speed=vehicle_speed)
+        vehicle_speed=vehicle_speed, goal_field=goal_field)
     info = {'expansions': int(expanded), 'iterations': int(expanded),
             'cost': float(g[target]), 'refused_moves': int(refused),
             'clearance_relaxed_at': list(grid.relaxed)}

@@ -329,7 +329,8 @@ class _GridSearchPlanner(BasePlanner):
                             risk_weight=cfg.risk_weight, clearance=cfg.clearance)
         if cfg.cost != 'distance':  # time / energy in the terrain's currents
             return flow_plan(terrain, grid, start, goal, heuristic=self.heuristic,
-                             cost=cfg.cost, vehicle_speed=cfg.vehicle_speed)
+                             cost=cfg.cost, vehicle_speed=cfg.vehicle_speed,
+                             goal_field=cfg.goal_field)
         res = _run(grid, start, goal, self.heuristic)
         info = {'expansions': res.expansions, 'iterations': res.expansions, 'cost': res.cost,
                 'clearance_relaxed_at': list(res.relaxed)}

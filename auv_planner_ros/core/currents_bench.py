@@ -1,0 +1,368 @@
+"""Planners in an ocean current: travel time and energy beside length, and time-cost speed.
+
+``auv-planner bench --currents SPEC`` (:func:`run_currents_bench`): the benchmark's planners
+plan as they always do (:func:`core.bench.run_benchmark`, distance costs, same protocol); each
+returned path is then flown in the current (:func:`core.currents.path_travel_time`, the
+crab-angle model, at ``vehicle_speed``), and the time-optimal plan (``astar`` with
+``cost='time'``) is added per scenario. The comparison row of every scenario is the
+distance-optimal path (``astar``'s shortest 8-connected path, the table's *octile* reference)
+flown in the same flow. Writes ``currents.md`` and ``figures/currents_<spec>.png`` (the paths
+over a quiver plot of the field).
+
+``python -m auv_planner_ros.core.currents_bench speed`` (:func:`speed_rows`): time-cost A*
+against distance-cost A* (jump point search) on the same queries, measured alternately in one
+process so machine load hits both alike; cold (``octile / (V + max current)`` heuristic) and
+with the per-goal time-to-goal field (first query, which builds it, and a repeat query).
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass
+import datetime
+import math
+import os
+from pathlib import Path
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from .currents import CurrentField, parse_currents, path_travel_time
+from .geometry import path_is_free, path_length
+from .planners import DISPLAY_NAMES, make_planner, PLANNERS
+from .scenarios import SCENARIOS
+from .terrain import Terrain
+
+__all__ = ['FlowRow', 'flown_rows', 'time_optimal_rows', 'currents_report',
+           'currents_figure', 'run_currents_bench', 'bench_command', 'speed_rows', 'main']
+
+TIME_OPTIMAL = 'astar (time-optimal)'
+
+
+@dataclass(frozen=True)
+class FlowRow:
+    """One path flown in the current."""
+    planner: str
+    scenario: str
+    success: bool
+    length: float
+    travel_time_s: float
+    energy: float
+    collision_free: bool
+    plan_time_s: float
+
+
+def _flown(terrain: Terrain, field: CurrentField, planner: str, scenario: str, path, *,
+           success: bool, plan_time_s: float, vehicle_speed: float) -> FlowRow:
+    if path is None or len(path) < 2:
+        return FlowRow(planner, scenario, False, math.nan, math.nan, math.nan, False,
+                       plan_time_s)
+    t, e = path_travel_time(field, path, vehicle_speed=vehicle_speed,
+                            resolution=terrain.resolution)
+    return FlowRow(planner, scenario, bool(success), path_length(path), t, e,
+                   bool(path_is_free(terrain.unsafe_u8, path)), plan_time_s)
+
+
+def flown_rows(results, field: CurrentField, *, vehicle_speed: float) -> list[FlowRow]:
+    """Seed 0's path of every (planner, scenario) of a :class:`~.bench.BenchResults`, flown."""
+    from .bench import path_key
+
+    out = []
+    for row in sorted(results.rows, key=lambda r: (r.scenario, r.planner)):
+        if row.seed != 0:
+            continue
+        path = results.paths.get(path_key(row.planner, row.scenario, 0))
+        out.append(_flown(results.terrain, field, row.planner, row.scenario, path,
+                          success=row.success, plan_time_s=row.time_s,
+                          vehicle_speed=vehicle_speed))
+    return out
+
+
+def time_optimal_rows(terrain: Terrain, field: CurrentField, scenarios, *,
+                      vehicle_speed: float) -> tuple[list[FlowRow], dict[str, np.ndarray]]:
+    """``astar`` with ``cost='time'`` on each placed scenario; rows and paths by scenario."""
+    tc = terrain.with_currents(field)
+    planner = make_planner('astar', cost='time', vehicle_speed=vehicle_speed)
+    rows, paths = [], {}
+    if scenarios:  # compile / load the kernels outside the timed plans, as the bench does
+        planner.plan(tc, scenarios[0].start, scenarios[0].goal)
+    for sc in scenarios:
+        r = planner.plan(tc, sc.start, sc.goal)
+        rows.append(_flown(terrain, field, TIME_OPTIMAL, sc.name, r.path if r.success else None,
+                           success=r.success, plan_time_s=r.time_s,
+                           vehicle_speed=vehicle_speed))
+        if r.success:
+            paths[sc.name] = r.path
+    return rows, paths
+
+
+def _fmt(v: float, nd: int = 1) -> str:
+    return '—' if not math.isfinite(v) else f'{v:.{nd}f}'
+
+
+def _saved(t: FlowRow, ref: FlowRow) -> str:
+    if not (ref.travel_time_s > 0 and math.isfinite(ref.travel_time_s)):
+        return '—'
+    return f'{100 * (1.0 - t.travel_time_s / ref.travel_time_s):.1f} %'
+
+
+def currents_report(rows: Sequence[FlowRow], meta: dict[str, Any],
+                    figure: str | None = None) -> str:
+    """The Markdown page: the comparison per scenario, then every planner's row."""
+    scen = list(dict.fromkeys(r.scenario for r in rows))
+    by = {(r.planner, r.scenario): r for r in rows}
+    v = meta['vehicle_speed']
+    lines = [f'# Planners in a current: {meta["currents"]}', '',
+             f'Generated by `{meta["command"]}` on {meta["started_utc"]} '
+             f'({meta["machine"]}; load average {meta["load_before"]:.1f} before, '
+             f'{meta["load_after"]:.1f} after; {meta["wall_s"]:.0f} s).', '',
+             f'Terrain `{meta["terrain"]}` ({meta["shape"][0]} x {meta["shape"][1]}, '
+             f'{meta["resolution"]:g} m cells), current `{meta["currents"]}` (peak '
+             f'{meta["max_current"]:.3g} m/s), vehicle speed through the water {v:g} m/s. '
+             'Every path is flown in the current with the crab-angle model '
+             '(`core.currents.path_travel_time`); energy is V³ × time. Planners other than the '
+             'time-optimal row plan distance, as in the main benchmark (seed 0\'s path).', '',
+             '## Distance-optimal against time-optimal, same flow', '',
+             'Distance-optimal: A*\'s shortest 8-connected path (the benchmark\'s octile '
+             'reference) and, where it ran, the exact shortest any-angle path '
+             '(`optimal_any_angle`), each flown in the current; time-optimal: `astar` with '
+             '`cost=time`. Saved: 1 − time-optimal time / that path\'s time.', '',
+             '| scenario | A* shortest: length | time (s) | any-angle shortest: length | '
+             'time (s) | time-optimal: length | time (s) | saved vs A* | saved vs any-angle '
+             '| all collision-free |', '|---|---|---|---|---|---|---|---|---|---|']
+    nan = FlowRow('', '', False, math.nan, math.nan, math.nan, True, math.nan)
+    for s in scen:
+        d, t = by.get(('astar', s)), by.get((TIME_OPTIMAL, s))
+        if d is None or t is None:
+            continue
+        x = by.get(('optimal_any_angle', s), nan)
+        free = d.collision_free and t.collision_free and x.collision_free
+        lines.append(f'| {s} | {_fmt(d.length)} | {_fmt(d.travel_time_s)} | {_fmt(x.length)} '
+                     f'| {_fmt(x.travel_time_s)} | {_fmt(t.length)} | '
+                     f'{_fmt(t.travel_time_s)} | {_saved(t, d)} | {_saved(t, x)} | '
+                     f'{"yes" if free else "NO"} |')
+    if figure:
+        lines += ['', f'![paths over the current field](figures/{figure})']
+    lines += ['', '## Every planner', '',
+              '`vs distance-opt`: travel time / the distance-optimal path\'s travel time in the '
+              'same flow (below 1 = faster). `—`: no path, or a piece the vehicle cannot make '
+              'good against the current.', '']
+    for s in scen:
+        lines += [f'### {s}', '', '| planner | success | length | travel time (s) | energy | '
+                  'collision-free | vs distance-opt | plan time (s) |',
+                  '|---|---|---|---|---|---|---|---|']
+        ref = by.get(('astar', s))
+        for r in [x for x in rows if x.scenario == s]:
+            rel = (r.travel_time_s / ref.travel_time_s if ref is not None
+                   and ref.travel_time_s > 0 else math.nan)
+            lines.append(f'| {DISPLAY_NAMES.get(r.planner, r.planner)} | '
+                         f'{"yes" if r.success else "no"} | {_fmt(r.length)} | '
+                         f'{_fmt(r.travel_time_s)} | {_fmt(r.energy)} | '
+                         f'{"yes" if r.collision_free else "no"} | {_fmt(rel, 3)} | '
+                         f'{_fmt(r.plan_time_s, 3)} |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def currents_figure(terrain: Terrain, field: CurrentField, scenarios,
+                    paths: dict[str, dict[str, np.ndarray]], out: Path) -> Path:
+    """One panel per scenario: terrain, a quiver of the field, the distance- and time-optimal
+    paths (``paths[scenario][label]``)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from .render import draw_endpoints, draw_path, draw_terrain
+
+    n = len(scenarios)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.6), squeeze=False)
+    h, w = terrain.shape
+    step = max(1, max(h, w) // 20)
+    ys, xs = np.mgrid[step // 2:h:step, step // 2:w:step]
+    colours = {'distance-optimal': '#ffe119', 'time-optimal': '#e6194b'}
+    for ax, sc in zip(axes[0], scenarios):
+        draw_terrain(ax, terrain)
+        # the longest arrow spans 0.9 of the arrow spacing
+        ax.quiver(xs, ys, field.u[ys, xs], field.v[ys, xs], color='black', angles='xy',
+                  scale_units='xy', scale=(field.max_speed / (0.9 * step)) or 1.0,
+                  width=0.005, zorder=3)
+        for label, p in paths.get(sc.name, {}).items():
+            draw_path(ax, p, label, colour=colours.get(label))
+        draw_endpoints(ax, sc.start, sc.goal)
+        ax.set_title(sc.name, fontsize=10)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0][0].legend(loc='lower right', fontsize=7)
+    fig.suptitle(f'distance- and time-optimal paths in {field.name}', fontsize=11)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def _slug(spec: str) -> str:
+    return ''.join(c if c.isalnum() or c in '._-' else '_' for c in Path(spec).name)
+
+
+def run_currents_bench(spec: str, *, out: Path, docs: Path | None = None,
+                       vehicle_speed: float = 1.0, figures: bool = True,
+                       command: str = '', **bench_kw: Any) -> tuple[Path, list[FlowRow]]:
+    """The benchmark (``bench_kw`` go to :func:`core.bench.run_benchmark`), every path flown
+    in the current ``spec``, plus the time-optimal rows; writes ``out/currents.md`` (and
+    ``docs/currents_<spec>.md`` with its figure when ``docs``)."""
+    from .bench import run_benchmark
+    from .machine import cpu_model
+
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    started = datetime.datetime.now(datetime.timezone.utc)
+    results = run_benchmark(command=command, **bench_kw)
+    terrain = results.terrain
+    field = parse_currents(spec, terrain)
+    rows = flown_rows(results, field, vehicle_speed=vehicle_speed)
+    timed, tpaths = time_optimal_rows(terrain, field, results.scenarios,
+                                      vehicle_speed=vehicle_speed)
+    rows += timed
+    order = [s.name for s in results.scenarios]
+    rank = {p: i for i, p in enumerate(PLANNERS)}
+    rows.sort(key=lambda r: (order.index(r.scenario), rank.get(r.planner, len(rank))))
+    fig_name = None
+    out.mkdir(parents=True, exist_ok=True)
+    if figures:
+        from .bench import path_key
+        paths = {sc.name: {'distance-optimal': results.paths.get(path_key('astar', sc.name, 0)),
+                           'time-optimal': tpaths.get(sc.name)} for sc in results.scenarios}
+        paths = {k: {lb: p for lb, p in d.items() if p is not None} for k, d in paths.items()}
+        fig_name = f'currents_{_slug(spec)}.png'
+        currents_figure(terrain, field, results.scenarios, paths, out / 'figures' / fig_name)
+    meta = {'currents': field.name or spec, 'command': command, 'vehicle_speed': vehicle_speed,
+            'started_utc': started.strftime('%Y-%m-%d %H:%M UTC'),
+            'machine': f'{cpu_model()}, {os.cpu_count()} cores', 'load_before': load0,
+            'load_after': os.getloadavg()[0], 'wall_s': time.perf_counter() - t0,
+            'terrain': results.meta.get('terrain', ''), 'shape': list(terrain.shape),
+            'resolution': terrain.resolution, 'max_current': field.max_speed}
+    page = currents_report(rows, meta, fig_name)
+    report = out / 'currents.md'
+    report.write_text(page + '\n')
+    (out / 'currents.json').write_text(_json(rows, meta))
+    if docs is not None:
+        docs.mkdir(parents=True, exist_ok=True)
+        (docs / f'currents_{_slug(spec)}.md').write_text(page + '\n')
+        if fig_name:
+            (docs / 'figures').mkdir(exist_ok=True)
+            (docs / 'figures' / fig_name).write_bytes((out / 'figures' / fig_name).read_bytes())
+    return report, rows
+
+
+def bench_command(args: argparse.Namespace, terrain_spec: Any, params: dict[str, Any],
+                  command: str) -> int:
+    """``auv-planner bench --currents SPEC``: :func:`run_currents_bench` with the bench
+    options; prints the comparison table. A bad spec fails before any planning."""
+    from .bench import build_terrain
+
+    first = terrain_spec if isinstance(terrain_spec, str) else terrain_spec[0]
+    parse_currents(args.currents, build_terrain(first))
+    report, _ = run_currents_bench(
+        args.currents, out=args.out, docs=args.docs, vehicle_speed=args.vehicle_speed,
+        figures=not args.no_figures, command=command, terrain=terrain_spec,
+        planners=args.planners, scenarios=args.scenarios, seeds=args.seeds,
+        workers=args.workers, scheduler=args.scheduler,
+        results_path=args.out / 'results.parquet', goal_tolerance=args.goal_tolerance,
+        progress=not args.no_progress, planner_params=params)
+    text = report.read_text()
+    head = text.split('## Every planner')[0]
+    print(head.rstrip())
+    print(f'\nwrote {report}' + (f' and {args.docs}/' if args.docs is not None else ''))
+    return 0
+
+
+def _json(rows: Sequence[FlowRow], meta: dict[str, Any]) -> str:
+    import json
+
+    from .jsonsafe import json_safe
+
+    return json.dumps(json_safe({'meta': meta, 'rows': [asdict(r) for r in rows]}), indent=1)
+
+
+# --------------------------------------------------------------------------- speed
+def _best(planner, terrain: Terrain, sc, repeats: int) -> tuple[float, Any]:
+    best, r = math.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = planner.plan(terrain, sc.start, sc.goal)
+        best = min(best, time.perf_counter() - t0)
+    return best, r
+
+
+def speed_rows(terrain: Terrain, field: CurrentField, *, repeats: int = 3,
+               vehicle_speed: float = 1.0) -> list[dict[str, Any]]:
+    """Per scenario: seconds of distance-cost A* (JPS), of time-cost A* with the octile
+    heuristic, and with the time-to-goal field (its first query builds the field; the repeat
+    reuses it), each the best of ``repeats`` warm runs, alternated; and the travel times."""
+    from .planners.flow_search import _GOAL_FIELDS
+
+    tc = terrain.with_currents(field)
+    dist = make_planner('astar')
+    cold = make_planner('astar', cost='time', vehicle_speed=vehicle_speed)
+    fielded = make_planner('astar', cost='time', vehicle_speed=vehicle_speed, goal_field=True)
+    for sc in SCENARIOS.values():  # compile and load every kernel first
+        for p in (dist, cold):
+            p.plan(tc, sc.start, sc.goal)
+        break
+    out = []
+    for name, sc in SCENARIOS.items():
+        t_d, rd = _best(dist, tc, sc, repeats)
+        t_c, rc = _best(cold, tc, sc, repeats)
+        first = math.inf
+        for _ in range(repeats):
+            _GOAL_FIELDS.clear()
+            first = min(first, _best(fielded, tc, sc, 1)[0])
+        t_f, rf = _best(fielded, tc, sc, repeats)
+        ok = all(r.success and path_is_free(terrain.unsafe_u8, r.path) for r in (rd, rc, rf))
+        times = [path_travel_time(field, r.path, vehicle_speed=vehicle_speed,
+                                  resolution=terrain.resolution)[0] for r in (rd, rc, rf)]
+        out.append({'scenario': name, 'distance_s': t_d, 'time_octile_s': t_c,
+                    'time_field_first_s': first, 'time_field_repeat_s': t_f,
+                    'ratio_octile': t_c / t_d, 'ratio_field_first': first / t_d,
+                    'ratio_field_repeat': t_f / t_d, 'expansions_octile': rc.info['expansions'],
+                    'expansions_field': rf.info['expansions'], 'travel_distance_opt_s': times[0],
+                    'travel_time_opt_s': times[1], 'travel_field_s': times[2],
+                    'collision_free': ok})
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m auv_planner_ros.core.currents_bench',
+                                 description='time-cost A* speed against distance-cost A*')
+    ap.add_argument('what', choices=['speed'])
+    ap.add_argument('--currents', default='double_gyre:0.5')
+    ap.add_argument('--terrain', default='seabed')
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--vehicle-speed', type=float, default=1.0)
+    args = ap.parse_args(argv)
+    from .maps import load_terrain
+    from .machine import cpu_model
+
+    terrain = load_terrain(args.terrain)
+    field = parse_currents(args.currents, terrain)
+    print(f'# {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}, {cpu_model()}, '
+          f'{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}; {terrain.shape}, '
+          f'{field.name}, V = {args.vehicle_speed:g} m/s, best of {args.repeats}')
+    print('scenario   dist(ms) octile(ms) field-1st(ms) field-rep(ms) | ratio: octile 1st  rep'
+          ' | expansions oct/field | travel dist-opt time-opt field (s)')
+    rows = speed_rows(terrain, field, repeats=args.repeats, vehicle_speed=args.vehicle_speed)
+    for r in rows:
+        print(f'{r["scenario"]:<10} {1e3 * r["distance_s"]:8.1f} {1e3 * r["time_octile_s"]:10.1f} '
+              f'{1e3 * r["time_field_first_s"]:13.1f} {1e3 * r["time_field_repeat_s"]:13.1f} | '
+              f'{r["ratio_octile"]:12.1f} {r["ratio_field_first"]:5.1f} '
+              f'{r["ratio_field_repeat"]:4.1f} | {r["expansions_octile"]:9d} / '
+              f'{r["expansions_field"]:<6d} | {r["travel_distance_opt_s"]:8.1f} '
+              f'{r["travel_time_opt_s"]:8.1f} {r["travel_field_s"]:6.1f}'
+              + ('' if r['collision_free'] else '  COLLISION'))
+    print(f'# load after {os.getloadavg()[0]:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
