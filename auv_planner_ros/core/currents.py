@@ -1,8 +1,9 @@
-"""Steady ocean current fields on the terrain's grid, and travel time / energy in them.
+"""Ocean current fields on the terrain's grid, steady or time-varying, and travel time in them.
 
 A :class:`CurrentField` holds the water velocity ``(u, v)`` in m/s at every cell centre:
 ``u`` along +x (columns; east on a georeferenced terrain), ``v`` along +y (rows; north), as
-float32 (H, W) arrays of the terrain's shape; between cell centres it is bilinear.
+float32 (H, W) arrays of the terrain's shape; between cell centres it is bilinear. A
+time-varying field holds frames blended linearly in time (:meth:`CurrentField.time_varying`).
 
 Sources (:func:`parse_currents` takes one spec string):
 
@@ -14,20 +15,21 @@ Sources (:func:`parse_currents` takes one spec string):
   clockwise) about ``(X, Y)`` cells (default the grid centre): tangential speed
   ``SPEED r / R`` inside the core radius ``R`` cells (default min(H, W) / 8), ``SPEED R / r``
   outside.
-- ``double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]]``: the double gyre of Shadden, Lekien & Marsden
-  (Physica D 212, 2005) on the domain [0, 2] x [0, 1] stretched over the grid, scaled so
-  AMPLITUDE is its peak speed (m/s): ``psi = sin(pi f) sin(pi y)``,
-  ``f = e sin(w t) x^2 + (1 - 2 e sin(w t)) x``, ``e = 0.25``, ``w = 2 pi / PERIOD_S``
-  (default 10 s). Planning here is steady, so the field is the snapshot at ``TIME_S``
-  (default 0, where it equals the steady gyre); time-dependent planning is not implemented.
+- ``double_gyre:AMPLITUDE[:PERIOD_S[:START_S]]``: the double gyre of Shadden, Lekien &
+  Marsden (Physica D 212, 2005) on the domain [0, 2] x [0, 1] stretched over the grid, scaled
+  so AMPLITUDE is its peak speed (m/s): ``psi = sin(pi f) sin(pi y)``,
+  ``f = e sin(w t) x^2 + (1 - 2 e sin(w t)) x``, ``e = 0.25``, ``w = 2 pi / PERIOD_S``. Without
+  PERIOD_S it is the steady gyre (``e sin(w t) = 0``); with it, time-varying, the vehicle
+  leaving START_S s (default 0) into the cycle.
 - a NetCDF path (:func:`read_currents_netcdf`): ``uo``/``vo`` or ``u``/``v`` as CMEMS and HYCOM
-  write them.
+  write them; with several time steps, time-varying.
 
 Travel time (:func:`path_travel_time`): the vehicle moves through the water at the constant
 speed ``V``; to make good a ground direction ``d`` it crabs so the cross-track part of its
 water velocity cancels the current's: with ``c_par = c . d`` and ``c_perp = c x d`` the
 ground speed is ``c_par + sqrt(V^2 - c_perp^2)``. A direction is infeasible (time ``inf``)
-where ``|c_perp| > V`` or that speed is not positive. Thrust power is ``k |V_water|^3`` and
+where ``|c_perp| > V`` or that speed is not positive. In a time-varying field each half-cell
+piece sees the current at the time the vehicle reaches it. Thrust power is ``k |V_water|^3`` and
 ``|V_water| = V`` throughout, so energy is ``V^3 t`` (reported with ``k = 1``, units
 m^3 s^-2); with a fixed through-water speed the energy-optimal path is the time-optimal one.
 """
@@ -46,7 +48,8 @@ from .errors import CurrentsError
 
 __all__ = ['CurrentField', 'BUILTINS', 'uniform', 'shear', 'vortex', 'double_gyre',
            'parse_currents', 'read_currents_netcdf', 'ground_speed', 'segment_time',
-           'path_travel_time', 'SAMPLE_STEP']
+           'path_travel_time', 'SAMPLE_STEP', 'current_at', 'bilinear', 'gyre_exact',
+           'GYRE_KNOTS', 'frame_weight', 'MAX_FRAMES']
 
 # Cells: a path segment is integrated in pieces no longer than this, current at each midpoint.
 SAMPLE_STEP = 0.5
@@ -54,11 +57,24 @@ SAMPLE_STEP = 0.5
 
 @dataclass(frozen=True, eq=False)
 class CurrentField:
-    """Water velocity (m/s) at the cell centres: ``u`` along +x, ``v`` along +y, float32 (H, W)."""
+    """Water velocity (m/s) at the cell centres: ``u`` along +x, ``v`` along +y, float32 (H, W).
+
+    A time-varying field (:meth:`time_varying`) also holds ``frames_u`` / ``frames_v``
+    (K, H, W) at phase values ``knots``; the phase at time ``t`` s after the start is
+    ``start_time + t`` (``period`` 0: a clock, e.g. a NetCDF time axis, held constant beyond its
+    ends) or ``sin(2 pi (start_time + t) / period)`` (a periodic field such as the double gyre),
+    linear in between. ``u`` / ``v`` are then the field at the start (t = 0). A steady field
+    has one frame.
+    """
 
     u: np.ndarray
     v: np.ndarray
     name: str = ''
+    frames_u: np.ndarray | None = None
+    frames_v: np.ndarray | None = None
+    knots: np.ndarray | None = None
+    period: float = 0.0
+    start_time: float = 0.0
     max_speed: float = field(init=False)
 
     def __post_init__(self) -> None:
@@ -70,18 +86,68 @@ class CurrentField:
         if u.shape[0] < 2 or u.shape[1] < 2:
             raise CurrentsError(f'currents: the grid must be at least 2 x 2, got {u.shape}')
         for name, a in (('u', u), ('v', v)):
-            if not np.all(np.isfinite(a)):
-                raise CurrentsError(f'currents: {name} has '
-                                    f'{int(np.count_nonzero(~np.isfinite(a)))} non-finite cells')
-            a32 = np.ascontiguousarray(a, dtype=np.float32)
-            a32.setflags(write=False)
-            object.__setattr__(self, name, a32)
-        speed = np.hypot(self.u.astype(np.float64), self.v.astype(np.float64))
+            object.__setattr__(self, name, _frozen(a, name, 2))
+        if self.frames_u is None:
+            fu, fv, knots = self.u[None], self.v[None], np.zeros(1)
+        else:
+            fu = _frozen(np.asarray(self.frames_u), 'frames_u', 3)
+            fv = _frozen(np.asarray(self.frames_v), 'frames_v', 3)
+            knots = np.asarray(self.knots, dtype=np.float64).reshape(-1)
+            if fu.shape != fv.shape or fu.shape[1:] != u.shape or len(knots) != fu.shape[0] \
+                    or not np.all(np.diff(knots) > 0) or not np.all(np.isfinite(knots)):
+                raise CurrentsError(f'currents: frames {fu.shape} / {fv.shape} need the grid '
+                                    f'{u.shape} and one increasing knot each '
+                                    f'({len(knots)} given)')
+        if not (math.isfinite(self.period) and self.period >= 0
+                and math.isfinite(self.start_time)):
+            raise CurrentsError(f'currents: period must be >= 0 s and start_time finite, got '
+                                f'{self.period}, {self.start_time}')
+        knots = knots.copy()
+        knots.setflags(write=False)
+        for name, a in (('frames_u', fu), ('frames_v', fv), ('knots', knots)):
+            object.__setattr__(self, name, a)
+        speed = np.hypot(fu.astype(np.float64), fv.astype(np.float64))
+        # between frames the field is a convex combination, never faster than the frames
         object.__setattr__(self, 'max_speed', float(speed.max()))
+
+    @classmethod
+    def time_varying(cls, frames_u: np.ndarray, frames_v: np.ndarray, knots: Sequence[float], *,
+                     period: float = 0.0, start_time: float = 0.0,
+                     name: str = '') -> 'CurrentField':
+        """A field that changes in time (see the class docstring for the phase)."""
+        fu = np.asarray(frames_u, dtype=np.float32)
+        fv = np.asarray(frames_v, dtype=np.float32)
+        if fu.ndim != 3 or fu.shape[0] < 1:
+            raise CurrentsError(f'currents: frames must be (K, H, W), got {fu.shape}')
+        k = np.asarray(knots, dtype=np.float64)
+        j, a = frame_weight(k, float(period), float(start_time), 0.0)
+        b = min(j + 1, len(k) - 1)
+        u0 = (1.0 - a) * fu[j] + a * fu[b]
+        v0 = (1.0 - a) * fv[j] + a * fv[b]
+        return cls(u0, v0, name, fu, fv, k, float(period), float(start_time))
+
+    @property
+    def steady(self) -> bool:
+        return self.frames_u.shape[0] == 1
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.u.shape  # type: ignore[return-value]
+
+    def at(self, time: float) -> 'CurrentField':
+        """The steady snapshot ``time`` s after the start."""
+        if self.steady:
+            return self
+        j, a = frame_weight(self.knots, self.period, self.start_time, float(time))
+        b = min(j + 1, len(self.knots) - 1)
+        return CurrentField((1.0 - a) * self.frames_u[j] + a * self.frames_u[b],
+                            (1.0 - a) * self.frames_v[j] + a * self.frames_v[b],
+                            name=f'{self.name}@{time:g}s')
+
+    def kernel_args(self) -> tuple:
+        """What the compiled kernels take: (frames_u, frames_v, knots, period, start_time)."""
+        return (self.frames_u, self.frames_v, self.knots, float(self.period),
+                float(self.start_time))
 
     def check_terrain(self, terrain) -> None:
         """Refuse a field whose grid is not the terrain's."""
@@ -89,34 +155,79 @@ class CurrentField:
             raise CurrentsError(f'currents {self.name or "(unnamed)"} are on a {self.shape} grid; '
                                 f'the terrain is {terrain.shape}')
 
-    def sample(self, points: np.ndarray) -> np.ndarray:
-        """Bilinear (u, v) at (..., 2) grid points (x, y), clamped to the grid edge: (..., 2)."""
+    def sample(self, points: np.ndarray, time: float = 0.0) -> np.ndarray:
+        """Bilinear (u, v) at (..., 2) grid points (x, y), clamped to the grid edge, ``time`` s
+        after the start: (..., 2)."""
         p = np.asarray(points, dtype=np.float64)
         out = np.empty(p.shape[:-1] + (2,))
         flat = p.reshape(-1, 2)
-        _sample(self.u, self.v, flat[:, 0].copy(), flat[:, 1].copy(), out.reshape(-1, 2))
+        _sample(*self.kernel_args(), float(time), flat[:, 0].copy(), flat[:, 1].copy(),
+                out.reshape(-1, 2))
         return out
 
 
-@njit(cache=True, nogil=True)
-def bilinear(a, x, y):
-    """Bilinear value of the (H, W) array ``a`` at grid point (x, y), clamped to the grid."""
-    h, w = a.shape
+def _frozen(a: np.ndarray, name: str, ndim: int) -> np.ndarray:
+    if a.ndim != ndim:
+        raise CurrentsError(f'currents: {name} must be {ndim}-D, got shape {a.shape}')
+    if not np.all(np.isfinite(a)):
+        raise CurrentsError(f'currents: {name} has {int(np.count_nonzero(~np.isfinite(a)))} '
+                            'non-finite cells')
+    a32 = np.ascontiguousarray(a, dtype=np.float32)
+    a32.setflags(write=False)
+    return a32
+
+
+@njit(cache=True, nogil=True, inline='always')
+def frame_weight(knots, period, start, t):
+    """(j, a): the field at time ``t`` is frames j and j + 1 blended by ``a`` (see
+    :class:`CurrentField`); a steady field is (0, 0)."""
+    k = knots.shape[0]
+    if k == 1:
+        return 0, 0.0
+    phase = start + t
+    if period > 0.0:
+        phase = math.sin(2.0 * math.pi * phase / period)
+    if phase <= knots[0]:
+        return 0, 0.0
+    if phase >= knots[k - 1]:
+        return k - 2, 1.0
+    j = 0
+    while knots[j + 1] < phase:
+        j += 1
+    return j, (phase - knots[j]) / (knots[j + 1] - knots[j])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def bilinear(a, j, x, y):
+    """Bilinear value of frame ``j`` of the (K, H, W) array ``a`` at grid point (x, y),
+    clamped to the grid."""
+    h, w = a.shape[1], a.shape[2]
     x = min(max(x, 0.0), w - 1.0)
     y = min(max(y, 0.0), h - 1.0)
     c0 = min(int(x), w - 2)
     r0 = min(int(y), h - 2)
     fx = x - c0
     fy = y - r0
-    return ((a[r0, c0] * (1.0 - fx) + a[r0, c0 + 1] * fx) * (1.0 - fy)
-            + (a[r0 + 1, c0] * (1.0 - fx) + a[r0 + 1, c0 + 1] * fx) * fy)
+    return ((a[j, r0, c0] * (1.0 - fx) + a[j, r0, c0 + 1] * fx) * (1.0 - fy)
+            + (a[j, r0 + 1, c0] * (1.0 - fx) + a[j, r0 + 1, c0 + 1] * fx) * fy)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def current_at(fu, fv, j, a, x, y):
+    """(u, v) at grid point (x, y) between frames j and j + 1 (weight ``a``)."""
+    cu = bilinear(fu, j, x, y)
+    cv = bilinear(fv, j, x, y)
+    if a > 0.0:
+        cu += a * (bilinear(fu, j + 1, x, y) - cu)
+        cv += a * (bilinear(fv, j + 1, x, y) - cv)
+    return cu, cv
 
 
 @njit(cache=True, nogil=True)
-def _sample(u, v, xs, ys, out):
+def _sample(fu, fv, knots, period, start, t, xs, ys, out):
+    j, a = frame_weight(knots, period, start, t)
     for i in range(xs.shape[0]):
-        out[i, 0] = bilinear(u, xs[i], ys[i])
-        out[i, 1] = bilinear(v, xs[i], ys[i])
+        out[i, 0], out[i, 1] = current_at(fu, fv, j, a, xs[i], ys[i])
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -132,10 +243,11 @@ def ground_speed(dx, dy, cu, cv, speed):
 
 
 @njit(cache=True, nogil=True)
-def segment_time(u, v, speed, x0, y0, x1, y1, step):
-    """Time (s per metre of cell, i.e. multiply by the resolution) to cross the segment:
-    pieces of at most ``step`` cells, current sampled bilinearly at each midpoint; inf when
-    any piece cannot be made good."""
+def segment_time(fu, fv, knots, period, start, speed, x0, y0, x1, y1, depart, resolution,
+                 step):
+    """Seconds to cross the segment (cells of ``resolution`` m) leaving at ``depart`` s:
+    pieces of at most ``step`` cells, the current sampled bilinearly at each piece's midpoint
+    at the time the piece begins; inf when any piece cannot be made good."""
     dx = x1 - x0
     dy = y1 - y0
     length = math.sqrt(dx * dx + dy * dy)
@@ -144,13 +256,16 @@ def segment_time(u, v, speed, x0, y0, x1, y1, step):
     ux = dx / length
     uy = dy / length
     n = max(1, int(math.ceil(length / step)))
-    piece = length / n
+    piece = length * resolution / n
+    steady = knots.shape[0] == 1
+    j, a = 0, 0.0
     t = 0.0
     for i in range(n):
         f = (i + 0.5) / n
-        x = x0 + f * dx
-        y = y0 + f * dy
-        s = ground_speed(ux, uy, bilinear(u, x, y), bilinear(v, x, y), speed)
+        if not steady:
+            j, a = frame_weight(knots, period, start, depart + t)
+        cu, cv = current_at(fu, fv, j, a, x0 + f * dx, y0 + f * dy)
+        s = ground_speed(ux, uy, cu, cv, speed)
         if s <= 0.0:
             return math.inf
         t += piece / s
@@ -158,24 +273,25 @@ def segment_time(u, v, speed, x0, y0, x1, y1, step):
 
 
 @njit(cache=True, nogil=True)
-def _path_time(u, v, speed, path, step):
+def _path_time(fu, fv, knots, period, start, speed, path, resolution, step):
     t = 0.0
     for i in range(path.shape[0] - 1):
-        t += segment_time(u, v, speed, path[i, 0], path[i, 1], path[i + 1, 0], path[i + 1, 1],
-                          step)
+        t += segment_time(fu, fv, knots, period, start, speed, path[i, 0], path[i, 1],
+                          path[i + 1, 0], path[i + 1, 1], t, resolution, step)
     return t
 
 
 def path_travel_time(currents: CurrentField, path: np.ndarray, *, vehicle_speed: float,
                      resolution: float = 1.0) -> tuple[float, float]:
     """(travel time in s, energy ``V^3 t``) of the polyline (cells) at through-water speed
-    ``vehicle_speed`` m/s on cells of ``resolution`` m; time inf when a piece is infeasible."""
+    ``vehicle_speed`` m/s on cells of ``resolution`` m, leaving at the field's start; time inf
+    when a piece is infeasible."""
     if not (math.isfinite(vehicle_speed) and vehicle_speed > 0):
         raise CurrentsError(f'vehicle_speed must be a positive number of m/s, got '
                             f'{vehicle_speed}')
     p = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, 2)
-    t = float(_path_time(currents.u, currents.v, float(vehicle_speed), p, SAMPLE_STEP))
-    t *= float(resolution)
+    t = float(_path_time(*currents.kernel_args(), float(vehicle_speed), p, float(resolution),
+                         SAMPLE_STEP))
     return t, t * float(vehicle_speed) ** 3
 
 
@@ -217,26 +333,58 @@ def vortex(shape: Sequence[int], speed: float, radius: float | None = None,
     return CurrentField(-k * dy, k * dx, name=f'vortex:{speed:g}:{r0:g}:{cx:g}:{cy:g}')
 
 
-def double_gyre(shape: Sequence[int], amplitude: float, period: float = 10.0,
+def _gyre(xd: np.ndarray, yd: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v) of the double gyre in domain units for ``s = e sin(w t)``."""
+    f = s * xd ** 2 + (1.0 - 2.0 * s) * xd
+    dfdx = 2.0 * s * xd + (1.0 - 2.0 * s)
+    # psi = sin(pi f) sin(pi y): u = -dpsi/dy, v = dpsi/dx in domain units
+    return (-np.sin(np.pi * f) * np.cos(np.pi * yd),
+            np.cos(np.pi * f) * np.sin(np.pi * yd) * dfdx)
+
+
+# Frames of the time-varying gyre, at these values of sin(w t): the field depends on time only
+# through s = e sin(w t), smoothly, so a few frames in s interpolated linearly stand in for
+# every instant (the largest deviation from the exact field is below 1 % of the peak speed,
+# checked in test_currents.py) at a fixed memory cost whatever the period.
+GYRE_KNOTS = tuple(np.linspace(-1.0, 1.0, 7))
+
+
+def double_gyre(shape: Sequence[int], amplitude: float, period: float | None = None,
                 time: float = 0.0, epsilon: float = 0.25) -> CurrentField:
-    """The double gyre snapshot at ``time`` s, peak speed ``amplitude`` m/s (module docstring)."""
-    if not (math.isfinite(period) and period > 0):
-        raise CurrentsError(f'double_gyre period must be a positive number of seconds, '
-                            f'got {period}')
+    """The double gyre, peak speed ``amplitude`` m/s (module docstring): steady without a
+    ``period``; with one, time-varying, starting ``time`` s into its cycle."""
     x, y = _grid(shape)
     h, w = x.shape
     xd = 2.0 * x / (w - 1)
     yd = y / (h - 1)
-    s = epsilon * math.sin(2.0 * math.pi / period * time)
-    f = s * xd ** 2 + (1.0 - 2.0 * s) * xd
-    dfdx = 2.0 * s * xd + (1.0 - 2.0 * s)
-    # psi = sin(pi f) sin(pi y): u = -dpsi/dy, v = dpsi/dx in domain units; peak |u| is pi.
-    u = -np.sin(np.pi * f) * np.cos(np.pi * yd)
-    v = np.cos(np.pi * f) * np.sin(np.pi * yd) * dfdx
-    peak = float(np.hypot(u, v).max())
+    if period is None:
+        u, v = _gyre(xd, yd, 0.0)
+        peak = float(np.hypot(u, v).max())
+        scale = amplitude / peak if peak > 0 else 0.0
+        return CurrentField(u * scale, v * scale, name=f'double_gyre:{amplitude:g}')
+    if not (math.isfinite(period) and period > 0):
+        raise CurrentsError(f'double_gyre period must be a positive number of seconds, '
+                            f'got {period}')
+    frames = [_gyre(xd, yd, epsilon * k) for k in GYRE_KNOTS]
+    peak = max(float(np.hypot(u, v).max()) for u, v in frames)
     scale = amplitude / peak if peak > 0 else 0.0
-    return CurrentField(u * scale, v * scale,
-                        name=f'double_gyre:{amplitude:g}:{period:g}:{time:g}')
+    return CurrentField.time_varying(
+        np.stack([u * scale for u, _ in frames]), np.stack([v * scale for _, v in frames]),
+        GYRE_KNOTS, period=float(period), start_time=float(time),
+        name=f'double_gyre:{amplitude:g}:{period:g}:{time:g}')
+
+
+def gyre_exact(shape: Sequence[int], amplitude: float, period: float, time: float,
+               epsilon: float = 0.25) -> np.ndarray:
+    """(2, H, W): the exact time-varying gyre at ``time`` s of its cycle, with the scale of
+    :func:`double_gyre` (for checking its frame interpolation)."""
+    x, y = _grid(shape)
+    h, w = x.shape
+    xd = 2.0 * x / (w - 1)
+    yd = y / (h - 1)
+    peak = max(float(np.hypot(*_gyre(xd, yd, epsilon * k)).max()) for k in GYRE_KNOTS)
+    s = epsilon * math.sin(2.0 * math.pi * time / period)
+    return np.stack(_gyre(xd, yd, s)) * (amplitude / peak)
 
 
 # name: (builder, smallest and largest number of numeric arguments, usage)
@@ -289,8 +437,9 @@ def _pick(names: Sequence[str], pool) -> str | None:
 def read_currents_netcdf(path: str | os.PathLike, terrain) -> CurrentField:
     """``uo``/``vo`` (or ``u``/``v``) from a NetCDF file, on the terrain's grid.
 
-    The first time step is used and, when the file has depth levels, the one nearest the
-    terrain's operating depth (else the first). On a georeferenced terrain the file's
+    Every time step is read (at most :data:`MAX_FRAMES`; several make a time-varying field
+    whose clock starts at the first step) and, when the file has depth levels, the one nearest
+    the terrain's operating depth (else the first). On a georeferenced terrain the file's
     latitude/longitude grid is interpolated (linear) at every cell centre and the eastward /
     northward components are turned into the grid's x / y axes (the local projection's grid
     north is not true north away from its centre); land (NaN) is still water, 0 m/s. A terrain
@@ -311,21 +460,56 @@ def read_currents_netcdf(path: str | os.PathLike, terrain) -> CurrentField:
         if un is None or vn is None or _U_NAMES.index(un) != _V_NAMES.index(vn):
             raise CurrentsError(f'{p}: needs variables uo/vo or u/v; it has '
                                 f'{", ".join(map(str, ds.data_vars)) or "none"}')
-        u, v = _level(ds[un], terrain), _level(ds[vn], terrain)
-        if terrain.georeferenced:
-            ue, vn_ = _on_terrain(u, v, terrain, p)
-        else:
-            if u.ndim != 2 or u.shape != terrain.shape:
-                raise CurrentsError(f'{p}: {un}/{vn} are {u.shape}; a terrain without a CRS '
-                                    f'reads them on its own {terrain.shape} cells')
-            ue, vn_ = (np.nan_to_num(np.asarray(a.values, dtype=np.float64)) for a in (u, v))
-    return CurrentField(ue, vn_, name=str(p))
+        tdim, seconds = _time_axis(ds[un], p)
+        frames = []
+        for i in range(len(seconds)):
+            u, v = (_level(ds[n], terrain, tdim, i) for n in (un, vn))
+            if terrain.georeferenced:
+                frames.append(_on_terrain(u, v, terrain, p))
+            else:
+                if u.ndim != 2 or u.shape != terrain.shape:
+                    raise CurrentsError(f'{p}: {un}/{vn} are {u.shape}; a terrain without a '
+                                        f'CRS reads them on its own {terrain.shape} cells')
+                frames.append(tuple(np.nan_to_num(np.asarray(a.values, dtype=np.float64))
+                                    for a in (u, v)))
+    if len(frames) == 1:
+        return CurrentField(*frames[0], name=str(p))
+    return CurrentField.time_varying(np.stack([f[0] for f in frames]),
+                                     np.stack([f[1] for f in frames]), seconds, name=str(p))
 
 
-def _level(da, terrain):
-    """The 2-D slice: first time, depth nearest the operating depth."""
-    for dim in da.dims:
-        if dim in ('time', 't', 'time_counter'):
+# Frames held in memory at most: each is two float32 grids of the terrain's size.
+MAX_FRAMES = 48
+_TIME = ('time', 't', 'time_counter')
+
+
+def _time_axis(da, p: Path) -> tuple[str | None, np.ndarray]:
+    """The time dimension and its steps in seconds from the first (raw numbers: seconds)."""
+    dim = next((d for d in da.dims if d in _TIME), None)
+    if dim is None or da.sizes[dim] == 1:
+        return dim, np.zeros(1)
+    n = da.sizes[dim]
+    if n > MAX_FRAMES:
+        raise CurrentsError(f'{p}: {n} time steps; at most {MAX_FRAMES} are read (select the '
+                            f'window the mission needs, e.g. `ncks -d {dim},0,'
+                            f'{MAX_FRAMES - 1}`)')
+    t = np.asarray(da[dim].values) if dim in da.coords else np.arange(n, dtype=np.float64)
+    if np.issubdtype(t.dtype, np.datetime64) or np.issubdtype(t.dtype, np.timedelta64):
+        sec = (t - t[0]) / np.timedelta64(1, 's')
+    else:
+        sec = t.astype(np.float64) - float(t[0])
+    sec = np.asarray(sec, dtype=np.float64)
+    if not (np.all(np.isfinite(sec)) and np.all(np.diff(sec) > 0)):
+        raise CurrentsError(f'{p}: the {dim} axis must increase')
+    return dim, sec
+
+
+def _level(da, terrain, tdim: str | None, step: int):
+    """The 2-D slice: time step ``step``, depth nearest the operating depth."""
+    if tdim is not None:
+        da = da.isel({tdim: step})
+    for dim in tuple(da.dims):
+        if dim in _TIME:
             da = da.isel({dim: 0})
     for dim in tuple(da.dims):
         if dim in ('depth', 'lev', 'z', 'deptht'):

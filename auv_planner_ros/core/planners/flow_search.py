@@ -15,14 +15,26 @@ cutting, the same ``clearance`` and ``risk_weight`` options); only the edge cost
 The currents come from the terrain: ``terrain.with_currents(field)`` (still water when it has
 none). The heuristic is the octile distance over the fastest possible ground speed,
 ``octile * resolution / (V + max |current|)``: no edge is faster than that, so it is
-admissible and consistent and A* returns the same optimal cost as Dijkstra.
+admissible and consistent and A* returns the same optimal cost as Dijkstra. With
+``goal_field`` it is instead the exact cost-to-go of a backward Dijkstra from the goal
+(:func:`goal_time_field`, steady fields only), built once per goal, map and field.
+
+Time-varying fields (time-dependent Dijkstra / A*, Kaufman & Smith 1993): a move leaving cell
+``u`` sees the current at the time the vehicle is there, ``g(u)`` (the search's cost is the
+arrival time, so ``risk_weight`` must be 0). This is exact under the FIFO assumption, which
+we make: leaving a cell later never means arriving at the next one earlier, i.e. waiting never
+helps. It holds when the current changes little while one move is crossed
+(``L |ds/dt| / s^2 < 1`` for a move of length ``L`` and ground speed ``s``), which any ocean
+field and the double gyre at periods above a few seconds satisfy on metre cells.
 
 The graph path zigzags between the 8 move directions. It is then shortened by time-aware
 string pulling (:func:`time_shortcut`): a run of vertices is replaced by one straight segment
 when the segment is free (the shared supercover test) and no slower in the current, so the
 result stays collision-free and never takes longer than the graph path. In a uniform current
 the time-optimal path is the straight line (the set reachable in time ``t`` is a disc drifting
-with the current, convex), and on an open map the pulled path is that line.
+with the current, convex), and on an open map the pulled path is that line. In a time-varying
+field the pieces are timed from the moment the vehicle reaches them; by FIFO, arriving earlier
+at a vertex never delays the rest, so the same local tests keep the path no slower.
 """
 from __future__ import annotations
 
@@ -36,7 +48,9 @@ import numpy as np
 from ._grid import MOVE_DX, MOVE_DY, move_target, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import failure
-from ..currents import CurrentField, ground_speed, path_travel_time, SAMPLE_STEP, segment_time
+from ..currents import CurrentField, frame_weight, ground_speed, path_travel_time, \
+    SAMPLE_STEP, segment_time
+from ..errors import CurrentsError
 from ..geometry import segment_is_free
 from ..smoothing import densify
 from ..params import param
@@ -73,21 +87,36 @@ class FlowOptions:
         'octile / (V + max current), cheaper for a single query')
 
 
+@njit(cache=True, nogil=True, inline='always')
+def _cell_current(fu, fv, j, a, c):
+    """(u, v) at flat cell ``c`` between frames j and j + 1, in float64 (sums of float32
+    values would round to float32)."""
+    cu = np.float64(fu[j, c])
+    cv = np.float64(fv[j, c])
+    if a > 0.0:
+        cu += a * (fu[j + 1, c] - cu)
+        cv += a * (fv[j + 1, c] - cv)
+    return cu, cv
+
+
 @njit(cache=True, nogil=True)
-def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w, h, target,
+def _expand(b, z, risk_weight, flow, speed, scale, hscale, hfield, sign, w, h, target,
             use_heuristic, g, came, closed, keys, nodes, size, counters):
     """The search loop; returns ``(size, found)``, ``counters`` = [expanded, refused moves].
 
-    ``hfield`` (one value per cell, or empty for the octile bound times ``hscale``) is the
-    heuristic; ``sign`` -1 searches backwards (the cost of a move is that of its reverse, so g
-    is the time *to* the source). Returns early (not found, heap non-empty) when the next
-    expansion could overflow the heap, so the caller grows it outside the hot loop (see
-    :mod:`.grid_search`).
+    ``flow`` = (frames_u, frames_v as (K, cells), knots, period, start_time, seconds per unit
+    of g). ``hfield`` (one value per cell, or empty for the octile bound times ``hscale``) is
+    the heuristic; ``sign`` -1 searches backwards (the cost of a move is that of its reverse, so
+    g is the time *to* the source; steady fields only). Returns early (not found, heap
+    non-empty) when the next expansion could overflow the heap, so the caller grows it outside
+    the hot loop (see :mod:`.grid_search`).
     """
+    fu, fv, knots, period, start, per_g = flow
     use_field = hfield.shape[0] > 0
     tx = target % w if target >= 0 else 0
     ty = target // w if target >= 0 else 0
     limit = keys.shape[0] - 8
+    j, fa = 0, 0.0
     while size > 0:
         if size > limit:
             return size, False
@@ -101,20 +130,24 @@ def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w, h,
         uy = u // w
         ux = u - uy * w
         gu = g[u]
+        if knots.shape[0] > 1:  # the field as the vehicle leaves u
+            j, fa = frame_weight(knots, period, start, gu * per_g)
+        cuu, cvu = _cell_current(fu, fv, j, fa, u)
         for k in range(8):
             v = move_target(b, h, w, ux, uy, k)
             if v < 0 or closed[v] != 0:
                 continue
             vx = ux + MOVE_DX[k]
             vy = uy + MOVE_DY[k]
+            cuv, cvv = _cell_current(fu, fv, j, fa, v)
             if k < 4:
-                mu = 0.5 * (cu[u] + cu[v])
-                mv = 0.5 * (cv[u] + cv[v])
+                mu = 0.5 * (cuu + cuv)
+                mv = 0.5 * (cvu + cvv)
             else:
-                a = uy * w + vx
-                c = vy * w + ux
-                mu = 0.25 * (cu[u] + cu[v] + cu[a] + cu[c])
-                mv = 0.25 * (cv[u] + cv[v] + cv[a] + cv[c])
+                cua, cva = _cell_current(fu, fv, j, fa, uy * w + vx)
+                cuc, cvc = _cell_current(fu, fv, j, fa, vy * w + ux)
+                mu = 0.25 * (cuu + cuv + cua + cuc)
+                mv = 0.25 * (cvu + cvv + cva + cvc)
             s = ground_speed(sign * _UX[k], sign * _UY[k], mu, mv, speed)
             if s <= 0.0:
                 counters[1] += 1
@@ -138,15 +171,19 @@ def _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w, h,
 
 
 @njit(cache=True, nogil=True)
-def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, hfield, sign, source,
+def _search(blocked, elevation, risk_weight, flow, speed, scale, hscale, hfield, sign, source,
             target, use_heuristic):
-    """``(g, came, expanded, refused, found)`` of a best-first search from ``source``."""
+    """``(g, came, expanded, refused, found)`` of a best-first search from ``source``.
+
+    ``flow``: (frames_u, frames_v (K, H, W), knots, period, start_time, seconds per unit of g).
+    """
     h, w = blocked.shape
     n = h * w
     b = blocked.reshape(n)
     z = elevation.reshape(n)
-    cu = u2.reshape(n)
-    cv = v2.reshape(n)
+    fu, fv, knots, period, start, per_g = flow
+    flat = (fu.reshape(fu.shape[0], n), fv.reshape(fv.shape[0], n), knots, period, start,
+            per_g)
     g = np.full(n, np.inf)
     came = np.zeros(n, dtype=np.uint8)
     closed = np.zeros(n, dtype=np.uint8)
@@ -155,7 +192,7 @@ def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, hfiel
     size = heap_push(keys, nodes, 0, 0.0, source)
     counters = np.zeros(2, dtype=np.int64)
     while True:
-        size, found = _expand(b, z, risk_weight, cu, cv, speed, scale, hscale, hfield, sign, w,
+        size, found = _expand(b, z, risk_weight, flat, speed, scale, hscale, hfield, sign, w,
                               h, target, use_heuristic, g, came, closed, keys, nodes, size,
                               counters)
         if found or size == 0:
@@ -164,13 +201,14 @@ def _search(blocked, elevation, risk_weight, u2, v2, speed, scale, hscale, hfiel
 
 
 @njit(cache=True, nogil=True)
-def _shortcut_pass(blocked, u, v, speed, path, window, step):
+def _shortcut_pass(blocked, fu, fv, knots, period, start, speed, path, window, res, step):
     """Indices of the vertices kept by one greedy pass of time-aware string pulling."""
     n = path.shape[0]
-    along = np.zeros(n)
+    along = np.zeros(n)  # arrival time at each vertex
     for i in range(n - 1):
-        along[i + 1] = along[i] + segment_time(u, v, speed, path[i, 0], path[i, 1],
-                                               path[i + 1, 0], path[i + 1, 1], step)
+        along[i + 1] = along[i] + segment_time(fu, fv, knots, period, start, speed, path[i, 0],
+                                               path[i, 1], path[i + 1, 0], path[i + 1, 1],
+                                               along[i], res, step)
     keep = np.empty(n, dtype=np.int64)
     keep[0] = 0
     m = 1
@@ -180,7 +218,8 @@ def _shortcut_pass(blocked, u, v, speed, path, window, step):
         for j in range(i + 2, min(n, i + window + 1)):
             if not segment_is_free(blocked, path[i, 0], path[i, 1], path[j, 0], path[j, 1]):
                 break
-            t = segment_time(u, v, speed, path[i, 0], path[i, 1], path[j, 0], path[j, 1], step)
+            t = segment_time(fu, fv, knots, period, start, speed, path[i, 0], path[i, 1],
+                             path[j, 0], path[j, 1], along[i], res, step)
             if t <= along[j] - along[i]:
                 best = j
         keep[m] = best
@@ -190,44 +229,57 @@ def _shortcut_pass(blocked, u, v, speed, path, window, step):
 
 
 @njit(cache=True, nogil=True)
-def _relax(blocked, u, v, speed, path, rounds, step):
+def _legs(fu, fv, knots, period, start, speed, ax, ay, x, y, bx, by, depart, res, step):
+    """Time of the two legs a -> (x, y) -> b leaving a at ``depart``."""
+    t1 = segment_time(fu, fv, knots, period, start, speed, ax, ay, x, y, depart, res, step)
+    return t1 + segment_time(fu, fv, knots, period, start, speed, x, y, bx, by, depart + t1,
+                             res, step)
+
+
+@njit(cache=True, nogil=True)
+def _relax(blocked, fu, fv, knots, period, start, speed, path, rounds, res, step):
     """In place: move interior vertices (pattern search, shrinking steps) while the time of
     their two legs drops and both legs stay free; returns the number of moves.
 
     Only vertices whose own legs changed in the last round are tried again (a vertex whose
     neighbours stood still would find the same answer), until the step shrinks and all are.
+    ``arrive`` keeps the arrival time at each vertex up to the one being moved, so a
+    time-varying field is read when the vehicle is there.
     """
     n = path.shape[0]
     moves = 0
     delta = 1.0
     active = np.ones(n, dtype=np.uint8)
     nxt = np.zeros(n, dtype=np.uint8)
+    arrive = np.zeros(n)
     for _ in range(rounds):
         moved = 0
         nxt[:] = 0
         for i in range(1, n - 1):
-            if active[i] == 0:
-                continue
             ax, ay = path[i - 1, 0], path[i - 1, 1]
-            bx, by = path[i + 1, 0], path[i + 1, 1]
             x, y = path[i, 0], path[i, 1]
-            best = (segment_time(u, v, speed, ax, ay, x, y, step)
-                    + segment_time(u, v, speed, x, y, bx, by, step))
-            for k in range(8):
-                nx = x + delta * _UX[k]
-                ny = y + delta * _UY[k]
-                t = (segment_time(u, v, speed, ax, ay, nx, ny, step)
-                     + segment_time(u, v, speed, nx, ny, bx, by, step))
-                if t < best - 1e-12 and segment_is_free(blocked, ax, ay, nx, ny) and \
-                        segment_is_free(blocked, nx, ny, bx, by):
-                    best = t
-                    path[i, 0] = nx
-                    path[i, 1] = ny
-            if path[i, 0] != x or path[i, 1] != y:
-                moved += 1
-                nxt[i - 1] = 1
-                nxt[i] = 1
-                nxt[i + 1] = 1
+            t0 = arrive[i - 1]
+            if active[i] != 0:
+                bx, by = path[i + 1, 0], path[i + 1, 1]
+                best = _legs(fu, fv, knots, period, start, speed, ax, ay, x, y, bx, by, t0,
+                             res, step)
+                for k in range(8):
+                    nx = x + delta * _UX[k]
+                    ny = y + delta * _UY[k]
+                    t = _legs(fu, fv, knots, period, start, speed, ax, ay, nx, ny, bx, by, t0,
+                              res, step)
+                    if t < best - 1e-12 and segment_is_free(blocked, ax, ay, nx, ny) and \
+                            segment_is_free(blocked, nx, ny, bx, by):
+                        best = t
+                        path[i, 0] = nx
+                        path[i, 1] = ny
+                if path[i, 0] != x or path[i, 1] != y:
+                    moved += 1
+                    nxt[i - 1] = 1
+                    nxt[i] = 1
+                    nxt[i + 1] = 1
+            arrive[i] = t0 + segment_time(fu, fv, knots, period, start, speed, ax, ay,
+                                          path[i, 0], path[i, 1], t0, res, step)
         moves += moved
         if moved == 0:
             if delta < 0.05:
@@ -240,15 +292,15 @@ def _relax(blocked, u, v, speed, path, rounds, step):
 
 
 def time_shortcut(blocked: np.ndarray, currents: CurrentField, path: np.ndarray, *,
-                  vehicle_speed: float, passes: int = 6) -> np.ndarray:
+                  vehicle_speed: float, resolution: float = 1.0, passes: int = 6) -> np.ndarray:
     """The polyline with runs of vertices replaced by free straight segments that are no
     slower in the current (greedy, up to ``passes`` passes until nothing changes)."""
     p = np.ascontiguousarray(path, dtype=np.float64)
     for _ in range(passes):
         if len(p) < 3:
             break
-        keep = _shortcut_pass(blocked, currents.u, currents.v, float(vehicle_speed), p,
-                              _WINDOW, SAMPLE_STEP)
+        keep = _shortcut_pass(blocked, *currents.kernel_args(), float(vehicle_speed), p,
+                              _WINDOW, float(resolution), SAMPLE_STEP)
         if len(keep) == len(p):
             break
         p = np.ascontiguousarray(p[keep])
@@ -256,19 +308,21 @@ def time_shortcut(blocked: np.ndarray, currents: CurrentField, path: np.ndarray,
 
 
 def time_smooth(blocked: np.ndarray, currents: CurrentField, path: np.ndarray, *,
-                vehicle_speed: float, spacing: float = 3.0, rounds: int = 60) -> np.ndarray:
+                vehicle_speed: float, resolution: float = 1.0, spacing: float = 3.0,
+                rounds: int = 60) -> np.ndarray:
     """Pulled (:func:`time_shortcut`), then densified to ``spacing`` cells and each vertex
     moved while that shortens the time (the graph's 8 headings cannot follow a curved
     optimum), then pulled again. Every accepted change keeps the path free and makes it no
     slower, so the result is never slower than the graph path."""
     speed = float(vehicle_speed)
-    p = time_shortcut(blocked, currents, path, vehicle_speed=speed)
+    res = float(resolution)
+    p = time_shortcut(blocked, currents, path, vehicle_speed=speed, resolution=res)
     if len(p) < 2:
         return p
     p = np.ascontiguousarray(densify(p, spacing))
     if len(p) > 2:
-        _relax(blocked, currents.u, currents.v, speed, p, int(rounds), SAMPLE_STEP)
-    return time_shortcut(blocked, currents, p, vehicle_speed=speed)
+        _relax(blocked, *currents.kernel_args(), speed, p, int(rounds), res, SAMPLE_STEP)
+    return time_shortcut(blocked, currents, p, vehicle_speed=speed, resolution=res)
 
 
 def _field(terrain: Terrain) -> CurrentField:
@@ -296,12 +350,16 @@ def goal_time_field(grid: SearchGrid, field: CurrentField, target: int, *, speed
     for wrefs, k, value in _GOAL_FIELDS:
         if k == key and all(r() is a for r, a in zip(wrefs, refs)):
             return value
-    g = _search(grid.blocked, grid.elevation, grid.risk_weight, field.u, field.v, speed, scale,
-                0.0, _NO_FIELD, -1.0, target, -1, False)[0]
+    g = _search(grid.blocked, grid.elevation, grid.risk_weight, _flow(field, 0.0), speed,
+                scale, 0.0, _NO_FIELD, -1.0, target, -1, False)[0]
     if not any(a.flags.writeable for a in refs):  # a writeable array could change under it
         _GOAL_FIELDS.append((tuple(weakref.ref(a) for a in refs), key, g))
         del _GOAL_FIELDS[:-_GOAL_FIELDS_KEPT]
     return g
+
+
+def _flow(field: CurrentField, per_g: float) -> tuple:
+    return field.kernel_args() + (float(per_g),)
 
 
 def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
@@ -314,11 +372,14 @@ def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
     factor = speed ** 3 if cost == 'energy' else 1.0
     scale = terrain.resolution * factor
     hscale = scale / (speed + field.max_speed)
+    if not field.steady and grid.risk_weight > 0.0:
+        raise CurrentsError('a time-varying current needs risk_weight 0: the search reads the '
+                            'field at the arrival time, which a risk-weighted cost is not')
     hfield = _NO_FIELD
-    if heuristic and goal_field:
+    if heuristic and goal_field and field.steady:
         hfield = goal_time_field(grid, field, target, speed=speed, scale=scale)
-    return _search(grid.blocked, grid.elevation, grid.risk_weight, field.u, field.v, speed,
-                   scale, hscale, hfield, 1.0, source, target, heuristic)
+    return _search(grid.blocked, grid.elevation, grid.risk_weight, _flow(field, 1.0 / factor),
+                   speed, scale, hscale, hfield, 1.0, source, target, heuristic)
 
 
 def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
@@ -333,13 +394,16 @@ def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.nd
 
     source = grid.cell_index(start)
     target = grid.cell_index(goal)
+    field = _field(terrain)
+    if not field.steady and grid.risk_weight > 0.0:
+        return failure(start, 'a time-varying current needs risk_weight 0 (the search reads '
+                       'the field at the arrival time, which a risk-weighted cost is not)')
     g, came, expanded, refused, found = flow_search(
         terrain, grid, source, target, heuristic=heuristic, cost=cost,
         vehicle_speed=vehicle_speed, goal_field=goal_field)
     info = {'expansions': int(expanded), 'iterations': int(expanded),
             'cost': float(g[target]), 'refused_moves': int(refused),
             'clearance_relaxed_at': list(grid.relaxed)}
-    field = _field(terrain)
     if not found:
         why = (f'goal unreachable in the current: the {int(expanded)} cells reachable from the '
                f'start do not include it')
@@ -350,8 +414,12 @@ def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.nd
         return failure(start, why, **info)
     cells = _trace(came, grid.shape[1], source, target)
     path = _with_endpoints(cells, start, goal)
-    path = time_smooth(grid.blocked, field, path, vehicle_speed=vehicle_speed)
+    path = time_smooth(grid.blocked, field, path, vehicle_speed=vehicle_speed,
+                       resolution=terrain.resolution)
     t, e = path_travel_time(field, path, vehicle_speed=vehicle_speed,
                             resolution=terrain.resolution)
-    info.update(travel_time_s=t, energy=e, currents=field.name)
+    info.update(travel_time_s=t, energy=e, currents=field.name,
+                time_varying=not field.steady,
+                heuristic=('goal field' if goal_field and heuristic and field.steady
+                           else 'octile' if heuristic else 'none'))
     return path, True, info
