@@ -49,7 +49,7 @@ from .errors import CurrentsError
 __all__ = ['CurrentField', 'BUILTINS', 'uniform', 'shear', 'vortex', 'double_gyre',
            'parse_currents', 'read_currents_netcdf', 'ground_speed', 'segment_time',
            'path_travel_time', 'SAMPLE_STEP', 'current_at', 'bilinear', 'gyre_exact',
-           'GYRE_KNOTS', 'frame_weight', 'MAX_FRAMES']
+           'GYRE_KNOTS', 'frame_weight', 'MAX_FRAMES', 'crab_heading', 'current_sampler']
 
 # Cells: a path segment is integrated in pieces no longer than this, current at each midpoint.
 SAMPLE_STEP = 0.5
@@ -240,6 +240,42 @@ def ground_speed(dx, dy, cu, cv, speed):
     if rest < 0.0:
         return -1.0
     return cu * dx + cv * dy + math.sqrt(rest)
+
+
+def crab_heading(dx: float, dy: float, cu: float, cv: float,
+                 speed: float) -> tuple[float, float]:
+    """(heading, ground speed): the heading (rad, ccw from +x) whose water velocity at
+    ``speed`` plus the current (cu, cv) points along the ground direction (dx, dy), and the
+    speed made good along it (the crab angle of :func:`ground_speed`). Where the cross
+    component exceeds ``speed`` no heading holds the line: the heading then stems the cross
+    component fully and the speed returned is the along-track part (possibly negative).
+
+    The one rule for drift compensation: the follower steers it, the planners' edge times
+    assume it.
+    """
+    n = math.hypot(dx, dy)
+    if n == 0.0 or speed <= 0.0:
+        return math.atan2(dy, dx), 0.0
+    ex, ey = dx / n, dy / n
+    along = cu * ex + cv * ey
+    px, py = cu - along * ex, cv - along * ey  # cross-track part of the current
+    cross = math.hypot(px, py)
+    if cross <= speed:
+        fwd = math.sqrt(speed * speed - cross * cross)
+        return math.atan2(fwd * ey - py, fwd * ex - px), along + fwd
+    return math.atan2(-py, -px), along
+
+
+def current_sampler(currents: 'CurrentField', terrain):
+    """``f(x, y, t) -> (u, v)``: the current in m/s at world point (x, y) (the terrain's map
+    frame, metres) ``t`` s after the field's start; the vehicle model's drift input."""
+    currents.check_terrain(terrain)
+
+    def at(x: float, y: float, t: float = 0.0) -> tuple[float, float]:
+        g = terrain.to_grid(np.array([x, y], dtype=np.float64))
+        c = currents.sample(np.asarray(g, dtype=np.float64).reshape(1, 2), t)[0]
+        return float(c[0]), float(c[1])
+    return at
 
 
 @njit(cache=True, nogil=True)

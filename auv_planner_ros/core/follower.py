@@ -14,6 +14,10 @@ hands the growing trail to the follower. It is how the live nodes turn a stepper
 (surge, yaw rate): the law is never stretched to the control rate, so its step size, momentum
 and stagnation windows mean what they mean in the benchmark. When the measured pose drifts off
 the trail, the law is re-anchored at the measured pose (closed loop).
+
+In a current (``PurePursuit.current`` set, ``compensate_current`` on) the follower steers the
+crab heading whose water velocity plus the current points at the pursuit point
+(:func:`core.currents.crab_heading`), so the ground track, not the bow, follows the path.
 """
 from __future__ import annotations
 
@@ -25,14 +29,18 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .currents import crab_heading
 from .params import build_config, param
 from .planners.base import Stepper, StepStatus
 from .terrain import Terrain
 from .vehicle import wrap_angle
 
-__all__ = ['FollowerConfig', 'FollowCommand', 'PurePursuit', 'SteppedReference', 'LineFree']
+__all__ = ['FollowerConfig', 'FollowCommand', 'PurePursuit', 'SteppedReference', 'LineFree',
+           'CurrentNear']
 
 LineFree = Callable[[np.ndarray, np.ndarray], bool]
+# position (path units) -> the water velocity there (path units per second)
+CurrentNear = Callable[[np.ndarray], tuple[float, float]]
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,8 @@ class FollowerConfig:
     search_window: float = param(8.0, 'how far ahead of the current progress the projection '
                                  'looks (path units); prevents jumping across loops',
                                  low=1e-3, high=1e6)
+    compensate_current: bool = param(True, 'in a known current, steer the crab heading whose '
+                                     'water velocity plus the current points along the path')
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,7 @@ class PurePursuit:
         self._cum = np.zeros(16)
         self._n = 0
         self.progress = 0.0
+        self.current: CurrentNear | None = None
 
     # ------------------------------------------------------------------ the path
     def set_path(self, path: np.ndarray | Sequence[Sequence[float]]) -> None:
@@ -144,7 +155,8 @@ class PurePursuit:
         if n < 2:
             return 0.0
         cum = self._cum[:n]
-        i0 = max(int(np.searchsorted(cum, self.progress, side='right')) - 1, 0)
+        # (at most the last segment: progress can reach the end before the vehicle does)
+        i0 = min(max(int(np.searchsorted(cum, self.progress, side='right')) - 1, 0), n - 2)
         i1 = int(np.searchsorted(cum, self.progress + self.config.search_window, side='right'))
         i1 = min(max(i1, i0 + 1), n - 1)
         a = self._pts[i0:i1]
@@ -186,13 +198,22 @@ class PurePursuit:
         if dist < 1e-9:
             # on the pursuit point already (the path's head): hold, the reference must grow
             return FollowCommand(0.0, 0.0, target, self.progress, remaining, 0.0, False)
-        alpha = wrap_angle(math.atan2(dy, dx) - yaw)
+        floor = c.min_speed_fraction
+        bearing = math.atan2(dy, dx)
+        current = self.current(pos) if self.current is not None and c.compensate_current \
+            else None
+        if current is not None:
+            # slower than the current, the vehicle is the current's: the ramp stays above it
+            floor = max(floor, min(1.0, 1.25 * math.hypot(*current) / c.max_surge))
+        ramp = 1.0
+        if c.slow_distance > 0:
+            ramp = max(floor, min(1.0, to_end / c.slow_distance))
+        if current is not None:
+            bearing, _ = crab_heading(dx, dy, current[0], current[1], c.max_surge * ramp)
+        alpha = wrap_angle(bearing - yaw)
         if abs(alpha) > c.turn_in_place_angle:
             r = min(max(c.yaw_gain * alpha, -c.max_yaw_rate), c.max_yaw_rate)
             return FollowCommand(0.0, r, target, self.progress, remaining, alpha, False)
-        ramp = 1.0
-        if c.slow_distance > 0:
-            ramp = max(c.min_speed_fraction, min(1.0, to_end / c.slow_distance))
         u = c.max_surge * math.cos(alpha) * ramp
         kappa = 2.0 * math.sin(alpha) / dist
         r = u * kappa

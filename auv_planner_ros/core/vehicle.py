@@ -10,17 +10,25 @@ track and a turn in place stays in place.
 
 Units are whatever the caller uses consistently (the nodes use metres, seconds, radians in the
 map frame). Nothing here knows about ROS.
+
+Ocean current: with ``model.current`` set (``f(x, y, t) -> (u, v)``, e.g.
+:func:`core.currents.current_sampler`), the ground velocity is the body velocity plus the
+current at the sub-step's start, so a vehicle that steers at its goal drifts off its track.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Callable
 
 import numpy as np
 
 from .params import build_config, param
 
-__all__ = ['VehicleConfig', 'VehicleState', 'UnicycleModel', 'wrap_angle']
+__all__ = ['VehicleConfig', 'VehicleState', 'UnicycleModel', 'wrap_angle', 'CurrentAt']
+
+# (x, y, seconds since the model started) -> the water velocity there, in the model's units
+CurrentAt = Callable[[float, float, float], tuple[float, float]]
 
 
 def wrap_angle(a: float) -> float:
@@ -63,6 +71,8 @@ class UnicycleModel:
             config = build_config(VehicleConfig, params, owner='vehicle')
         self.config = config
         self.state = VehicleState()
+        self.current: CurrentAt | None = None
+        self.elapsed = 0.0  # seconds stepped, the clock of a time-varying current
 
     def reset(self, x: float, y: float, yaw: float = 0.0) -> None:
         """Place the vehicle at rest at a pose."""
@@ -78,6 +88,7 @@ class UnicycleModel:
     def step(self, surge: float, yaw_rate: float, dt: float) -> VehicleState:
         """Advance ``dt`` seconds holding the command; returns the new state."""
         self.state, _ = self._integrate(self.state, surge, yaw_rate, dt, record=False)
+        self.elapsed += max(float(dt), 0.0)
         return self.state
 
     def predict(self, surge: float, yaw_rate: float, dt: float) -> np.ndarray:
@@ -101,7 +112,12 @@ class UnicycleModel:
         x, y, yaw, u, r = s.x, s.y, s.yaw, s.surge, s.yaw_rate
         pts = np.empty((n + 1, 2)) if record else np.empty((1, 2))
         pts[0] = x, y
+        current = self.current
         for i in range(n):
+            if current is not None:  # drift with the water over the sub-step
+                cu, cv = current(x, y, self.elapsed + i * h)
+                x += cu * h
+                y += cv * h
             u = u + min(max(u_cmd - u, -du), du)
             r = r + min(max(r_cmd - r, -dr), dr)
             dyaw = r * h
