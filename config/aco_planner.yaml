@@ -24,6 +24,7 @@ aco_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {ants: 30, iterations: 20, time_budget_s: 0.9, lattice_step: 6, min_lattice_step: 2,
       node_clearance: 1.0, attach_radius: 30.0, alpha: 1.0, beta: 0.7, rho: 0.2, q: 100.0,
       tau_ratio: 50.0, best_every: 5, max_steps: 6000, fillet: 12.0, output_spacing: 1.0}

@@ -24,6 +24,7 @@ apf_astar_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {lambda_att: 1.0, lambda_rep: 50.0, rep_gain_above_tau: 4.0, beta: 0.5,
       eta: 1.0, lookahead: 8.0, rep_cap: 0.5, stagnation_window: 30, stagnation_var: 1.0,
       goal_reach: 1.5, max_steps: 20000}

@@ -24,6 +24,7 @@ apf_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {lambda_att: 1.0, lambda_rep: 200.0, rep_gain_above_tau: 4.0, beta: 0.9,
       eta: 1.0, d_th: 300.0, att_gain_far: 2.0, stagnation_window: 30, stagnation_var: 1.0,
       perturbation: 2.0, max_perturbations: 10, goal_reach: 1.0, max_steps: 20000}

@@ -24,4 +24,5 @@ greedy_heading_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {eta: 2.0, goal_reach: 1.0, angle_step: 10.0, backward_cos: 0.5, max_steps: 20000}

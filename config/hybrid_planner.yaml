@@ -24,6 +24,7 @@ hybrid_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {w1: 0.8, w2: 0.15, w3: 0.05, lambda_att: 1.0, lambda_rep: 50.0, rep_gain_above_tau: 4.0,
       beta: 0.5, eta: 2.0, d_th: 300.0, att_gain_far: 2.0, stagnation_window: 20,
       stagnation_var: 1.0, perturbation: 2.0, max_perturbations: 10, goal_reach: 1.0,

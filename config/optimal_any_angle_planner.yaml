@@ -24,4 +24,5 @@ optimal_any_angle_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {prune_with_theta_star: true}

@@ -24,6 +24,7 @@ pso_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {population: 30, max_iterations: 150, time_budget_s: 0.9, patience: 40,
       control_points: 0, min_control_points: 4, max_control_points: 18, coarse_to_fine: true,
       coarse_share: 0.4, lateral_extent: 0.6, clearance_margin: 3.0, decoder: waypoints,

@@ -24,6 +24,7 @@ rrt_star_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {risk_weight: 0.0, clearance: 0.0, max_iterations: 3000, time_budget_s: 2.0,
       goal_bias: 0.1, max_edge: 40.0, gamma_factor: 1.1, informed: true, guide: astar,
       guide_bias: 0.5, guide_sigma: 2.0, domain_radius: 2.0, tighten_sweeps: 30, max_near: 64}

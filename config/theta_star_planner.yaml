@@ -24,4 +24,5 @@ theta_star_planner:
     max_surge_accel: 1.0
     max_yaw_accel: 4.0
     look_ahead: 2.0
+    compensate_current: true
     planner: {risk_weight: 0.0, clearance: 0.0}

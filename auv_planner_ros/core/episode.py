@@ -32,6 +32,7 @@ from scipy import ndimage
 
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
+from .current_drive import CurrentsLink
 from .follower import FollowerConfig, PurePursuit, SteppedReference
 from .node_config import DriveOptions
 from .geometry import arc_lengths, segment_is_free
@@ -111,7 +112,7 @@ def follower_config(opts: DriveOptions, resolution: float) -> FollowerConfig:
         look_ahead=max(opts.look_ahead / resolution, 1.0),
         max_surge=opts.vehicle.max_surge / resolution, max_yaw_rate=opts.vehicle.max_yaw_rate,
         goal_tolerance=min(0.5 * opts.node.goal_tolerance / resolution, 0.5),
-        turn_in_place_angle=0.6,
+        turn_in_place_angle=0.6, compensate_current=opts.compensate_current,
         slow_distance=max(2.0, 2.0 * opts.vehicle.max_surge / resolution))
 
 
@@ -180,6 +181,7 @@ class EpisodeController:
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=worker_name)
         self._last_cmd = (0.0, 0.0)
         self._zero_sent = False
+        self.currents = CurrentsLink()   # ocean currents on the map grid, if any
 
     # ------------------------------------------------------------------ configuration
     def set_planner(self, planner: BasePlanner | None, reason: str = '') -> TickOutput:
@@ -379,8 +381,8 @@ class EpisodeController:
             return
         if self._job is not None and not self._job.future.done():
             return
-        fut = self._worker.submit(self._prepare, self.terrain, self.planner, ep.start, ep.goal,
-                                  self.options.node.seed)
+        fut = self._worker.submit(self._prepare, self.currents.terrain(self.terrain),
+                                  self.planner, ep.start, ep.goal, self.options.node.seed)
         self._job = _Job(ep.generation, fut)
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
@@ -427,6 +429,8 @@ class EpisodeController:
                 out = out.merge(self._stop())
             return out
         f = PurePursuit(follower_config(self.options, self.terrain.resolution))
+        f.current = self.currents.follower_current(self.terrain)
+        self.pose_source.model.current = self.currents.model_current(self.terrain)
         ep.follower = f
         ep.plan_time_s = float(result.time_s)
         if isinstance(result, ReactivePrepared):

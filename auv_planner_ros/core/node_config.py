@@ -20,7 +20,9 @@ __all__ = ['NodeConfig', 'DriveOptions', 'node_param_specs', 'VEHICLE_OPTIONS',
 
 # Node parameters taken from the core configs (same names, defaults, ranges)
 VEHICLE_OPTIONS = ('max_surge', 'max_yaw_rate', 'max_surge_accel', 'max_yaw_accel')
-FOLLOWER_OPTIONS = {'look_ahead': 'pure-pursuit look-ahead distance (m; at least one cell)'}
+FOLLOWER_OPTIONS = {'look_ahead': 'pure-pursuit look-ahead distance (m; at least one cell)',
+                    'compensate_current': 'with a currents input: steer the crab heading whose '
+                    'water velocity plus the current points along the path'}
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,7 @@ class DriveOptions:
     node: NodeConfig
     vehicle: VehicleConfig
     look_ahead: float   # metres
+    compensate_current: bool = True
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> 'DriveOptions':
@@ -85,7 +88,8 @@ class DriveOptions:
         vehicle = build_config(VehicleConfig, {k: values[k] for k in VEHICLE_OPTIONS
                                                if k in values})
         return cls(node, vehicle, float(values.get('look_ahead',
-                                                   FollowerConfig().look_ahead)))
+                                                   FollowerConfig().look_ahead)),
+                   bool(values.get('compensate_current', True)))
 
     @property
     def period(self) -> float:

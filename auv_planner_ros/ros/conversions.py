@@ -34,15 +34,18 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 import numpy as np
+from sensor_msgs.msg import Image
 
+from ..core.currents import CurrentField
 from ..core.episode_types import GoalRequest
-from ..core.errors import AuvPlannerError, MapFormatError
+from ..core.errors import AuvPlannerError, CurrentsError, MapFormatError
 from ..core.maps import occupancy_terrain, terrain_occupancy
 from ..core.terrain import Terrain
 
 __all__ = ['terrain_from_occupancy_grid', 'occupancy_grid_from_terrain', 'yaw_to_quaternion',
            'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'odometry_fields',
-           'goal_request', 'map_key', 'convert_map', 'path_msg', 'path_cdr']
+           'goal_request', 'map_key', 'convert_map', 'path_msg', 'path_cdr', 'currents_image',
+           'currents_from_image', 'CURRENTS_ENCODING']
 
 
 def _finite(*values: float) -> bool:
@@ -261,3 +264,43 @@ def path_cdr(terrain: Terrain, points: np.ndarray, *, frame_id: str = 'map',
             arr[:, len(hb2) + pad2:] = vals[1:].astype('<f8').view(np.uint8).reshape(n - 1, 56)
             parts.append(arr.tobytes())
     return b'\x00\x01\x00\x00' + b''.join(parts)
+
+
+CURRENTS_ENCODING = '32FC2'
+
+
+def currents_image(field: CurrentField, *, frame_id: str = 'map',
+                   stamp: Time | None = None) -> Image:
+    """The ``currents`` message: ``32FC2``, pixel (row, col) = (u, v) m/s of map cell
+    (row, col) (row 0 first, as OccupancyGrid: not flipped like a camera image). A
+    time-varying field is sent as its snapshot at the start."""
+    msg = Image()
+    msg.header.frame_id = frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+    h, w = field.shape
+    msg.height, msg.width = h, w
+    msg.encoding = CURRENTS_ENCODING
+    msg.is_bigendian = 0
+    msg.step = 8 * w
+    uv = np.stack([field.u, field.v], axis=-1).astype('<f4')
+    msg.data = array.array('B', uv.tobytes())
+    return msg
+
+
+def currents_from_image(msg: Image, terrain: Terrain) -> CurrentField:
+    """The field a ``currents`` message carries, on the terrain's grid; :class:`CurrentsError`
+    (one line) when its encoding, size or values are not what the map needs."""
+    if msg.encoding != CURRENTS_ENCODING:
+        raise CurrentsError(f'currents image encoding {msg.encoding!r}: expected '
+                            f'{CURRENTS_ENCODING} (u, v in m/s)')
+    h, w = terrain.shape
+    if (msg.height, msg.width) != (h, w):
+        raise CurrentsError(f'currents image is {msg.width}x{msg.height}; the map is {w}x{h}')
+    if msg.step < 8 * w or len(msg.data) < msg.step * h:
+        raise CurrentsError(f'currents image: step {msg.step} and {len(msg.data)} bytes do not '
+                            f'hold {w}x{h} 32FC2 pixels')
+    raw = np.frombuffer(bytes(msg.data), dtype='>f4' if msg.is_bigendian else '<f4',
+                        count=msg.step * h // 4).reshape(h, msg.step // 4)[:, :2 * w]
+    uv = raw.reshape(h, w, 2).astype(np.float32)
+    return CurrentField(uv[..., 0], uv[..., 1], name='currents topic')

@@ -88,6 +88,9 @@ TOPICS = """| topic | direction | type | QoS |
 | `map` | in | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 (map_server) |
 | `goal_pose` | in | geometry_msgs/msg/PoseStamped | reliable, volatile, depth 10 |
 | `odom` | in (optional) | nav_msgs/msg/Odometry | reliable, volatile, depth 10 |
+| `currents` | in (optional) | sensor_msgs/msg/Image, encoding `32FC2`: pixel (row, col) = water \
+velocity (u along +x, v along +y, m/s) of map cell (row, col), row 0 first as in `map`; same \
+width, height and frame as `map` | reliable, transient_local, keep last 1 (as `map`) |
 | `plan` | out | nav_msgs/msg/Path (frame `map`) | reliable, volatile, depth 10 |
 | `cmd_vel` | out | geometry_msgs/msg/Twist (body: surge `linear.x`, yaw rate `angular.z`) | \
 reliable, volatile, depth 10 |
@@ -160,6 +163,14 @@ The episode logic is `core/episode.py` (ROS-free); the node converts messages at
   `start` integrates the node's own commands: one period x `time_scale` of simulated time per
   tick (a late tick slows simulated time, it never changes the track), with the control law
   run in steps of at most 0.1 s simulated.
+- **`currents`** (optional): the latest message is converted onto the map in use on the next
+  tick (again after a map change) and applies from the next plan: `astar` / `dijkstra` with
+  `planner.cost` `time` or `energy` plan in it at `planner.vehicle_speed`; the follower steers
+  the crab heading whose water velocity plus the current points along the path
+  (`compensate_current`, `core.currents.crab_heading`); without odometry the vehicle model
+  drifts with it (ground velocity = body velocity + current). A message whose encoding or size
+  does not fit the map is refused with one line (`last_error`) and the node runs as in still
+  water.
 - **Loop** (`create_timer` at `rate_hz`): a reactive planner's rollout to the goal is computed
   by the planning job on a worker thread (with `predict_horizon` > 0 it is grown per tick
   instead, at most `steps_per_tick` steps and `step_budget_ms`) and re-anchored at the measured
@@ -242,6 +253,9 @@ def map_publisher_page() -> str:
         '', '## Topics', '',
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
+        '| `currents` | out (with `currents` set) | sensor_msgs/msg/Image, `32FC2` (u, v m/s '
+        'per map cell, row 0 first), the snapshot at the start of a time-varying field | '
+        'reliable, transient_local, keep last 1 |',
         '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
         'depth 10 |',
         '', '## Diagnostics', '',

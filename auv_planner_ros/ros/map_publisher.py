@@ -25,10 +25,12 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
+from sensor_msgs.msg import Image
 
-from .conversions import occupancy_grid_from_terrain
+from .conversions import currents_image, occupancy_grid_from_terrain
 from .params import ParameterTable
 from .planner_node import MAP_QOS, run_node
+from ..core.currents import parse_currents
 from ..core.georef import MAX_CELLS
 from ..core.maps import load_terrain
 from ..core.params import param, param_specs
@@ -64,6 +66,10 @@ class MapPublisherConfig:
                            'are refused before they are read', low=4, high=2**31 - 1)
     publish_period: float = param(0.0, 'seconds between republications; 0 publishes once '
                                   '(latched)', low=0.0, high=86400.0)
+    currents: str = param('', 'ocean currents to publish on `currents` (sensor_msgs/Image '
+                          '32FC2 on the map grid): uniform:SPEED:DIRECTION_DEG, shear:SPEED, '
+                          'vortex:SPEED[:RADIUS[:X:Y]], double_gyre:AMPLITUDE[:PERIOD_S'
+                          '[:START_S]] or a NetCDF file; empty: none')
 
 
 class MapPublisherNode(Node):
@@ -80,6 +86,8 @@ class MapPublisherNode(Node):
                               'must be -1 (keep) or in (0, 1)')
         self.params.on_change(self._on_change)
         self.pub = self.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+        self.currents_pub = self.create_publisher(Image, 'currents', MAP_QOS)
+        self.currents_msg: Image | None = None
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.terrain: Terrain | None = None
         self.msg: OccupancyGrid | None = None
@@ -119,6 +127,10 @@ class MapPublisherNode(Node):
                             origin=cfg['origin'] or t.origin, name=t.name, crs=t.crs,
                             geotransform=t.geotransform, operating_depth=t.operating_depth)
             msg = occupancy_grid_from_terrain(t, frame_id=cfg['frame_id'])
+            currents = None
+            if cfg['currents']:
+                currents = currents_image(parse_currents(cfg['currents'], t),
+                                          frame_id=cfg['frame_id'])
         except Exception as e:  # noqa: BLE001 - a node keeps serving whatever the file did
             self.load_failures += 1
             self.last_error = f'cannot load terrain {cfg["terrain"]!r}: {type(e).__name__}: {e}'
@@ -129,6 +141,7 @@ class MapPublisherNode(Node):
             return
         self.terrain = t
         self.msg = msg
+        self.currents_msg = currents
         self.loads += 1
         self.last_error = ''
         self.get_logger().info(f'terrain {t!r} ready on {self.pub.topic_name}')
@@ -137,6 +150,7 @@ class MapPublisherNode(Node):
 
     def diagnostics_values(self) -> dict[str, str]:
         vals: dict[str, Any] = {'terrain': self.params.get('terrain'),
+                                'currents': self.params.get('currents') or 'none',
                                 'last_error': self.last_error, 'loads': self.loads,
                                 'load_failures': self.load_failures,
                                 'publications': self.publications}
@@ -179,6 +193,9 @@ class MapPublisherNode(Node):
         self.msg.header.stamp = now
         self.msg.info.map_load_time = now
         self.pub.publish(self.msg)
+        if self.currents_msg is not None:
+            self.currents_msg.header.stamp = now
+            self.currents_pub.publish(self.currents_msg)
         self.publications += 1
 
     def _schedule(self) -> None:

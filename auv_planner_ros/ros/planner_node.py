@@ -34,6 +34,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .conversions import convert_map, goal_request, map_key, odometry_fields, path_cdr
+from .currents_input import CurrentsInput
 from .params import ParameterTable
 from ..core.episode import EpisodeController
 from ..core.episode_types import State, TickOutput
@@ -104,6 +105,7 @@ class PlannerNode(Node):
         self.create_subscription(OccupancyGrid, 'map', self._on_map, MAP_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.currents = CurrentsInput(self, self.ctrl.currents, self.ctrl.errors.report)
         self._timer = self.create_timer(1.0 / self.cfg['rate_hz'], self._tick)
         self._plan_timer = None
         self._make_plan_timer()
@@ -256,6 +258,7 @@ class PlannerNode(Node):
                                 late_fraction=self.cfg['late_fraction'])
         try:
             out = self._adopt_map()
+            self.currents.update(self.ctrl.terrain)
             goal = self._take_goal()
             out = out.merge(self.ctrl.tick(now, None if goal is None else goal_request(goal)))
         except Exception as e:  # noqa: BLE001 — the loop must survive anything one tick does

@@ -40,7 +40,7 @@ from ..bag.writer import BagWriter
 
 __all__ = ['RecorderNode', 'DEFAULT_TOPICS', 'main']
 
-DEFAULT_TOPICS = ('map', 'goal_pose', 'odom', 'plan', 'cmd_vel', 'diagnostics')
+DEFAULT_TOPICS = ('map', 'currents', 'goal_pose', 'odom', 'plan', 'cmd_vel', 'diagnostics')
 _STOP = object()
 _COMPRESSIONS = ('none', 'zstd', 'lz4')
 

@@ -1,0 +1,92 @@
+"""The ``currents`` topic end to end: a bag holding a map, a 0.5 V crossflow and a goal is
+replayed into ``hybrid_planner`` running on its own vehicle model, which drifts with the water
+(ground velocity = body velocity + current). With drift compensation (the follower's crab
+heading) the track stays within 2 cells of the straight line to the goal; without it the same
+run drifts downstream of the line."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from node_harness import NodeProcess, plan_points, Probe
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from auv_planner_ros.bag.writer import BagWriter
+from auv_planner_ros.core.currents import uniform
+from auv_planner_ros.core.errors import PlannerNotAvailable
+from auv_planner_ros.core.planners import planner_class
+from auv_planner_ros.core.terrain import Terrain
+from auv_planner_ros.ros.conversions import currents_image, occupancy_grid_from_terrain
+
+try:
+    planner_class('hybrid_apf_st')
+except PlannerNotAvailable as e:  # pragma: no cover - depends on what is built
+    pytest.skip(f'hybrid_apf_st is not built yet: {e}', allow_module_level=True)
+
+LATCHED = {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+           'durability': 'transient_local', 'deadline': {'sec': 0, 'nsec': 0},
+           'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 'automatic',
+           'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
+           'avoid_ros_namespace_conventions': False}
+T0 = 1_700_000_000_000_000_000
+START, GOAL = (3.0, 14.0), (36.0, 14.0)
+SPEED = 1.0  # max_surge, m/s: the crossflow is half of it
+
+
+def mission_bag(path: Path) -> Path:
+    terrain = Terrain(np.zeros((40, 40)))
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.pose.position.x, goal.pose.position.y = GOAL
+    goal.pose.orientation.w = 1.0
+    with BagWriter(path) as w:
+        w.add_topic('/map', 'nav_msgs/msg/OccupancyGrid', offered_qos_profiles=[LATCHED])
+        w.add_topic('/currents', 'sensor_msgs/msg/Image', offered_qos_profiles=[LATCHED])
+        w.add_topic('/goal_pose', 'geometry_msgs/msg/PoseStamped')
+        w.write('/map', serialize_message(occupancy_grid_from_terrain(terrain)), T0)
+        w.write('/currents', serialize_message(currents_image(
+            uniform(terrain.shape, 0.5 * SPEED, 90.0))), T0 + 1_000_000)
+        w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
+    return path
+
+
+def fly(domain: int, tmp: Path, bag: Path, compensate: bool) -> tuple[dict, np.ndarray]:
+    node = NodeProcess('hybrid_planner', domain, tmp,
+                       {'start': list(START), 'rate_hz': 40.0, 'time_scale': 8.0,
+                        'max_surge': SPEED, 'compensate_current': compensate})
+    probe = Probe(domain, 'hybrid_planner')
+    try:
+        assert probe.wait_for_target(60.0), node.output()
+        rep = NodeProcess('replay', domain, tmp, {'bag': str(bag), 'delay': 0.2,
+                                                   'wait_for_subscribers': 20.0})
+        # generous: a cold numba cache compiles the hybrid's kernels first (minutes under load)
+        probe.wait_status(lambda s: s.get('state') in ('reached', 'stuck'), 180.0)
+        probe.spin_for(0.6)
+        rep.stop()
+        status = probe.status()
+        assert status.get('state') in ('reached', 'stuck'), (status, node.output()[-2000:])
+        return status, plan_points(probe.plans[-1])
+    finally:
+        probe.close()
+        node.stop()
+
+
+def cross_track(track: np.ndarray) -> np.ndarray:
+    """Distance (cells) of each track point from the start-goal line (y = START[1])."""
+    return np.abs(track[:, 1] - START[1])
+
+
+def test_crossflow_compensated_holds_the_line_and_uncompensated_drifts(ros_domains, tmp_path):
+    bag = mission_bag(tmp_path / 'crossflow')
+    on_status, on = fly(ros_domains.take(), tmp_path, bag, True)
+    off_status, off = fly(ros_domains.take(), tmp_path, bag, False)
+    assert on_status['state'] == 'reached', on_status
+    assert np.hypot(*(on[-1] - GOAL)) <= 2.0
+    assert cross_track(on).max() <= 2.0, cross_track(on).max()
+    # uncompensated, the bow points along the line and the water carries the vehicle off it
+    # (+y, downstream): pure pursuit only steers back once the offset shows
+    assert cross_track(off).mean() > 2.0 * cross_track(on).mean() + 0.5, \
+        (cross_track(off).mean(), cross_track(on).mean(), off_status)
+    assert (off[:, 1] - START[1]).mean() > 0.0
