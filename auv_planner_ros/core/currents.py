@@ -45,6 +45,7 @@ from numba import njit
 import numpy as np
 
 from .errors import CurrentsError
+from .geometry import bilinear_cell
 
 __all__ = ['CurrentField', 'BUILTINS', 'uniform', 'shear', 'vortex', 'double_gyre',
            'parse_currents', 'read_currents_netcdf', 'ground_speed', 'segment_time',
@@ -201,13 +202,7 @@ def frame_weight(knots, period, start, t):
 def bilinear(a, j, x, y):
     """Bilinear value of frame ``j`` of the (K, H, W) array ``a`` at grid point (x, y),
     clamped to the grid."""
-    h, w = a.shape[1], a.shape[2]
-    x = min(max(x, 0.0), w - 1.0)
-    y = min(max(y, 0.0), h - 1.0)
-    c0 = min(int(x), w - 2)
-    r0 = min(int(y), h - 2)
-    fx = x - c0
-    fy = y - r0
+    _, _, r0, c0, fx, fy = bilinear_cell(a.shape[1], a.shape[2], x, y)
     return ((a[j, r0, c0] * (1.0 - fx) + a[j, r0, c0 + 1] * fx) * (1.0 - fy)
             + (a[j, r0 + 1, c0] * (1.0 - fx) + a[j, r0 + 1, c0 + 1] * fx) * fy)
 
