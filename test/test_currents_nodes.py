@@ -59,8 +59,8 @@ def fly(domain: int, tmp: Path, bag: Path, compensate: bool) -> tuple[dict, np.n
     probe = Probe(domain, 'hybrid_planner')
     try:
         assert probe.wait_for_target(60.0), node.output()
-        rep = NodeProcess('replay', domain, tmp, {'bag': str(bag), 'delay': 0.2,
-                                                   'wait_for_subscribers': 20.0})
+        rep = NodeProcess('replay', domain, tmp,
+                          {'bag': str(bag), 'delay': 0.2, 'wait_for_subscribers': 20.0})
         # generous: a cold numba cache compiles the hybrid's kernels first (minutes under load)
         probe.wait_status(lambda s: s.get('state') in ('reached', 'stuck'), 180.0)
         probe.spin_for(0.6)

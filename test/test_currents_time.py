@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.currents import CurrentField, double_gyre, GYRE_KNOTS, gyre_exact, \
+from auv_planner_ros.core.currents import CurrentField, double_gyre, gyre_exact, GYRE_KNOTS, \
     MAX_FRAMES, parse_currents, path_travel_time
 from auv_planner_ros.core.errors import CurrentsError
 from auv_planner_ros.core.geometry import path_is_free

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .currents import CurrentField, current_sampler
+from .currents import current_sampler, CurrentField
 from .follower import CurrentNear
 from .terrain import Terrain
 from .vehicle import CurrentAt

@@ -30,9 +30,9 @@ from typing import Callable
 import numpy as np
 from scipy import ndimage
 
+from .current_drive import CurrentsLink
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
-from .current_drive import CurrentsLink
 from .follower import FollowerConfig, PurePursuit, SteppedReference
 from .node_config import DriveOptions
 from .geometry import arc_lengths, segment_is_free

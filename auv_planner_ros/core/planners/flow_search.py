@@ -52,8 +52,8 @@ from ..currents import CurrentField, frame_weight, ground_speed, path_travel_tim
     SAMPLE_STEP, segment_time
 from ..errors import CurrentsError
 from ..geometry import segment_is_free
-from ..smoothing import densify
 from ..params import param
+from ..smoothing import densify
 from ..terrain import Terrain
 
 __all__ = ['COST_MODELS', 'FlowOptions', 'flow_plan', 'flow_search', 'goal_time_field',
