@@ -4,7 +4,7 @@ recorder:
   ros__parameters:
     output: ""                # bag directory to create; required, must not exist
     # topics to record; [""] (or an empty list) records every topic discovered
-    topics: ["map", "goal_pose", "odom", "plan", "cmd_vel", "diagnostics"]
+    topics: ["map", "currents", "goal_pose", "odom", "plan", "cmd_vel", "diagnostics"]
     storage: "mcap"           # only mcap
     compression: "none"       # MCAP chunk compression: none, zstd, lz4
     max_bag_size: 0           # size on disk per file (compressed, indexes included); 0 = never
