@@ -196,7 +196,9 @@ def currents_figure(terrain: Terrain, field: CurrentField, scenarios,
     fig.suptitle(f'distance- and time-optimal paths in {field.name}', fontsize=11)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
+    from .figures import _save  # the benchmark figures' PNG palette: a quarter of the size
+
+    _save(fig, out)
     plt.close(fig)
     return out
 
