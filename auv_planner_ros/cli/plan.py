@@ -157,9 +157,10 @@ def register(subparsers) -> None:
                    help='also run A* for the shortest grid path and report optimality')
     p.add_argument('--currents', default=None, metavar='SPEC',
                    help='ocean currents: uniform:SPEED:DIRECTION_DEG, shear:SPEED, '
-                        'vortex:SPEED[:RADIUS[:X:Y]], double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]] '
-                        'or a NetCDF file (uo/vo or u/v); adds travel_time_s and energy, and '
-                        'astar/dijkstra plan in them with --param cost=time')
+                        'vortex:SPEED[:RADIUS[:X:Y]], double_gyre:AMPLITUDE[:PERIOD_S[:START_S]] '
+                        '(time-varying with a period) or a NetCDF file (uo/vo or u/v); adds '
+                        'travel_time_s and energy, and astar/dijkstra plan in them with --param '
+                        'cost=time')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.add_argument('--out', type=Path, default=None, help='write a PNG of the path here')
     p.add_argument('--save-path', type=Path, default=None, metavar='CSV',

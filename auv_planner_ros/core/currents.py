@@ -426,7 +426,7 @@ BUILTINS = {
                                        a[2:4] if len(a) > 2 else None), 1, 4,
                'vortex:SPEED[:RADIUS[:X:Y]]'),
     'double_gyre': (lambda shape, a: double_gyre(shape, *a), 1, 3,
-                    'double_gyre:AMPLITUDE[:PERIOD_S[:TIME_S]]'),
+                    'double_gyre:AMPLITUDE[:PERIOD_S[:START_S]]'),
 }
 
 
