@@ -4,6 +4,8 @@ A *planner* maps (terrain, start, goal, seed) to a :class:`PlanResult`. A *stepp
 reactive planner's control law advanced one step at a time, from a position and velocity the
 caller may supply (a node feeds back the measured pose); a reactive planner's ``plan()`` is a
 rollout of its stepper (:func:`rollout`), so the benchmark and the live node run the same code.
+The package's steppers implement the :class:`Stepper` protocol on one base,
+:class:`.stepping.SteppingLaw`, which holds the plumbing they share.
 """
 from __future__ import annotations
 
