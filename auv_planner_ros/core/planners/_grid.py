@@ -29,7 +29,7 @@ from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['GridOptions', 'SearchGrid', 'prepare_grid', 'segment_risk_factor', 'norm2',
-           'MOVE_DX', 'MOVE_DY', 'move_target', 'derived']
+           'MOVE_DX', 'MOVE_DY', 'move_target', 'derived', 'padded_mask', 'padded_cell']
 
 # Move k: (dx, dy); 0-3 straight, 4-7 diagonal (the reference implementation's order).
 MOVE_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
@@ -112,6 +112,20 @@ def derived(source: np.ndarray, key: Hashable, build: Callable[[], Any]) -> Any:
         _DERIVED.pop(next(iter(_DERIVED)))
     _DERIVED[(id(source), key)] = (weakref.ref(source), value)
     return value
+
+
+def padded_mask(blocked: np.ndarray) -> np.ndarray:
+    """The uint8 mask with a blocked border one cell wide, once per map (read-only)."""
+    def build() -> np.ndarray:
+        out = np.pad(blocked != 0, 1, constant_values=True).view(np.uint8)
+        out.setflags(write=False)
+        return out
+    return derived(blocked, 'padded_mask', build)
+
+
+def padded_cell(cell: int, w: int) -> int:
+    """The flat index in the padded grid (:func:`padded_mask`) of flat cell ``cell``."""
+    return (cell // w + 1) * (w + 2) + cell % w + 1
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

@@ -25,7 +25,8 @@ from typing import ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, prepare_grid, SearchGrid
+from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, padded_cell, padded_mask, \
+    prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .jps import jps_search
 from .base import BasePlanner, check_endpoints, failure
@@ -104,20 +105,32 @@ def _expand(b, z, risk_weight, w, h, target, use_heuristic, g, came, closed, key
 # at most sqrt(2), so only buckets cur + 1 and cur + 2 receive cells while bucket cur drains: a
 # ring of 4 contiguous arrays, filled and drained in order (FIFO, so neighbours in memory are
 # expanded together).
+#
+# The ring search runs on the mask with a one-cell blocked border (:func:`._grid.padded_mask`): a
+# neighbour is then a fixed offset of the flat index, with no bounds test and no division to
+# recover the row, and a settled cell is marked in the high bit of its arrival byte instead of
+# a separate closed array. Those two took a fifth of the loop's time.
 _RING = 4
+_CLOSED = 0x80
 
 
 @njit(cache=True, nogil=True)
-def _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue):
-    """The loop; ``queue`` = [current bucket, read position in it, expanded] (in and out).
+def _expand_ring(bp, pw, target, g, came, ring, counts, queue):
+    """The loop on the padded mask ``bp`` (flat, row width ``pw``); ``queue`` = [current
+    bucket, read position in it, expanded] (in and out).
 
     Returns ``(found, full)``: ``full`` when a bucket could overflow on the next expansion (it
-    pushes at most 8 cells), so the caller grows the ring and calls again.
+    pushes at most 8 cells), so the caller grows the ring and calls again. A settled cell is
+    never relaxed again: its distance is at most a neighbour's plus the move, as relaxing it
+    would need, because buckets are one unit wide and moves at least one long.
     """
     cur, pos, expanded = queue[0], queue[1], queue[2]
     cap = ring.shape[1] - 8
     found = False
     full = False
+    off_x = _DX
+    off_y = _DY * pw
+    off = off_x + off_y
     while True:
         slot = cur & (_RING - 1)
         if pos == counts[slot]:
@@ -132,20 +145,21 @@ def _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue):
             break
         u = ring[slot, pos]
         pos += 1
-        if closed[u]:
+        cu = came[u]
+        if cu & _CLOSED:
             continue  # a stale entry: u was pushed again with a lower distance
-        closed[u] = 1
+        came[u] = cu | _CLOSED
         expanded += 1
         if u == target:
             found = True
             break
-        uy = u // w
-        ux = u - uy * w
         gu = g[u]
         for k in range(8):
-            v = move_target(b, h, w, ux, uy, k)
-            if v < 0 or closed[v] != 0:
+            v = u + off[k]
+            if bp[v] != 0:
                 continue
+            if k >= 4 and (bp[u + off_x[k]] != 0 or bp[u + off_y[k]] != 0):
+                continue  # a cut corner
             gv = gu + (_SQRT2 if k >= 4 else 1.0)
             if gv < g[v]:
                 g[v] = gv
@@ -158,31 +172,64 @@ def _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue):
 
 
 @njit(cache=True, nogil=True)
-def _dijkstra_uniform(b, w, h, source, target, g, came, closed):
-    """Dijkstra on the bucket ring; returns ``(expanded, found)``."""
-    ring = np.empty((_RING, 1024 + 8 * (h + w)), dtype=np.int64)
+def _dijkstra_uniform(bp, source, target):
+    """Dijkstra on the bucket ring over the padded mask, flat cells of the padded grid;
+    returns ``(g, came, expanded, found)``."""
+    ph, pw = bp.shape
+    n = ph * pw
+    g = np.full(n, np.inf)
+    came = np.zeros(n, dtype=np.uint8)
+    ring = np.empty((_RING, 1024 + 8 * (ph + pw)), dtype=np.int64)
     counts = np.zeros(_RING, dtype=np.int64)
     queue = np.zeros(3, dtype=np.int64)
     g[source] = 0.0
     ring[0, 0] = source
     counts[0] = 1
+    b = bp.reshape(n)
     while True:
-        found, full = _expand_ring(b, w, h, target, g, came, closed, ring, counts, queue)
+        found, full = _expand_ring(b, pw, target, g, came, ring, counts, queue)
         if not full:
-            return queue[2], found
+            return g, came, queue[2], found
         grown = np.empty((_RING, 2 * ring.shape[1]), dtype=np.int64)
         grown[:, :ring.shape[1]] = ring
         ring = grown
 
 
 @njit(cache=True, nogil=True)
-def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
+def _unpad(g, came, h, w):
+    """The padded search's fields on the grid proper (arrival codes without the closed bit)."""
+    pw = w + 2
+    g_out = np.empty(h * w)
+    c_out = np.empty(h * w, dtype=np.uint8)
+    for y in range(h):
+        for x in range(w):
+            q = (y + 1) * pw + x + 1
+            g_out[y * w + x] = g[q]
+            c_out[y * w + x] = came[q] & (_CLOSED - 1)
+    return g_out, c_out
+
+
+def _search(blocked: np.ndarray, elevation: np.ndarray, risk_weight: float, source: int,
+            target: int, use_heuristic: bool) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """Best-first search from flat cell ``source``; ``target < 0`` settles every reachable cell.
 
     Returns ``(g, came, expanded, found)``: g-values (inf = not reached), the move index + 1 by
     which each cell was reached (0 = not reached / source), the number of expansions, and
-    whether ``target`` was settled.
+    whether ``target`` was settled. Uniform-cost Dijkstra runs on the bucket ring.
     """
+    if use_heuristic or risk_weight > 0.0:
+        return _heap_search(blocked, elevation, risk_weight, source, target, use_heuristic)
+    h, w = blocked.shape
+    g, came, expanded, found = _dijkstra_uniform(
+        padded_mask(blocked), padded_cell(source, w),
+        padded_cell(target, w) if target >= 0 else -1)
+    g, came = _unpad(g, came, h, w)
+    return g, came, int(expanded), bool(found)
+
+
+@njit(cache=True, nogil=True)
+def _heap_search(blocked, elevation, risk_weight, source, target, use_heuristic):
+    """:func:`_search` on the binary heap (A* or Dijkstra under a risk weight)."""
     h, w = blocked.shape
     n = h * w
     b = blocked.reshape(n)
@@ -190,9 +237,6 @@ def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
     g = np.full(n, np.inf)
     came = np.zeros(n, dtype=np.uint8)
     closed = np.zeros(n, dtype=np.uint8)
-    if not use_heuristic and risk_weight <= 0.0:
-        expanded, found = _dijkstra_uniform(b, w, h, source, target, g, came, closed)
-        return g, came, expanded, found
     keys, nodes = heap_new(1024 + n // 16)
     g[source] = 0.0
     size = heap_push(keys, nodes, 0, 0.0, source)
@@ -207,11 +251,12 @@ def _search(blocked, elevation, risk_weight, source, target, use_heuristic):
 
 @njit(cache=True, nogil=True)
 def _trace(came, width, source, target):
-    """Cell centres (x, y) from source to target, following the arrival moves backwards."""
+    """Cell centres (x, y) from source to target, following the arrival moves backwards
+    (``came``'s high bit, a closed mark, is ignored)."""
     count = 1
     u = target
     while u != source:
-        k = came[u] - 1
+        k = (came[u] & 0x7F) - 1
         u -= _DY[k] * width + _DX[k]
         count += 1
     out = np.empty((count, 2))
@@ -220,7 +265,7 @@ def _trace(came, width, source, target):
         out[i, 0] = u % width
         out[i, 1] = u // width
         if i > 0:
-            k = came[u] - 1
+            k = (came[u] & 0x7F) - 1
             u -= _DY[k] * width + _DX[k]
     return out
 
@@ -269,14 +314,22 @@ def _run(grid: SearchGrid, start: np.ndarray, goal: np.ndarray,
                 grid.relaxed)
         return GridSearchResult(_with_endpoints(cells, start, goal), float(cost), int(expanded),
                                 '', grid.relaxed)
-    g, came, expanded, found = _search(grid.blocked, grid.elevation, grid.risk_weight, source,
-                                       target, heuristic)
+    if heuristic or grid.risk_weight > 0.0:
+        g, came, expanded, found = _heap_search(grid.blocked, grid.elevation, grid.risk_weight,
+                                                source, target, heuristic)
+        width, shift = grid.shape[1], 0
+    else:
+        # Traced on the padded grid itself: unpadding the fields would cost a pass over them.
+        width, shift = grid.shape[1] + 2, 1
+        source = padded_cell(source, grid.shape[1])
+        target = padded_cell(target, grid.shape[1])
+        g, came, expanded, found = _dijkstra_uniform(padded_mask(grid.blocked), source, target)
     if not found:
         return GridSearchResult(
             None, math.inf, int(expanded),
             f'goal unreachable: the {int(expanded)} cells reachable from the start do not '
             'include it', grid.relaxed)
-    cells = _trace(came, grid.shape[1], source, target)
+    cells = _trace(came, width, source, target) - shift
     return GridSearchResult(_with_endpoints(cells, start, goal), float(g[target]), int(expanded),
                             '', grid.relaxed)
 

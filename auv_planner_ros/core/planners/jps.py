@@ -27,10 +27,10 @@ import math
 from numba import njit
 import numpy as np
 
-from ._grid import derived
+from ._bitlines import _ALL, _ctz, _msb, _ONE, _S1, _S63, bit_lines
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 
-__all__ = ['jps_search', 'bit_lines', 'pack_lines']
+__all__ = ['jps_search']
 
 _SQRT2 = math.sqrt(2.0)
 _EMPTY = -1
@@ -40,60 +40,6 @@ _HASH_MUL = np.uint64(0x9E3779B97F4A7C15)
 @njit(cache=True, nogil=True, inline='always')
 def _free(b, w, h, x, y):
     return 0 <= x < w and 0 <= y < h and b[y * w + x] == 0
-
-
-_ONE = np.uint64(1)
-_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
-_S1 = np.uint64(1)
-_S63 = np.uint64(63)
-_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
-_DEBRUIJN_SHIFT = np.uint64(58)
-_DEBRUIJN_TABLE = np.array([
-    0, 1, 48, 2, 57, 49, 28, 3, 61, 58, 50, 42, 38, 29, 17, 4, 62, 55, 59, 36, 53, 51, 43, 22,
-    45, 39, 33, 30, 24, 18, 12, 5, 63, 47, 56, 27, 60, 41, 37, 16, 54, 35, 52, 21, 44, 32, 23,
-    11, 46, 26, 40, 15, 34, 20, 31, 10, 25, 14, 19, 9, 13, 8, 7, 6], dtype=np.int64)
-
-
-@njit(cache=True, nogil=True, inline='always')
-def _ctz(x):
-    """Index of the lowest set bit of a non-zero uint64 (de Bruijn multiplication; Leiserson,
-    Prokop & Randall, "Using de Bruijn sequences to index a 1 in a computer word", 1998)."""
-    low = x & (~x + _ONE)
-    return _DEBRUIJN_TABLE[(low * _DEBRUIJN) >> _DEBRUIJN_SHIFT]
-
-
-@njit(cache=True, nogil=True, inline='always')
-def _msb(x):
-    """Index of the highest set bit of a non-zero uint64."""
-    x |= x >> np.uint64(1)
-    x |= x >> np.uint64(2)
-    x |= x >> np.uint64(4)
-    x |= x >> np.uint64(8)
-    x |= x >> np.uint64(16)
-    x |= x >> np.uint64(32)
-    return _ctz(x ^ (x >> _S1))
-
-
-@njit(cache=True, nogil=True)
-def pack_lines(blocked, transpose):
-    """The blocked mask as bit lines, 64 cells a word, for the straight scans.
-
-    Line ``L`` holds grid row ``L - 1`` (``transpose``: column ``L - 1``), bit ``P`` cell
-    ``P - 1`` along it; the border lines and bits beyond the grid are set (blocked), so scans
-    need no bounds tests and stop at the edge. n/8 bytes for n cells.
-    """
-    h, w = blocked.shape
-    lines = w if transpose else h
-    along = h if transpose else w
-    out = np.full((lines + 2, (along + 2 + 63) >> 6), _ALL, dtype=np.uint64)
-    # Read the mask in memory order; the scattered writes of the transposed case land in a
-    # table 64 times smaller than the mask, which stays in cache.
-    for y in range(h):
-        for x in range(w):
-            if blocked[y, x] == 0:
-                L, p = (x + 1, y + 1) if transpose else (y + 1, x + 1)
-                out[L, p >> 6] &= ~(_ONE << np.uint64(p & 63))
-    return out
 
 
 @njit(cache=True, nogil=True)
@@ -381,12 +327,6 @@ def _trace(cells, parent, w, slot):
             out[i, 1] = ay + sy * k
         s = parent[s]
     return out
-
-
-def bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, cols) bit lines of a mask (:func:`pack_lines`, n/4 bytes), once per map."""
-    return derived(blocked, 'jps_bit_lines',
-                   lambda: (pack_lines(blocked, False), pack_lines(blocked, True)))
 
 
 def jps_search(blocked: np.ndarray, source: int, target: int) -> tuple[np.ndarray, float, int]:

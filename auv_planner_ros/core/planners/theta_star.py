@@ -27,8 +27,9 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
-from ._grid import derived, GridOptions, MOVE_DX, MOVE_DY, move_target, norm2, prepare_grid, \
-    segment_risk_factor
+from ._grid import GridOptions, MOVE_DX, MOVE_DY, norm2, padded_cell, padded_mask, \
+    prepare_grid, segment_risk_factor
+from ._bitlines import bit_lines, centre_line_of_sight
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
 from ..geometry import first_blocked_segment, segment_is_free, shortcut
@@ -118,89 +119,109 @@ def free_radius(terrain: Terrain, clearance: float = 0.0) -> np.ndarray:
     return d.astype(np.uint8)
 
 
-@njit(cache=True, nogil=True)
-def _expand(blocked, radius, elevation, risk_weight, source, target, g, parent, closed, keys,
-            nodes, size, counters):
-    """The Lazy Theta* loop; returns ``(size, found)``. ``counters`` = [expansions, LOS tests].
+@njit(cache=True, nogil=True, inline='always')
+def _row(u, pw, inv_pw):
+    """``u // pw`` by a multiplication with the reciprocal (a 64-bit division costs tens of
+    cycles; the rounded quotient is off by at most one and corrected)."""
+    r = int(u * inv_pw)
+    if r * pw > u:
+        r -= 1
+    elif (r + 1) * pw <= u:
+        r += 1
+    return r
 
-    Stops early (not found, heap non-empty) when the next expansion could overflow the heap;
-    the caller grows it and calls again (see ``grid_search._expand`` for why).
+
+@njit(cache=True, nogil=True)
+def _expand(rows, cols, bp, elevation, risk_weight, target, g, parent, keys, nodes, size,
+            counters):
+    """The Lazy Theta* loop on the padded grid; returns ``(size, found)``. ``counters`` =
+    [expansions, LOS tests].
+
+    Cell state, indexed by padded flat cell: ``g`` and ``parent`` (the parent's index + 1:
+    0 = never reached, negative = closed). Stops early (not found, heap non-empty) when the
+    next expansion could overflow the heap; the caller grows it and calls again (see
+    ``grid_search._expand`` for why).
     """
-    h, w = blocked.shape
-    b = blocked.reshape(h * w)
-    tx = target % w
-    ty = target // w
+    ph, pw = bp.shape
+    b = bp.reshape(ph * pw)
+    inv_pw = 1.0 / pw
+    off_x = _DX
+    off_y = _DY * pw
+    off = off_x + off_y
+    ty = _row(target, pw, inv_pw)
+    tx = target - ty * pw
     limit = keys.shape[0] - 8
     while size > 0:
         if size > limit:
             return size, False
         _, u, size = heap_pop(keys, nodes, size)
-        if closed[u]:
-            continue
-        uy = u // w
-        ux = u - uy * w
-        p = parent[u]
+        if parent[u] < 0:
+            continue  # a stale entry: u was pushed again with a lower key and settled
+        uy = _row(u, pw, inv_pw)
+        ux = u - uy * pw
+        p = parent[u] - 1
         if p != u:
-            py = p // w
-            px = p - py * w
+            py = _row(p, pw, inv_pw)
+            px = p - py * pw
             counters[1] += 1
-            if not line_of_sight(blocked, radius, px, py, ux, uy):
+            if not centre_line_of_sight(rows, cols, px - 1, py - 1, ux - 1, uy - 1):
                 # The assumed grandparent is hidden: take the best expanded neighbour (there is
                 # one, the node that generated u).
                 best = np.inf
                 best_v = -1
                 for k in range(8):
-                    v = move_target(b, h, w, ux, uy, k)
-                    if v < 0 or closed[v] == 0:
+                    v = u + off[k]
+                    if parent[v] >= 0 or b[v] != 0:
                         continue
-                    vx = ux + _DX[k]
-                    vy = uy + _DY[k]
-                    c = g[v] + _cost(elevation, risk_weight, vx, vy, ux, uy)
+                    if k >= 4 and (b[u + off_x[k]] != 0 or b[u + off_y[k]] != 0):
+                        continue
+                    c = g[v] + _cost(elevation, risk_weight, ux + off_x[k] - 1,
+                                     uy + _DY[k] - 1, ux - 1, uy - 1)
                     if c < best:
                         best = c
                         best_v = v
-                parent[u] = best_v
+                p = best_v
                 g[u] = best
-        closed[u] = 1
+        parent[u] = -(p + 1)
         counters[0] += 1
         if u == target:
             return size, True
-        p = parent[u]
-        py = p // w
-        px = p - py * w
+        py = _row(p, pw, inv_pw)
+        px = p - py * pw
         gp = g[p]
         for k in range(8):
-            v = move_target(b, h, w, ux, uy, k)
-            if v < 0 or closed[v] != 0:
+            v = u + off[k]
+            pv = parent[v]
+            if pv < 0 or b[v] != 0:
                 continue
-            vx = ux + _DX[k]
+            if k >= 4 and (b[u + off_x[k]] != 0 or b[u + off_y[k]] != 0):
+                continue  # a cut corner
+            vx = ux + off_x[k]
             vy = uy + _DY[k]
-            gv = gp + _cost(elevation, risk_weight, px, py, vx, vy)
-            if gv < g[v]:
+            gv = gp + _cost(elevation, risk_weight, px - 1, py - 1, vx - 1, vy - 1)
+            if pv == 0 or gv < g[v]:
                 g[v] = gv
-                parent[v] = p
-                f = gv + norm2(vx - tx, vy - ty)
-                size = heap_push(keys, nodes, size, f, v)
+                parent[v] = p + 1
+                size = heap_push(keys, nodes, size, gv + norm2(vx - tx, vy - ty), v)
     return size, False
 
 
 @njit(cache=True, nogil=True)
-def _lazy_theta_star(blocked, radius, elevation, risk_weight, source, target):
-    """Returns ``(vertices (N, 2) x/y from source to target or empty, cost, expansions, los)``."""
-    h, w = blocked.shape
-    n = h * w
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int32)  # grids stay below 2**31 cells; saves 4 B a cell
-    closed = np.zeros(n, dtype=np.uint8)
-    keys, nodes = heap_new(1024 + n // 16)
+def _lazy_theta_star(rows, cols, bp, elevation, risk_weight, source, target, g, parent):
+    """Returns ``(vertices (N, 2) x/y from source to target or empty, cost, expansions, los)``.
+
+    ``source``, ``target``: padded flat cells; ``g``, ``parent``: zeroed padded-size arrays.
+    """
+    pw = bp.shape[1]
+    keys, nodes = heap_new(4096)
     counters = np.zeros(2, dtype=np.int64)
     g[source] = 0.0
-    parent[source] = source
+    parent[source] = source + 1
     size = heap_push(keys, nodes, 0, 0.0, source)
     found = False
     while True:
-        size, found = _expand(blocked, radius, elevation, risk_weight, source, target, g, parent,
-                              closed, keys, nodes, size, counters)
+        size, found = _expand(rows, cols, bp, elevation, risk_weight, target, g, parent, keys,
+                              nodes, size, counters)
         if found or size == 0:
             break
         keys, nodes = heap_grow(keys, nodes)
@@ -209,14 +230,14 @@ def _lazy_theta_star(blocked, radius, elevation, risk_weight, source, target):
     count = 1
     u = target
     while u != source:
-        u = parent[u]
+        u = -parent[u] - 1
         count += 1
     out = np.empty((count, 2))
     u = target
     for i in range(count - 1, -1, -1):
-        out[i, 0] = u % w
-        out[i, 1] = u // w
-        u = parent[u]
+        out[i, 0] = u % pw - 1
+        out[i, 1] = u // pw - 1
+        u = -parent[u] - 1
     return out, g[target], counters[0], counters[1]
 
 
@@ -236,10 +257,15 @@ class ThetaStarPlanner(BasePlanner):
                             risk_weight=cfg.risk_weight, clearance=cfg.clearance)
         source = grid.cell_index(start)
         target = grid.cell_index(goal)
-        radius = derived(terrain.clearance, ('free_radius', float(cfg.clearance)),
-                         lambda: free_radius(terrain, cfg.clearance))
-        cells, cost, expansions, los = _lazy_theta_star(grid.blocked, radius, grid.elevation,
-                                                        grid.risk_weight, source, target)
+        bp = padded_mask(grid.blocked)
+        # Zeroed by the allocator: large blocks are mapped lazily, so the search's memory
+        # follows the pages of cells it touches instead of the grid.
+        g = np.zeros(bp.size)
+        parent = np.zeros(bp.size, dtype=np.int32)  # grids stay below 2**31 cells
+        rows, cols = bit_lines(grid.blocked)
+        cells, cost, expansions, los = _lazy_theta_star(
+            rows, cols, bp, grid.elevation, grid.risk_weight,
+            padded_cell(source, grid.shape[1]), padded_cell(target, grid.shape[1]), g, parent)
         info = {'expansions': int(expansions), 'iterations': int(expansions),
                 'los_checks': int(los), 'clearance_relaxed_at': list(grid.relaxed)}
         if len(cells) == 0:

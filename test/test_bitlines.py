@@ -1,0 +1,32 @@
+"""The bit-line line of sight between cell centres against the shared supercover test."""
+from __future__ import annotations
+
+import numpy as np
+
+from auv_planner_ros.core.geometry import segment_is_free
+from auv_planner_ros.core.planners._bitlines import centre_line_of_sight, pack_lines
+
+
+def _segments(rng: np.random.Generator, free: np.ndarray, h: int, w: int, n: int) -> np.ndarray:
+    """Random centre-to-centre segments: long ones, and short ones whose slopes (1, 1/2, 2/3,
+    ...) pass exactly through cell corners."""
+    i, j, k = (rng.integers(0, len(free), n) for _ in range(3))
+    long = np.stack([free[i, 1], free[i, 0], free[j, 1], free[j, 0]], axis=1)
+    d = rng.integers(-6, 7, (n, 2))
+    short = np.stack([free[k, 1], free[k, 0], np.clip(free[k, 1] + d[:, 0], 0, w - 1),
+                      np.clip(free[k, 0] + d[:, 1], 0, h - 1)], axis=1)
+    return np.concatenate([long, short]).astype(np.int64)
+
+
+def test_centre_line_of_sight_agrees_with_the_shared_test():
+    rng = np.random.default_rng(3)
+    checked = free_answers = 0
+    for density, (h, w) in [(0.02, (37, 150)), (0.08, (130, 70)), (0.25, (90, 90))]:
+        b = (rng.random((h, w)) < density).astype(np.uint8)
+        rows, cols = pack_lines(b, False), pack_lines(b, True)
+        for x0, y0, x1, y1 in _segments(rng, np.argwhere(b == 0), h, w, 1500):
+            expect = segment_is_free(b, float(x0), float(y0), float(x1), float(y1))
+            assert centre_line_of_sight(rows, cols, x0, y0, x1, y1) == expect, (x0, y0, x1, y1)
+            checked += 1
+            free_answers += expect
+    assert 0.1 * checked < free_answers < 0.9 * checked  # both answers are exercised
