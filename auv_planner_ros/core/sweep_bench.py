@@ -7,6 +7,9 @@ planner whether its distributed results equal the serial ones (same path, point 
 
     python -m auv_planner_ros.core.sweep_bench --seabeds 20 --workers 1,2
 
+(``--serial-planners`` limits the serial run, e.g. to the planners that do not stop on the
+clock: GA, PSO, BCO and ACO stop on a wall-time budget, so they differ between any two runs.)
+
 Plans run single-threaded everywhere (thread pools limited to one thread before anything
 imports them), so serial and distributed runs execute the same arithmetic.
 """
@@ -51,6 +54,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--seabeds', type=int, default=20, help='procedural seabeds 0..N-1')
     ap.add_argument('--size', type=int, default=992, help='seabed side, cells')
     ap.add_argument('--planners', default='all')
+    ap.add_argument('--serial-planners', default=None,
+                    help='planners of the serial run (default: --planners); the ones stopped '
+                    'by a wall-time budget differ between any two runs, so a comparison may '
+                    'leave them out')
     ap.add_argument('--scenarios', default='all')
     ap.add_argument('--workers', default='1,2', help='comma list of LocalCluster sizes')
     ap.add_argument('--no-serial', action='store_true', help='skip the serial run')
@@ -73,7 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         shutil.rmtree(store, ignore_errors=True)
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        res = run_benchmark(specs, planners=a.planners, scenarios=a.scenarios, seeds=1,
+        planners = a.serial_planners if n == 0 and a.serial_planners else a.planners
+        res = run_benchmark(specs, planners=planners, scenarios=a.scenarios, seeds=1,
                             workers=n, results_path=store, progress=False)
         wall = time.perf_counter() - t0
         tasks = res.meta['tasks']['total']
