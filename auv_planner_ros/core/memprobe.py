@@ -3,8 +3,10 @@
 Each measurement runs in a fresh process: build the terrain and its derived fields, warm the
 planner up on a small grid (so compiled code is loaded), record the resident set, reset the
 kernel's peak counter (``/proc/self/clear_refs``) after returning freed heap to the kernel
-(``malloc_trim``), plan the long scenario (scaled to the grid),
-and read the peak (``VmHWM``)::
+(``malloc_trim``), plan the long scenario (scaled to the grid), and read the peak
+(``VmHWM``). The first plan on a map also builds what the planner derives from the map once
+(bit lines, a padded mask); a second plan of the same query, timed as ``warm s``, is the
+search alone::
 
     python -m auv_planner_ros.core.memprobe --size 992 --planners astar,dijkstra,theta_star
     python -m auv_planner_ros.core.memprobe --size 4096 --planners astar
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import json
+import os
 import subprocess
 import sys
 import time
@@ -57,8 +60,11 @@ def measure(planner: str, size: int, seed: int = 0) -> dict:
     res = p.plan(terrain, sc.start, sc.goal, seed=seed)
     dt = time.perf_counter() - t0
     peak = _status_kb('VmHWM')
+    t0 = time.perf_counter()
+    p.plan(terrain, sc.start, sc.goal, seed=seed)
+    warm = time.perf_counter() - t0
     return {'planner': planner, 'size': size, 'success': bool(res.success),
-            'time_s': round(dt, 3), 'baseline_mb': round(base / 1024, 1),
+            'time_s': round(dt, 3), 'warm_s': round(warm, 3), 'baseline_mb': round(base / 1024, 1),
             'peak_above_baseline_mb': round((peak - base) / 1024, 1),
             'path_points': int(len(np.asarray(res.path)))}
 
@@ -75,7 +81,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.child:
         print(json.dumps(measure(names[0], a.size, a.seed)))
         return 0
-    print(f'{"planner":<16}{"size":>6}{"ok":>4}{"time s":>9}{"baseline MB":>13}'
+    load = os.getloadavg()
+    print(f'# {time.strftime("%Y-%m-%d %H:%M", time.gmtime())} UTC, load {load[0]:.2f} '
+          f'{load[1]:.2f} {load[2]:.2f}')
+    print(f'{"planner":<16}{"size":>6}{"ok":>4}{"time s":>9}{"warm s":>9}{"baseline MB":>13}'
           f'{"peak above MB":>15}')
     for name in names:
         out = subprocess.run([sys.executable, '-m', 'auv_planner_ros.core.memprobe', '--child',
@@ -86,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         r = json.loads(out.stdout.strip().splitlines()[-1])
         print(f'{r["planner"]:<16}{r["size"]:>6}{"yes" if r["success"] else "no":>4}'
-              f'{r["time_s"]:>9.3f}{r["baseline_mb"]:>13.1f}{r["peak_above_baseline_mb"]:>15.1f}')
+              f'{r["time_s"]:>9.3f}{r["warm_s"]:>9.3f}{r["baseline_mb"]:>13.1f}'
+              f'{r["peak_above_baseline_mb"]:>15.1f}')
     return 0
 
 
