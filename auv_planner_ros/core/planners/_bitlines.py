@@ -74,7 +74,6 @@ def bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                    lambda: (pack_lines(blocked, False), pack_lines(blocked, True)))
 
 
-
 @njit(cache=True, nogil=True, inline='always')
 def _run_blocked(A, L, lo, hi):
     """True when any of bits ``lo..hi`` (inclusive) of line ``L`` is set (blocked)."""

@@ -27,9 +27,9 @@ from typing import ClassVar
 from numba import njit
 import numpy as np
 
+from ._bitlines import bit_lines, centre_line_of_sight
 from ._grid import GridOptions, MOVE_DX, MOVE_DY, norm2, padded_cell, padded_mask, \
     prepare_grid, segment_risk_factor
-from ._bitlines import bit_lines, centre_line_of_sight
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, failure
 from ..geometry import first_blocked_segment, segment_is_free, shortcut
