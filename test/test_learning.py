@@ -7,16 +7,24 @@ import numpy as np
 import pytest
 import torch
 
-from auv_planner_ros.core.learning.dataset import build_dataset, DatasetSpec, EVAL_SEEDS
+from auv_planner_ros.core.learning.dataset import concat_samples
 from auv_planner_ros.core.learning.fast import CompiledSTTransformer
 from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
-from auv_planner_ros.core.learning.train import _loss, _tensors, fit, train_model, TrainSpec
+from auv_planner_ros.core.learning.train import _loss, _tensors, fit, TrainSpec
 from auv_planner_ros.core.errors import WeightsError
 from auv_planner_ros.core.learning.weights import (
     FORMAT, load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
     SHIPPED_WEIGHTS, untrained_model)
 
+from auv_planner_ros.training.dagger import DaggerSpec
+from auv_planner_ros.training.dataset import DatasetSpec, expert_map_samples
+from auv_planner_ros.training.pipeline import PipelineSpec, train_pipeline
+
 TINY_DATA = DatasetSpec(n_maps=1, sizes=(64,), pairs_per_map=3, seed=0)
+
+
+def build_dataset(cfg, spec):
+    return concat_samples([expert_map_samples(cfg, spec, i) for i in range(spec.n_maps)])
 
 
 def _random_batch(cfg: ModelConfig, b: int, seed: int = 0):
@@ -38,9 +46,9 @@ def test_forward_shape_and_tanh_bound(use_terrain):
     assert torch.all(y.abs() <= 1.0)
 
 
-@pytest.mark.parametrize('use_terrain', [True, False])
-def test_compiled_forward_matches_torch(use_terrain):
-    cfg = ModelConfig(use_terrain=use_terrain)
+@pytest.mark.parametrize('use_terrain, wide', [(True, 0.0), (True, 16.0), (False, 0.0)])
+def test_compiled_forward_matches_torch(use_terrain, wide):
+    cfg = ModelConfig(use_terrain=use_terrain, wide_stride=wide)
     model = untrained_model(5, cfg)
     fast = CompiledSTTransformer(cfg, model.state_dict())
     traj, ctx, patch = _random_batch(cfg, 3, seed=1)
@@ -119,8 +127,8 @@ def test_dataset_is_deterministic_and_avoids_evaluation_seeds():
     for name in ('traj', 'ctx', 'patch', 'target'):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert np.all(np.abs(a.target) < 1.0)  # every expert step fits the tanh range
-    assert not set(TINY_DATA.map_seeds()) & set(EVAL_SEEDS)
-    with pytest.raises(ValueError):
+    assert min(TINY_DATA.map_seeds()) >= 10_000  # evaluation seeds lie below
+    with pytest.raises(ValueError, match='reserved'):
         build_dataset(cfg, DatasetSpec(n_maps=1, sizes=(64,), seed_base=20))
 
 
@@ -138,12 +146,21 @@ def test_tiny_training_lowers_the_loss():
 
 
 def test_training_run_is_deterministic_and_writes_a_card(tmp_path):
+    """Expert round + one DAgger round twice on a tiny config: byte-identical weights."""
     spec = TrainSpec(epochs=1, batch_size=128)
-    cards = [train_model(tmp_path / d, data=TINY_DATA, spec=spec) for d in ('a', 'b')]
+    cards = [train_pipeline(tmp_path / d, data=TINY_DATA, spec=spec,
+                            dagger=DaggerSpec(rounds=1), pipe=PipelineSpec(workers=0,
+                                                                          dagger_epochs=1))
+             for d in ('a', 'b')]
     assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
+    assert (tmp_path / 'a' / 'st_transformer.pt').read_bytes() == \
+        (tmp_path / 'b' / 'st_transformer.pt').read_bytes()
     on_disk = json.loads((tmp_path / 'a' / 'st_transformer.card.json').read_text())
     assert on_disk['weights_sha256'] == sha256_file(tmp_path / 'a' / 'st_transformer.pt')
-    assert on_disk['data']['samples'] > 0 and len(on_disk['losses']) == 1
+    rounds = on_disk['data']['rounds']
+    assert [r['round'] for r in rounds] == [0, 1] and all(r['samples'] > 0 for r in rounds)
+    assert on_disk['data']['samples'] == sum(r['samples'] for r in rounds)
+    assert len(on_disk['losses']) == 2
     env = on_disk['environment']
     assert env['torch_threads'] == spec.threads and env['cpu'] and env['torch'] and env['numba']
 

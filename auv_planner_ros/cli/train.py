@@ -2,11 +2,13 @@
 
 Example (what produced the shipped ``auv_planner_ros/data/st_transformer.pt``)::
 
-    auv-planner train --out auv_planner_ros/data --epochs 8 --seed 0
+    auv-planner train --out auv_planner_ros/data --seed 0 --spread-seeds 1 2 --eval-seeds 50
 
-Deterministic for a seed (single thread by default). With ``--eval-seeds N`` the written
-weights are evaluated on held-out seabeds 1..N (trained vs untrained ``st_transformer``, the
-hybrid) and the results stored in the card.
+Expert data and DAgger rollouts run one task per training map on the sweep engine
+(``--workers``, ``--scheduler``; ``--workers 0`` in this process); the fits are deterministic
+for a seed (single thread by default). With ``--eval-seeds N`` the written weights are
+evaluated on held-out seabeds 1..N and the results stored in the card; ``--spread-seeds``
+trains the same pipeline with further seeds (into ``--out``/seeds/) and records their spread.
 """
 from __future__ import annotations
 
@@ -19,23 +21,31 @@ __all__ = ['register', 'run']
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        'train', help='train the ST-Transformer on expert paths (imitation learning)',
-        description='Imitation learning of the ST-Transformer on A*+shortcut expert paths over '
-                    'procedural seabeds (seeds from 10000; evaluation seeds 0..20 never used). '
+        'train', help='train the ST-Transformer (expert field labels + DAgger rounds)',
+        description='Imitation learning of the ST-Transformer over procedural seabeds (seeds '
+                    'from 10000; every lower seed is reserved for evaluation): expert headings '
+                    'from the exact cost-to-go, then DAgger rounds on rollouts of the model. '
                     'Writes st_transformer.pt (torch.load(..., weights_only=True)) and '
                     'st_transformer.card.json into --out.')
     p.add_argument('--out', required=True, type=Path, help='output directory')
-    p.add_argument('--epochs', type=int, default=8, help='training epochs (default 8)')
+    p.add_argument('--epochs', type=int, default=4, help='epochs of the first fit (default 4)')
     p.add_argument('--seed', type=int, default=0, help='seed of data, init and shuffling')
+    p.add_argument('--spread-seeds', type=int, nargs='*', default=[],
+                   help='further training seeds whose results go into the card as the spread')
     p.add_argument('--maps', type=int, default=48, help='number of training seabeds (default 48)')
     p.add_argument('--sizes', type=int, nargs='+', default=[256, 384, 512],
                    help='seabed sizes, cycled over the maps (default 256 384 512)')
     p.add_argument('--pairs', type=int, default=8,
                    help='random start/goal pairs per map, besides the five scenarios (default 8)')
+    p.add_argument('--dagger-rounds', type=int, default=2, help='DAgger rounds (default 2)')
+    p.add_argument('--dagger-epochs', type=int, default=2, help='epochs per DAgger round')
     p.add_argument('--batch-size', type=int, default=512)
     p.add_argument('--lr', type=float, default=3e-3)
     p.add_argument('--threads', type=int, default=1,
                    help='torch threads (default 1: byte-identical results for a seed)')
+    p.add_argument('--workers', type=int, default=0,
+                   help='sweep workers for the data (default 0: in this process)')
+    p.add_argument('--scheduler', default=None, help='an existing dask scheduler address')
     p.add_argument('--eval-seeds', type=int, default=0,
                    help='evaluate on held-out seabeds 1..N after training (default 0: skip)')
     p.add_argument('--eval-size', type=int, default=992, help='held-out seabed size')
@@ -49,32 +59,58 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.learning.dataset import DatasetSpec
     from ..core.learning.model import ModelConfig
-    from ..core.learning.train import train_model, TrainSpec
+    from ..core.learning.train import TrainSpec, write_card
+    from ..training.dagger import DaggerSpec
+    from ..training.dataset import DatasetSpec
+    from ..training.pipeline import PipelineSpec, train_pipeline
 
-    if args.epochs < 1 or args.maps < 1:
-        raise ValueError('--epochs and --maps must be at least 1')
+    if args.epochs < 1 or args.maps < 1 or args.dagger_rounds < 0 or args.dagger_epochs < 1:
+        raise ValueError('--epochs, --maps and --dagger-epochs must be at least 1, '
+                         '--dagger-rounds at least 0')
     progress = None if args.quiet else _tqdm_factory
     heldout = _heldout_evaluator(args, progress) if args.eval_seeds > 0 else None
-
     if args.eval_only:
         return _eval_only(args, heldout)
-    cfg = ModelConfig(use_terrain=not args.no_terrain)
-    data = DatasetSpec(n_maps=args.maps, sizes=tuple(args.sizes), pairs_per_map=args.pairs,
-                       seed=args.seed)
-    spec = TrainSpec(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                     seed=args.seed, threads=args.threads)
-    card = train_model(args.out, model_cfg=cfg, data=data, spec=spec, progress=progress,
-                       heldout=heldout)
+    cfg = (ModelConfig(use_terrain=False) if args.no_terrain
+           else ModelConfig(wide_stride=16.0))
+    pipe = PipelineSpec(workers=args.workers, scheduler=args.scheduler,
+                        dagger_epochs=args.dagger_epochs)
+    dagger = DaggerSpec(rounds=args.dagger_rounds)
+
+    def one(seed: int, out: Path) -> dict:
+        data = DatasetSpec(n_maps=args.maps, sizes=tuple(args.sizes),
+                           pairs_per_map=args.pairs, seed=seed)
+        spec = TrainSpec(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                         seed=seed, threads=args.threads)
+        return train_pipeline(out, model_cfg=cfg, data=data, spec=spec, dagger=dagger,
+                              pipe=pipe, progress=progress)
+
+    card = one(args.seed, args.out)
+    others = [(s, one(s, args.out / 'seeds' / str(s))) for s in args.spread_seeds]
+    if others:
+        card['seed_spread'] = _spread(card, others)
+    if heldout is not None:
+        card['heldout'] = heldout([args.out / card['weights_file']] + [
+            args.out / 'seeds' / str(s) / c['weights_file'] for s, c in others])
+    write_card(args.out / 'st_transformer.card.json', card)
     last = card['losses'][-1]
     print(f"wrote {args.out / card['weights_file']} ({card['weights_bytes']} bytes, sha256 "
           f"{card['weights_sha256'][:12]}...): {card['data']['samples']} samples, "
           f"{card['parameters']} parameters, final train loss {last['train_loss']:.5f}, "
-          f"val loss {last['val_loss']:.5f}, {card['train_seconds']:.0f} s training")
+          f"val loss {last['val_loss']:.5f}, {card['train_seconds']:.0f} s")
     if 'heldout' in card:
         _print_heldout(card['heldout'])
     return 0
+
+
+def _spread(card: dict, others: list[tuple[int, dict]]) -> dict:
+    """Per training seed: its weights, final validation loss and wall time (the held-out
+    spread over the same weights files is the ``heldout`` block's)."""
+    rows = [(card['training']['seed'], card)] + others
+    return {str(seed): {'weights_sha256': c['weights_sha256'],
+                        'val_loss': c['losses'][-1]['val_loss'],
+                        'train_seconds': c['train_seconds']} for seed, c in rows}
 
 
 def _tqdm_factory(desc: str, total: int):
@@ -84,16 +120,23 @@ def _tqdm_factory(desc: str, total: int):
 
 
 def _heldout_evaluator(args: argparse.Namespace, progress):
-    from ..core.learning.evaluate import default_configs, evaluate_planners
+    """``heldout(weights files) -> dict``: the held-out evaluation of
+    :mod:`..training.evaluate` (where it exists), else of the older ``core.learning.evaluate``
+    (first weights file only)."""
+    import tempfile
 
-    def heldout(weights: Path) -> dict:
-        bar = progress('held-out seabeds', args.eval_seeds) if progress else None
-        res = evaluate_planners(default_configs(str(weights)),
-                                seeds=tuple(range(1, args.eval_seeds + 1)),
-                                size=args.eval_size, progress=bar.update if bar else None)
-        if bar is not None:
-            bar.close()
-        return res
+    def heldout(weights: list[Path]) -> dict:
+        try:
+            from ..training.evaluate import evaluate_heldout
+        except ImportError:
+            from ..core.learning.evaluate import default_configs, evaluate_planners
+            return evaluate_planners(default_configs(str(weights[0])),
+                                     seeds=tuple(range(1, args.eval_seeds + 1)),
+                                     size=args.eval_size)
+        with tempfile.TemporaryDirectory(prefix='heldout_') as tmp:
+            return evaluate_heldout(weights, seabeds=args.eval_seeds, size=args.eval_size,
+                                    out=tmp, workers=args.workers or None,
+                                    scheduler=args.scheduler, progress=progress is not None)
 
     return heldout
 
@@ -115,7 +158,7 @@ def _eval_only(args: argparse.Namespace, heldout) -> int:
     card = json.loads(card_path.read_text())
     if card.get('weights_sha256') != sha256_file(weights):
         raise ValueError(f'{card_path} does not describe {weights} (sha256 differs)')
-    card['heldout'] = heldout(weights)
+    card['heldout'] = heldout([weights])
     write_card(card_path, card)
     _print_heldout(card['heldout'])
     return 0

@@ -1,65 +1,23 @@
-"""Imitation-learning data for the ST-Transformer: expert paths on procedural seabeds.
+"""Training samples of the ST-Transformer: model inputs and targets, from labelled states.
 
-Experts: the optimal 8-connected A* path (:func:`..planners.grid_search.grid_path`), string
-pulled with the shared :func:`..geometry.shortcut` (an any-angle path like Theta*'s, never
-crossing an unsafe cell) and resampled every ``ModelConfig.step`` cells with
-:func:`..geometry.resample`, so consecutive waypoints are exactly one planner step apart.
-
-Maps: :func:`..seabed.generate_seabed` with seeds ``TRAIN_SEED_BASE + i`` (10 000 and up).
-The evaluation seabeds are seed 0 (the default map) and seeds 1..20 (held-out), so training
-never sees them. Sizes cycle through ``sizes`` (default 256, 384, 512): the seabed's features
-scale with the grid, so mixing sizes shows the model obstacles of several sizes in cells.
-
-Per map: the five paper scenarios scaled to the map (``scaled_scenario``) plus
-``pairs_per_map`` random start/goal pairs on safe cells at least a quarter of the map apart;
-pairs with no path are skipped. Each path of n waypoints gives n - 1 samples: the window of
-the last ``window`` waypoints (front-padded) -> the next waypoint. A fraction ``noise_frac``
-of samples also gets a copy whose current position is displaced by Gaussian noise
-(``noise_std`` cells, kept only if safe, in line of sight of the target and within the
-output range), with the same target: this teaches the model to steer back onto the expert
-path, which matters because at run time it is fed its own (imperfect) trajectory.
-
-Everything is drawn from ``numpy.random.default_rng(seed)``: the same arguments give the same
-arrays, bit for bit.
+A *state* is what the planner has when it asks the model: the recent trajectory (oldest first,
+last = current position), the episode's start and goal, on one terrain. Its *label* is the
+expert's heading there (a world unit vector); the target is the next waypoint ``step`` cells
+along it, in the model's normalised goal-aligned coordinates (:func:`.model.encode_inputs`), so
+training and inference see identical features. Where the states and labels come from (expert
+paths, closed-loop rollouts) is the planner-facing side, :mod:`auv_planner_ros.training`; this
+module imports nothing from the planners.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-import math
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
 from .model import encode_inputs, ModelConfig, patch_offsets
-from ..geometry import path_length, resample, segment_is_free, shortcut
-from ..planners.grid_search import grid_path
-from ..scenarios import scaled_scenario, SCENARIOS
-from ..seabed import generate_seabed
-from ..terrain import Terrain
 
-__all__ = ['TRAIN_SEED_BASE', 'EVAL_SEEDS', 'DatasetSpec', 'Samples', 'expert_path',
-           'path_samples', 'build_dataset']
-
-TRAIN_SEED_BASE = 10_000
-EVAL_SEEDS = tuple(range(0, 21))
-"""Seeds reserved for evaluation: 0 (the default seabed) and 1..20 (held-out)."""
-
-
-@dataclass(frozen=True)
-class DatasetSpec:
-    n_maps: int = 48
-    sizes: tuple[int, ...] = (256, 384, 512)
-    pairs_per_map: int = 8
-    seed: int = 0
-    noise_frac: float = 0.3
-    noise_std: float = 1.5
-    seed_base: int = TRAIN_SEED_BASE
-
-    def map_seeds(self) -> list[int]:
-        return [self.seed_base + i for i in range(self.n_maps)]
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+__all__ = ['Samples', 'encode_states', 'concat_samples']
 
 
 @dataclass
@@ -74,98 +32,58 @@ class Samples:
     def __len__(self) -> int:
         return len(self.target)
 
+    @classmethod
+    def empty(cls, cfg: ModelConfig) -> 'Samples':
+        ch, side = (cfg.channels, cfg.patch) if cfg.use_terrain else (1, 1)
+        return cls(np.zeros((0, cfg.window, 2), np.float32), np.zeros((0, 6), np.float32),
+                   np.zeros((0, ch, side, side), np.float32), np.zeros((0, 2), np.float32))
+
     def split(self, frac: float, seed: int) -> tuple['Samples', 'Samples']:
         """(train, validation), shuffled with ``seed``."""
         idx = np.random.default_rng(seed).permutation(len(self))
         k = int(round(len(self) * (1.0 - frac)))
-        a, b = idx[:k], idx[k:]
-        return (Samples(self.traj[a], self.ctx[a], self.patch[a], self.target[a], self.meta),
-                Samples(self.traj[b], self.ctx[b], self.patch[b], self.target[b], self.meta))
+        return self.take(idx[:k]), self.take(idx[k:])
+
+    def take(self, idx: np.ndarray) -> 'Samples':
+        return Samples(self.traj[idx], self.ctx[idx], self.patch[idx], self.target[idx],
+                       self.meta)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {'traj': self.traj, 'ctx': self.ctx, 'patch': self.patch, 'target': self.target}
 
 
-def expert_path(terrain: Terrain, start, goal, step: float) -> np.ndarray | None:
-    """A* + shortcut, resampled every ``step`` cells; None when the goal is unreachable."""
-    res = grid_path(terrain, start, goal)
-    if res.path is None:
-        return None
-    return resample(shortcut(terrain.unsafe_u8, res.path), step)
+def concat_samples(parts: Sequence[Samples], meta: dict | None = None) -> Samples:
+    """One sample set from several, in the given order (deterministic aggregation)."""
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        raise ValueError('no samples to concatenate')
+    cat = {k: np.concatenate([p.arrays()[k] for p in parts]) for k in parts[0].arrays()}
+    return Samples(**cat, meta=dict(meta or {}))
 
 
-def path_samples(cfg: ModelConfig, terrain: Terrain, path: np.ndarray, rng: np.random.Generator,
-                 *, noise_frac: float, noise_std: float, offsets: np.ndarray,
-                 out: list) -> None:
-    """Append (traj, ctx, patch, target) tuples of one expert path to ``out``."""
-    start, goal = path[0], path[-1]
-    elev = np.ascontiguousarray(terrain.elevation)
-    blocked = terrain.unsafe_u8
-    n = len(path)
-    for t in range(n - 1):
-        win = path[max(0, t - cfg.window + 1):t + 1]
-        variants = [win]
-        if noise_frac > 0 and rng.random() < noise_frac:
-            noisy = win.copy()
-            noisy[-1] = win[-1] + rng.normal(0.0, noise_std, 2)
-            q, nxt = noisy[-1], path[t + 1]
-            # Keep the corrective target inside the tanh range (|y| < 0.9).
-            if (math.hypot(*(nxt - q)) < 0.9 * cfg.out_scale and terrain.is_safe_point(q)
-                    and segment_is_free(blocked, q[0], q[1], nxt[0], nxt[1])):
-                variants.append(noisy)
-        for w in variants:
-            traj, ctx, patch, rot = encode_inputs(cfg, w, start, goal, elev, terrain.tau,
-                                                  offsets)
-            y = (path[t + 1] - w[-1]) @ rot / cfg.out_scale
-            out.append((traj, ctx, patch if patch is not None else np.zeros((1, 1, 1)), y))
+def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
+                  windows: Sequence[np.ndarray], start: np.ndarray, goal: np.ndarray,
+                  headings: Sequence[np.ndarray]) -> Samples:
+    """Samples of one episode's states: ``windows[i]`` labelled with unit ``headings[i]``.
 
-
-def _random_pairs(terrain: Terrain, k: int, rng: np.random.Generator) -> list[tuple]:
-    safe = np.argwhere(~terrain.unsafe)
-    min_d = max(terrain.shape) / 4.0
-    pairs = []
-    tries = 0
-    while len(pairs) < k and tries < 50 * k:
-        tries += 1
-        a, b = safe[rng.integers(len(safe), size=2)]
-        if math.hypot(*(a - b)) >= min_d:
-            pairs.append(((float(a[1]), float(a[0])), (float(b[1]), float(b[0]))))
-    return pairs
-
-
-def build_dataset(cfg: ModelConfig, spec: DatasetSpec,
-                  progress: Callable[[int], None] | None = None) -> Samples:
-    """All samples of ``spec`` (deterministic); ``progress(1)`` is called once per map."""
-    rng = np.random.default_rng(spec.seed)
+    A label whose target falls outside the model's tanh range cannot occur: the target is
+    ``cfg.step`` cells long and ``cfg.step < cfg.out_scale`` is required.
+    """
+    if not cfg.step < cfg.out_scale:
+        raise ValueError(f'step {cfg.step} must be below out_scale {cfg.out_scale}')
     offsets = patch_offsets(cfg)
-    rows: list = []
-    n_paths = n_skipped = 0
-    path_len = 0.0
-    for i, seed in enumerate(spec.map_seeds()):
-        if seed in EVAL_SEEDS:
-            raise ValueError(f'training seed {seed} overlaps the evaluation seeds')
-        size = spec.sizes[i % len(spec.sizes)]
-        terrain = generate_seabed(size, seed)
-        pairs = [(sc.start, sc.goal) for sc in
-                 (scaled_scenario(s, terrain.shape) for s in SCENARIOS.values())]
-        pairs += _random_pairs(terrain, spec.pairs_per_map, rng)
-        for s, g in pairs:
-            if not (terrain.is_safe_point(s) and terrain.is_safe_point(g)):
-                n_skipped += 1
-                continue
-            path = expert_path(terrain, s, g, cfg.step)
-            if path is None or len(path) < 2:
-                n_skipped += 1
-                continue
-            n_paths += 1
-            path_len += path_length(path)
-            path_samples(cfg, terrain, path, rng, noise_frac=spec.noise_frac,
-                         noise_std=spec.noise_std, offsets=offsets, out=rows)
-        if progress is not None:
-            progress(1)
-    traj = np.stack([r[0] for r in rows]).astype(np.float32)
-    ctx = np.stack([r[1] for r in rows]).astype(np.float32)
-    patch = np.stack([r[2] for r in rows]).astype(np.float32)
-    target = np.stack([r[3] for r in rows]).astype(np.float32)
-    meta = {'maps': spec.n_maps, 'map_seeds': [spec.seed_base, spec.seed_base + spec.n_maps - 1],
-            'sizes': list(spec.sizes), 'paths': n_paths, 'pairs_skipped': n_skipped,
-            'samples': int(len(target)), 'expert': 'A* + shortcut, resampled every '
-            f'{cfg.step:g} cells', 'expert_path_cells': round(path_len, 1)}
-    return Samples(traj, ctx, patch, target, meta)
+    elev = np.ascontiguousarray(elevation, dtype=np.float64)
+    n = len(windows)
+    traj = np.empty((n, cfg.window, 2), dtype=np.float32)
+    ctx = np.empty((n, 6), dtype=np.float32)
+    ch, side = (cfg.channels, cfg.patch) if cfg.use_terrain else (1, 1)
+    patch = np.zeros((n, ch, side, side), dtype=np.float32)
+    target = np.empty((n, 2), dtype=np.float32)
+    for i, (w, u) in enumerate(zip(windows, headings)):
+        t, c, p, rot = encode_inputs(cfg, w, start, goal, elev, tau, offsets)
+        traj[i] = t
+        ctx[i] = c
+        if p is not None:
+            patch[i] = p
+        target[i] = (cfg.step * np.asarray(u, dtype=np.float64)) @ rot / cfg.out_scale
+    return Samples(traj, ctx, patch, target)

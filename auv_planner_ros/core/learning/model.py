@@ -65,10 +65,17 @@ class ModelConfig:
     patch: int = 15            # odd: the patch is centred on the current position
     patch_stride: float = 2.0  # cells between patch samples (covers (patch-1)*stride cells)
     far_stride: float = 6.0    # cells between far-field samples; 0 = no far-field channel
+    wide_stride: float = 0.0   # cells between wide-field samples; 0 = no wide-field channel
+
+    @property
+    def strides(self) -> tuple[float, ...]:
+        """Sample spacing of each terrain channel: near, then far and wide where in use."""
+        return (self.patch_stride,) + tuple(s for s in (self.far_stride, self.wide_stride)
+                                            if s > 0)
 
     @property
     def channels(self) -> int:
-        return 2 if self.far_stride > 0 else 1
+        return len(self.strides)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -78,6 +85,7 @@ class ModelConfig:
         names = {f.name for f in fields(cls)}
         values = {k: v for k, v in d.items() if k in names}
         values.setdefault('far_stride', 0.0)  # files written before the far-field channel
+        values.setdefault('wide_stride', 0.0)  # ... and before the wide-field one
         return cls(**values)
 
 
@@ -97,10 +105,10 @@ def goal_frame(p: np.ndarray, goal: np.ndarray) -> np.ndarray:
 
 def patch_offsets(cfg: ModelConfig) -> np.ndarray:
     """Frame-coordinate offsets (channels*patch*patch, 2) of the terrain samples: per channel
-    (near, then far) row-major (v, u)."""
+    (near, then far, then wide) row-major (v, u)."""
     h = (cfg.patch - 1) // 2
     out = []
-    for stride in (cfg.patch_stride, cfg.far_stride)[:cfg.channels]:
+    for stride in cfg.strides:
         ticks = (np.arange(cfg.patch) - h) * stride
         uu, vv = np.meshgrid(ticks, ticks)
         out.append(np.stack([uu.ravel(), vv.ravel()], axis=1))

@@ -8,21 +8,17 @@ Determinism: ``torch.manual_seed(seed)``, a seeded shuffling generator, the data
 ``numpy`` seed, ``torch.use_deterministic_algorithms(True)`` and a fixed thread count (1 by
 default): the same arguments give the same weights file, byte for byte.
 
-Output (``out_dir``): ``st_transformer.pt`` (see :mod:`.weights`) and
-``st_transformer.card.json``, the model card: data (seeds, sizes, counts), model config and
-size, training settings, losses per epoch, held-out results, wall time, and the weights
-file's sha256.
+The data and the pipeline around this loop (expert labels, DAgger rounds, the card) are the
+planner-facing side: :mod:`auv_planner_ros.training.pipeline`.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-import datetime
 import json
 import math
 import os
 from pathlib import Path
 import platform
-import time
 from typing import Any, Callable
 
 import numba
@@ -31,11 +27,10 @@ import torch
 from torch import nn
 
 from ..machine import cpu_model
-from .dataset import build_dataset, DatasetSpec, Samples
+from .dataset import Samples
 from .model import ModelConfig, STTransformer
-from .weights import save_weights
 
-__all__ = ['TrainSpec', 'train_model', 'fit', 'write_card', 'environment']
+__all__ = ['TrainSpec', 'fit', 'write_card', 'environment']
 
 
 @dataclass(frozen=True)
@@ -120,61 +115,3 @@ def environment(threads: int) -> dict[str, Any]:
 
 def write_card(path: Path, card: dict) -> None:
     path.write_text(json.dumps(card, indent=2, sort_keys=False) + '\n')
-
-
-def train_model(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
-                data: DatasetSpec | None = None, spec: TrainSpec | None = None,
-                progress: Callable[[str, int], Any] | None = None,
-                heldout: Callable[[Path], dict] | None = None) -> dict:
-    """Build the data, train, write weights + card into ``out_dir``; returns the card.
-
-    ``heldout(weights_path) -> dict`` (optional) evaluates the written weights; its result is
-    stored in the card under ``heldout``.
-    """
-    t0 = time.perf_counter()
-    model_cfg = model_cfg or ModelConfig()
-    data = data or DatasetSpec()
-    spec = spec or TrainSpec()
-    prev_threads = torch.get_num_threads()
-    torch.set_num_threads(spec.threads)
-    prev_det = torch.are_deterministic_algorithms_enabled()
-    torch.use_deterministic_algorithms(True)
-    try:
-        bar = progress('expert paths (maps)', data.n_maps) if progress else None
-        samples = build_dataset(model_cfg, data, progress=bar.update if bar else None)
-        if bar is not None:
-            bar.close()
-        t_data = time.perf_counter() - t0
-        train, val = samples.split(spec.val_frac, spec.seed)
-        torch.manual_seed(spec.seed)
-        model = STTransformer(model_cfg)
-        history = fit(model, train, val, spec, progress)
-    finally:
-        torch.set_num_threads(prev_threads)
-        torch.use_deterministic_algorithms(prev_det)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    weights = out / 'st_transformer.pt'
-    sha = save_weights(model, weights)
-    card: dict[str, Any] = {
-        'model': 'ST-Transformer (auv_planner_ros.core.learning.model.STTransformer)',
-        'weights_file': weights.name,
-        'weights_sha256': sha,
-        'weights_bytes': weights.stat().st_size,
-        'model_config': model_cfg.to_dict(),
-        'parameters': model.n_parameters(),
-        'data': {**data.to_dict(), **samples.meta, 'train_samples': len(train),
-                 'val_samples': len(val),
-                 'evaluation_seeds_excluded': 'seed 0 (default seabed) and 1..20 (held-out)'},
-        'training': {**spec.to_dict(), 'loss': 'MSE on tanh output (normalised next waypoint)',
-                     'optimizer': 'AdamW + one-cycle cosine LR', 'deterministic': True},
-        'losses': history,
-        'data_seconds': round(t_data, 1),
-        'train_seconds': round(time.perf_counter() - t0 - t_data, 1),
-        'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-        'environment': environment(spec.threads),
-    }
-    if heldout is not None:
-        card['heldout'] = heldout(weights)
-    write_card(out / 'st_transformer.card.json', card)
-    return card

@@ -1,6 +1,6 @@
 """Real-time figures of the learned planners: model inference and per-step latency, episodes.
 
-Run ``python -m auv_planner_ros.core.learning.latency`` (``--help`` for options). It prints,
+Run ``python -m auv_planner_ros.training.latency`` (``--help`` for options). It prints,
 on the default seabed (``generate_seabed(992, 0)``) and its five scenarios:
 
 - the model's inference latency (features + compiled forward) p50 / p99 / max, measured on the
@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from .weights import make_predictor
-from ..metrics import evaluate_path
-from ..planners import make_planner
-from ..scenarios import SCENARIOS
-from ..seabed import generate_seabed
+from ..core.learning.weights import make_predictor
+from ..core.metrics import evaluate_path
+from ..core.planners import make_planner
+from ..core.scenarios import SCENARIOS
+from ..core.seabed import generate_seabed
 
 __all__ = ['measure', 'main']
 
@@ -105,7 +105,7 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog='python -m auv_planner_ros.core.learning.latency',
+    ap = argparse.ArgumentParser(prog='python -m auv_planner_ros.training.latency',
                                  description=__doc__.split('\n')[0])
     ap.add_argument('--size', type=int, default=992)
     ap.add_argument('--seed', type=int, default=0)

@@ -1,0 +1,112 @@
+"""The expert the ST-Transformer imitates: the string-pulled descent of an exact cost-to-go.
+
+One full-resolution Dijkstra cost-to-go to the goal (:func:`..core.planners.grid_search.
+distance_field`, ~0.2 s on 992 x 992) labels *any* state in O(lookahead): the expert heading at
+``p`` points at the farthest point, within ``lookahead`` cells along the field's steepest
+descent from ``p``'s cell, that ``p`` sees (:func:`..core.planners.navigation_field.descent` and
+``farthest_visible``, the hybrid carrot's own queries, here on the exact field). Followed
+step by step this is a string-pulled, near any-angle shortest path that never enters an unsafe
+cell; it is defined off the expert's own path too, which is what closed-loop data aggregation
+(:mod:`.dagger`) needs: states the learner visits get the heading an optimal planner would take
+from there.
+
+The heading is then limited to the planners' validity cone: a learned direction more than
+``acos(backward_cos)`` off the goal direction is rejected by both the standalone
+ST-Transformer and the hybrid (:func:`..core.planners.st_transformer.prediction_ok`), so a
+label outside it could never be used; it is rotated onto ``cone_deg`` (a little inside).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.geometry import resample
+from ..core.planners.grid_search import distance_field
+from ..core.planners.navigation_field import descent, farthest_visible
+from ..core.terrain import Terrain
+
+__all__ = ['FieldExpert', 'clip_to_cone']
+
+
+def clip_to_cone(d: np.ndarray, to_goal: np.ndarray, cone_deg: float) -> np.ndarray:
+    """Unit heading ``d`` rotated, if needed, to at most ``cone_deg`` from ``to_goal``."""
+    n = math.hypot(to_goal[0], to_goal[1])
+    if n < 1e-9 or cone_deg >= 180.0:
+        return d
+    g = math.atan2(to_goal[1], to_goal[0])
+    a = math.atan2(d[1], d[0]) - g
+    a = (a + math.pi) % (2.0 * math.pi) - math.pi
+    lim = math.radians(cone_deg)
+    if abs(a) <= lim:
+        return d
+    a = math.copysign(lim, a) + g
+    return np.array((math.cos(a), math.sin(a)))
+
+
+class FieldExpert:
+    """Expert headings toward one goal on one terrain (one cost-to-go, computed here)."""
+
+    def __init__(self, terrain: Terrain, goal, *, lookahead: float = 64.0,
+                 cone_deg: float = 55.0) -> None:
+        self.terrain = terrain
+        self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        self.lookahead = float(lookahead)
+        self.cone_deg = float(cone_deg)
+        self.blocked = terrain.unsafe_u8
+        self.field = distance_field(terrain, self.goal)
+
+    def reachable(self, p) -> bool:
+        r, c = self.terrain.nearest_cell(p)
+        return bool(math.isfinite(self.field[r, c]))
+
+    def clearance_ok(self, p) -> bool:
+        return bool(self.terrain.is_safe_point(p)) and self.reachable(p)
+
+    def aim(self, p) -> np.ndarray | None:
+        """The farthest visible point along the descent from ``p`` (None: cut off)."""
+        p = np.asarray(p, dtype=np.float64)
+        r, c = self.terrain.nearest_cell(p)
+        if not math.isfinite(self.field[r, c]):
+            return None
+        chain = descent(self.field, self.blocked, r, c, max(1, int(self.lookahead)))
+        pts = chain[:, ::-1].astype(np.float64)
+        gr, gc = self.terrain.nearest_cell(self.goal)
+        if chain[-1, 0] == gr and chain[-1, 1] == gc:
+            pts[-1] = self.goal
+        i = farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        if i <= 0:
+            i = min(1, len(pts) - 1)  # inside or hugging a blocked cell: the next cell on
+        return pts[i]
+
+    def heading(self, p, *, cone: bool = True) -> np.ndarray | None:
+        """Unit expert heading at ``p`` (limited to the validity cone), or None."""
+        p = np.asarray(p, dtype=np.float64)
+        q = self.aim(p)
+        if q is None:
+            return None
+        d = q - p
+        n = math.hypot(d[0], d[1])
+        if n < 1e-9:
+            d = self.goal - p
+            n = math.hypot(d[0], d[1])
+            if n < 1e-9:
+                return None
+        d = d / n
+        return clip_to_cone(d, self.goal - p, self.cone_deg) if cone else d
+
+    def path(self, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
+        """The expert followed from ``start`` (no cone), resampled every ``step`` cells."""
+        p = np.asarray(start, dtype=np.float64).reshape(2)
+        if not self.reachable(p):
+            return None
+        pts = [p]
+        for _ in range(max_points):
+            if math.hypot(*(self.goal - p)) < 1e-9:
+                break
+            q = self.aim(p)
+            if q is None or math.hypot(*(q - p)) < 1e-9:
+                return None
+            p = q
+            pts.append(p)
+        return resample(np.array(pts), step)

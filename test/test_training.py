@@ -1,0 +1,69 @@
+"""The training side: the field expert, DAgger labels, and the layering of core/learning."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+
+from auv_planner_ros.core.geometry import path_is_free, path_length
+from auv_planner_ros.core.learning.model import ModelConfig
+from auv_planner_ros.core.terrain import Terrain
+from auv_planner_ros.training.dagger import rollout_states
+from auv_planner_ros.training.expert import clip_to_cone, FieldExpert
+
+PKG = Path(__file__).resolve().parents[1] / 'auv_planner_ros'
+
+
+def _wall() -> Terrain:
+    blocked = np.zeros((60, 60), dtype=bool)
+    blocked[10:50, 28:32] = True  # a wall between start and goal, open above and below
+    return Terrain.from_occupancy(blocked)
+
+
+def test_expert_path_is_safe_and_near_the_exact_optimum():
+    t = _wall()
+    start, goal = (5.0, 30.0), (55.0, 30.0)
+    path = FieldExpert(t, goal, lookahead=64).path(start, 2.0)
+    assert path is not None and np.allclose(path[0], start) and np.allclose(path[-1], goal)
+    assert path_is_free(t.unsafe_u8, path)
+    # The shortest safe path passes the wall's nearer end (rows 10..49 are blocked over
+    # x in [27.5, 31.5], so y = 49.5 is its lower edge): over its two corners there.
+    exact = (np.hypot(27.5 - 5.0, 49.5 - 30.0) + 4.0 + np.hypot(55.0 - 31.5, 49.5 - 30.0))
+    assert exact - 1e-6 <= path_length(path) <= 1.03 * exact
+
+
+def test_expert_heading_points_around_the_obstacle_and_stays_in_the_cone():
+    t = _wall()
+    goal = (55.0, 30.0)
+    ex = FieldExpert(t, goal, lookahead=64, cone_deg=55.0)
+    u = ex.heading((20.0, 30.0), cone=False)
+    assert abs(u[1]) > 0.5  # straight ahead is the wall: the expert turns up or down
+    v = ex.heading((20.0, 30.0))
+    cos = v @ np.array([1.0, 0.0])
+    assert cos >= np.cos(np.radians(55.0)) - 1e-9 and np.sign(v[1]) == np.sign(u[1])
+    assert ex.heading((30.0, 30.0)) is None  # inside the wall: no label
+    np.testing.assert_allclose(clip_to_cone(np.array([0.0, 1.0]), np.array([1.0, 0.0]), 90.0),
+                               [0.0, 1.0], atol=1e-12)
+
+
+def test_rollout_states_are_labelled_and_skip_unsafe_ones():
+    t = _wall()
+    goal = (55.0, 30.0)
+    ex = FieldExpert(t, goal)
+    straight = np.stack([np.linspace(5.0, 55.0, 26), np.full(26, 30.0)], axis=1)
+    cfg = ModelConfig()
+    windows, headings = rollout_states(cfg, straight, ex)
+    assert 0 < len(windows) < len(straight) - 1  # the states inside the wall are left out
+    assert all(len(w) <= cfg.window and t.is_safe_point(w[-1]) for w in windows)
+    assert all(abs(np.hypot(*h) - 1.0) < 1e-9 for h in headings)
+
+
+def test_core_learning_imports_no_planner():
+    for f in (PKG / 'core' / 'learning').glob('*.py'):
+        if f.name == 'evaluate.py':
+            continue  # the held-out evaluation, on its way to training/evaluate.py
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                mod = ('.' * node.level) + (node.module or '')
+                assert 'planners' not in mod and 'training' not in mod, (f.name, mod)
