@@ -6,17 +6,18 @@ trajectory, and its first mistakes take it where it has never been (next to an o
 expert passed at a distance). Here the planners that consult the model are rolled out with the
 current weights on the training maps, and every state they visit is labelled with the expert
 heading there (:class:`.expert.FieldExpert`: one exact cost-to-go per (map, goal), then O(1)
-per state), so the aggregated data holds the states the learner actually reaches, each with
-the way an optimal planner would go on from it. States in unsafe cells or cut off from the goal
-have no expert heading and are left out; the states just before them are in.
+per state; or the least-collision way within the validity cone, :class:`.cone_expert.ConeExpert`),
+so the aggregated data holds the states the learner actually reaches, each with
+the way an optimal planner would go on from it. States the expert has no heading for (cut
+off from the goal; for the field expert also unsafe cells) are left out.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 import numpy as np
 
-from .dataset import check_training_seed, DatasetSpec, map_pairs
-from .expert import FieldExpert
+from .dataset import check_training_seed, DatasetSpec, make_expert, map_pairs
 from ..core.learning.dataset import concat_samples, encode_states, Samples
 from ..core.learning.model import ModelConfig
 from ..core.planners import make_planner
@@ -37,7 +38,7 @@ class DaggerSpec:
                 'max_steps': self.max_steps, 'every': self.every}
 
 
-def rollout_states(cfg: ModelConfig, path: np.ndarray, expert: FieldExpert,
+def rollout_states(cfg: ModelConfig, path: np.ndarray, expert: Any,
                    every: int = 1) -> tuple[list, list]:
     """(windows, headings) of the visited states of one rollout that the expert can label."""
     windows, headings = [], []
@@ -65,7 +66,7 @@ def dagger_map_samples(cfg: ModelConfig, spec: DatasetSpec, dagger: DaggerSpec, 
     parts: list[Samples] = []
     episodes = 0
     for k, (s, g) in enumerate(map_pairs(terrain, spec.pairs_per_map, rng)):
-        expert = FieldExpert(terrain, g, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
+        expert = make_expert(terrain, g, spec)
         if not expert.reachable(s):
             continue
         for planner in planners:

@@ -8,9 +8,10 @@ obstacles of several sizes in cells.
 
 Per map: the five paper scenarios scaled to the map plus ``pairs_per_map`` random start/goal
 pairs on safe cells at least a quarter of the map apart. Per pair, one exact cost-to-go
-(:class:`.expert.FieldExpert`); the expert path is its string-pulled descent resampled every
-``ModelConfig.step`` cells, and each of its states is labelled with the expert heading there
-(limited to the validity cone). A fraction ``noise_frac`` of the states also gets a copy whose
+(``expert``: :class:`.cone_expert.ConeExpert`, the least-collision way within the planners'
+validity cone, by default; or :class:`.expert.FieldExpert`, the exact field's string-pulled
+descent); the expert path is followed from the start and resampled every ``ModelConfig.step``
+cells, and each of its states is labelled with the expert heading there (limited to the cone). A fraction ``noise_frac`` of the states also gets a copy whose
 current position is displaced by Gaussian noise (``noise_std`` cells, kept when safe and
 connected), labelled with the expert heading *at the displaced position*: the way back, from
 the exact field rather than toward the next expert waypoint.
@@ -26,6 +27,7 @@ import math
 
 import numpy as np
 
+from .cone_expert import ConeExpert
 from .expert import FieldExpert
 from ..core.geometry import path_length
 from ..core.learning.dataset import concat_samples, encode_states, Samples
@@ -35,7 +37,7 @@ from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
 __all__ = ['TRAIN_SEED_BASE', 'DatasetSpec', 'map_pairs', 'expert_map_samples',
-           'check_training_seed']
+           'check_training_seed', 'make_expert']
 
 TRAIN_SEED_BASE = 10_000
 
@@ -49,6 +51,7 @@ class DatasetSpec:
     noise_frac: float = 0.3
     noise_std: float = 1.5
     seed_base: int = TRAIN_SEED_BASE
+    expert: str = 'cone'        # 'cone' (ConeExpert) or 'field' (FieldExpert)
     lookahead: float = 64.0     # cells along the expert field's descent (the string pulling)
     cone_deg: float = 55.0      # labels limited to this angle from the goal direction
 
@@ -60,6 +63,15 @@ class DatasetSpec:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def make_expert(terrain: Terrain, goal, spec: DatasetSpec) -> FieldExpert | ConeExpert:
+    """The spec's expert toward ``goal`` (one cost-to-go computed here)."""
+    if spec.expert == 'cone':
+        return ConeExpert(terrain, goal, cone_deg=spec.cone_deg)
+    if spec.expert == 'field':
+        return FieldExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
+    raise ValueError(f"unknown expert {spec.expert!r} (expected 'cone' or 'field')")
 
 
 def check_training_seed(seed: int) -> None:
@@ -85,7 +97,7 @@ def map_pairs(terrain: Terrain, k: int, rng: np.random.Generator) -> list[tuple]
             if terrain.is_safe_point(s) and terrain.is_safe_point(g)]
 
 
-def _expert_states(cfg: ModelConfig, expert: FieldExpert, path: np.ndarray,
+def _expert_states(cfg: ModelConfig, expert: FieldExpert | ConeExpert, path: np.ndarray,
                    rng: np.random.Generator, spec: DatasetSpec) -> tuple[list, list]:
     windows, headings = [], []
     for t in range(len(path) - 1):
@@ -98,7 +110,9 @@ def _expert_states(cfg: ModelConfig, expert: FieldExpert, path: np.ndarray,
         if spec.noise_frac > 0 and rng.random() < spec.noise_frac:
             noisy = win.copy()
             noisy[-1] = win[-1] + rng.normal(0.0, spec.noise_std, 2)
-            if expert.clearance_ok(noisy[-1]):
+            # Displaced copies stay on safe cells (a displacement into an obstacle is not a
+            # state the planner reaches this way).
+            if expert.terrain.is_safe_point(noisy[-1]) and expert.clearance_ok(noisy[-1]):
                 u = expert.heading(noisy[-1])
                 if u is not None:
                     windows.append(noisy)
@@ -116,7 +130,7 @@ def expert_map_samples(cfg: ModelConfig, spec: DatasetSpec, index: int) -> Sampl
     n_paths = n_skipped = 0
     cells = 0.0
     for s, g in map_pairs(terrain, spec.pairs_per_map, rng):
-        expert = FieldExpert(terrain, g, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
+        expert = make_expert(terrain, g, spec)
         path = expert.path(s, cfg.step)
         if path is None or len(path) < 2:
             n_skipped += 1

@@ -1,0 +1,142 @@
+"""An expert for planners that may only head within a cone around the goal direction.
+
+The standalone ST-Transformer (and the greedy rule it is measured against) rejects any heading
+more than ``acos(cos_min)`` off the goal direction (the paper's fallback). Around an obstacle
+wider than that cone allows, the exact field's string-pulled heading (:mod:`.expert`) is out of
+reach, and limiting it to the cone leads into the obstacle. This expert plans *within* the
+cone: on the 8-connected grid, a move from cell ``u`` is allowed when its cosine with the goal
+direction at ``u`` is at least ``cos_min``; its cost is its length inside unsafe cells plus
+``length_weight`` times its length. The reversed moves from the goal give every cell's least cost to the goal -- an allowed move always brings the vehicle closer
+to the goal (cosine >= 0.5, one cell: the distance drops wherever it exceeds 1.5 cells), so the
+moves form a DAG and one pass over the cells in order of distance does it -- so the expert
+knows, from any state -- inside an obstacle too -- the least-collision way on that the cone
+allows; its heading points ``horizon`` moves ahead along that way (then limited to
+``cone_deg``, as :class:`.expert.FieldExpert`'s).
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+import numpy as np
+
+from .expert import clip_to_cone
+from ..core.geometry import resample
+from ..core.terrain import Terrain
+
+__all__ = ['ConeExpert']
+
+
+
+@njit(cache=True, nogil=True)
+def _cone_cost_to_go(unsafe, gr, gc, cos_min, length_weight):
+    """(cost to go (H, W), next cell index (H, W)) over the cone's moves, in distance order."""
+    h, w = unsafe.shape
+    d2 = np.empty(h * w)
+    for r in range(h):
+        for c in range(w):
+            d2[r * w + c] = (r - gr) ** 2 + (c - gc) ** 2
+    order = np.argsort(d2, kind='mergesort')
+    ctg = np.full(h * w, np.inf)
+    nxt = np.arange(h * w)
+    ctg[gr * w + gc] = 0.0
+    for k in range(h * w):
+        i = order[k]
+        r = i // w
+        c = i % w
+        if r == gr and c == gc:
+            continue
+        gy = gr - r
+        gx = gc - c
+        gn = np.sqrt(gx * gx + gy * gy)
+        best = np.inf
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if dr == 0 and dc == 0:
+                    continue
+                r2 = r + dr
+                c2 = c + dc
+                if r2 < 0 or c2 < 0 or r2 >= h or c2 >= w:
+                    continue
+                j = r2 * w + c2
+                if d2[j] >= d2[i]:
+                    continue  # only toward the goal: the DAG's order
+                length = np.sqrt(dr * dr + dc * dc)
+                if (dc * gx + dr * gy) / (gn * length) < cos_min:
+                    continue
+                v = ctg[j] + length * (0.5 * unsafe[r, c] + 0.5 * unsafe[r2, c2]
+                                       + length_weight)
+                if v < best:
+                    best = v
+                    nxt[i] = j
+        ctg[i] = best
+    return ctg.reshape(h, w), nxt.reshape(h, w)
+
+
+
+class ConeExpert:
+    """Least-collision headings within the validity cone toward one goal on one terrain."""
+
+    def __init__(self, terrain: Terrain, goal, *, cos_min: float = 0.5,
+                 length_weight: float = 0.02, horizon: int = 8,
+                 cone_deg: float = 55.0) -> None:
+        self.terrain = terrain
+        self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        self.horizon = int(horizon)
+        self.cone_deg = float(cone_deg)
+        gr, gc = terrain.nearest_cell(self.goal)
+        self.cost_to_go, self.next_cell = _cone_cost_to_go(
+            terrain.unsafe.astype(np.float64), gr, gc, float(cos_min), float(length_weight))
+        self.shape = terrain.shape
+
+    def reachable(self, p) -> bool:
+        r, c = self.terrain.nearest_cell(p)
+        return bool(math.isfinite(self.cost_to_go[r, c]))
+
+    def clearance_ok(self, p) -> bool:
+        """Every state the cone allows a way on from is labelled, inside obstacles too."""
+        return self.reachable(p)
+
+    def _ahead(self, r: int, c: int, k: int) -> tuple[int, int]:
+        w = self.shape[1]
+        i = r * w + c
+        for _ in range(k):
+            j = int(self.next_cell.ravel()[i])
+            if j == i:
+                break
+            i = j
+        return divmod(i, w)
+
+    def heading(self, p, *, cone: bool = True) -> np.ndarray | None:
+        p = np.asarray(p, dtype=np.float64)
+        r, c = self.terrain.nearest_cell(p)
+        if not math.isfinite(self.cost_to_go[r, c]):
+            return None
+        ar, ac = self._ahead(r, c, self.horizon)
+        d = np.array((ac - p[0], ar - p[1]))
+        if math.hypot(d[0], d[1]) < 1e-9:
+            d = self.goal - p
+        n = math.hypot(d[0], d[1])
+        if n < 1e-9:
+            return None
+        d = d / n
+        return clip_to_cone(d, self.goal - p, self.cone_deg) if cone else d
+
+    def path(self, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
+        """The expert's cells from ``start`` to the goal, resampled every ``step`` cells."""
+        r, c = self.terrain.nearest_cell(start)
+        if not math.isfinite(self.cost_to_go[r, c]):
+            return None
+        cells = [(r, c)]
+        gr, gc = self.terrain.nearest_cell(self.goal)
+        for _ in range(max_points):
+            if cells[-1] == (gr, gc):
+                break
+            nr, nc = self._ahead(*cells[-1], 1)
+            if (nr, nc) == cells[-1]:
+                return None
+            cells.append((nr, nc))
+        pts = np.array([(float(cc), float(rr)) for rr, cc in cells])
+        pts[0] = np.asarray(start, dtype=np.float64)
+        pts[-1] = self.goal
+        return resample(pts, step)
