@@ -67,3 +67,23 @@ def test_core_learning_imports_no_planner():
             if isinstance(node, ast.ImportFrom):
                 mod = ('.' * node.level) + (node.module or '')
                 assert 'planners' not in mod and 'training' not in mod, (f.name, mod)
+
+
+def test_cone_expert_stays_in_the_cone_and_prefers_the_way_around():
+    """A wall across the way, open at one end: within the cone the expert goes around it
+    (no collision) when the cone allows, and every labelled heading lies in the cone."""
+    from auv_planner_ros.training.cone_expert import ConeExpert
+
+    blocked = np.zeros((80, 80), dtype=bool)
+    blocked[30:70, 38:42] = True  # open above row 30
+    t = Terrain.from_occupancy(blocked)
+    start, goal = (5.0, 45.0), (75.0, 45.0)
+    ex = ConeExpert(t, goal, cone_deg=55.0)
+    path = ex.path(start, 2.0)
+    assert path is not None and path_is_free(t.unsafe_u8, path)
+    for p in path[:-1]:
+        u = ex.heading(p)
+        g = np.asarray(goal) - p
+        assert u @ g / np.hypot(*g) >= np.cos(np.radians(55.0)) - 1e-9
+    # Inside the wall the expert still knows the least-collision way on.
+    assert ex.heading((40.0, 50.0)) is not None

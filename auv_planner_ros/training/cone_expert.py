@@ -4,7 +4,7 @@ The standalone ST-Transformer (and the greedy rule it is measured against) rejec
 more than ``acos(cos_min)`` off the goal direction (the paper's fallback). Around an obstacle
 wider than that cone allows, the exact field's string-pulled heading (:mod:`.expert`) is out of
 reach, and limiting it to the cone leads into the obstacle. This expert plans *within* the
-cone: on the 8-connected grid, a move from cell ``u`` is allowed when its cosine with the goal
+cone: on the grid with 16 moves (8 neighbours, 8 knight moves), a move from cell ``u`` is allowed when its cosine with the goal
 direction at ``u`` is at least ``cos_min``; its cost is its length inside unsafe cells plus
 ``length_weight`` times its length. The reversed moves from the goal give every cell's least cost to the goal -- an allowed move always brings the vehicle closer
 to the goal (cosine >= 0.5, one cell: the distance drops wherever it exceeds 1.5 cells), so the
@@ -26,6 +26,13 @@ from ..core.terrain import Terrain
 
 __all__ = ['ConeExpert']
 
+
+# The 16 moves: 8 neighbours and the 8 knight moves, so that headings near 26.6 and 63.4 degrees
+# exist too (with 45-degree steps only, many detours the cone allows are cut off).
+_MOVES = np.array([(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3)
+                   if (dr or dc) and max(abs(dr), abs(dc)) <= 2 and abs(dr) + abs(dc) <= 3
+                   and not (abs(dr) == 2 and dc == 0) and not (abs(dc) == 2 and dr == 0)
+                   and not (abs(dr) == 2 and abs(dc) == 2)], dtype=np.int64)
 
 
 @njit(cache=True, nogil=True)
@@ -50,25 +57,33 @@ def _cone_cost_to_go(unsafe, gr, gc, cos_min, length_weight):
         gx = gc - c
         gn = np.sqrt(gx * gx + gy * gy)
         best = np.inf
-        for dr in range(-1, 2):
-            for dc in range(-1, 2):
-                if dr == 0 and dc == 0:
-                    continue
-                r2 = r + dr
-                c2 = c + dc
-                if r2 < 0 or c2 < 0 or r2 >= h or c2 >= w:
-                    continue
-                j = r2 * w + c2
-                if d2[j] >= d2[i]:
-                    continue  # only toward the goal: the DAG's order
-                length = np.sqrt(dr * dr + dc * dc)
-                if (dc * gx + dr * gy) / (gn * length) < cos_min:
-                    continue
-                v = ctg[j] + length * (0.5 * unsafe[r, c] + 0.5 * unsafe[r2, c2]
-                                       + length_weight)
-                if v < best:
-                    best = v
-                    nxt[i] = j
+        for m in range(_MOVES.shape[0]):
+            dr = _MOVES[m, 0]
+            dc = _MOVES[m, 1]
+            r2 = r + dr
+            c2 = c + dc
+            if r2 < 0 or c2 < 0 or r2 >= h or c2 >= w:
+                continue
+            j = r2 * w + c2
+            if d2[j] >= d2[i]:
+                continue  # only toward the goal: the DAG's order
+            length = np.sqrt(dr * dr + dc * dc)
+            if (dc * gx + dr * gy) / (gn * length) < cos_min:
+                continue
+            # Unsafe share of the move: its end cells and, for a knight move, the two cells
+            # its middle passes between.
+            u = unsafe[r, c] + unsafe[r2, c2]
+            n = 2.0
+            if abs(dr) + abs(dc) == 3:
+                mr = r + dr // 2 if abs(dr) == 2 else r
+                mc = c + dc // 2 if abs(dc) == 2 else c
+                u += unsafe[mr, mc] + unsafe[mr + (dr if abs(dr) == 1 else 0),
+                                             mc + (dc if abs(dc) == 1 else 0)]
+                n = 4.0
+            v = ctg[j] + length * (u / n + length_weight)
+            if v < best:
+                best = v
+                nxt[i] = j
         ctg[i] = best
     return ctg.reshape(h, w), nxt.reshape(h, w)
 
