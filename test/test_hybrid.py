@@ -268,3 +268,20 @@ def test_trained_hybrid_on_a_procedural_seabed():
         assert m.collision_rate == 0.0
         np.testing.assert_array_equal(res.path[-1], s.goal)
         assert m.length < 1.5 * grid_path(terrain, s.start, s.goal).cost
+
+
+def test_turn_bound_keeps_the_heading_change_of_a_step_within_it():
+    """max_turn_step: with the goal behind the vehicle on open ground, the step turns by at
+    most the bound (0 = unbounded turns straight round)."""
+    import math
+
+    t = Terrain.from_occupancy(np.zeros((80, 80), dtype=bool))
+    for bound in (0.45, 0.0):
+        st = HybridStepper(HybridConfig(w2=0.0, max_turn_step=bound))
+        st.reset(t, (60.0, 40.0), (10.0, 40.0))
+        out = st.step(position=(60.0, 40.0), velocity=(2.0, 0.0))  # heading +x, goal at -x
+        turn = abs(math.atan2(out.velocity[1], out.velocity[0]))
+        if bound:
+            assert turn <= bound + 1e-9 and st.stats()['turn_limited'] == 1
+        else:
+            assert turn > 2.5

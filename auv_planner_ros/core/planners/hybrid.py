@@ -57,6 +57,15 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    the full-resolution field.
 6. *Arrival.* Within ``arrive_radius`` of a visible goal the vehicle heads straight for it
    and lands exactly on it.
+7. *Turn bound* (``max_turn_step``, off by default). Each step's heading may be kept within
+   ``max_turn_step`` of the last one: the free heading nearest the wanted one inside the bound
+   is taken (:func:`.hybrid_shield.bounded_step`), and where none is free the step is left as
+   it is (``info['sharp_turns']``). Measured on the default seabed's five scenarios (w2 = 0):
+   a bound of 0.9 rad leaves the largest turn at 3.14 rad (8 unbounded steps) and raises the
+   total turning from 17.6 to 19.6 rad; 0.45 rad gives 28.2 rad and still 3.04. The near
+   about-turns are not a heading-law artefact: the field's guidance leads into one-cell-wide
+   dead-end gaps (e.g. medium, step 22, at (204.6, 334.8)) where no turn radius fits, so
+   bounding them needs the guidance to keep out of such gaps, not a per-step limit.
 
 The model runs every ``model_every`` steps (default 2; its direction is held in between),
 which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
@@ -146,6 +155,10 @@ class HybridConfig:
     stall_steps: int = param(40, 'shielded: steps without a lower cost-to-go that count as a '
                              'stall (then the full-resolution field guides)', low=1)
     escape_steps: int = param(30, 'steps of pure field following after a stagnation', low=1)
+    max_turn_step: float = param(0.0, 'shielded: largest heading change (rad) between two '
+                                 'steps where a free heading within it exists (0 = unbounded, '
+                                 'the default: see the module docstring, item 7)',
+                                 low=0.0, high=3.1416)
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
     def check(self) -> None:

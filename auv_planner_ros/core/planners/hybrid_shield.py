@@ -21,7 +21,7 @@ from ..geometry import segment_is_free
 if TYPE_CHECKING:
     from .hybrid import HybridStepper
 
-__all__ = ['ShieldedLaw', 'shield_step', 'shielded_blend', 'unit']
+__all__ = ['ShieldedLaw', 'bounded_step', 'shield_step', 'shielded_blend', 'unit']
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -58,6 +58,39 @@ def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
                 sa = math.sin(a)
                 dx = ll * (ux * ca - uy * sa)
                 dy = ll * (ux * sa + uy * ca)
+                if segment_is_free(blocked, px, py, px + dx, py + dy):
+                    return dx, dy, True
+    return 0.0, 0.0, False
+
+
+@njit(cache=True, nogil=True)
+def bounded_step(blocked, px, py, hx, hy, wx, wy, max_turn, angle_step, min_len):
+    """The free displacement closest in heading to (wx, wy) among those at most ``max_turn``
+    from the previous heading (hx, hy), unit: (dx, dy, ok).
+
+    Headings are tried from the wanted one clamped into the bound outwards, every
+    ``angle_step / 2``, at the wanted length (at least ``min_len``) and then at ``min_len``;
+    ``ok`` False: none within the bound is free.
+    """
+    n = math.sqrt(wx * wx + wy * wy)
+    if n < 1e-12:
+        return 0.0, 0.0, False
+    want = math.atan2(wy, wx) - math.atan2(hy, hx)
+    want = (want + math.pi) % (2.0 * math.pi) - math.pi
+    a0 = min(max(want, -max_turn), max_turn)
+    base = math.atan2(hy, hx)
+    step = 0.5 * angle_step
+    k_max = int(math.ceil(2.0 * max_turn / step))
+    for ll in (max(n, min_len), min_len):
+        for k in range(0, k_max + 1):
+            for sgn in (1.0, -1.0):
+                if k == 0 and sgn < 0:
+                    continue
+                a = a0 + sgn * k * step
+                if abs(a) > max_turn + 1e-12:
+                    continue
+                dx = ll * math.cos(base + a)
+                dy = ll * math.sin(base + a)
                 if segment_is_free(blocked, px, py, px + dx, py + dy):
                     return dx, dy, True
     return 0.0, 0.0, False
@@ -134,6 +167,7 @@ class ShieldedLaw:
         cfg = host.config
         self.nav: NavigationField | None = None
         self.shield_turns = self.recoveries = self.stalls = 0
+        self.turn_limited = self.sharp_turns = self.arrival_steps = 0
         self.escape_left = 0
         self.best_value = math.inf
         self.since_progress = 0
@@ -177,16 +211,10 @@ class ShieldedLaw:
                 return self._recover(p)  # a safe pocket cut off from the goal
         to_goal = h._goal - p
         dist = math.hypot(to_goal[0], to_goal[1])
+        prev = unit(h._v)  # the heading of the last step (zero before the first)
         if dist <= cfg.arrive_radius and segment_is_free(h._blocked, p[0], p[1], h._goal[0],
                                                          h._goal[1]):
-            # Arrival: straight at the visible goal, landing exactly on it (momentum and the
-            # other terms could otherwise make the vehicle circle it).
-            u = unit(to_goal)
-            h._forces = {'d_goal': u}
-            if dist <= cfg.eta:
-                return h._goal.copy()
-            h._v = u
-            return p + cfg.eta * u
+            return self._arrive(p, to_goal, dist, prev)
         carrot = nav.carrot(p, cfg.lookahead)
         if carrot is None:
             # Even the full field sees no way on: the goal is unreachable from here.
@@ -211,9 +239,52 @@ class ShieldedLaw:
             self.escape_left = cfg.escape_steps
         elif abs(wx - w[0]) + abs(wy - w[1]) > 1e-9:
             self.shield_turns += 1
+        wx, wy = self._limit_turn(p, prev, wx, wy)
         new = np.array((p[0] + wx, p[1] + wy))
         self._note_progress(new)
         return new
+
+    def _limit_turn(self, p: np.ndarray, prev: np.ndarray, wx: float,
+                    wy: float) -> tuple[float, float]:
+        """The step (wx, wy), or the free one nearest to it within ``max_turn_step`` of the
+        last heading: no vehicle makes a near about-turn between two control steps. Where
+        none within the bound is free the step stays as it is (``sharp_turns``)."""
+        cfg = self.host.config
+        lim = cfg.max_turn_step
+        if lim <= 0.0 or (prev[0] == 0.0 and prev[1] == 0.0):
+            return wx, wy
+        n = math.hypot(wx, wy)
+        if n == 0.0 or (wx * prev[0] + wy * prev[1]) / n >= math.cos(lim):
+            return wx, wy
+        dx, dy, ok = bounded_step(self.host._blocked, p[0], p[1], prev[0], prev[1], wx, wy,
+                                  lim, self.angle_step, cfg.min_speed * cfg.eta)
+        if not ok:
+            self.sharp_turns += 1
+            return wx, wy
+        self.turn_limited += 1
+        return dx, dy
+
+    def _arrive(self, p: np.ndarray, to_goal: np.ndarray, dist: float,
+                prev: np.ndarray) -> np.ndarray:
+        """Arrival: straight at the visible goal, landing exactly on it (momentum and the
+        other terms could otherwise make the vehicle circle it), turning at most
+        ``max_turn_step`` per step -- unless that has not brought it in within
+        ``4 * arrive_radius / eta`` steps (a goal inside the turning circle)."""
+        h = self.host
+        cfg = h.config
+        u = unit(to_goal)
+        h._forces = {'d_goal': u}
+        self.arrival_steps += 1
+        lim = cfg.max_turn_step
+        free_turn = (lim <= 0.0 or (prev[0] == 0.0 and prev[1] == 0.0)
+                     or self.arrival_steps > 4.0 * cfg.arrive_radius / cfg.eta)
+        if free_turn or u[0] * prev[0] + u[1] * prev[1] >= math.cos(lim):
+            if dist <= cfg.eta:
+                return h._goal.copy()
+            return p + cfg.eta * u
+        length = min(cfg.eta, dist)
+        wx, wy = self._limit_turn(p, prev, length * u[0], length * u[1])
+        return np.array((p[0] + wx, p[1] + wy))
 
     def _escape_step(self, p: np.ndarray, carrot: np.ndarray,
                      d_goal: np.ndarray) -> tuple[float, float, bool, np.ndarray]:
@@ -310,7 +381,8 @@ class ShieldedLaw:
         nav = self.nav
         coarse = nav is not None and nav.factor > 1
         return {'shield_turns': self.shield_turns, 'recoveries': self.recoveries,
-                'stalls': self.stalls,
+                'stalls': self.stalls, 'turn_limited': self.turn_limited,
+                'sharp_turns': self.sharp_turns,
                 'local_fields': nav.local_fields if coarse else 0,
                 'coarse_repairs': nav.repairs if coarse else 0,
                 'nav_factor': nav.factor if nav else 0,
