@@ -376,9 +376,10 @@ class ShieldedLaw:
     def stats(self) -> dict[str, Any]:
         nav = self.nav
         coarse = nav is not None and nav.factor > 1
+        bound = ({'turn_limited': self.turn_limited, 'sharp_turns': self.sharp_turns}
+                 if self.host.config.max_turn_step > 0.0 else {})
         return {'shield_turns': self.shield_turns, 'recoveries': self.recoveries,
-                'stalls': self.stalls, 'turn_limited': self.turn_limited,
-                'sharp_turns': self.sharp_turns,
+                'stalls': self.stalls, **bound,
                 'local_fields': nav.local_fields if coarse else 0,
                 'coarse_repairs': nav.repairs if coarse else 0,
                 'nav_factor': nav.factor if nav else 0,
