@@ -20,7 +20,7 @@ import math
 from numba import njit
 import numpy as np
 
-from .expert import clip_to_cone
+from .expert import heading_toward
 from ..core.geometry import resample
 from ..core.terrain import Terrain
 
@@ -128,14 +128,8 @@ class ConeExpert:
         if not math.isfinite(self.cost_to_go[r, c]):
             return None
         ar, ac = self._ahead(r, c, self.horizon)
-        d = np.array((ac - p[0], ar - p[1]))
-        if math.hypot(d[0], d[1]) < 1e-9:
-            d = self.goal - p
-        n = math.hypot(d[0], d[1])
-        if n < 1e-9:
-            return None
-        d = d / n
-        return clip_to_cone(d, self.goal - p, self.cone_deg) if cone else d
+        return heading_toward(p, np.array((float(ac), float(ar))), self.goal,
+                              self.cone_deg if cone else None)
 
     def path(self, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
         """The expert's cells from ``start`` to the goal, resampled every ``step`` cells."""

@@ -26,7 +26,7 @@ from ..core.planners.grid_search import distance_field
 from ..core.planners.navigation_field import descent, farthest_visible
 from ..core.terrain import Terrain
 
-__all__ = ['FieldExpert', 'clip_to_cone']
+__all__ = ['FieldExpert', 'clip_to_cone', 'heading_toward']
 
 
 def clip_to_cone(d: np.ndarray, to_goal: np.ndarray, cone_deg: float) -> np.ndarray:
@@ -42,6 +42,20 @@ def clip_to_cone(d: np.ndarray, to_goal: np.ndarray, cone_deg: float) -> np.ndar
         return d
     a = math.copysign(lim, a) + g
     return np.array((math.cos(a), math.sin(a)))
+
+
+def heading_toward(p: np.ndarray, q: np.ndarray, goal: np.ndarray, cone_deg: float | None
+                   ) -> np.ndarray | None:
+    """Unit heading from ``p`` at the aim point ``q`` (at the goal where ``q`` is ``p``),
+    limited to ``cone_deg`` around the goal direction unless that is None; None at the goal."""
+    d = q - p
+    if math.hypot(d[0], d[1]) < 1e-9:
+        d = goal - p
+    n = math.hypot(d[0], d[1])
+    if n < 1e-9:
+        return None
+    d = d / n
+    return d if cone_deg is None else clip_to_cone(d, goal - p, cone_deg)
 
 
 class FieldExpert:
@@ -85,15 +99,7 @@ class FieldExpert:
         q = self.aim(p)
         if q is None:
             return None
-        d = q - p
-        n = math.hypot(d[0], d[1])
-        if n < 1e-9:
-            d = self.goal - p
-            n = math.hypot(d[0], d[1])
-            if n < 1e-9:
-                return None
-        d = d / n
-        return clip_to_cone(d, self.goal - p, self.cone_deg) if cone else d
+        return heading_toward(p, q, self.goal, self.cone_deg if cone else None)
 
     def path(self, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
         """The expert followed from ``start`` (no cone), resampled every ``step`` cells."""
