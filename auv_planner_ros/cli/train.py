@@ -2,7 +2,7 @@
 
 Example (what produced the shipped ``auv_planner_ros/data/st_transformer.pt``)::
 
-    auv-planner train --out auv_planner_ros/data --seed 0 --spread-seeds 1 2 --eval-seeds 50
+    auv-planner train --out auv_planner_ros/data --seed 0
 
 Expert data and DAgger rollouts run one task per training map on the sweep engine
 (``--workers``, ``--scheduler``; ``--workers 0`` in this process); the fits are deterministic
@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='seabed sizes, cycled over the maps (default 256 384 512)')
     p.add_argument('--pairs', type=int, default=8,
                    help='random start/goal pairs per map, besides the five scenarios (default 8)')
+    p.add_argument('--expert', choices=('field', 'cone'), default='field',
+                   help='expert labels: the exact field (default) or the least-collision way '
+                        'within the validity cone')
     p.add_argument('--dagger-rounds', type=int, default=2, help='DAgger rounds (default 2)')
     p.add_argument('--dagger-epochs', type=int, default=2, help='epochs per DAgger round')
     p.add_argument('--batch-size', type=int, default=512)
@@ -80,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
 
     def one(seed: int, out: Path) -> dict:
         data = DatasetSpec(n_maps=args.maps, sizes=tuple(args.sizes),
-                           pairs_per_map=args.pairs, seed=seed)
+                           pairs_per_map=args.pairs, seed=seed, expert=args.expert)
         spec = TrainSpec(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                          seed=seed, threads=args.threads)
         return train_pipeline(out, model_cfg=cfg, data=data, spec=spec, dagger=dagger,

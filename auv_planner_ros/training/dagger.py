@@ -31,7 +31,7 @@ class DaggerSpec:
     rounds: int = 2
     planners: tuple[str, ...] = ('st_transformer',)
     max_steps: int = 4000
-    every: int = 1   # label every this many visited states
+    every: int = 2   # label every this many visited states (neighbours differ little)
 
     def to_dict(self) -> dict:
         return {'rounds': self.rounds, 'planners': list(self.planners),

@@ -8,9 +8,9 @@ obstacles of several sizes in cells.
 
 Per map: the five paper scenarios scaled to the map plus ``pairs_per_map`` random start/goal
 pairs on safe cells at least a quarter of the map apart. Per pair, one exact cost-to-go
-(``expert``: :class:`.cone_expert.ConeExpert`, the least-collision way within the planners'
-validity cone, by default; or :class:`.expert.FieldExpert`, the exact field's string-pulled
-descent); the expert path is followed from the start and resampled every ``ModelConfig.step``
+(``expert``: :class:`.expert.FieldExpert`, the exact field's string-pulled descent, by
+default; or :class:`.cone_expert.ConeExpert`, the least-collision way within the planners'
+validity cone); the expert path is followed from the start and resampled every ``ModelConfig.step``
 cells, and each of its states is labelled with the expert heading there (limited to the cone). A fraction ``noise_frac`` of the states also gets a copy whose
 current position is displaced by Gaussian noise (``noise_std`` cells, kept when safe and
 connected), labelled with the expert heading *at the displaced position*: the way back, from
@@ -51,7 +51,7 @@ class DatasetSpec:
     noise_frac: float = 0.3
     noise_std: float = 1.5
     seed_base: int = TRAIN_SEED_BASE
-    expert: str = 'cone'        # 'cone' (ConeExpert) or 'field' (FieldExpert)
+    expert: str = 'field'       # 'field' (FieldExpert) or 'cone' (ConeExpert)
     lookahead: float = 64.0     # cells along the expert field's descent (the string pulling)
     cone_deg: float = 55.0      # labels limited to this angle from the goal direction
 
