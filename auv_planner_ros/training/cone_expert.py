@@ -1,17 +1,17 @@
 """An expert for planners that may only head within a cone around the goal direction.
 
-The standalone ST-Transformer (and the greedy rule it is measured against) rejects any heading
-more than ``acos(cos_min)`` off the goal direction (the paper's fallback). Around an obstacle
-wider than that cone allows, the exact field's string-pulled heading (:mod:`.expert`) is out of
-reach, and limiting it to the cone leads into the obstacle. This expert plans *within* the
-cone: on the grid with 16 moves (8 neighbours, 8 knight moves), a move from cell ``u`` is allowed when its cosine with the goal
-direction at ``u`` is at least ``cos_min``; its cost is its length inside unsafe cells plus
-``length_weight`` times its length. The reversed moves from the goal give every cell's least cost to the goal -- an allowed move always brings the vehicle closer
-to the goal (cosine >= 0.5, one cell: the distance drops wherever it exceeds 1.5 cells), so the
-moves form a DAG and one pass over the cells in order of distance does it -- so the expert
-knows, from any state -- inside an obstacle too -- the least-collision way on that the cone
-allows; its heading points ``horizon`` moves ahead along that way (then limited to
-``cone_deg``, as :class:`.expert.FieldExpert`'s).
+The standalone ST-Transformer (and the greedy rule it is measured against) rejects any heading more
+than ``acos(cos_min)`` off the goal direction (the paper's fallback). Around an obstacle wider than
+that cone allows, the exact field's string-pulled heading (:mod:`.expert`) is out of reach, and
+limiting it to the cone leads into the obstacle. This expert plans *within* the cone: on the grid
+with 16 moves (8 neighbours, 8 knight moves), a move from cell ``u`` is allowed when its cosine
+with the goal direction at ``u`` is at least ``cos_min``; its cost is its length inside unsafe
+cells plus ``length_weight`` times its length. The reversed moves from the goal give every cell's
+least cost to the goal -- an allowed move always brings the vehicle closer to the goal (cosine >=
+0.5, one cell: the distance drops wherever it exceeds 1.5 cells), so the moves form a DAG and one
+pass over the cells in order of distance does it -- so the expert knows, from any state -- inside
+an obstacle too -- the least-collision way on that the cone allows; its heading points ``horizon``
+moves ahead along that way (then limited to ``cone_deg``, as :class:`.expert.FieldExpert`'s).
 """
 from __future__ import annotations
 

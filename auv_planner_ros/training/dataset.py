@@ -1,24 +1,24 @@
 """Expert-path data for the ST-Transformer: the field expert followed on procedural seabeds.
 
-Maps: :func:`..core.seabed.generate_seabed` with seeds ``TRAIN_SEED_BASE + i`` (10 000 and
-up); every seed below ``TRAIN_SEED_BASE`` is reserved for evaluation (the default seabed is
-seed 0, the held-out seabeds 1..50), so training never sees them. Sizes cycle through
-``sizes``: the seabed's features scale with the grid, so mixing sizes shows the model
-obstacles of several sizes in cells.
+Maps: :func:`..core.seabed.generate_seabed` with seeds ``TRAIN_SEED_BASE + i`` (10 000 and up);
+every seed below ``TRAIN_SEED_BASE`` is reserved for evaluation (the default seabed is seed 0, the
+held-out seabeds 1..50), so training never sees them. Sizes cycle through ``sizes``: the seabed's
+features scale with the grid, so mixing sizes shows the model obstacles of several sizes in cells.
 
-Per map: the five paper scenarios scaled to the map plus ``pairs_per_map`` random start/goal
-pairs on safe cells at least a quarter of the map apart. Per pair, one exact cost-to-go
-(``expert``: :class:`.expert.FieldExpert`, the exact field's string-pulled descent, by
-default; or :class:`.cone_expert.ConeExpert`, the least-collision way within the planners'
-validity cone); the expert path is followed from the start and resampled every ``ModelConfig.step``
-cells, and each of its states is labelled with the expert heading there (limited to the cone). A fraction ``noise_frac`` of the states also gets a copy whose
-current position is displaced by Gaussian noise (``noise_std`` cells, kept when safe and
-connected), labelled with the expert heading *at the displaced position*: the way back, from
-the exact field rather than toward the next expert waypoint.
+Per map: the five paper scenarios scaled to the map plus ``pairs_per_map`` random start/goal pairs
+on safe cells at least a quarter of the map apart. Per pair, one exact cost-to-go (``expert``:
+:class:`.expert.FieldExpert`, the exact field's string-pulled descent, by default; or
+:class:`.cone_expert.ConeExpert`, the least-collision way within the planners' validity cone); the
+expert path is followed from the start and resampled every ``ModelConfig.step`` cells, and each of
+its states is labelled with the expert heading there (limited to the cone). A fraction
+``noise_frac`` of the states also gets a copy whose current position is displaced by Gaussian noise
+(``noise_std`` cells, kept when safe and connected), labelled with the expert heading *at the
+displaced position*: the way back, from the exact field rather than toward the next expert
+waypoint.
 
 Everything is drawn from ``numpy.random.default_rng((spec.seed, map seed))``: one map's data
-depends on nothing but its own arguments (so maps can be built on any worker, in any order),
-and the same arguments give the same arrays, bit for bit.
+depends on nothing but its own arguments (so maps can be built on any worker, in any order), and
+the same arguments give the same arrays, bit for bit.
 """
 from __future__ import annotations
 
