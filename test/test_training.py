@@ -61,8 +61,6 @@ def test_rollout_states_are_labelled_and_skip_unsafe_ones():
 
 def test_core_learning_imports_no_planner():
     for f in (PKG / 'core' / 'learning').glob('*.py'):
-        if f.name == 'evaluate.py':
-            continue  # the held-out evaluation, on its way to training/evaluate.py
         for node in ast.walk(ast.parse(f.read_text())):
             if isinstance(node, ast.ImportFrom):
                 mod = ('.' * node.level) + (node.module or '')

@@ -124,18 +124,13 @@ def _tqdm_factory(desc: str, total: int):
 
 def _heldout_evaluator(args: argparse.Namespace, progress):
     """``heldout(weights files) -> dict``: the held-out evaluation of
-    :mod:`..training.evaluate` (where it exists), else of the older ``core.learning.evaluate``
-    (first weights file only)."""
+    :mod:`..training.evaluate` (every ablation on the same episodes; with several weights
+    files, their spread)."""
     import tempfile
 
+    from ..training.evaluate import evaluate_heldout
+
     def heldout(weights: list[Path]) -> dict:
-        try:
-            from ..training.evaluate import evaluate_heldout
-        except ImportError:
-            from ..core.learning.evaluate import default_configs, evaluate_planners
-            return evaluate_planners(default_configs(str(weights[0])),
-                                     seeds=tuple(range(1, args.eval_seeds + 1)),
-                                     size=args.eval_size)
         with tempfile.TemporaryDirectory(prefix='heldout_') as tmp:
             return evaluate_heldout(weights, seabeds=args.eval_seeds, size=args.eval_size,
                                     out=tmp, workers=args.workers or None,
@@ -146,8 +141,8 @@ def _heldout_evaluator(args: argparse.Namespace, progress):
 
 def _print_heldout(heldout: dict) -> None:
     keys = ('success_rate', 'collision_rate_mean', 'fallbacks_per_episode', 'length_mean')
-    print(json.dumps({name: {k: r[k] for k in keys} for name, r in heldout['results'].items()},
-                     indent=2))
+    print(json.dumps({name: {k: r[k] for k in keys if k in r}
+                      for name, r in heldout.get('results', {}).items()}, indent=2))
 
 
 def _eval_only(args: argparse.Namespace, heldout) -> int:
