@@ -66,8 +66,8 @@ def test_ablation_rows_run_the_same_episodes(ablated):
     # the variant's option reached the planner: without its model the hybrid runs no inference
     w2 = [json.loads(r.info) for r in res.rows_for('hybrid_apf_st[w2=0]')]
     shipped = [json.loads(r.info) for r in res.rows_for('hybrid_apf_st')]
-    assert all(i.get('fallbacks', 0) == 0 for i in w2)
-    assert any(i.get('fallbacks', 0) > 0 for i in shipped)
+    assert all(i.get('inferences', 0) == 0 for i in w2)
+    assert all(i.get('inferences', 0) > 0 for i in shipped)
     for a, b in ABLATION_PAIRS:
         c = compare(res.rows, a, b)
         assert c['common_episodes'] == 3       # episodes = (terrain, scenario), seeds averaged
