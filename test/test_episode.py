@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.episode import EpisodeController
+from auv_planner_ros.core.episode import EpisodeController, plan_affected
 from auv_planner_ros.core.episode_types import GoalRequest, State
 from auv_planner_ros.core.errors import OdometryError
+from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.node_config import DriveOptions, node_param_specs
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.pose_source import validate_odometry
@@ -219,3 +220,99 @@ def test_the_model_track_does_not_depend_on_tick_timing():
         finally:
             r.close()
     assert tracks[0].shape == tracks[1].shape and np.array_equal(tracks[0], tracks[1])
+
+
+def paced_until(r: Rig, pred, timeout: float = 60.0) -> bool:
+    """Ticks at the loop's own period, as the node's timer does: a re-plan then lands while
+    the vehicle has moved what it would at rate."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not pred():
+        r.tick()
+        time.sleep(1.0 / RATE)
+    return pred()
+
+
+def zero_commands(cmds: list[tuple[float, float]]) -> int:
+    return sum(1 for u, w in cmds if u == 0.0 and w == 0.0)
+
+
+def with_block(terrain: Terrain, centre: np.ndarray, half: int) -> Terrain:
+    z = terrain.elevation.copy()
+    c, r = (int(round(v)) for v in centre)
+    z[max(0, r - half):r + half + 1, max(0, c - half):c + half + 1] = 0.95
+    return Terrain(z, tau=terrain.tau)
+
+
+@pytest.fixture
+def driving():
+    """The hybrid running from (3, 3) to (35, 35) on the ridge, a few ticks under way."""
+    r = Rig('hybrid_apf_st')
+    r.ctrl.set_terrain(ridge(), 'map')
+    r.goal(35.0, 35.0)
+    assert r.run_until(lambda: running(r)), r.ctrl.errors.last
+    for _ in range(3):
+        r.tick()
+    yield r
+    r.close()
+
+
+def test_a_changed_map_away_from_the_plan_keeps_the_plan(driving):
+    r = driving
+    plan = r.ctrl.planned_points()
+    # the safe cell farthest from the whole plan gets a small block
+    yy, xx = np.mgrid[0:40, 0:40]
+    far = np.min(np.hypot(xx[..., None] - plan[:, 0], yy[..., None] - plan[:, 1]), axis=-1)
+    far[ridge().unsafe] = 0
+    row, col = np.unravel_index(int(np.argmax(far)), far.shape)
+    assert far[row, col] > 6
+    r.ctrl.set_terrain(with_block(ridge(), np.array((col, row)), 1), 'map')
+    assert r.ctrl.maps_kept == 1 and r.ctrl.pending is None and running(r)
+    assert np.array_equal(r.ctrl.planned_points()[r.ctrl.track.n:], plan[r.ctrl.track.n:])
+    n = len(r.cmds)
+    assert r.run_until(lambda: r.ctrl.state is State.REACHED), r.ctrl.errors.last
+    assert zero_commands(r.cmds[n:]) == 1 and r.ctrl.replans == 0
+
+
+def test_an_obstacle_added_ahead_is_avoided_without_stopping(driving):
+    r = driving
+    rest = r.ctrl.planned_points()[r.ctrl.track.n:]
+    ahead = rest[np.searchsorted(np.cumsum(np.hypot(*np.diff(rest, axis=0).T)), 12.0)]
+    blocked = with_block(ridge(), ahead, 1)
+    assert blocked.is_safe_point((35.0, 35.0))
+    n = len(r.cmds)
+    r.ctrl.set_terrain(blocked, 'map')
+    assert r.ctrl.pending is not None and running(r)    # re-planning while it drives on
+    assert paced_until(r, lambda: r.ctrl.state is State.REACHED), r.ctrl.errors.last
+    assert r.ctrl.replans == 1 and r.ctrl.maps_kept == 0
+    assert zero_commands(r.cmds[n:]) == 1               # the stop at the goal only
+    assert r.ctrl.unsafe_track_points == 0
+    assert evaluate_path(blocked, r.ctrl.track.points, np.array((35.0, 35.0)),
+                         goal_tolerance=2.0).collision_rate == 0.0
+
+
+def test_an_identical_map_again_keeps_the_plan(driving):
+    r = driving
+    plan = r.ctrl.planned_points()
+    r.ctrl.set_terrain(ridge(), 'map')   # same values, a new object (the node's digest aside)
+    assert r.ctrl.maps_kept == 1 and r.ctrl.pending is None
+    assert np.array_equal(r.ctrl.planned_points(), plan)
+
+
+def test_a_map_of_another_grid_replans_from_the_current_pose(driving):
+    r = driving
+    r.ctrl.set_terrain(ridge(origin=(1.0, 1.0)), 'map')
+    assert r.ctrl.state is State.PLANNING and r.ctrl.pending is not None
+    assert r.run_until(lambda: r.ctrl.state is State.REACHED), r.ctrl.errors.last
+
+
+def test_plan_affected_reads_only_cells_near_the_plan():
+    t = ridge()
+    path = np.array(((3.0, 3.0), (30.0, 3.0)))
+    assert not plan_affected(t, with_block(t, np.array((15.0, 30.0)), 1), path, np.array(
+        (30.0, 3.0)))
+    assert plan_affected(t, with_block(t, np.array((15.0, 6.0)), 1), path, np.array(
+        (30.0, 3.0)))                                  # 2 cells off the segment: the margin
+    assert plan_affected(t, with_block(t, np.array((15.0, 3.0)), 1), path, np.array(
+        (30.0, 3.0)))                                  # across it
+    assert plan_affected(t, with_block(t, np.array((30.0, 3.0)), 0), path[:1], np.array(
+        (30.0, 3.0)))                                  # the goal itself is unsafe now

@@ -4,6 +4,7 @@ touching unsafe terrain — first on its own vehicle model, then closed loop on 
 from __future__ import annotations
 
 import math
+import time
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -166,3 +167,59 @@ def test_a_parameter_set_that_breaks_the_planner_is_refused_whole(node, values, 
     probe.send_goal(*goal)
     assert probe.wait_status(lambda s: s['state'] == 'reached' and s.get('goal_m') ==
                              f'{goal[0]:.2f} {goal[1]:.2f}', 60.0), probe.status()
+
+
+def test_a_map_republished_at_10_hz_does_not_stop_the_vehicle(node):
+    """The same map every 100 ms while driving (what a map_server republishing, or a
+    replayed bag, sends): ignored as identical; cmd_vel never drops to zero before the goal."""
+    proc, probe = node
+    terrain = obstacle_terrain()
+    probe.publish_map(terrain)
+    probe.spin_for(0.3)
+    y = float(probe.status().get('position_m', '3 3').split()[1])
+    goal = (3.0, 3.0) if y > 20 else (35.0, 35.0)
+    before = probe.status()
+    timer = probe.node.create_timer(0.1, lambda: probe.publish_map(terrain))
+    try:
+        n = len(probe.cmds)
+        probe.send_goal(*goal)
+        assert probe.wait_status(lambda s: s['state'] == 'reached' and s.get('goal_m') ==
+                                 f'{goal[0]:.2f} {goal[1]:.2f}', 60.0), probe.status()
+    finally:
+        probe.node.destroy_timer(timer)
+    st = probe.status()
+    assert int(st['maps_received']) - int(before['maps_received']) >= 10, st
+    assert st['replans'] == before['replans'], st          # identical maps: nothing re-planned
+    cmds = [m for _, m in probe.cmds[n:]]
+    moving = [i for i, m in enumerate(cmds) if m.linear.x != 0.0 or m.angular.z != 0.0]
+    assert moving, cmds
+    stops = [m for m in cmds[moving[0]:moving[-1]] if m.linear.x == 0.0 and m.angular.z == 0.0]
+    assert not stops     # no zero twist between the first move and the stop at the goal
+
+
+def test_the_first_goal_after_start_is_planned_as_fast_as_the_second(tmp_path, ros_domain):
+    """A node warms its kernels and model at start (diagnostics ``warm_up``); once warm, its
+    first goal costs what its second costs (a cold compile would take seconds, not the
+    milliseconds a 40 x 40 plan takes; the bound is generous for a loaded machine)."""
+    proc = NodeProcess(EXE, ros_domain, tmp_path,
+                       {'start': [3.0, 3.0], 'rate_hz': RATE, 'time_scale': 8.0,
+                        'max_surge': 2.0, 'goal_tolerance': TOL, **planner_overrides()})
+    probe = Probe(ros_domain, EXE)
+    try:
+        assert probe.wait_for_target(40.0), proc.output()
+        probe.publish_map(obstacle_terrain())
+        assert probe.wait_status(lambda s: s.get('warm_up') == 'done', 180.0), probe.status()
+        delays = []
+        for goal in ((35.0, 35.0), (3.0, 3.0)):
+            n = len(probe.plans)
+            probe.send_goal(*goal)
+            t0 = time.monotonic()
+            assert probe.spin_until(lambda: any(
+                p.poses and np.hypot(*(plan_points(p)[-1] - goal)) <= TOL
+                for p in probe.plans[n:]), 60.0), probe.status()
+            delays.append(time.monotonic() - t0)
+            assert probe.wait_status(lambda s: s['state'] == 'reached', 60.0), probe.status()
+        assert delays[0] <= 3.0 * delays[1] + 1.0, delays
+    finally:
+        probe.close()
+        proc.stop()

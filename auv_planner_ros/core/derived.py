@@ -10,9 +10,11 @@ from __future__ import annotations
 from typing import Callable, Hashable, TypeVar
 import weakref
 
+import numpy as np
+
 from .terrain import Terrain
 
-__all__ = ['derived']
+__all__ = ['derived', 'derived_arrays']
 
 T = TypeVar('T')
 
@@ -25,3 +27,8 @@ def derived(terrain: Terrain, key: Hashable, build: Callable[[], T]) -> T:
     if key not in per:
         per[key] = build()
     return per[key]
+
+
+def derived_arrays(terrain: Terrain) -> list:
+    """The numpy arrays derived for this terrain so far (to report the memory a map holds)."""
+    return [v for v in _CACHE.get(terrain, {}).values() if isinstance(v, np.ndarray)]

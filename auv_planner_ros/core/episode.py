@@ -30,20 +30,22 @@ from typing import Callable
 import numpy as np
 from scipy import ndimage
 
+from .derived import derived
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
 from .follower import FollowerConfig, PurePursuit, SteppedReference
 from .node_config import DriveOptions
-from .geometry import arc_lengths, segment_is_free
+from .geometry import arc_lengths, first_blocked_segment, resample, segment_is_free
 from .planners.base import BasePlanner, check_endpoints, StepStatus
 from .pose_source import Pose, PoseSource
 from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
 from .vehicle import VehicleConfig
-from .warmup import warm_up
+from .warmup import warm_drive, warm_up
 
 __all__ = ['EpisodeController', 'Episode', 'Reachability', 'prepare_episode', 'ErrorLog',
-           'follower_config', 'same_geometry', 'TRACK_SPACING']
+           'follower_config', 'same_geometry', 'plan_affected', 'prepare_terrain',
+           'safe_components', 'TRACK_SPACING', 'MAP_MARGIN']
 
 # Longest simulated step of the control law on the kinematic model (s): at a large
 # time_scale one tick covers seconds of simulated time, and pure pursuit run once per tick
@@ -54,22 +56,32 @@ CONTROL_DT = 0.1
 # and a 1300-cell track stays a few thousand poses in `plan`.
 TRACK_SPACING = 0.5
 
+# A changed map is adopted without re-planning unless a cell within this many cells
+# (Chebyshev) of the rest of the plan changed: pure pursuit and the surge limiter only need
+# the plan's own segments free; the margin keeps the clearance the law planned with.
+MAP_MARGIN = 2
+
 Log = Callable[[str], None]
+
+
+def safe_components(terrain: Terrain) -> np.ndarray:
+    """Labels of the 4-connected safe components (module doc), computed once per terrain."""
+    return derived(terrain, 'safe_components',
+                   lambda: ndimage.label(~terrain.unsafe)[0])
+
+
+def prepare_terrain(terrain: Terrain) -> None:
+    """What every goal on this terrain reads, computed now (on the thread that converts the
+    map): the mask the kernels take and the safe components reachability checks."""
+    terrain.unsafe_u8  # noqa: B018 — a cached property, computed here
+    safe_components(terrain)
 
 
 class Reachability:
     """Whether two points lie in one safe component (labels cached per terrain)."""
 
-    def __init__(self) -> None:
-        self._terrain: Terrain | None = None
-        self._labels: np.ndarray | None = None
-
     def reason(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> str:
-        if self._terrain is not terrain:
-            self._labels, _ = ndimage.label(~terrain.unsafe)  # 4-connectivity (module doc)
-            self._terrain = terrain
-        lab = self._labels
-        assert lab is not None
+        lab = safe_components(terrain)
         rs, cs = terrain.nearest_cell(start)
         rg, cg = terrain.nearest_cell(goal)
         if lab[rg, cg] != lab[rs, cs]:
@@ -94,7 +106,9 @@ def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
     if planner.reactive:
         stepper = planner.make_stepper()  # type: ignore[attr-defined]
         ref = SteppedReference(stepper, max_steps=int(planner.config.max_steps))
-        ref.reset(terrain, start, goal, seed=seed)
+        # a rollout to the end computes what it needs on the way; only a law stepped by the
+        # ticks later needs its expensive parts (the hybrid's full field) done ahead
+        ref.reset(terrain, start, goal, seed=seed, prepare=not rollout)
         if rollout:
             ref.advance(progress=0.0, trail_length=0.0, lead=math.inf,
                         max_steps=ref.max_steps, time_budget=math.inf)
@@ -145,6 +159,12 @@ class Episode:
     plan_time_s: float = 0.0
     info: dict = field(default_factory=dict)
     t_start: float = 0.0
+    keep_track: bool = False            # a re-plan of the running goal: the track goes on
+    # a reactive law rolled out to its end (it is then followed as a path, its stepper
+    # released): the steps it took, its step-time p99 (ms) and how it ended
+    law_steps: int = 0
+    law_step_p99_ms: float = 0.0
+    law_status: StepStatus | None = None
 
 
 @dataclass
@@ -173,11 +193,14 @@ class EpisodeController:
         self.limiter = SurgeLimiter()
         self.goals_rejected = 0
         self.unsafe_track_points = 0
+        self.replans = 0        # re-plans of a running goal (changed map, off the plan, ...)
+        self.maps_kept = 0      # changed maps adopted without re-planning (plan unaffected)
         self.warm_up = True
         self._generation = 0
         self._job: _Job | None = None
         self._reach = Reachability()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=worker_name)
+        self._warm_job: Future | None = None
         self._last_cmd = (0.0, 0.0)
         self._zero_sent = False
 
@@ -191,7 +214,7 @@ class EpisodeController:
         if self.warm_up:
             # kernels compile on the worker now, before any goal: the first goal after start
             # costs what any later goal costs (episode jobs queue behind it)
-            self._worker.submit(self._warm, planner)
+            self._warm_job = self._worker.submit(self._warm, planner)
         if self.state is State.ERROR:
             self.errors.clear()
             self.state = State.WAITING_FOR_GOAL if self.terrain is not None \
@@ -199,16 +222,25 @@ class EpisodeController:
         return self.restart('planner parameters changed')
 
     def set_terrain(self, terrain: Terrain, frame: str) -> TickOutput:
-        """Adopt a (valid) map; a running episode is re-planned on it."""
+        """Adopt a (valid) map. A plan followed on the same grid is kept unless the map
+        changed near the rest of it (:func:`plan_affected`); then, or on another grid, the
+        goal is re-planned from the current pose (on the same grid the vehicle keeps
+        following the old plan until the new one is ready)."""
         old = self.terrain
         self.terrain = terrain
         self.map_frame = frame
         if self.planner is None:
             return TickOutput(diagnostics=True)   # stays in state error: it cannot plan
         current = self.pending or self.active
-        if old is not None and self.active is not None and not same_geometry(old, terrain):
+        ep = self.active
+        if old is not None and ep is not None and not same_geometry(old, terrain):
             self.active = None   # its cells mean other places on this grid
             self.state = State.PLANNING
+        elif (old is not None and ep is not None and self.pending is None
+              and ep.path is not None and ep.follower is not None
+              and not plan_affected(old, terrain, self._remaining(ep), ep.goal)):
+            self.maps_kept += 1
+            return TickOutput(diagnostics=True)
         if current is not None:
             return self.restart('new map', current).merge(TickOutput(diagnostics=True))
         if self.state in (State.WAITING_FOR_MAP, State.ERROR):
@@ -265,6 +297,12 @@ class EpisodeController:
             if self.state is not State.RUNNING:
                 break
         return out
+
+    @property
+    def warm_state(self) -> str:
+        """'off', 'running' or 'done': the start-up warm-up of the kernels and the model."""
+        job = self._warm_job
+        return 'off' if job is None else 'done' if job.done() else 'running'
 
     @property
     def sim_dt(self) -> float:
@@ -345,6 +383,8 @@ class EpisodeController:
         if self.active is None:
             self.state = State.PLANNING
             self._zero_sent = False
+        elif why != 'new goal' and self.state is State.RUNNING:
+            self.pending.keep_track = True
         self._info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
                    f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
         self._submit()
@@ -391,6 +431,7 @@ class EpisodeController:
 
     def _warm(self, planner: BasePlanner) -> None:
         try:
+            warm_drive()
             warm_up(planner)
         except Exception as e:  # noqa: BLE001 — its first real plan reports the failure
             self._info(f'warm-up of {planner.name} failed: {type(e).__name__}: {e}')
@@ -406,6 +447,8 @@ class EpisodeController:
         if not job.future.done():
             return TickOutput()
         self._job = None
+        if ep.why != 'new goal':
+            self.replans += 1
         try:
             result = job.future.result()
         except Exception as e:  # noqa: BLE001 — a planner bug is reported, the node lives
@@ -430,8 +473,19 @@ class EpisodeController:
         ep.follower = f
         ep.plan_time_s = float(result.time_s)
         if isinstance(result, ReactivePrepared):
-            ep.reference = result.reference
-            f.set_path(ep.reference.points)
+            ref = result.reference
+            ep.law_steps, ep.law_status = ref.steps, ref.status
+            if ref.step_times:
+                ep.law_step_p99_ms = 1e3 * float(np.percentile(
+                    np.fromiter(ref.step_times, float), 99))
+            if ref.done and math.isinf(self.options.lead):
+                # rolled out to its end: followed as a path; the stepper and what it holds
+                # (fields over the whole map) go now
+                ep.path = ref.points
+                f.set_path(ep.path)
+            else:
+                ep.reference = ref
+                f.set_path(ref.points)
         else:
             path = np.asarray(result.path, dtype=np.float64)
             ep.info = dict(result.info)
@@ -440,8 +494,9 @@ class EpisodeController:
                 path = np.vstack([here, path])
             ep.path = path
             f.set_path(path)
-        self.track.clear()
-        self.track.add(ep.start, force=True)
+        if not ep.keep_track:
+            self.track.clear()
+            self.track.add(ep.start, force=True)
         self.active = ep
         self.state = State.RUNNING
         self.errors.clear()
@@ -462,6 +517,27 @@ class EpisodeController:
         if new:
             f.extend(new)
 
+    def _replan_if_off(self, ep: Episode, here: np.ndarray) -> None:
+        """Odometry far off a rolled-out plan: the law is rolled out again from the
+        measured pose on the worker, while this plan is followed on."""
+        f = ep.follower
+        assert f is not None and self.terrain is not None
+        if self.pending is not None or f.length == 0:
+            return
+        off = np.hypot(*(f.point_at(f.progress) - here)) * self.terrain.resolution
+        if off > self.options.node.reanchor_distance:
+            self.restart('off the plan', ep)
+
+    def _remaining(self, ep: Episode) -> np.ndarray:
+        """The part of the followed plan still ahead of the vehicle (cells)."""
+        f = ep.follower
+        assert f is not None
+        path = f.path
+        if len(path) == 0:
+            return path
+        i = int(np.searchsorted(arc_lengths(path), f.progress, side='right'))
+        return path[max(0, i - 1):]
+
     def _drive(self, ep: Episode, pose: Pose, horizon: float) -> TickOutput:
         """One control step from ``pose``; ``horizon`` (s) is how long the command may
         hold (the surge limiter checks the arc it sweeps in that time)."""
@@ -472,6 +548,8 @@ class EpisodeController:
         f, ref = ep.follower, ep.reference
         if ref is not None:
             self._advance_reference(ep, here, pose.source)
+        elif pose.source == 'odom' and ep.law_status is not None:
+            self._replan_if_off(ep, here)
         self.track.add(here)
         if not terrain.is_safe_point(here):
             self.unsafe_track_points += 1
@@ -490,8 +568,9 @@ class EpisodeController:
         cmd = f.command(here, pose.yaw, line_free=line_free)
         if cmd.done and (ref is None or ref.done):
             # the reference ended short of the goal: the law got stuck or ran out of steps
-            why = 'the reactive law is stuck' if ref is not None and \
-                ref.status is StepStatus.STUCK else 'the reference ends short of the goal'
+            status = ref.status if ref is not None else ep.law_status
+            why = 'the reactive law is stuck' if status is StepStatus.STUCK \
+                else 'the reference ends short of the goal'
             return self._end(State.STUCK, f'stuck: {why} ({dist_goal:.2f} m from the goal)')
         # follower units are cells; cmd_vel is metres
         u, r = self.limiter.limit(terrain, self.pose_source.model, cmd.surge * res,
@@ -505,14 +584,32 @@ class EpisodeController:
         track = self.track.points
         if ep is None or ep.follower is None or self.state in (State.REACHED, State.STUCK):
             return track
-        ref = ep.follower.path
-        if len(ref) == 0:
+        if len(ep.follower.path) == 0:
             return track
-        rest = ref[int(np.searchsorted(arc_lengths(ref), ep.follower.progress, side='right')):]
+        rest = self._remaining(ep)[1:]
         return np.vstack([track, rest]) if len(rest) else track
 
     def shutdown(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
+
+
+def plan_affected(old: Terrain, new: Terrain, path: np.ndarray, goal: np.ndarray, *,
+                  margin: int = MAP_MARGIN) -> bool:
+    """Whether a map change on the same grid touches the plan ``path`` (cells): its goal
+    is unsafe now, a segment crosses a newly unsafe cell, or a cell within ``margin`` of it
+    changed. Reads only cells near the path, so it costs the path's length, not the map's."""
+    if not new.is_safe_point(goal):
+        return True
+    if len(path) == 0:
+        return False
+    if len(path) > 1 and first_blocked_segment(new.unsafe_u8, np.ascontiguousarray(path)) >= 0:
+        return True
+    pts = resample(path, 0.5)
+    rows, cols = new.nearest_cells(pts)
+    k = np.arange(-margin, margin + 1)
+    rr = np.clip(rows[:, None, None] + k[None, :, None], 0, new.height - 1)
+    cc = np.clip(cols[:, None, None] + k[None, None, :], 0, new.width - 1)
+    return bool(np.any(old.unsafe[rr, cc] != new.unsafe[rr, cc]))
 
 
 def same_geometry(a: Terrain, b: Terrain) -> bool:

@@ -224,13 +224,15 @@ class SteppedReference:
         self._typical_step = 0.0
 
     def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
-              seed: int = 0) -> None:
+              seed: int = 0, prepare: bool = True) -> None:
+        """``prepare=False`` skips the stepper's ``prepare()``: a rollout run to its end
+        off the control thread computes whatever it needs on the way."""
         s = np.asarray(start, dtype=np.float64).reshape(2)
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
         self.stepper.reset(terrain, s, self.goal, seed=seed)
-        prepare = getattr(self.stepper, 'prepare', None)
-        if prepare is not None:
-            prepare()
+        ahead = getattr(self.stepper, 'prepare', None)
+        if prepare and ahead is not None:
+            ahead()
         self._points = [s.copy()]
         self.steps = 0
         self.reanchors = 0

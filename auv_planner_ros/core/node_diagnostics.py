@@ -13,11 +13,30 @@ from typing import Any
 import numpy as np
 
 from .episode import EpisodeController
+from .derived import derived_arrays
 from .episode_types import State
 from .geometry import path_length
 from .tick_stats import TickStats
 
-__all__ = ['diagnostic_values', 'diagnostic_level', 'diagnostic_message']
+__all__ = ['diagnostic_values', 'diagnostic_level', 'diagnostic_message', 'terrain_bytes']
+
+
+def terrain_bytes(terrain) -> int:
+    """Bytes the map in use holds: its grid, the masks and fields cached on it and the
+    arrays planners derived from it (``core.derived``)."""
+    arrays = [v for v in vars(terrain).values() if isinstance(v, np.ndarray)]
+    for v in vars(terrain).values():
+        if isinstance(v, tuple):
+            arrays += [a for a in v if isinstance(a, np.ndarray)]
+    arrays += derived_arrays(terrain)
+    seen: set[int] = set()
+    total = 0
+    for a in arrays:
+        base = a if a.base is None else a.base
+        if id(base) not in seen and isinstance(base, np.ndarray):
+            seen.add(id(base))
+            total += base.nbytes
+    return total
 
 
 def diagnostic_level(ctrl: EpisodeController) -> str:
@@ -53,6 +72,8 @@ def _episode_values(ctrl: EpisodeController) -> dict[str, Any]:
     if ep.reference is not None:
         vals['law_steps'] = ep.reference.steps
         vals['reanchors'] = ep.reference.reanchors
+    elif ep.law_status is not None:
+        vals['law_steps'] = ep.law_steps
     if ctrl.track.n:
         d = float(np.hypot(*(ctrl.track.points[-1] - ep.goal))) * res
         vals['distance_to_goal_m'] = f'{d:.3f}'
@@ -64,7 +85,7 @@ def diagnostic_values(ctrl: EpisodeController, stats: TickStats, *, planner: str
                       counters: dict[str, int]) -> dict[str, str]:
     """Every key/value of the status (strings), ``counters`` being the node's input counts."""
     ep = ctrl.active
-    step_p99 = 0.0
+    step_p99 = 0.0 if ep is None else ep.law_step_p99_ms
     if ep is not None and ep.reference is not None and ep.reference.step_times:
         step_p99 = float(np.percentile(np.fromiter(ep.reference.step_times, float), 99)) * 1e3
     src = ctrl.pose_source
@@ -84,6 +105,10 @@ def diagnostic_values(ctrl: EpisodeController, stats: TickStats, *, planner: str
         'pose_source': pose.source if pose is not None else 'none',
         'track_unsafe_points': ctrl.unsafe_track_points,
         'surge_limiter_stops': ctrl.limiter.stops,
+        'warm_up': ctrl.warm_state,
+        'replans': ctrl.replans,
+        'maps_kept_plan': ctrl.maps_kept,
+        'map_bytes': 0 if ctrl.terrain is None else terrain_bytes(ctrl.terrain),
         **_episode_values(ctrl),
     }
     return {k: str(v) for k, v in vals.items()}

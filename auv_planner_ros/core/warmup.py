@@ -8,6 +8,10 @@ class whose kernels depend on options it is not run with may list the planners t
 instead (a ``warm_up_variants()`` method returning planner instances, e.g. every guide of
 RRT*, each with a tiny budget).
 
+A node's ticks have kernels of their own (the line-of-sight tests of the follower and the
+surge limiter): :func:`warm_drive` loads them once per process, with the argument types a tick
+passes (read-only masks), so the first driving tick does not pay it.
+
 What it does not do is prepare a particular terrain: the fields a planner derives from a
 terrain are computed on its first plan on that terrain (:mod:`core.derived`).
 """
@@ -18,9 +22,12 @@ from typing import Any, Hashable
 
 import numpy as np
 
+from .geometry import segment_is_free
+from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
+from .vehicle import UnicycleModel
 
-__all__ = ['warm_up', 'TINY_GRID']
+__all__ = ['warm_up', 'warm_drive', 'TINY_GRID']
 
 TINY_GRID = 16
 """Side (cells) of the open grid the warm-up plans on, from (2, 2) to (13, 13)."""
@@ -48,3 +55,19 @@ def warm_up(planner: Any) -> float:
     for p in runs:
         p.plan(tiny, (2.0, 2.0), (TINY_GRID - 3.0, TINY_GRID - 3.0), seed=0)
     return time.perf_counter() - t0
+
+
+_DRIVE_WARM = False
+
+
+def warm_drive() -> None:
+    """Run the kernels a driving tick calls once, on a tiny open grid (once per process)."""
+    global _DRIVE_WARM
+    if _DRIVE_WARM:
+        return
+    _DRIVE_WARM = True
+    tiny = Terrain(np.zeros((TINY_GRID, TINY_GRID)))
+    segment_is_free(tiny.unsafe_u8, 2.0, 2.0, 5.0, 5.0)
+    model = UnicycleModel()
+    model.reset(2.0, 2.0)
+    SurgeLimiter().limit(tiny, model, 1.0, 0.1, np.array((2.0, 2.0)), horizon=0.1)

@@ -22,7 +22,9 @@ Input handling, so that bad input never kills the node:
 """
 from __future__ import annotations
 
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
+import hashlib
 import sys
 import time
 from typing import Any
@@ -35,7 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .conversions import convert_map, goal_request, map_key, odometry_fields, path_cdr
 from .params import ParameterTable
-from ..core.episode import EpisodeController
+from ..core.episode import EpisodeController, prepare_terrain
 from ..core.episode_types import State, TickOutput
 from ..core.errors import AuvPlannerError, OdometryError, PlannerNotAvailable
 from ..core.node_config import DriveOptions, node_param_specs, NodeConfig, VEHICLE_OPTIONS
@@ -91,9 +93,9 @@ class PlannerNode(Node):
         self._pending_goal: PoseStamped | None = None
         self._counters = {'maps_received': 0, 'maps_rejected': 0, 'goals_received': 0,
                           'goals_coalesced': 0, 'cmd_vel_published': 0, 'plans_published': 0}
-        self._last_map: bytes | None = None     # the newest map accepted for conversion
+        self._last_map: bytes | None = None     # digest of the newest map converted
         self._map_in_use: bytes | None = None
-        self._map_job: Future | None = None
+        self._map_jobs: deque[Future] = deque()
         self._map_worker = ThreadPoolExecutor(max_workers=1,
                                               thread_name_prefix=f'{node_name}_map')
         self._odom_warned = (0.0, 0)
@@ -195,29 +197,41 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_map(self, msg: OccupancyGrid) -> None:
-        """Convert off the control thread (a 4096^2 grid takes a while); the next tick after
-        it is done adopts it. A map identical to the one in use or in conversion is ignored."""
+        """Everything proportional to the map's size — comparing it with the last one,
+        converting it, the masks and components every goal reads — runs on the map thread;
+        the first tick after it is done adopts the result."""
         self._counters['maps_received'] += 1
-        key = map_key(msg)
+        # a map still queued is superseded by this one: only the newest is converted
+        self._map_jobs = deque(j for j in self._map_jobs if not j.cancel())
+        self._map_jobs.append(self._map_worker.submit(
+            self._convert, msg, self.cfg['tau'], msg.header.frame_id or self.cfg['frame_id']))
+
+    def _convert(self, msg: OccupancyGrid, tau: float, frame: str) -> tuple:
+        """(terrain | None, frame, error, digest) on the map thread; terrain and error both
+        empty: the same map as the last one converted (identical content changes nothing)."""
+        key = hashlib.blake2b(map_key(msg), digest_size=20).digest()
         if key == self._last_map:
-            return   # the same map again: nothing to re-plan
+            return None, frame, '', key
         self._last_map = key
-        self._map_job = self._map_worker.submit(
-            convert_map, msg, tau=self.cfg['tau'], frame=msg.header.frame_id
-            or self.cfg['frame_id'])
+        terrain, frame, error = convert_map(msg, tau=tau, frame=frame)
+        if terrain is None:
+            self._last_map = self._map_in_use   # the same bad map again is reported again
+        else:
+            prepare_terrain(terrain)
+        return terrain, frame, error, key
 
     def _adopt_map(self) -> TickOutput:
-        job = self._map_job
-        if job is None or not job.done():
-            return TickOutput()
-        self._map_job = None
-        terrain, frame, error = job.result()
-        if terrain is None:
-            self._counters['maps_rejected'] += 1
-            self._last_map = self._map_in_use
-            return self.ctrl.fail(f'map rejected: {error}')
-        self._map_in_use = self._last_map
-        return self.ctrl.set_terrain(terrain, frame)
+        out = TickOutput()
+        jobs = self._map_jobs
+        while jobs and jobs[0].done():
+            terrain, frame, error, key = jobs.popleft().result()
+            if error:
+                self._counters['maps_rejected'] += 1
+                out = out.merge(self.ctrl.fail(f'map rejected: {error}'))
+            elif terrain is not None:
+                self._map_in_use = key
+                out = out.merge(self.ctrl.set_terrain(terrain, frame))
+        return out
 
     def _on_goal(self, msg: PoseStamped) -> None:
         if self._pending_goal is not None:
@@ -229,7 +243,7 @@ class PlannerNode(Node):
         """The goal received since the last tick. While the first map is still being
         converted the goal waits for it: that map has been received, so the goal is not one
         sent before any map (those are refused)."""
-        if self.ctrl.terrain is None and self._map_job is not None:
+        if self.ctrl.terrain is None and self._map_jobs:
             return None
         goal, self._pending_goal = self._pending_goal, None
         return goal
