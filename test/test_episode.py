@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from auv_planner_ros.core.episode import EpisodeController, plan_affected
+from auv_planner_ros.core.episode import EpisodeController, plan_affected, safe_components
 from auv_planner_ros.core.episode_types import GoalRequest, State
 from auv_planner_ros.core.errors import OdometryError
 from auv_planner_ros.core.metrics import evaluate_path
@@ -316,3 +316,12 @@ def test_plan_affected_reads_only_cells_near_the_plan():
         (30.0, 3.0)))                                  # across it
     assert plan_affected(t, with_block(t, np.array((30.0, 3.0)), 0), path[:1], np.array(
         (30.0, 3.0)))                                  # the goal itself is unsafe now
+
+
+def test_safe_components_fall_back_to_wide_labels_when_there_are_many():
+    free = np.zeros((600, 600), dtype=bool)
+    free[::2, ::2] = True                      # 90 000 one-cell components
+    t = Terrain(np.where(free, 0.2, 0.95), tau=0.6)
+    lab = safe_components(t)
+    assert lab.dtype.itemsize == 4 and lab.max() == 90000
+    assert safe_components(ridge()).dtype == np.uint16

@@ -16,26 +16,26 @@ only converts messages and publishes what it returns):
   the :class:`~.surge_limiter.SurgeLimiter`;
 - every stop (reached, stuck, error, refused restart) sends one zero twist.
 
-Reachability is checked against the 4-connected components of the safe cells, which are
-exactly the components of the 8-connected no-corner-cutting graph the grid planners search.
+Maps: :mod:`.episode_maps` (reachability, what a map change means for the plan).
 """
 from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
+import dataclasses
 from dataclasses import dataclass, field
 import math
 import time
 from typing import Callable
 
 import numpy as np
-from scipy import ndimage
 
-from .derived import derived
+from .episode_maps import (MAP_MARGIN, plan_affected, prepare_terrain, Reachability,
+                           safe_components, same_geometry)
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
 from .follower import FollowerConfig, PurePursuit, SteppedReference
 from .node_config import DriveOptions
-from .geometry import arc_lengths, first_blocked_segment, resample, segment_is_free
+from .geometry import arc_lengths, segment_is_free
 from .planners.base import BasePlanner, check_endpoints, StepStatus
 from .pose_source import Pose, PoseSource
 from .surge_limiter import SurgeLimiter
@@ -56,38 +56,7 @@ CONTROL_DT = 0.1
 # and a 1300-cell track stays a few thousand poses in `plan`.
 TRACK_SPACING = 0.5
 
-# A changed map is adopted without re-planning unless a cell within this many cells
-# (Chebyshev) of the rest of the plan changed: pure pursuit and the surge limiter only need
-# the plan's own segments free; the margin keeps the clearance the law planned with.
-MAP_MARGIN = 2
-
 Log = Callable[[str], None]
-
-
-def safe_components(terrain: Terrain) -> np.ndarray:
-    """Labels of the 4-connected safe components (module doc), computed once per terrain."""
-    return derived(terrain, 'safe_components',
-                   lambda: ndimage.label(~terrain.unsafe)[0])
-
-
-def prepare_terrain(terrain: Terrain) -> None:
-    """What every goal on this terrain reads, computed now (on the thread that converts the
-    map): the mask the kernels take and the safe components reachability checks."""
-    terrain.unsafe_u8  # noqa: B018 — a cached property, computed here
-    safe_components(terrain)
-
-
-class Reachability:
-    """Whether two points lie in one safe component (labels cached per terrain)."""
-
-    def reason(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> str:
-        lab = safe_components(terrain)
-        rs, cs = terrain.nearest_cell(start)
-        rg, cg = terrain.nearest_cell(goal)
-        if lab[rg, cg] != lab[rs, cs]:
-            return ('goal is unreachable: no safe route connects it to the start (they lie in '
-                    'different safe regions of the map)')
-        return ''
 
 
 def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
@@ -157,6 +126,7 @@ class Episode:
     path: np.ndarray | None = None      # one-shot plan, cells
     follower: PurePursuit | None = None
     plan_time_s: float = 0.0
+    plan_cpu_s: float = 0.0
     info: dict = field(default_factory=dict)
     t_start: float = 0.0
     keep_track: bool = False            # a re-plan of the running goal: the track goes on
@@ -425,9 +395,11 @@ class EpisodeController:
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> Prepared:
-        return prepare_episode(terrain, planner, start, goal, seed=seed,
-                               reachability=self._reach,
-                               rollout=math.isinf(self.options.lead))
+        cpu = time.thread_time()
+        result = prepare_episode(terrain, planner, start, goal, seed=seed,
+                                 reachability=self._reach,
+                                 rollout=math.isinf(self.options.lead))
+        return dataclasses.replace(result, cpu_s=time.thread_time() - cpu)
 
     def _warm(self, planner: BasePlanner) -> None:
         try:
@@ -472,6 +444,7 @@ class EpisodeController:
         f = PurePursuit(follower_config(self.options, self.terrain.resolution))
         ep.follower = f
         ep.plan_time_s = float(result.time_s)
+        ep.plan_cpu_s = float(result.cpu_s)
         if isinstance(result, ReactivePrepared):
             ref = result.reference
             ep.law_steps, ep.law_status = ref.steps, ref.status
@@ -591,27 +564,3 @@ class EpisodeController:
 
     def shutdown(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
-
-
-def plan_affected(old: Terrain, new: Terrain, path: np.ndarray, goal: np.ndarray, *,
-                  margin: int = MAP_MARGIN) -> bool:
-    """Whether a map change on the same grid touches the plan ``path`` (cells): its goal
-    is unsafe now, a segment crosses a newly unsafe cell, or a cell within ``margin`` of it
-    changed. Reads only cells near the path, so it costs the path's length, not the map's."""
-    if not new.is_safe_point(goal):
-        return True
-    if len(path) == 0:
-        return False
-    if len(path) > 1 and first_blocked_segment(new.unsafe_u8, np.ascontiguousarray(path)) >= 0:
-        return True
-    pts = resample(path, 0.5)
-    rows, cols = new.nearest_cells(pts)
-    k = np.arange(-margin, margin + 1)
-    rr = np.clip(rows[:, None, None] + k[None, :, None], 0, new.height - 1)
-    cc = np.clip(cols[:, None, None] + k[None, None, :], 0, new.width - 1)
-    return bool(np.any(old.unsafe[rr, cc] != new.unsafe[rr, cc]))
-
-
-def same_geometry(a: Terrain, b: Terrain) -> bool:
-    return a.shape == b.shape and a.resolution == b.resolution and \
-        tuple(a.origin) == tuple(b.origin)

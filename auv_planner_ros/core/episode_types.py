@@ -36,6 +36,7 @@ class PrepareFailed:
 
     reason: str
     time_s: float = 0.0
+    cpu_s: float = 0.0      # CPU time of the worker thread (time_s is wall time)
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ class ReactivePrepared:
 
     reference: SteppedReference
     time_s: float = 0.0
+    cpu_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,7 @@ class OneShotPrepared:
     path: np.ndarray
     time_s: float = 0.0
     info: Mapping[str, Any] = field(default_factory=dict)
+    cpu_s: float = 0.0
 
 
 Prepared = Union[PrepareFailed, ReactivePrepared, OneShotPrepared]

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .episode import EpisodeController
 from .derived import derived_arrays
+from .episode import EpisodeController
 from .episode_types import State
 from .geometry import path_length
 from .tick_stats import TickStats
@@ -68,6 +68,7 @@ def _episode_values(ctrl: EpisodeController) -> dict[str, Any]:
     res = t.resolution
     vals['goal_m'] = ' '.join(f'{v:.2f}' for v in ep.goal_world)
     vals['plan_time_s'] = f'{ep.plan_time_s:.4f}'
+    vals['plan_cpu_s'] = f'{ep.plan_cpu_s:.4f}'
     vals['track_length_m'] = f'{path_length(ctrl.track.points) * res:.3f}'
     if ep.reference is not None:
         vals['law_steps'] = ep.reference.steps

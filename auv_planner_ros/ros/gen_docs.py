@@ -116,8 +116,13 @@ than `late_fraction` of a period after its slot or a slot skipped |
 (law steps, pure pursuit, cmd_vel), over the last 4096 ticks |
 | `tick_cpu_p99_ms` | the same in thread CPU time (excludes time given to other processes) |
 | `law_step_p99_ms`, `law_steps`, `reanchors` | reactive planners: one law step's p99, steps \
-so far, re-anchorings on odometry |
-| `plan_time_s` | time of the planning job (one-shot: the search; reactive: the stepper reset) |
+(of the rollout, or so far), re-anchorings on odometry (with `predict_horizon` > 0) |
+| `plan_time_s`, `plan_cpu_s` | wall and worker CPU time of the planning job (one-shot: the \
+search; reactive: the stepper reset and its rollout) |
+| `warm_up` | `running`, `done` (kernels and model loaded at start) or `off` |
+| `replans`, `maps_kept_plan` | re-plans of a running goal (a map change near the plan, \
+another grid, odometry off the plan, new parameters); changed maps adopted with the plan kept |
+| `map_bytes` | bytes the map in use holds: its grid, masks, fields and derived arrays |
 | `pose_source`, `position_m`, `yaw_rad` | `odom` (fresh valid odometry), `model` or `none`; \
 the pose used |
 | `odom_rejected`, `last_odom_error` | odometry messages refused by validation, and why the \
@@ -137,9 +142,13 @@ The episode logic is `core/episode.py` (ROS-free); the node converts messages at
   Refused: data length != width x height (shorter or longer), zero/negative/NaN resolution,
   empty or smaller than 2 x 2, values outside -1..100, non-finite or rotated origins — reported
   on `diagnostics`, the previous map stays in use. A map identical to the one in use (grid,
-  geometry, values; not the stamp) changes nothing. A changed map re-plans the current goal
-  from the current pose: with the same geometry the vehicle keeps following its plan until the
-  new one is ready; with another resolution or origin it stops until then (zero twist).
+  geometry, values; not the stamp) changes nothing; comparing, converting and the masks and
+  safe components every goal reads run on a map thread, never in a tick (a map still queued
+  there is superseded by a newer one). A changed map on the same grid keeps the plan
+  (`maps_kept_plan`) unless a cell within 2 cells of its rest changed, one of its segments now
+  crosses unsafe cells, or the goal is unsafe there; then the current goal is re-planned from
+  the current pose while the vehicle keeps following the old plan until the new one is ready.
+  With another size, resolution or origin it stops until then (zero twist).
 - **`goal_pose`**: the latest wins; the timer takes at most one per tick, so a 1 kHz flood
   costs one validation per tick. Refused with the reason: no map received yet (goals are not
   queued), a frame other than the map's (no tf lookup), a non-finite position, outside the
@@ -161,12 +170,15 @@ The episode logic is `core/episode.py` (ROS-free); the node converts messages at
   tick (a late tick slows simulated time, it never changes the track), with the control law
   run in steps of at most 0.1 s simulated.
 - **Loop** (`create_timer` at `rate_hz`): a reactive planner's rollout to the goal is computed
-  by the planning job on a worker thread (with `predict_horizon` > 0 it is grown per tick
-  instead, at most `steps_per_tick` steps and `step_budget_ms`) and re-anchored at the measured
-  pose when odometry is more than `reanchor_distance` off the trail; one-shot planners plan on
-  the same worker (the executor keeps serving). Kernels compile on the worker at start
-  (`warm_up`). A pure-pursuit follower (`core/follower.py`, look-ahead point kept in line of
-  sight) turns the reference into `cmd_vel` every tick; while planning, a zero twist. The surge
+  by the planning job on a worker thread and then followed as a path (the law's state is
+  released); when odometry is more than `reanchor_distance` off it, the law is rolled out again
+  from the measured pose on the worker while the vehicle follows the old plan (with
+  `predict_horizon` > 0 the rollout is grown per tick instead, at most `steps_per_tick` steps
+  and `step_budget_ms`, and re-anchored in the tick); one-shot planners plan on the same worker
+  (the executor keeps serving). Kernels and the model load on the worker at start (`warm_up`),
+  with the kernels a driving tick calls. A pure-pursuit follower (`core/follower.py`,
+  look-ahead point kept in line of sight) turns the reference into `cmd_vel` every tick; while
+  planning, a zero twist. The surge
   limiter (`core/surge_limiter.py`) predicts the arc the command sweeps in the next two control
   steps with the vehicle model and halves the surge (down to a turn in place) until it is free.
 - **plan**: executed track (a point every 0.5 cell) + the rest of the reference (for a reactive

@@ -5,16 +5,24 @@ built-in 992 x 992 seabed; ``seabed:0:4096`` for the large map), waits ``--start
 seconds after the node started (it warms its kernels meanwhile), sends a scenario's goal and
 drives in real time (``time_scale`` 1) for ``--seconds`` at ``--rate-hz``, optionally with the
 map republished every ``--map-period`` seconds (``--map-change``: every other copy has a
-changed block of cells, so the node re-plans; else identical copies). Then it sends a second
-goal (back to the start) and prints, as JSON:
+changed block of cells, so the node must decide whether its plan is affected). Then it sends
+the same goal again (a new episode of about the same length, from where the vehicle is) and
+prints, as JSON:
 
 - ``goal_to_full_plan_s`` / ``second_goal_to_full_plan_s``: goal sent -> the first ``plan``
-  message whose last pose is within ``goal_tolerance`` of the goal (the whole way planned);
+  message from where the vehicle was to within ``goal_tolerance`` of the goal (the whole way
+  planned);
 - ``node_start_to_first_plan_s``: node constructed -> that first full plan;
 - the node's own loop figures while driving: ticks, ticks late / skipped, % on time, tick
   compute p50/p99/max (everything one control tick does), ``tick_cpu_p99_ms`` (thread CPU
-  time: on a shared, loaded machine the wall figure also holds other processes' time);
-- ``peak_rss_mb``: peak resident memory of this process (node, driver and map copies).
+  time: on a shared, loaded machine the wall figure also holds other processes' time),
+  re-plans, maps adopted with the plan kept, and ``map_bytes`` (what the map in use holds);
+- ``peak_rss_mb``: peak resident memory of this process: the node and the goal sender only.
+
+The map source and the ``plan`` listener run in a separate process, as in a user's graph
+(map_server and RViz are other processes): the maps are built there once, before the node
+starts, so neither building and publishing 16 MB maps nor deserialising plans competes with
+the measured node for its executor, its interpreter lock or its memory figure.
 
     python -m auv_planner_ros.ros.loop_benchmark --rate-hz 20 --seconds 30
     python -m auv_planner_ros.ros.loop_benchmark --terrain seabed:0:4096 --map-period 1 \\
@@ -25,6 +33,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import multiprocessing as mp
 import os
 import resource
 import sys
@@ -49,61 +58,130 @@ from ..core.scenarios import scaled_scenario, SCENARIOS
 
 __all__ = ['main']
 
+# A full plan starts where the vehicle was when the goal was sent (metres): it drives on while
+# a re-sent goal is planned, at most a few metres in the time that takes.
+START_TOL = 10.0
+
 _FIGURES = ('planner', 'state', 'rate_hz', 'ticks', 'ticks_late', 'ticks_skipped',
             'ticks_on_time_pct', 'tick_compute_p50_ms', 'tick_compute_p99_ms',
-            'tick_compute_max_ms', 'tick_cpu_p99_ms', 'law_step_p99_ms', 'maps_received')
+            'tick_compute_max_ms', 'tick_cpu_p99_ms', 'law_step_p99_ms', 'maps_received',
+            'replans', 'maps_kept_plan', 'map_bytes')
 
 
-class _Driver:
-    """The benchmark's own node: goals and maps out, plans in."""
+# ---------------------------------------------------------------------- the other process
+def _maps(terrain, change: bool) -> list[OccupancyGrid]:
+    maps = [occupancy_grid_from_terrain(terrain)]
+    if change:   # a block of unsafe cells near the map's centre
+        alt = copy.deepcopy(maps[0])
+        h, w = terrain.shape
+        data = np.frombuffer(alt.data, dtype=np.int8).reshape(h, w).copy()
+        data[h // 2 - h // 64:h // 2 + h // 64, w // 4:w // 4 + w // 32] = 100
+        alt.data = data.ravel().tobytes()
+        maps.append(alt)
+    return maps
 
-    def __init__(self, terrain, change: bool) -> None:
-        self.node = Node('loop_benchmark')
-        self.goal_pub = self.node.create_publisher(PoseStamped, 'goal_pose', 10)
-        self.map_pub = self.node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
-        self.maps = [occupancy_grid_from_terrain(terrain)]
-        if change:   # a block of unsafe cells near the map's centre: the node must re-plan
-            alt = copy.deepcopy(self.maps[0])
-            h, w = terrain.shape
-            data = np.frombuffer(alt.data, dtype=np.int8).reshape(h, w).copy()
-            data[h // 2 - h // 64:h // 2 + h // 64, w // 4:w // 4 + w // 32] = 100
-            alt.data = data.ravel().tobytes()
-            self.maps.append(alt)
-        self.n_maps = 0
-        self.plans: list[tuple[float, np.ndarray]] = []
-        self.node.create_subscription(Path, 'plan', self._on_plan, 10)
 
-    def _on_plan(self, msg: Path) -> None:
+def _source(conn: Any, spec: str, change: bool) -> None:
+    """The map source and plan listener: commands in over ``conn``, answers back."""
+    try:
+        terrain = load_terrain(spec)
+    except (ValueError, OSError) as e:
+        conn.send({'error': f'{spec}: {e}'})
+        return
+    rclpy.init()
+    maps = _maps(terrain, change)
+    conn.send({'shape': terrain.shape, 'tau': terrain.tau, 'repr': repr(terrain),
+               'origin': terrain.origin, 'resolution': terrain.resolution})
+    del terrain
+    node = Node('loop_benchmark_source')
+    pub = node.create_publisher(OccupancyGrid, 'map', MAP_QOS)
+    plans: list[tuple[float, float, float, float, float]] = []
+
+    def on_plan(msg: Path) -> None:
         if msg.poses:
-            p = msg.poses[-1].pose.position
-            self.plans.append((time.monotonic(), np.array([p.x, p.y])))
+            a, b = msg.poses[0].pose.position, msg.poses[-1].pose.position
+            plans.append((time.monotonic(), a.x, a.y, b.x, b.y))
 
-    def publish_map(self) -> None:
-        msg = self.maps[self.n_maps % len(self.maps)]
-        msg.header.stamp = self.node.get_clock().now().to_msg()
-        self.map_pub.publish(msg)
-        self.n_maps += 1
+    node.create_subscription(Path, 'plan', on_plan, 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    sent, period, next_t = 0, 0.0, float('inf')
 
-    def send_goal(self, world: np.ndarray) -> float:
-        g = PoseStamped()
-        g.header.frame_id = 'map'
-        g.pose.position.x, g.pose.position.y = (float(v) for v in world)
-        g.pose.orientation.w = 1.0
-        self.goal_pub.publish(g)
-        return time.monotonic()
+    def publish() -> None:
+        nonlocal sent
+        msg = maps[sent % len(maps)]
+        msg.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(msg)
+        sent += 1
 
-    def first_full_plan(self, since: float, goal: np.ndarray, tol: float) -> float | None:
-        for t, end in self.plans:
-            if t >= since and np.hypot(*(end - goal)) <= tol:
-                return t
-        return None
+    try:
+        while True:
+            ex.spin_once(timeout_sec=0.005)
+            if time.monotonic() >= next_t:
+                publish()
+                next_t += period
+            if not conn.poll():
+                continue
+            cmd, arg = conn.recv()
+            if cmd == 'map':
+                publish()
+            elif cmd == 'churn':
+                period = float(arg)
+                next_t = time.monotonic() + period if period > 0 else float('inf')
+            elif cmd == 'full_plan':   # the first plan since t from (sx, sy) to the goal
+                since, sx, sy, gx, gy, tol = arg
+                conn.send(next((t for t, ax, ay, bx, by in plans
+                                if t >= since and np.hypot(bx - gx, by - gy) <= tol
+                                and np.hypot(ax - sx, ay - sy) <= START_TOL), None))
+            elif cmd == 'sent':
+                conn.send(sent)
+            elif cmd == 'stop':
+                break
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
-def _spin_until(ex, pred, timeout: float) -> bool:
+class _Source:
+    """The parent's handle on the map source process."""
+
+    def __init__(self, spec: str, change: bool) -> None:
+        ctx = mp.get_context('spawn')
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_source, args=(child, spec, change), daemon=True)
+        self.proc.start()
+        if not self.conn.poll(600):
+            raise RuntimeError('the map source did not start')
+        self.geometry = self.conn.recv()
+        if 'error' in self.geometry:
+            raise RuntimeError(self.geometry['error'])
+
+    def ask(self, cmd: str, arg: Any = None) -> Any:
+        self.conn.send((cmd, arg))
+        return self.conn.recv()
+
+    def tell(self, cmd: str, arg: Any = None) -> None:
+        self.conn.send((cmd, arg))
+
+    def close(self) -> None:
+        try:
+            self.tell('stop')
+        except (BrokenPipeError, OSError):
+            pass
+        self.proc.join(10)
+        if self.proc.is_alive():
+            self.proc.terminate()
+
+
+# ---------------------------------------------------------------------- this process
+def _spin_until(ex, pred, timeout: float, poll: float = 0.0) -> bool:
     end = time.monotonic() + timeout
+    next_poll = 0.0
     while time.monotonic() < end:
-        if pred():
-            return True
+        if time.monotonic() >= next_poll:
+            if pred():
+                return True
+            next_poll = time.monotonic() + poll
         ex.spin_once(timeout_sec=0.02)
     return pred()
 
@@ -115,55 +193,86 @@ def _make_node(planner: str, params: dict[str, Any]):
     return BaselinePlannerNode(planner, parameter_overrides=overrides)
 
 
-def _measure(a: argparse.Namespace) -> dict[str, Any]:
-    terrain = load_terrain(a.terrain)
+def _send_goal(pub, world: np.ndarray) -> float:
+    g = PoseStamped()
+    g.header.frame_id = 'map'
+    g.pose.position.x, g.pose.position.y = (float(v) for v in world)
+    g.pose.orientation.w = 1.0
+    pub.publish(g)
+    return time.monotonic()
+
+
+def _to_full_plan(ex, src: _Source, pub, here: np.ndarray, goal: np.ndarray,
+                  tol: float) -> tuple[float, float | None]:
+    """Send a goal: (when, when the first plan from ``here`` to it arrived; None: not in
+    120 s)."""
+    t_goal = _send_goal(pub, goal)
+    found: list[float] = []
+
+    def seen() -> bool:
+        t = src.ask('full_plan', (t_goal, float(here[0]), float(here[1]), float(goal[0]),
+                                  float(goal[1]), tol))
+        if t is not None:
+            found.append(t)
+        return t is not None
+
+    if not _spin_until(ex, seen, 120.0, poll=0.02):
+        return t_goal, None
+    return t_goal, found[0]
+
+
+def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
+    geo = src.geometry
     sc = SCENARIOS[a.scenario]
-    if terrain.shape != (992, 992):
-        sc = scaled_scenario(sc, terrain.shape)
-    start_w, goal_w = (terrain.to_world(np.array(p)) for p in (sc.start, sc.goal))
-    driver = _Driver(terrain, a.map_change)
-    params = {'start': [float(v) for v in start_w], 'tau': float(terrain.tau),
+    if tuple(geo['shape']) != (992, 992):
+        sc = scaled_scenario(sc, tuple(geo['shape']))
+    origin, res = np.asarray(geo['origin']), float(geo['resolution'])
+    start_w, goal_w = (origin + res * np.array(p) for p in (sc.start, sc.goal))
+    params = {'start': [float(v) for v in start_w], 'tau': float(geo['tau']),
               'rate_hz': a.rate_hz, **(_hybrid_overrides() if a.planner == 'hybrid_apf_st'
                                        else {})}
     t_node = time.monotonic()
     node = _make_node(a.planner, params)
     tol = node.cfg['goal_tolerance']
+    goals = Node('loop_benchmark')
+    pub = goals.create_publisher(PoseStamped, 'goal_pose', 10)
     ex = SingleThreadedExecutor()
-    for n in (node, driver.node):
+    for n in (node, goals):
         ex.add_node(n)
-    driver.publish_map()
-    _spin_until(ex, lambda: node.terrain is not None
-                and driver.goal_pub.get_subscription_count() > 0, 60)
+    src.tell('map')
+    _spin_until(ex, lambda: node.terrain is not None and pub.get_subscription_count() > 0, 120)
     _spin_until(ex, lambda: False, max(0.0, a.start_delay - (time.monotonic() - t_node)))
-    t_goal = driver.send_goal(goal_w)
-    if not _spin_until(ex, lambda: driver.first_full_plan(t_goal, goal_w, tol) is not None,
-                       120):
+    warm_at_goal = node.ctrl.warm_state
+    t_goal, t_plan = _to_full_plan(ex, src, pub, start_w, goal_w, tol)
+    if t_plan is None:
         raise RuntimeError(f'no full plan: {node.state.value} {node.last_error}')
-    t_plan = driver.first_full_plan(t_goal, goal_w, tol)
     _spin_until(ex, lambda: node.state is State.RUNNING, 30)
+    plan1 = {k: node.diagnostics_values().get(k, '') for k in ('plan_time_s', 'plan_cpu_s')}
     node.stats.reset()   # measure the running loop only
     t_run = time.monotonic()
-    next_map = t_run + a.map_period if a.map_period > 0 else float('inf')
-    while time.monotonic() - t_run < a.seconds:
-        ex.spin_once(timeout_sec=0.01)
-        if time.monotonic() >= next_map:
-            driver.publish_map()
-            next_map += a.map_period
+    sent0 = src.ask('sent')
+    src.tell('churn', a.map_period)
+    _spin_until(ex, lambda: False, a.seconds)
+    src.tell('churn', 0.0)
     d = node.diagnostics_values()
     out = {k: d.get(k, '') for k in _FIGURES}
     out['seconds'] = f'{time.monotonic() - t_run:.1f}'
-    out['maps_published'] = driver.n_maps
-    t_goal2 = driver.send_goal(start_w)
-    _spin_until(ex, lambda: driver.first_full_plan(t_goal2, start_w, tol) is not None, 120)
-    t_plan2 = driver.first_full_plan(t_goal2, start_w, tol)
+    out['maps_published'] = src.ask('sent') - sent0
+    # the same goal again: a new episode of about the same length from where the vehicle is
+    here = np.array([float(v) for v in d['position_m'].split()])
+    t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol)
+    d2 = node.diagnostics_values()
     out.update({
-        'terrain': repr(terrain), 'goal_to_full_plan_s': round(t_plan - t_goal, 3),
+        'terrain': geo['repr'], 'goal_to_full_plan_s': round(t_plan - t_goal, 3),
         'node_start_to_first_plan_s': round(t_plan - t_node, 3),
         'second_goal_to_full_plan_s': None if t_plan2 is None else round(t_plan2 - t_goal2, 3),
+        'warm_up_at_first_goal': warm_at_goal,
+        'plan_time_s': [plan1['plan_time_s'], d2.get('plan_time_s', '')],
+        'plan_cpu_s': [plan1['plan_cpu_s'], d2.get('plan_cpu_s', '')],
         'peak_rss_mb': round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
         'load_average_1min': f'{os.getloadavg()[0]:.2f}',
     })
-    for n in (node, driver.node):
+    for n in (node, goals):
         n.destroy_node()
     return out
 
@@ -183,14 +292,20 @@ def main(argv: list[str] | None = None) -> int:
                     help='alternate the republished map with a changed copy')
     ap.add_argument('--json', help='also write the figures to this JSON file')
     a = ap.parse_args(argv)
+    try:
+        src = _Source(a.terrain, a.map_change)   # maps built before the node exists
+    except RuntimeError as e:
+        print(f'loop_benchmark: {e}', file=sys.stderr)
+        return 1
     rclpy.init()
     try:
-        out = _measure(a)
+        out = _measure(a, src)
     except RuntimeError as e:
         print(f'loop_benchmark: {e}', file=sys.stderr)
         return 1
     finally:
         rclpy.try_shutdown()
+        src.close()
     print(json.dumps(out, indent=2))
     if a.json:
         with open(a.json, 'w', encoding='utf-8') as f:

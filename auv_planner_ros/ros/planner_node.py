@@ -37,7 +37,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .conversions import convert_map, goal_request, map_key, odometry_fields, path_cdr
 from .params import ParameterTable
-from ..core.episode import EpisodeController, prepare_terrain
+from ..core.episode import EpisodeController
+from ..core.episode_maps import prepare_terrain
 from ..core.episode_types import State, TickOutput
 from ..core.errors import AuvPlannerError, OdometryError, PlannerNotAvailable
 from ..core.node_config import DriveOptions, node_param_specs, NodeConfig, VEHICLE_OPTIONS

@@ -101,21 +101,27 @@ class NavigationField:
         else:
             f = self.factor
             hc, wc = -(-h // f), -(-w // f)
-            pad = np.ones((hc * f, wc * f), dtype=np.float64)
+            # One byte per cell of the padded grid and nothing larger (a float copy of a
+            # 4096^2 mask is 134 MB): blocks read as (hc, wc, f * f) views of it.
+            pad = np.ones((hc * f, wc * f), dtype=bool)
             pad[:h, :w] = terrain.unsafe
-            frac = pad.reshape(hc, f, wc, f).mean(axis=(1, 3))
+            blocks = pad.reshape(hc, f, wc, f).transpose(0, 2, 1, 3).reshape(hc, wc, f * f)
+            # count / (f f): the same float as the mean of the block's 0/1 values
+            frac = blocks.sum(axis=2, dtype=np.int64) / float(f * f)
             cb = frac > block_fraction
             for q in (start, goal):
                 r, c = terrain.nearest_cell(q)
                 cb[r // f, c // f] = False
             self.coarse_blocked = np.ascontiguousarray(cb, dtype=np.uint8)
             # Each coarse cell's guide point: its safe cell nearest to the block centre (a
-            # block centre itself may well be unsafe).
-            safe = ~pad.astype(bool).reshape(hc, f, wc, f).transpose(0, 2, 1, 3).reshape(
-                hc, wc, f * f)
+            # block centre itself may well be unsafe): the first safe cell in the order of
+            # distance to the centre (a stable sort keeps argmin's tie order).
             iy, ix = np.divmod(np.arange(f * f), f)
-            d_centre = np.hypot(iy - (f - 1) / 2.0, ix - (f - 1) / 2.0)
-            k = np.argmin(np.where(safe, d_centre, np.inf), axis=2)
+            order = np.argsort(np.hypot(iy - (f - 1) / 2.0, ix - (f - 1) / 2.0), kind='stable')
+            first = np.argmin(blocks[:, :, order], axis=2)
+            # an all-unsafe block keeps cell 0, as argmin over all-infinite distances did
+            k = np.where(blocks[np.arange(hc)[:, None], np.arange(wc)[None, :],
+                                order[first]], 0, order[first])
             rows = np.arange(hc)[:, None] * f + iy[k]
             cols = np.arange(wc)[None, :] * f + ix[k]
             self.guide = np.stack([cols, rows], axis=-1).astype(np.float64)
