@@ -325,3 +325,30 @@ def test_safe_components_fall_back_to_wide_labels_when_there_are_many():
     lab = safe_components(t)
     assert lab.dtype.itemsize == 4 and lab.max() == 90000
     assert safe_components(ridge()).dtype == np.uint16
+
+
+def test_after_the_warm_up_an_episode_compiles_nothing():
+    """The warm-up plans on a grid too small to be coarsened; an episode on a coarsened map
+    must still find every kernel compiled for its argument types (else the first goal pays
+    the compiler: seconds on a large map)."""
+    import gc
+
+    from numba.core.registry import CPUDispatcher
+
+    from auv_planner_ros.core.episode import prepare_episode, Reachability
+    from auv_planner_ros.core.warmup import warm_drive
+
+    def signatures() -> set:
+        return {(o.py_func.__qualname__, s) for o in gc.get_objects()
+                if isinstance(o, CPUDispatcher) for s in o.signatures}
+
+    p = make_planner('hybrid_apf_st', nav_cells=16, untrained=True)
+    warm_drive()
+    warm_up(p)
+    before = signatures()
+    z = np.full((64, 64), 0.2)
+    z[30:34, 0:50] = 0.95
+    res = prepare_episode(Terrain(z), p, np.array((3.0, 3.0)), np.array((60.0, 60.0)),
+                          seed=0, reachability=Reachability())
+    assert res.reference.stepper.stats()['nav_factor'] == 4
+    assert signatures() - before == set()

@@ -28,6 +28,7 @@ object for callers that need one. Both produce the same message.
 from __future__ import annotations
 
 import array
+import hashlib
 import math
 
 from builtin_interfaces.msg import Time
@@ -88,12 +89,18 @@ def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6) -> Terr
 
 
 def map_key(msg: OccupancyGrid) -> bytes:
-    """What makes two maps the same map: geometry and cell values (not the stamp)."""
+    """What makes two maps the same map: geometry and cell values (not the stamp), as a
+    digest. The cells are hashed through the buffer protocol, without a copy (a 4096^2 grid
+    is 16 MB), and hashlib releases the interpreter lock while it hashes them."""
     i, o = msg.info, msg.info.origin
     head = repr((i.width, i.height, i.resolution, o.position.x, o.position.y, o.position.z,
                  o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w,
                  msg.header.frame_id)).encode()
-    return head + bytes(msg.data)
+    h = hashlib.blake2b(head, digest_size=20)
+    data = msg.data
+    h.update(data if isinstance(data, (bytes, bytearray, memoryview, array.array))
+             else bytes(array.array('b', data)))
+    return h.digest()
 
 
 def convert_map(msg: OccupancyGrid, *, tau: float,

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
-import hashlib
 import sys
 import time
 from typing import Any
@@ -210,7 +209,7 @@ class PlannerNode(Node):
     def _convert(self, msg: OccupancyGrid, tau: float, frame: str) -> tuple:
         """(terrain | None, frame, error, digest) on the map thread; terrain and error both
         empty: the same map as the last one converted (identical content changes nothing)."""
-        key = hashlib.blake2b(map_key(msg), digest_size=20).digest()
+        key = map_key(msg)
         if key == self._last_map:
             return None, frame, '', key
         self._last_map = key

@@ -81,6 +81,15 @@ def farthest_visible(blocked, px, py, pts):
     return -1
 
 
+def _readonly_mask(blocked: np.ndarray) -> np.ndarray:
+    """A coarse mask in the form of ``Terrain.unsafe_u8`` (contiguous, read-only uint8): the
+    kernels then run on one compiled signature for both fields, the one the start-up warm-up
+    compiles on a grid too small to be coarsened."""
+    m = np.ascontiguousarray(blocked, dtype=np.uint8)
+    m.setflags(write=False)
+    return m
+
+
 class NavigationField:
     """Cost-to-go to the goal, coarse first, full resolution on demand; carrot queries."""
 
@@ -112,7 +121,7 @@ class NavigationField:
             for q in (start, goal):
                 r, c = terrain.nearest_cell(q)
                 cb[r // f, c // f] = False
-            self.coarse_blocked = np.ascontiguousarray(cb, dtype=np.uint8)
+            self.coarse_blocked = _readonly_mask(cb)
             # Each coarse cell's guide point: its safe cell nearest to the block centre (a
             # block centre itself may well be unsafe): the first safe cell in the order of
             # distance to the centre (a stable sort keeps argmin's tie order).
@@ -275,7 +284,7 @@ class NavigationField:
         self.version += 1
         cb = self.coarse_blocked.copy()
         cb[cell] = 1
-        self.coarse_blocked = cb
+        self.coarse_blocked = _readonly_mask(cb)
         gr, gc = self.goal_coarse
         self.coarse = distance_field(Terrain.from_occupancy(cb), (float(gc), float(gr)))
         self._prev = None
