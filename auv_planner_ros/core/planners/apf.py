@@ -29,9 +29,10 @@ default 200. The guided planners (``guided_apf``) attract to a look-ahead point 
 ahead on a global path instead, which keeps the two terms comparable.
 
 The force terms are small pure functions (``attraction``, ``repulsion``, ``apf_force``,
-``momentum_update``, ``StagnationDetector``) that other control laws (the hybrid APF +
-ST-Transformer) import; their names and signatures are stable. They take a ``cfg`` that is an
-:class:`APFConfig` or any object with the attributes they read (listed per function).
+``momentum_update``, ``StagnationDetector``, ``PerturbationKicks``) that other control laws
+(the hybrid APF + ST-Transformer) import; their names and signatures are stable. They take a
+``cfg`` that is an :class:`APFConfig` or any object with the attributes they read (listed per
+function).
 
 Internally a step is one call of a compiled kernel built from the same compiled force terms
 the public functions wrap (``attraction_xy``, ``repulsion_xy``), so it allocates only its
@@ -46,13 +47,15 @@ from typing import Any, Sequence
 from numba import njit
 import numpy as np
 
-from .base import StepOutcome, StepperPlanner, StepStatus
+from .base import StepperPlanner, StepStatus
+from .stepping import SteppingLaw
+from ..geometry import bilinear_cell
 from ..params import param
 from ..terrain import Terrain
 
 __all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
-           'StagnationDetector', 'RepulsionField', 'attraction_xy', 'repulsion_xy', 'APFStepper',
-           'APFPlanner']
+           'StagnationDetector', 'PerturbationKicks', 'RepulsionField', 'attraction_xy',
+           'repulsion_xy', 'step_record', 'APFStepper', 'APFPlanner']
 
 
 @dataclass(frozen=True)
@@ -122,13 +125,9 @@ def repulsion_xy(gx, gy, unsafe, gain, px, py):
 
     Bilinear (gx, gy) = grad Z, clamped at the grid edge like ``Terrain.gradient_at``, times
     ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``)."""
-    h, w = gx.shape
-    x = min(max(px, 0.0), w - 1.0)
-    y = min(max(py, 0.0), h - 1.0)
-    c0 = min(int(x), w - 2)
-    r0 = min(int(y), h - 2)
-    fx = x - c0
-    fy = y - r0
+    # The weights are formed as products, not as currents.bilinear's nested blend: the two
+    # orders round differently, and this one is what the APF paths were recorded with.
+    x, y, r0, c0, fx, fy = bilinear_cell(gx.shape[0], gx.shape[1], px, py)
     w00 = (1.0 - fx) * (1.0 - fy)
     w01 = fx * (1.0 - fy)
     w10 = (1.0 - fx) * fy
@@ -256,6 +255,30 @@ class StagnationDetector:
         return False
 
 
+class PerturbationKicks:
+    """§3.4's way out of a stagnation: a random kick of ``size`` cells in a seeded direction,
+    at most ``limit`` per episode (then the law is stuck)."""
+
+    __slots__ = ('size', 'limit', 'count', '_rng')
+
+    def __init__(self, size: float, limit: int) -> None:
+        self.size = float(size)
+        self.limit = int(limit)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.count = 0
+        self._rng = np.random.default_rng(seed)
+
+    def next(self) -> tuple[float, float] | None:
+        """The next kick (dx, dy); None once ``limit`` kicks are spent."""
+        if self.count >= self.limit:
+            return None
+        self.count += 1
+        a = self._rng.uniform(0.0, 2.0 * math.pi)
+        return self.size * math.cos(a), self.size * math.sin(a)
+
+
 # --------------------------------------------------------------------------- stepper
 @njit(cache=True, nogil=True)
 def _apf_step(grad_x, grad_y, unsafe, state, params):
@@ -278,11 +301,18 @@ def _apf_step(grad_x, grad_y, unsafe, state, params):
     h, w = unsafe.shape
     x = min(max(x + wx, 0.0), w - 1.0)
     y = min(max(y + wy, 0.0), h - 1.0)
+    return step_record(state, 10, x, y, wx, wy, ax, ay, rx, ry, fx, fy)
+
+
+@njit(cache=True, nogil=True)
+def step_record(state, size, x, y, wx, wy, ax, ay, rx, ry, fx, fy):
+    """The end of an APF step kernel: the new position and w into ``state[0:4]``, and a fresh
+    record of ``size`` (>= 10) floats [x, y, wx, wy, F_att, F_rep, F_APF, <the caller's>]."""
     state[0] = x
     state[1] = y
     state[2] = wx
     state[3] = wy
-    out = np.empty(10)
+    out = np.empty(size)
     out[0] = x
     out[1] = y
     out[2] = wx
@@ -296,95 +326,63 @@ def _apf_step(grad_x, grad_y, unsafe, state, params):
     return out
 
 
-class APFStepper:
+class APFStepper(SteppingLaw):
     """The paper's APF law advanced one step at a time (the :class:`Stepper` protocol).
 
     State: position p (cells) and velocity ``eta * v`` (cells/step, the displacement of the
-    last step; kept in this form so that feeding a step's outputs back in is exact). Positions
-    are clamped to the grid. Status: REACHED once within ``goal_reach`` of the goal (RUNNING
-    again if a supplied position is farther), STUCK when stagnation recurs after
-    ``max_perturbations`` kicks. The law is one compiled call; stagnation and the seeded kicks
-    stay in Python.
+    last step; kept in this form so that feeding a step's outputs back in is exact), then the
+    goal: the compiled kernel's state vector. Positions are clamped to the grid. Status:
+    REACHED once within ``goal_reach`` of the goal (RUNNING again if a supplied position is
+    farther), STUCK when stagnation recurs after ``max_perturbations`` kicks. The law is one
+    compiled call; stagnation and the seeded kicks stay in Python.
     """
 
+    state_size = 6  # [x, y, wx, wy, goal x, goal y], as _apf_step reads it
+
     def __init__(self, config: APFConfig | None = None) -> None:
+        super().__init__()
         self.config = c = config if config is not None else APFConfig()
         self.step_size = float(c.eta)
         self._params = np.array([c.lambda_att, c.lambda_rep, c.rep_gain_above_tau, c.beta,
                                  c.eta, c.d_th, c.att_gain_far])
         self._stag = StagnationDetector(c.stagnation_window, c.stagnation_var)
-        self._status = StepStatus.RUNNING
-        self._state = np.zeros(6)
-        self._terrain: Terrain | None = None
-        self._forces: dict[str, np.ndarray] = {}
-        self._steps = self._kicks = self._stagnations = 0
+        self._kicks = PerturbationKicks(c.perturbation, c.max_perturbations)
+        self._stagnations = 0
 
-    def reset(self, terrain: Terrain, start: Sequence[float], goal: Sequence[float], *,
-              seed: int = 0) -> None:
-        self._terrain = terrain
+    def _begin(self, terrain: Terrain, seed: int) -> None:
         self._grad_x, self._grad_y = terrain.gradient
         self._unsafe = terrain.unsafe_u8
         self._xmax = terrain.width - 1.0
         self._ymax = terrain.height - 1.0
-        st = self._state
-        st[:] = (float(start[0]), float(start[1]), 0.0, 0.0, float(goal[0]), float(goal[1]))
-        self._rng = np.random.default_rng(seed)
+        self._state[4:6] = self._goal
+        self._kicks.reset(seed)
         self._stag.reset()
-        self._steps = self._kicks = self._stagnations = 0
-        self._forces = {}
-        self._status = (StepStatus.REACHED if self._goal_distance() <= self.config.goal_reach
-                        else StepStatus.RUNNING)
+        self._stagnations = 0
+        if self._at_goal():
+            self._status = StepStatus.REACHED
 
-    def _goal_distance(self) -> float:
+    def _at_goal(self) -> bool:
         st = self._state
-        return math.hypot(st[4] - st[0], st[5] - st[1])
+        return math.hypot(st[4] - st[0], st[5] - st[1]) <= self.config.goal_reach
 
-    def step(self, position: Sequence[float] | None = None,
-             velocity: Sequence[float] | None = None) -> StepOutcome:
-        if self._terrain is None:
-            raise RuntimeError('APFStepper.step() called before reset()')
-        cfg = self.config
+    def _on_position(self, moved: bool) -> None:
+        self._resume_if_off_goal()  # moved away from the goal again
+
+    def _advance(self) -> None:
         st = self._state
-        if position is not None:
-            st[0], st[1] = float(position[0]), float(position[1])
-            if self._status is StepStatus.REACHED and self._goal_distance() > cfg.goal_reach:
-                self._status = StepStatus.RUNNING   # moved away from the goal again
-        if velocity is not None:
-            st[2], st[3] = float(velocity[0]), float(velocity[1])
-        if self._status is not StepStatus.RUNNING:
-            return StepOutcome(self.position, self.velocity, self._status, self._forces)
         out = _apf_step(self._grad_x, self._grad_y, self._unsafe, st, self._params)
-        self._steps += 1
-        if self._goal_distance() <= cfg.goal_reach:
+        if self._at_goal():
             self._status = StepStatus.REACHED
         elif self._stag.push_xy(out[0], out[1]):
             self._stagnations += 1
-            if self._kicks >= cfg.max_perturbations:
+            kick = self._kicks.next()
+            if kick is None:
                 self._status = StepStatus.STUCK
             else:
-                # §3.4: a small random perturbation to leave the local minimum.
-                self._kicks += 1
-                a = self._rng.uniform(0.0, 2.0 * math.pi)
-                st[0] = out[0] = min(max(out[0] + cfg.perturbation * math.cos(a), 0.0),
-                                     self._xmax)
-                st[1] = out[1] = min(max(out[1] + cfg.perturbation * math.sin(a), 0.0),
-                                     self._ymax)
+                st[0] = min(max(out[0] + kick[0], 0.0), self._xmax)
+                st[1] = min(max(out[1] + kick[1], 0.0), self._ymax)
         # One fresh buffer per step, handed out as views: the caller may keep them.
         self._forces = {'f_att': out[4:6], 'f_rep': out[6:8], 'f_apf': out[8:10]}
-        return StepOutcome(out[0:2], out[2:4], self._status, self._forces)
-
-    @property
-    def status(self) -> StepStatus:
-        return self._status
-
-    @property
-    def position(self) -> np.ndarray:
-        return self._state[0:2].copy()
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """eta * v: the last step's displacement, cells/step."""
-        return self._state[2:4].copy()
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
@@ -392,7 +390,7 @@ class APFStepper:
         return self._forces
 
     def stats(self) -> dict[str, Any]:
-        return {'perturbations': self._kicks, 'stagnations': self._stagnations,
+        return {'perturbations': self._kicks.count, 'stagnations': self._stagnations,
                 'apf_steps': self._steps}
 
 
