@@ -352,3 +352,29 @@ def test_after_the_warm_up_an_episode_compiles_nothing():
                           seed=0, reachability=Reachability())
     assert res.reference.stepper.stats()['nav_factor'] == 4
     assert signatures() - before == set()
+
+
+def test_a_replan_superseded_by_a_map_that_does_not_touch_it_still_lands(driving):
+    """Maps arriving faster than a re-plan takes: the re-plan on the older map is adopted
+    when the newer map leaves its plan alone, instead of starting over each time."""
+    r = driving
+    jobs = []
+    real = r.ctrl._prepare
+
+    def counted(*a):
+        jobs.append(1)
+        time.sleep(0.2)              # a slow planner: the second map comes while it runs
+        return real(*a)
+
+    r.ctrl._prepare = counted
+    rest = r.ctrl.planned_points()[r.ctrl.track.n:]
+    ahead = rest[np.searchsorted(np.cumsum(np.hypot(*np.diff(rest, axis=0).T)), 12.0)]
+    blocked = with_block(ridge(), ahead, 1)
+    r.ctrl.set_terrain(blocked, 'map')
+    assert r.ctrl.pending is not None
+    # the same obstacle plus a block in the far corner, off any way to the goal
+    r.ctrl.set_terrain(with_block(blocked, np.array((2.0, 37.0)), 1), 'map')
+    assert paced_until(r, lambda: r.ctrl.pending is None), r.ctrl.errors.last
+    assert len(jobs) == 1 and r.ctrl.replans == 1 and running(r)
+    assert paced_until(r, lambda: r.ctrl.state is State.REACHED), r.ctrl.errors.last
+    assert r.ctrl.unsafe_track_points == 0

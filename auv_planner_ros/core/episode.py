@@ -141,6 +141,8 @@ class Episode:
 class _Job:
     generation: int
     future: Future
+    terrain: Terrain
+    goal_world: np.ndarray
 
 
 class EpisodeController:
@@ -391,7 +393,7 @@ class EpisodeController:
             return
         fut = self._worker.submit(self._prepare, self.terrain, self.planner, ep.start, ep.goal,
                                   self.options.node.seed)
-        self._job = _Job(ep.generation, fut)
+        self._job = _Job(ep.generation, fut, self.terrain, ep.goal_world)
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> Prepared:
@@ -414,13 +416,13 @@ class EpisodeController:
             return TickOutput()
         if job is None or (job.future.done() and job.generation != ep.generation):
             self._job = None
+            if job is not None and self._still_valid(job, ep):
+                return self._adopt(ep, job.future.result(), pose)
             self._submit()   # a newer goal or map superseded it
             return TickOutput()
         if not job.future.done():
             return TickOutput()
         self._job = None
-        if ep.why != 'new goal':
-            self.replans += 1
         try:
             result = job.future.result()
         except Exception as e:  # noqa: BLE001 — a planner bug is reported, the node lives
@@ -428,9 +430,30 @@ class EpisodeController:
             return self.fail(f'planning failed: {type(e).__name__}: {e}', State.ERROR)
         return self._adopt(ep, result, pose)
 
+    def _still_valid(self, job: _Job, ep: Episode) -> bool:
+        """A re-plan for the same goal that a newer map superseded still counts when that map
+        did not change its plan (:func:`plan_affected`): maps arriving faster than a re-plan
+        takes would otherwise never let one land."""
+        if ep.why != 'new map' or not np.array_equal(job.goal_world, ep.goal_world) or \
+                self.terrain is None or not same_geometry(job.terrain, self.terrain) or \
+                job.future.exception() is not None:
+            return False
+        result = job.future.result()
+        if isinstance(result, ReactivePrepared):
+            if not (result.reference.done and math.isinf(self.options.lead)):
+                return False
+            path = result.reference.points
+        elif isinstance(result, OneShotPrepared):
+            path = result.path
+        else:
+            return False
+        return not plan_affected(job.terrain, self.terrain, path, ep.goal)
+
     def _adopt(self, ep: Episode, result: Prepared, pose: Pose | None) -> TickOutput:
         assert self.terrain is not None
         self.pending = None
+        if ep.why != 'new goal':
+            self.replans += 1
         if isinstance(result, PrepareFailed):
             self.goals_rejected += 1
             out = TickOutput(diagnostics=True)
