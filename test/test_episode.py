@@ -13,6 +13,7 @@ from auv_planner_ros.core.errors import OdometryError
 from auv_planner_ros.core.metrics import evaluate_path
 from auv_planner_ros.core.node_config import DriveOptions, node_param_specs
 from auv_planner_ros.core.planners import make_planner
+from auv_planner_ros.core.planners.base import StepStatus
 from auv_planner_ros.core.pose_source import validate_odometry
 from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.core.vehicle import VehicleConfig
@@ -378,3 +379,26 @@ def test_a_replan_superseded_by_a_map_that_does_not_touch_it_still_lands(driving
     assert len(jobs) == 1 and r.ctrl.replans == 1 and running(r)
     assert paced_until(r, lambda: r.ctrl.state is State.REACHED), r.ctrl.errors.last
     assert r.ctrl.unsafe_track_points == 0
+
+
+def test_a_finished_rollout_frees_its_terrain_without_the_cyclic_collector():
+    """A released stepper and the map it planned on go at once (reference counting): on
+    4096^2 a map and its fields are hundreds of MB, and the cyclic collector runs rarely."""
+    import gc
+    import weakref
+
+    from auv_planner_ros.core.episode import prepare_episode, Reachability
+
+    p = make_planner('hybrid_apf_st', untrained=True)
+    warm_up(p)
+    t = ridge()
+    alive = weakref.ref(t)
+    gc.disable()
+    try:
+        res = prepare_episode(t, p, np.array((3.0, 3.0)), np.array((35.0, 35.0)), seed=0,
+                              reachability=Reachability())
+        assert res.reference.status is StepStatus.REACHED
+        del res, t
+        assert alive() is None
+    finally:
+        gc.enable()

@@ -34,8 +34,8 @@ from .episode_maps import (MAP_MARGIN, plan_affected, prepare_terrain, Reachabil
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
 from .follower import FollowerConfig, PurePursuit, SteppedReference
-from .node_config import DriveOptions
 from .geometry import arc_lengths, segment_is_free
+from .node_config import DriveOptions
 from .planners.base import BasePlanner, check_endpoints, StepStatus
 from .pose_source import Pose, PoseSource
 from .surge_limiter import SurgeLimiter

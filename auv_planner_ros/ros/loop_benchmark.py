@@ -58,9 +58,10 @@ from ..core.scenarios import scaled_scenario, SCENARIOS
 
 __all__ = ['main']
 
-# A full plan starts where the vehicle was when the goal was sent (metres): it drives on while
-# a re-sent goal is planned, at most a few metres in the time that takes.
-START_TOL = 10.0
+# A full plan starts near where the vehicle was when the goal was sent (metres): it drives on
+# while a re-sent goal is planned (seconds on a loaded machine), and the plan it replaces
+# starts at the scenario's start, tens of metres behind.
+START_TOL = 30.0
 
 _FIGURES = ('planner', 'state', 'rate_hz', 'ticks', 'ticks_late', 'ticks_skipped',
             'ticks_on_time_pct', 'tick_compute_p50_ms', 'tick_compute_p99_ms',

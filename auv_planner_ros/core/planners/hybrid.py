@@ -78,6 +78,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from typing import Any
+import weakref
 
 import numpy as np
 
@@ -173,7 +174,9 @@ class PaperLaw:
     """
 
     def __init__(self, host: HybridStepper) -> None:
-        self.host = host
+        # a weak reference: the stepper owns its law, and a cycle would keep the stepper's
+        # terrain (hundreds of MB on 4096^2) alive until the cyclic collector ran
+        self.host = weakref.proxy(host)
         self.kicks = PerturbationKicks(host.config.perturbation, host.config.max_perturbations)
 
     def begin(self, seed: int) -> StepStatus:

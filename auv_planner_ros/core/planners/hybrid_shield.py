@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from typing import Any, TYPE_CHECKING
+import weakref
 
 from numba import njit
 import numpy as np
@@ -126,7 +127,9 @@ class ShieldedLaw:
     """
 
     def __init__(self, host: HybridStepper) -> None:
-        self.host = host
+        # a weak reference: the stepper owns its law, and a cycle would keep the stepper's
+        # terrain (hundreds of MB on 4096^2) alive until the cyclic collector ran
+        self.host = weakref.proxy(host)
         cfg = host.config
         self.nav: NavigationField | None = None
         self.shield_turns = self.recoveries = self.stalls = 0
