@@ -402,3 +402,16 @@ def test_a_finished_rollout_frees_its_terrain_without_the_cyclic_collector():
         assert alive() is None
     finally:
         gc.enable()
+
+
+def test_a_new_goal_replanned_for_a_new_map_still_starts_its_own_track(driving):
+    r = driving
+    r.ctrl._prepare = (lambda real: lambda *a: (time.sleep(0.2), real(*a))[1])(r.ctrl._prepare)
+    r.tick(GoalRequest('map', 35.0, 3.0))
+    assert r.ctrl.pending is not None and r.ctrl.pending.why == 'new goal'
+    rest = r.ctrl.planned_points()[r.ctrl.track.n:]
+    r.ctrl.set_terrain(with_block(ridge(), rest[len(rest) // 2], 1), 'map')   # touches it
+    assert r.ctrl.pending.why == 'new map' and not r.ctrl.pending.keep_track
+    here = r.ctrl.terrain.to_grid(r.ctrl.pose_source.pose(time.monotonic(), 1.0).position)
+    assert paced_until(r, lambda: r.ctrl.pending is None), r.ctrl.errors.last
+    assert np.hypot(*(r.ctrl.track.points[0] - here)) < 1.0   # from where it was, not (3, 3)

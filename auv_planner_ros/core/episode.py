@@ -348,14 +348,14 @@ class EpisodeController:
         return TickOutput()
 
     def _begin(self, goal_world: np.ndarray, goal: np.ndarray, start: np.ndarray,
-               why: str) -> None:
+               why: str, *, keep_track: bool = False) -> None:
         self._generation += 1
         self.pending = Episode(self._generation, goal_world.copy(), goal.copy(), start.copy(),
                                why, t_start=time.monotonic())
         if self.active is None:
             self.state = State.PLANNING
             self._zero_sent = False
-        elif why != 'new goal' and self.state is State.RUNNING:
+        elif keep_track and self.state is State.RUNNING:
             self.pending.keep_track = True
         self._info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
                    f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
@@ -378,7 +378,10 @@ class EpisodeController:
             return self.fail(f'{why}: the current goal is refused on it: {reason}',
                              State.WAITING_FOR_GOAL).merge(self._stop())
         assert goal is not None
-        self._begin(ep.goal_world, goal, self.terrain.to_grid(pose.position), why)
+        # re-planning the running goal continues its track; a goal not yet adopted that is
+        # re-planned (a new map while it was prepared) still starts its own
+        self._begin(ep.goal_world, goal, self.terrain.to_grid(pose.position), why,
+                    keep_track=ep is self.active or ep.keep_track)
         return TickOutput()
 
     # ------------------------------------------------------------------ preparation
