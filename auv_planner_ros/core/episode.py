@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from .current_drive import CurrentsLink
 from .episode_maps import (MAP_MARGIN, plan_affected, prepare_terrain, Reachability,
                            safe_components, same_geometry)
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
@@ -94,7 +95,7 @@ def follower_config(opts: DriveOptions, resolution: float) -> FollowerConfig:
         look_ahead=max(opts.look_ahead / resolution, 1.0),
         max_surge=opts.vehicle.max_surge / resolution, max_yaw_rate=opts.vehicle.max_yaw_rate,
         goal_tolerance=min(0.5 * opts.node.goal_tolerance / resolution, 0.5),
-        turn_in_place_angle=0.6,
+        turn_in_place_angle=0.6, compensate_current=opts.compensate_current,
         slow_distance=max(2.0, 2.0 * opts.vehicle.max_surge / resolution))
 
 
@@ -175,6 +176,7 @@ class EpisodeController:
         self._warm_job: Future | None = None
         self._last_cmd = (0.0, 0.0)
         self._zero_sent = False
+        self.currents = CurrentsLink()   # ocean currents on the map grid, if any
 
     # ------------------------------------------------------------------ configuration
     def set_planner(self, planner: BasePlanner | None, reason: str = '') -> TickOutput:
@@ -394,9 +396,10 @@ class EpisodeController:
             return
         if self._job is not None and not self._job.future.done():
             return
-        fut = self._worker.submit(self._prepare, self.terrain, self.planner, ep.start, ep.goal,
+        terrain = self.currents.terrain(self.terrain)
+        fut = self._worker.submit(self._prepare, terrain, self.planner, ep.start, ep.goal,
                                   self.options.node.seed)
-        self._job = _Job(ep.generation, fut, self.terrain, ep.goal_world)
+        self._job = _Job(ep.generation, fut, terrain, ep.goal_world)
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> Prepared:
@@ -468,6 +471,8 @@ class EpisodeController:
                 out = out.merge(self._stop())
             return out
         f = PurePursuit(follower_config(self.options, self.terrain.resolution))
+        f.current = self.currents.follower_current(self.terrain)
+        self.pose_source.model.current = self.currents.model_current(self.terrain)
         ep.follower = f
         ep.plan_time_s = float(result.time_s)
         ep.plan_cpu_s = float(result.cpu_s)
