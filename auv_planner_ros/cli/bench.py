@@ -1,8 +1,9 @@
 """`auv-planner bench`: the paper's Tables 1 and 2 re-measured, with figures.
 
 Thin front of :func:`core.bench.run_benchmark`, :mod:`core.report` and :mod:`core.figures`;
-``make bench`` runs ``auv-planner bench --planners all --scenarios all --seeds 3 --out bench_out
---docs docs``.
+``make bench`` runs ``auv-planner bench --planners all,ablations --scenarios all --seeds 3
+--out bench_out --docs docs --reference``. Exit status 3 when a collision-free path beats its
+scenario's exact any-angle optimum (after everything is written).
 """
 from __future__ import annotations
 
@@ -31,7 +32,10 @@ def register(subparsers) -> None:
                     "results.json, paths.npz, report.md (the paper's Tables 1 and 2 with its "
                     'values beside ours) and figures/ into --out.')
     p.add_argument('--planners', default='all', type=name_list,
-                   help='"all" (the 13, default) or a comma list of registry names')
+                   help='"all" (every registry planner, default), "ablations" (the learned '
+                        'planners and their ablations) or a comma list of registry names and '
+                        'variants NAME[KEY=VALUE,...], e.g. all,ablations or '
+                        '"astar,hybrid_apf_st[w2=0]"')
     p.add_argument('--scenarios', default='all', type=name_list,
                    help='"all" (the five, default) or a comma list: diagonal,cross,medium,'
                         'reverse,long')
@@ -56,6 +60,10 @@ def register(subparsers) -> None:
                    help='results directory (default bench_out)')
     p.add_argument('--docs', type=Path, default=None,
                    help='also write DIR/benchmarks.md and DIR/figures/*.png (the repo: docs)')
+    p.add_argument('--readme', type=Path, default=None,
+                   help="also regenerate the README's Table 1 and ablation blocks "
+                        '(<!-- begin bench-table1 --> ... <!-- end bench-table1 -->, '
+                        'bench-ablations) from this run')
     p.add_argument('--reference', action='store_true',
                    help='also compile and run the C++ A*/Dijkstra yardstick on the same grid '
                         'and queries; prints our time / reference time per query')
@@ -101,6 +109,8 @@ def _command(args: argparse.Namespace) -> str:
         parts += ['--seabeds', str(args.seabeds)]
     if args.docs is not None:
         parts += ['--docs', str(args.docs)]
+    if args.readme is not None:
+        parts += ['--readme', str(args.readme)]
     if args.reference:
         parts += ['--reference', '--reference-repeats', str(args.reference_repeats)]
     if args.goal_tolerance != 2.0:
@@ -114,7 +124,8 @@ def _command(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..core.bench import build_terrain, run_benchmark
-    from ..core.report import headline_sections, report_context, write_report
+    from ..core.report import headline_sections, readme_blocks, report_context, write_report
+    from ..core.report_format import update_marked
     from ..core.results_io import write_results
 
     if args.seeds < 1:
@@ -159,10 +170,22 @@ def run(args: argparse.Namespace) -> int:
             fig_dir.mkdir(parents=True, exist_ok=True)
             for f in figures:
                 shutil.copyfile(f, fig_dir / f.name)
-    sys.stdout.write('\n'.join(headline_sections(report_context(results))).rstrip() + '\n')
+    ctx = report_context(results)
+    if args.readme is not None:
+        update_marked(args.readme, readme_blocks(ctx))
+    sys.stdout.write('\n'.join(headline_sections(ctx)).rstrip() + '\n')
+    bad = results.meta['bound_check']['violations']
     print(f'\nwrote {args.out}/ (results.parquet, results.csv, results.json, paths.npz, '
           'report.md'
           f'{", figures/" if figures else ""})'
           + (f' and {args.docs}/benchmarks.md' if args.docs is not None else '')
+          + (f', {args.readme}' if args.readme is not None else '')
           + f' in {results.meta["wall_s"]:.0f} s')
+    if bad:
+        # everything is written first, so the offending paths can be inspected
+        for v in bad:
+            print(f'auv-planner bench: error: {v["planner"]} on {v["terrain"]}/{v["scenario"]}'
+                  f'/{v["seed"]}: collision-free path of length {v["length"]:.6f} is shorter '
+                  f'than the exact any-angle optimum {v["exact"]:.6f}', file=sys.stderr)
+        return 3
     return 0
