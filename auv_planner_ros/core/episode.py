@@ -16,35 +16,37 @@ only converts messages and publishes what it returns):
   the :class:`~.surge_limiter.SurgeLimiter`;
 - every stop (reached, stuck, error, refused restart) sends one zero twist.
 
-Reachability is checked against the 4-connected components of the safe cells, which are
-exactly the components of the 8-connected no-corner-cutting graph the grid planners search.
+Maps: :mod:`.episode_maps` (reachability, what a map change means for the plan).
 """
 from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
+import dataclasses
 from dataclasses import dataclass, field
 import math
 import time
 from typing import Callable
 
 import numpy as np
-from scipy import ndimage
 
 from .current_drive import CurrentsLink
+from .episode_maps import (MAP_MARGIN, plan_affected, prepare_terrain, Reachability,
+                           safe_components, same_geometry)
 from .episode_types import (GoalRequest, OneShotPrepared, Prepared,
                             PrepareFailed, ReactivePrepared, State, TickOutput, Track)
 from .follower import FollowerConfig, PurePursuit, SteppedReference
-from .node_config import DriveOptions
 from .geometry import arc_lengths, segment_is_free
+from .node_config import DriveOptions
 from .planners.base import BasePlanner, check_endpoints, StepStatus
 from .pose_source import Pose, PoseSource
 from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
 from .vehicle import VehicleConfig
-from .warmup import warm_up
+from .warmup import warm_drive, warm_up
 
 __all__ = ['EpisodeController', 'Episode', 'Reachability', 'prepare_episode', 'ErrorLog',
-           'follower_config', 'same_geometry', 'TRACK_SPACING']
+           'follower_config', 'same_geometry', 'plan_affected', 'prepare_terrain',
+           'safe_components', 'TRACK_SPACING', 'MAP_MARGIN']
 
 # Longest simulated step of the control law on the kinematic model (s): at a large
 # time_scale one tick covers seconds of simulated time, and pure pursuit run once per tick
@@ -56,27 +58,6 @@ CONTROL_DT = 0.1
 TRACK_SPACING = 0.5
 
 Log = Callable[[str], None]
-
-
-class Reachability:
-    """Whether two points lie in one safe component (labels cached per terrain)."""
-
-    def __init__(self) -> None:
-        self._terrain: Terrain | None = None
-        self._labels: np.ndarray | None = None
-
-    def reason(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> str:
-        if self._terrain is not terrain:
-            self._labels, _ = ndimage.label(~terrain.unsafe)  # 4-connectivity (module doc)
-            self._terrain = terrain
-        lab = self._labels
-        assert lab is not None
-        rs, cs = terrain.nearest_cell(start)
-        rg, cg = terrain.nearest_cell(goal)
-        if lab[rg, cg] != lab[rs, cs]:
-            return ('goal is unreachable: no safe route connects it to the start (they lie in '
-                    'different safe regions of the map)')
-        return ''
 
 
 def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
@@ -95,7 +76,9 @@ def prepare_episode(terrain: Terrain, planner: BasePlanner, start: np.ndarray,
     if planner.reactive:
         stepper = planner.make_stepper()  # type: ignore[attr-defined]
         ref = SteppedReference(stepper, max_steps=int(planner.config.max_steps))
-        ref.reset(terrain, start, goal, seed=seed)
+        # a rollout to the end computes what it needs on the way; only a law stepped by the
+        # ticks later needs its expensive parts (the hybrid's full field) done ahead
+        ref.reset(terrain, start, goal, seed=seed, prepare=not rollout)
         if rollout:
             ref.advance(progress=0.0, trail_length=0.0, lead=math.inf,
                         max_steps=ref.max_steps, time_budget=math.inf)
@@ -144,14 +127,23 @@ class Episode:
     path: np.ndarray | None = None      # one-shot plan, cells
     follower: PurePursuit | None = None
     plan_time_s: float = 0.0
+    plan_cpu_s: float = 0.0
     info: dict = field(default_factory=dict)
     t_start: float = 0.0
+    keep_track: bool = False            # a re-plan of the running goal: the track goes on
+    # a reactive law rolled out to its end (it is then followed as a path, its stepper
+    # released): the steps it took, its step-time p99 (ms) and how it ended
+    law_steps: int = 0
+    law_step_p99_ms: float = 0.0
+    law_status: StepStatus | None = None
 
 
 @dataclass
 class _Job:
     generation: int
     future: Future
+    terrain: Terrain
+    goal_world: np.ndarray
 
 
 class EpisodeController:
@@ -174,11 +166,14 @@ class EpisodeController:
         self.limiter = SurgeLimiter()
         self.goals_rejected = 0
         self.unsafe_track_points = 0
+        self.replans = 0        # re-plans of a running goal (changed map, off the plan, ...)
+        self.maps_kept = 0      # changed maps adopted without re-planning (plan unaffected)
         self.warm_up = True
         self._generation = 0
         self._job: _Job | None = None
         self._reach = Reachability()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=worker_name)
+        self._warm_job: Future | None = None
         self._last_cmd = (0.0, 0.0)
         self._zero_sent = False
         self.currents = CurrentsLink()   # ocean currents on the map grid, if any
@@ -193,7 +188,7 @@ class EpisodeController:
         if self.warm_up:
             # kernels compile on the worker now, before any goal: the first goal after start
             # costs what any later goal costs (episode jobs queue behind it)
-            self._worker.submit(self._warm, planner)
+            self._warm_job = self._worker.submit(self._warm, planner)
         if self.state is State.ERROR:
             self.errors.clear()
             self.state = State.WAITING_FOR_GOAL if self.terrain is not None \
@@ -201,16 +196,25 @@ class EpisodeController:
         return self.restart('planner parameters changed')
 
     def set_terrain(self, terrain: Terrain, frame: str) -> TickOutput:
-        """Adopt a (valid) map; a running episode is re-planned on it."""
+        """Adopt a (valid) map. A plan followed on the same grid is kept unless the map
+        changed near the rest of it (:func:`plan_affected`); then, or on another grid, the
+        goal is re-planned from the current pose (on the same grid the vehicle keeps
+        following the old plan until the new one is ready)."""
         old = self.terrain
         self.terrain = terrain
         self.map_frame = frame
         if self.planner is None:
             return TickOutput(diagnostics=True)   # stays in state error: it cannot plan
         current = self.pending or self.active
-        if old is not None and self.active is not None and not same_geometry(old, terrain):
+        ep = self.active
+        if old is not None and ep is not None and not same_geometry(old, terrain):
             self.active = None   # its cells mean other places on this grid
             self.state = State.PLANNING
+        elif (old is not None and ep is not None and self.pending is None
+              and ep.path is not None and ep.follower is not None
+              and not plan_affected(old, terrain, self._remaining(ep), ep.goal)):
+            self.maps_kept += 1
+            return TickOutput(diagnostics=True)
         if current is not None:
             return self.restart('new map', current).merge(TickOutput(diagnostics=True))
         if self.state in (State.WAITING_FOR_MAP, State.ERROR):
@@ -267,6 +271,12 @@ class EpisodeController:
             if self.state is not State.RUNNING:
                 break
         return out
+
+    @property
+    def warm_state(self) -> str:
+        """'off', 'running' or 'done': the start-up warm-up of the kernels and the model."""
+        job = self._warm_job
+        return 'off' if job is None else 'done' if job.done() else 'running'
 
     @property
     def sim_dt(self) -> float:
@@ -340,13 +350,15 @@ class EpisodeController:
         return TickOutput()
 
     def _begin(self, goal_world: np.ndarray, goal: np.ndarray, start: np.ndarray,
-               why: str) -> None:
+               why: str, *, keep_track: bool = False) -> None:
         self._generation += 1
         self.pending = Episode(self._generation, goal_world.copy(), goal.copy(), start.copy(),
                                why, t_start=time.monotonic())
         if self.active is None:
             self.state = State.PLANNING
             self._zero_sent = False
+        elif keep_track and self.state is State.RUNNING:
+            self.pending.keep_track = True
         self._info(f'{why}: planning from ({start[0]:.2f}, {start[1]:.2f}) to '
                    f'({goal[0]:.2f}, {goal[1]:.2f}) (cells)')
         self._submit()
@@ -368,7 +380,10 @@ class EpisodeController:
             return self.fail(f'{why}: the current goal is refused on it: {reason}',
                              State.WAITING_FOR_GOAL).merge(self._stop())
         assert goal is not None
-        self._begin(ep.goal_world, goal, self.terrain.to_grid(pose.position), why)
+        # re-planning the running goal continues its track; a goal not yet adopted that is
+        # re-planned (a new map while it was prepared) still starts its own
+        self._begin(ep.goal_world, goal, self.terrain.to_grid(pose.position), why,
+                    keep_track=ep is self.active or ep.keep_track)
         return TickOutput()
 
     # ------------------------------------------------------------------ preparation
@@ -381,18 +396,22 @@ class EpisodeController:
             return
         if self._job is not None and not self._job.future.done():
             return
-        fut = self._worker.submit(self._prepare, self.currents.terrain(self.terrain),
-                                  self.planner, ep.start, ep.goal, self.options.node.seed)
-        self._job = _Job(ep.generation, fut)
+        terrain = self.currents.terrain(self.terrain)
+        fut = self._worker.submit(self._prepare, terrain, self.planner, ep.start, ep.goal,
+                                  self.options.node.seed)
+        self._job = _Job(ep.generation, fut, terrain, ep.goal_world)
 
     def _prepare(self, terrain: Terrain, planner: BasePlanner, start: np.ndarray,
                  goal: np.ndarray, seed: int) -> Prepared:
-        return prepare_episode(terrain, planner, start, goal, seed=seed,
-                               reachability=self._reach,
-                               rollout=math.isinf(self.options.lead))
+        cpu = time.thread_time()
+        result = prepare_episode(terrain, planner, start, goal, seed=seed,
+                                 reachability=self._reach,
+                                 rollout=math.isinf(self.options.lead))
+        return dataclasses.replace(result, cpu_s=time.thread_time() - cpu)
 
     def _warm(self, planner: BasePlanner) -> None:
         try:
+            warm_drive()
             warm_up(planner)
         except Exception as e:  # noqa: BLE001 — its first real plan reports the failure
             self._info(f'warm-up of {planner.name} failed: {type(e).__name__}: {e}')
@@ -403,6 +422,8 @@ class EpisodeController:
             return TickOutput()
         if job is None or (job.future.done() and job.generation != ep.generation):
             self._job = None
+            if job is not None and self._still_valid(job, ep):
+                return self._adopt(ep, job.future.result(), pose)
             self._submit()   # a newer goal or map superseded it
             return TickOutput()
         if not job.future.done():
@@ -415,9 +436,30 @@ class EpisodeController:
             return self.fail(f'planning failed: {type(e).__name__}: {e}', State.ERROR)
         return self._adopt(ep, result, pose)
 
+    def _still_valid(self, job: _Job, ep: Episode) -> bool:
+        """A re-plan for the same goal that a newer map superseded still counts when that map
+        did not change its plan (:func:`plan_affected`): maps arriving faster than a re-plan
+        takes would otherwise never let one land."""
+        if ep.why != 'new map' or not np.array_equal(job.goal_world, ep.goal_world) or \
+                self.terrain is None or not same_geometry(job.terrain, self.terrain) or \
+                job.future.exception() is not None:
+            return False
+        result = job.future.result()
+        if isinstance(result, ReactivePrepared):
+            if not (result.reference.done and math.isinf(self.options.lead)):
+                return False
+            path = result.reference.points
+        elif isinstance(result, OneShotPrepared):
+            path = result.path
+        else:
+            return False
+        return not plan_affected(job.terrain, self.terrain, path, ep.goal)
+
     def _adopt(self, ep: Episode, result: Prepared, pose: Pose | None) -> TickOutput:
         assert self.terrain is not None
         self.pending = None
+        if ep.why != 'new goal':
+            self.replans += 1
         if isinstance(result, PrepareFailed):
             self.goals_rejected += 1
             out = TickOutput(diagnostics=True)
@@ -433,9 +475,21 @@ class EpisodeController:
         self.pose_source.model.current = self.currents.model_current(self.terrain)
         ep.follower = f
         ep.plan_time_s = float(result.time_s)
+        ep.plan_cpu_s = float(result.cpu_s)
         if isinstance(result, ReactivePrepared):
-            ep.reference = result.reference
-            f.set_path(ep.reference.points)
+            ref = result.reference
+            ep.law_steps, ep.law_status = ref.steps, ref.status
+            if ref.step_times:
+                ep.law_step_p99_ms = 1e3 * float(np.percentile(
+                    np.fromiter(ref.step_times, float), 99))
+            if ref.done and math.isinf(self.options.lead):
+                # rolled out to its end: followed as a path; the stepper and what it holds
+                # (fields over the whole map) go now
+                ep.path = ref.points
+                f.set_path(ep.path)
+            else:
+                ep.reference = ref
+                f.set_path(ref.points)
         else:
             path = np.asarray(result.path, dtype=np.float64)
             ep.info = dict(result.info)
@@ -444,8 +498,9 @@ class EpisodeController:
                 path = np.vstack([here, path])
             ep.path = path
             f.set_path(path)
-        self.track.clear()
-        self.track.add(ep.start, force=True)
+        if not ep.keep_track:
+            self.track.clear()
+            self.track.add(ep.start, force=True)
         self.active = ep
         self.state = State.RUNNING
         self.errors.clear()
@@ -466,6 +521,27 @@ class EpisodeController:
         if new:
             f.extend(new)
 
+    def _replan_if_off(self, ep: Episode, here: np.ndarray) -> None:
+        """Odometry far off a rolled-out plan: the law is rolled out again from the
+        measured pose on the worker, while this plan is followed on."""
+        f = ep.follower
+        assert f is not None and self.terrain is not None
+        if self.pending is not None or f.length == 0:
+            return
+        off = np.hypot(*(f.point_at(f.progress) - here)) * self.terrain.resolution
+        if off > self.options.node.reanchor_distance:
+            self.restart('off the plan', ep)
+
+    def _remaining(self, ep: Episode) -> np.ndarray:
+        """The part of the followed plan still ahead of the vehicle (cells)."""
+        f = ep.follower
+        assert f is not None
+        path = f.path
+        if len(path) == 0:
+            return path
+        i = int(np.searchsorted(arc_lengths(path), f.progress, side='right'))
+        return path[max(0, i - 1):]
+
     def _drive(self, ep: Episode, pose: Pose, horizon: float) -> TickOutput:
         """One control step from ``pose``; ``horizon`` (s) is how long the command may
         hold (the surge limiter checks the arc it sweeps in that time)."""
@@ -476,6 +552,8 @@ class EpisodeController:
         f, ref = ep.follower, ep.reference
         if ref is not None:
             self._advance_reference(ep, here, pose.source)
+        elif pose.source == 'odom' and ep.law_status is not None:
+            self._replan_if_off(ep, here)
         self.track.add(here)
         if not terrain.is_safe_point(here):
             self.unsafe_track_points += 1
@@ -494,8 +572,9 @@ class EpisodeController:
         cmd = f.command(here, pose.yaw, line_free=line_free)
         if cmd.done and (ref is None or ref.done):
             # the reference ended short of the goal: the law got stuck or ran out of steps
-            why = 'the reactive law is stuck' if ref is not None and \
-                ref.status is StepStatus.STUCK else 'the reference ends short of the goal'
+            status = ref.status if ref is not None else ep.law_status
+            why = 'the reactive law is stuck' if status is StepStatus.STUCK \
+                else 'the reference ends short of the goal'
             return self._end(State.STUCK, f'stuck: {why} ({dist_goal:.2f} m from the goal)')
         # follower units are cells; cmd_vel is metres
         u, r = self.limiter.limit(terrain, self.pose_source.model, cmd.surge * res,
@@ -509,16 +588,10 @@ class EpisodeController:
         track = self.track.points
         if ep is None or ep.follower is None or self.state in (State.REACHED, State.STUCK):
             return track
-        ref = ep.follower.path
-        if len(ref) == 0:
+        if len(ep.follower.path) == 0:
             return track
-        rest = ref[int(np.searchsorted(arc_lengths(ref), ep.follower.progress, side='right')):]
+        rest = self._remaining(ep)[1:]
         return np.vstack([track, rest]) if len(rest) else track
 
     def shutdown(self) -> None:
         self._worker.shutdown(wait=False, cancel_futures=True)
-
-
-def same_geometry(a: Terrain, b: Terrain) -> bool:
-    return a.shape == b.shape and a.resolution == b.resolution and \
-        tuple(a.origin) == tuple(b.origin)
