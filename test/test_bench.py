@@ -13,9 +13,9 @@ from auv_planner_ros.cli import main as cli_main
 from auv_planner_ros.core import bench
 from auv_planner_ros.core.bench import BenchRow, run_benchmark
 from auv_planner_ros.core.errors import PlannerNotAvailable
-from auv_planner_ros.core.planners import DISPLAY_NAMES
-from auv_planner_ros.core.paper import paper_bound_flags, paper_results
 from auv_planner_ros.core.jsonsafe import json_safe
+from auv_planner_ros.core.paper import paper_bound_flags, paper_results
+from auv_planner_ros.core.planners import DISPLAY_NAMES
 from auv_planner_ros.core.report import (headline_sections, render_report, report_context,
                                          SECTIONS, TABLE2_PLANNERS)
 from auv_planner_ros.core.results_io import load_results, write_results

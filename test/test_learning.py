@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 import torch
 
+from auv_planner_ros.core.errors import WeightsError
 from auv_planner_ros.core.learning.dataset import concat_samples
 from auv_planner_ros.core.learning.fast import CompiledSTTransformer
 from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
 from auv_planner_ros.core.learning.train import _loss, _tensors, fit, TrainSpec
-from auv_planner_ros.core.errors import WeightsError
 from auv_planner_ros.core.learning.weights import (
     FORMAT, load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
     SHIPPED_WEIGHTS, untrained_model)
-
 from auv_planner_ros.training.dagger import DaggerSpec
 from auv_planner_ros.training.dataset import DatasetSpec, expert_map_samples
 from auv_planner_ros.training.pipeline import PipelineSpec, train_pipeline
@@ -149,8 +148,8 @@ def test_training_run_is_deterministic_and_writes_a_card(tmp_path):
     """Expert round + one DAgger round twice on a tiny config: byte-identical weights."""
     spec = TrainSpec(epochs=1, batch_size=128)
     cards = [train_pipeline(tmp_path / d, data=TINY_DATA, spec=spec,
-                            dagger=DaggerSpec(rounds=1), pipe=PipelineSpec(workers=0,
-                                                                          dagger_epochs=1))
+                            dagger=DaggerSpec(rounds=1),
+                            pipe=PipelineSpec(workers=0, dagger_epochs=1))
              for d in ('a', 'b')]
     assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
     assert (tmp_path / 'a' / 'st_transformer.pt').read_bytes() == \

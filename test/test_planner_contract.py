@@ -14,7 +14,7 @@ import pytest
 
 from auv_planner_ros.core.geometry import first_blocked_segment
 from auv_planner_ros.core.metrics import evaluate_path
-from auv_planner_ros.core.planners import make_planner, PlanResult, PLANNERS
+from auv_planner_ros.core.planners import make_planner, PLANNERS, PlanResult
 from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
 from auv_planner_ros.core.seabed import generate_seabed
 

@@ -28,10 +28,9 @@ from typing import Any, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from .node_main import run_until
 from ..bag.errors import BagWriteError, MessageDefinitionNotFound
 from ..bag.metadata import BagMetadata
 from ..bag.msgdefs import import_message_type
@@ -248,30 +247,9 @@ def main(args: list[str] | None = None) -> int:
     # instead of killing the process before the bag is finalised
     if hasattr(signal, 'SIGXFSZ'):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
-    status = 0
-    try:
-        node = RecorderNode()
-        # rclpy.spin() until shutdown, except that a write error must also end the process;
-        # shutting the context down from the writer thread would break in-process users that
-        # share it, so the error is polled here instead
-        while rclpy.ok() and node.error is None:
-            rclpy.spin_once(node, timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagWriteError, ValueError) as e:
-        print(f'recorder: error: {e}', file=sys.stderr)
-        status = 1
-    finally:
-        if node is not None:
-            node.close()
-            if node.error is not None:
-                print(f'recorder: error: {node.error}', file=sys.stderr)
-                status = 1
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return run_until('recorder', RecorderNode, finished=lambda n: n.error is not None,
+                     late_error=lambda n: None if n.error is None else str(n.error),
+                     errors=(BagWriteError, ValueError), period=0.2, args=args)
 
 
 if __name__ == '__main__':

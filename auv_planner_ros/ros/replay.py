@@ -34,12 +34,11 @@ import time
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 
+from .node_main import run_until
 from ..bag.errors import BagError, MessageDefinitionNotFound
 from ..bag.msgdefs import import_message_type
 from ..bag.qos import load_qos_overrides, replay_offer
@@ -259,28 +258,10 @@ class ReplayNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: ReplayNode | None = None
-    status = 0
-    try:
-        node = ReplayNode()
-        # rclpy.spin() until shutdown or until the playback thread has finished the bag
-        while rclpy.ok() and not node.done.is_set():
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError) as e:
-        print(f'replay: error: {e}', file=sys.stderr)
-        status = 1
-    finally:
-        if node is not None:
-            node.close()
-            if node.failed is not None:
-                print(f'replay: error: playback failed: {node.failed}', file=sys.stderr)
-                status = 1
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return run_until('replay', ReplayNode, finished=lambda n: n.done.is_set(),
+                     late_error=lambda n: (None if n.failed is None
+                                           else f'playback failed: {n.failed}'),
+                     errors=(BagError, ValueError), period=0.1, args=args)
 
 
 if __name__ == '__main__':

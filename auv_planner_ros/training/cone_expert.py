@@ -88,7 +88,6 @@ def _cone_cost_to_go(unsafe, gr, gc, cos_min, length_weight):
     return ctg.reshape(h, w), nxt.reshape(h, w)
 
 
-
 class ConeExpert:
     """Least-collision headings within the validity cone toward one goal on one terrain."""
 

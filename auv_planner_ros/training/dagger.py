@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any
+
 import numpy as np
 
 from .dataset import check_training_seed, DatasetSpec, make_expert, map_pairs

@@ -145,4 +145,3 @@ def expert_map_samples(cfg: ModelConfig, spec: DatasetSpec, index: int) -> Sampl
     out.meta = {'paths': n_paths, 'pairs_skipped': n_skipped, 'expert_path_cells': cells,
                 'samples': len(out)}
     return out
-

@@ -26,9 +26,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..machine import cpu_model
 from .dataset import Samples
-from .model import ModelConfig, STTransformer
+from .model import STTransformer
+from ..machine import cpu_model
 
 __all__ = ['TrainSpec', 'fit', 'write_card', 'environment']
 

@@ -28,9 +28,9 @@ import numpy as np
 from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, padded_cell, padded_mask, \
     prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
-from .jps import jps_search
 from .base import BasePlanner, check_endpoints, failure
 from .flow_search import flow_plan, FlowOptions
+from .jps import jps_search
 from ..terrain import Terrain
 
 __all__ = ['AStarPlanner', 'DijkstraPlanner', 'GridSearchResult', 'grid_path',
