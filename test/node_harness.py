@@ -6,10 +6,7 @@ rclpy Context bound to that domain, so tests never hear each other.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import time
 from typing import Any, Callable
@@ -26,17 +23,10 @@ from rclpy.parameter import Parameter
 
 from auv_planner_ros.core.terrain import Terrain
 from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
+from auv_planner_ros.ros.launch import ChildProcess
 from auv_planner_ros.ros.planner_node import MAP_QOS
 
 BIN = Path(sys.executable).parent
-
-
-def ros_value(v: Any) -> str:
-    if isinstance(v, (list, tuple)):
-        return '[' + ','.join(ros_value(x) for x in v) + ']'
-    if isinstance(v, bool):
-        return 'true' if v else 'false'
-    return str(v)
 
 
 def spin_until(executor: Any, pred: Callable[[], bool], timeout: float) -> bool:
@@ -49,36 +39,16 @@ def spin_until(executor: Any, pred: Callable[[], bool], timeout: float) -> bool:
     return pred()
 
 
-class NodeProcess:
-    """A console script run as a subprocess with ``--ros-args -p`` overrides."""
+class NodeProcess(ChildProcess):
+    """A console script run as a subprocess with ``--ros-args -p`` overrides; it gets SIGTERM
+    should the test process die, so none outlives a crashed or killed test run."""
 
     def __init__(self, exe: str, domain: int, log_dir: Path, params: dict[str, Any]) -> None:
+        super().__init__(exe, params, domain_id=domain, log=log_dir / f'{exe}.log')
         self.exe = exe
-        args = [str(BIN / exe), '--ros-args']
-        for k, v in params.items():
-            args += ['-p', f'{k}:={ros_value(v)}']
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
-        self.log = log_dir / f'{exe}.log'
-        self._fh = open(self.log, 'w')
-        self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
 
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def output(self) -> str:
-        if not self._fh.closed:
-            self._fh.flush()
-        return self.log.read_text()
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._fh.close()
+    def stop(self, *, grace: float = 10.0) -> int:
+        return super().stop(grace=grace)
 
 
 class Probe:

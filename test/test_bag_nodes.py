@@ -15,12 +15,14 @@ from nav_msgs.msg import OccupancyGrid
 import pytest
 from rcl_interfaces.msg import Log
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
+from auv_planner_ros.bag.errors import BagReadError
 from auv_planner_ros.bag.reader import BagReader
 from auv_planner_ros.bag.writer import BagWriter
 
@@ -65,6 +67,28 @@ class Graph:
 
 
 @pytest.fixture
+def start_node():
+    """Start a node process; every one started is stopped at teardown, pass or fail."""
+    started: list[NodeProcess] = []
+
+    def start(exe: str, domain: int, log_dir: Path, params: dict[str, Any]) -> NodeProcess:
+        started.append(NodeProcess(exe, domain, log_dir, params))
+        return started[-1]
+    yield start
+    for proc in started:
+        proc.stop()
+
+
+def messages_on_disk(bag: Path) -> int:
+    """Messages a recorder has flushed into ``bag`` so far (read as the valid prefix of its
+    files; 0 while nothing readable is there yet)."""
+    try:
+        return BagReader(bag, warn=False).message_count
+    except BagReadError:
+        return 0
+
+
+@pytest.fixture
 def graph_factory(ros_domains):
     made: list[Graph] = []
 
@@ -85,7 +109,8 @@ def small_grid() -> OccupancyGrid:
     return g
 
 
-def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tmp_path):
+def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, start_node,
+                                                              tmp_path):
     """Three recorders on the same graph: SIGINT, SIGTERM and SIGKILL one each."""
     from auv_planner_ros.cli import main as cli_main
     graph = graph_factory()
@@ -102,20 +127,23 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tm
                   'discovery_period': 0.1, 'flush_interval': 0.2}
         if name == 'kill':  # split, so repair has closed files and a crashed one
             params['max_bag_size'] = 16000
-        recs[name] = NodeProcess('recorder', graph.domain, log_dir, params)
+        recs[name] = start_node('recorder', graph.domain, log_dir, params)
+    # generous: three interpreters start at once (a minute and more on a loaded machine)
     assert graph.spin_until(lambda: pub.get_subscription_count() == 3 and
-                            map_pub.get_subscription_count() == 3, 30), \
-        recs['int'].output()
-    time.sleep(0.3)  # let the latched map reach the recorders
+                            map_pub.get_subscription_count() == 3, 180), \
+        '\n'.join(r.output() for r in recs.values())
     for i in range(200):
         pub.publish(String(data=f'msg {i}'))
         time.sleep(0.001)
-    pub.wait_for_all_acked()
-    time.sleep(1.0)  # several flush intervals
+    deadline = Duration(seconds=60)
+    assert map_pub.wait_for_all_acked(deadline) and pub.wait_for_all_acked(deadline)
+    # each recorder has taken all 201 and flushed them (flush_interval) before any signal
+    assert graph.spin_until(lambda: all(messages_on_disk(tmp_path / n) == 201 for n in sigs),
+                            60), {n: messages_on_disk(tmp_path / n) for n in sigs}
     for name, sig in sigs.items():
         recs[name].proc.send_signal(sig)
     for name, rec in recs.items():
-        code = rec.proc.wait(timeout=20)
+        code = rec.proc.wait(timeout=60)
         assert code == (-signal.SIGKILL if name == 'kill' else 0), rec.output()
         rec.stop()
 
@@ -138,9 +166,10 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, tm
     check_readable_elsewhere(killed, 201)
 
 
-def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],
-               until: Callable[[], bool], timeout: float = 40) -> NodeProcess:
-    rep = NodeProcess('replay', domain, tmp_path, params)
+def run_replay(start_node: Callable[..., NodeProcess], graph: Graph, tmp_path: Path,
+               domain: int, params: dict[str, Any], until: Callable[[], bool],
+               timeout: float = 120) -> NodeProcess:
+    rep = start_node('replay', domain, tmp_path, params)
     end = time.monotonic() + timeout
     while rep.alive() and time.monotonic() < end:
         graph.executor.spin_once(timeout_sec=0.02)
@@ -151,14 +180,14 @@ def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any]
     return rep
 
 
-def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_path):
+def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, start_node, tmp_path):
     path = SHARED_BAGS / 'wbag'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
     graph = graph_factory()
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
     boxes = {t: graph.listen('/' + t, String) for t in expected}
-    run_replay(graph, tmp_path, graph.domain,
+    run_replay(start_node, graph, tmp_path, graph.domain,
                {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
@@ -166,7 +195,7 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_pa
     assert boxes['AAA'][0].data == BagReader(path).deserialize(first).data
 
 
-def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
+def test_replay_talker_bag_with_remap(graph_factory, start_node, tmp_path):
     path = SHARED_BAGS / 'talker'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
@@ -174,7 +203,7 @@ def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     # remap so the replay node's own /rosout output is not counted as replayed
     logs = graph.listen('/replayed_rosout', Log)
     strings = graph.listen('/chat', String)
-    run_replay(graph, tmp_path, graph.domain,
+    run_replay(start_node, graph, tmp_path, graph.domain,
                {'bag': str(path), 'rate': 10.0, 'wait_for_subscribers': 20.0, 'delay': 0.2,
                 # quoted: ':=' inside an unquoted YAML list item does not parse
                 'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"},
@@ -183,7 +212,7 @@ def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     assert len(logs) == 10
 
 
-def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
+def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, start_node, tmp_path):
     bag = tmp_path / 'mapbag'
     grid = small_grid()
     with BagWriter(bag) as w:
@@ -194,18 +223,18 @@ def test_replayed_map_is_latched_for_a_late_subscriber(graph_factory, tmp_path):
             w.write('/cmd_vel', serialize_message(Twist()), T0 + i * 100_000_000)
     graph = graph_factory()
     cmds = graph.listen('/cmd_vel', Twist)
-    rep = NodeProcess('replay', graph.domain, tmp_path, {'bag': str(bag), 'delay': 0.3})
+    rep = start_node('replay', graph.domain, tmp_path, {'bag': str(bag), 'delay': 0.3})
     # cmd_vel arriving means the map (stamped before it) went out already, to nobody
-    assert graph.spin_until(lambda: len(cmds) > 0, 30), rep.output()
+    assert graph.spin_until(lambda: len(cmds) > 0, 120), rep.output()
     maps = graph.listen('/map', OccupancyGrid, LATCHED)
-    assert graph.spin_until(lambda: len(maps) == 1, 15), rep.output()
+    assert graph.spin_until(lambda: len(maps) == 1, 60), rep.output()
     assert list(maps[0].data) == list(grid.data) and maps[0].info.width == 20
-    rep.proc.wait(timeout=30)
+    rep.proc.wait(timeout=60)
     assert rep.proc.returncode == 0
     rep.stop()
 
 
-def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
+def test_planner_reaches_goal_on_replayed_map(graph_factory, start_node, tmp_path):
     import auv_planner_ros
     from auv_planner_ros.ros.conversions import occupancy_grid_from_terrain
     weights = Path(auv_planner_ros.__file__).parent / 'data' / 'st_transformer.pt'
@@ -224,21 +253,21 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, tmp_path):
         w.write('/goal_pose', serialize_message(goal), T0 + 300_000_000)
     graph = graph_factory()
     diags = graph.listen('/diagnostics', DiagnosticArray, 10)
-    planner = NodeProcess(exe, graph.domain, tmp_path,
+    planner = start_node(exe, graph.domain, tmp_path,
                           {'start': [3.0, 3.0], 'rate_hz': 40.0, 'time_scale': 8.0})
     try:
-        assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 30), \
+        assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 120), \
             planner.output()
 
         def state() -> str:
             if not diags:
                 return ''
             return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
-        rep = NodeProcess('replay', graph.domain, tmp_path,
+        rep = start_node('replay', graph.domain, tmp_path,
                           {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
         # generous: a cold numba cache compiles the planner's kernels first (minutes under load)
         assert graph.spin_until(lambda: state() == 'reached', 180), planner.output()
-        rep.proc.wait(timeout=20)
+        rep.proc.wait(timeout=60)
         rep.stop()
     finally:
         planner.stop()
@@ -277,7 +306,7 @@ def test_recorder_in_process_with_multithreaded_executor(tmp_path, ros_domain):
         rclpy.try_shutdown(context=context)
 
 
-def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_path):
+def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, start_node, tmp_path):
     src = tmp_path / 'whole'
     with BagWriter(src, chunk_size=400) as w:
         w.add_topic('/chatter', 'std_msgs/msg/String')
@@ -291,7 +320,7 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_pa
     assert 0 < prefix < 200
     graph = graph_factory()
     got = graph.listen('/chatter', String)
-    rep = run_replay(graph, tmp_path, graph.domain,
+    rep = run_replay(start_node, graph, tmp_path, graph.domain,
                      {'bag': str(cut), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
@@ -346,7 +375,8 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path, ros_domain):
 
 @pytest.mark.parametrize('name', ['cdr_test', 'test_bag_for_seek',
                                   'bag_with_topics_and_service_events'])
-def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, tmp_path, name):
+def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, start_node,
+                                                                tmp_path, name):
     """rosbag2's own test bags of test_msgs messages and service events replay whole (topics
     with no recorded messages, e.g. rosbag2's split events, need no subscriber)."""
     from auv_planner_ros.bag.errors import MessageDefinitionNotFound
@@ -364,7 +394,7 @@ def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, t
         except MessageDefinitionNotFound as e:
             pytest.skip(f'interface package not installed: {e}')
         boxes[topic] = graph.listen(topic if topic.startswith('/') else '/' + topic, cls)
-    run_replay(graph, tmp_path, graph.domain,
+    run_replay(start_node, graph, tmp_path, graph.domain,
                {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
