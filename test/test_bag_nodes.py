@@ -110,7 +110,7 @@ def small_grid() -> OccupancyGrid:
 
 
 def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, start_node,
-                                                              tmp_path):
+                                                               tmp_path):
     """Three recorders on the same graph: SIGINT, SIGTERM and SIGKILL one each."""
     from auv_planner_ros.cli import main as cli_main
     graph = graph_factory()
@@ -254,7 +254,7 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, start_node, tmp_pat
     graph = graph_factory()
     diags = graph.listen('/diagnostics', DiagnosticArray, 10)
     planner = start_node(exe, graph.domain, tmp_path,
-                          {'start': [3.0, 3.0], 'rate_hz': 40.0, 'time_scale': 8.0})
+                         {'start': [3.0, 3.0], 'rate_hz': 40.0, 'time_scale': 8.0})
     try:
         assert graph.spin_until(lambda: graph.node.count_subscribers('/goal_pose') > 0, 120), \
             planner.output()
@@ -264,7 +264,7 @@ def test_planner_reaches_goal_on_replayed_map(graph_factory, start_node, tmp_pat
                 return ''
             return {kv.key: kv.value for kv in diags[-1].status[0].values}.get('state', '')
         rep = start_node('replay', graph.domain, tmp_path,
-                          {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
+                         {'bag': str(bag), 'wait_for_subscribers': 20.0, 'delay': 0.2})
         # generous: a cold numba cache compiles the planner's kernels first (minutes under load)
         assert graph.spin_until(lambda: state() == 'reached', 180), planner.output()
         rep.proc.wait(timeout=60)

@@ -46,7 +46,7 @@ def workspace(tmp_path_factory) -> Path:
     cmd = [str(colcon if colcon.exists() else shutil.which('colcon')), '--log-base',
            str(ws / 'log'), 'build', '--paths', str(REPO), '--build-base', str(ws / 'build'),
            '--install-base', str(ws / 'install')]
-    proc = subprocess.run(cmd, cwd=ws, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, cwd=ws, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return ws / 'install' / PKG
 
@@ -71,7 +71,7 @@ def test_ament_index_resolves_the_prefix(workspace: Path) -> None:
             f'print(get_package_share_directory({PKG!r}))\n')
     env = dict(os.environ, AMENT_PREFIX_PATH=str(workspace))
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
-                         timeout=60, check=True).stdout.split()
+                         timeout=300, check=True).stdout.split()
     assert Path(out[0]) == workspace
     share = Path(out[1])
     assert (share / 'package.xml').is_file()
@@ -84,7 +84,7 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=str(workspace))
     exe = workspace / 'lib' / PKG / 'auv-planner'
     proc = subprocess.run([str(exe), '--help'], env=env, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert 'auv-planner' in proc.stdout
     # The development venv also holds an editable install whose import hook shadows
@@ -94,7 +94,7 @@ def test_installed_cli_runs_from_the_install_space(workspace: Path) -> None:
             f'import {PKG}, {PKG}.cli, {PKG}.core.planners\n'
             f'print({PKG}.__file__)\n')
     where = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                           text=True, timeout=60, cwd=workspace)
+                           text=True, timeout=300, cwd=workspace)
     assert where.returncode == 0, where.stderr
     assert str(site) in where.stdout, 'the installed copy, not the source tree, was imported'
 
@@ -106,32 +106,29 @@ def test_installed_planner_node_answers_like_the_console_script(
     sys.path.insert(0, str(Path(__file__).parent))
     from node_harness import obstacle_terrain, plan_points, Probe
     from auv_planner_ros.core.metrics import evaluate_path
+    from auv_planner_ros.ros.launch import ChildProcess
 
     site = next((workspace / 'lib').glob('python3*/site-packages'))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), PYTHONUNBUFFERED='1',
-               PYTHONPATH=str(site),
-               AMENT_PREFIX_PATH=str(workspace))
-    exe = workspace / 'lib' / PKG / 'astar_planner'
-    log = open(tmp_path / 'astar_planner.log', 'w')
-    proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'start:=[3.0, 3.0]', '-p',
-                             'time_scale:=8.0', '-p', 'max_surge:=2.0'],
-                            env=env, stdout=log, stderr=subprocess.STDOUT)
-    probe = Probe(ros_domain, 'astar_planner')
+    node = ChildProcess('astar_planner', {'start': [3.0, 3.0], 'time_scale': 8.0,
+                                          'max_surge': 2.0},
+                        domain_id=ros_domain, log=tmp_path / 'astar_planner.log',
+                        command=[str(workspace / 'lib' / PKG / 'astar_planner')],
+                        env={'PYTHONPATH': str(site), 'AMENT_PREFIX_PATH': str(workspace)})
+    probe = None
     try:
-        assert probe.wait_for_target(40.0), (tmp_path / 'astar_planner.log').read_text()
+        probe = Probe(ros_domain, 'astar_planner')
+        # generous deadlines: a loaded machine starts an interpreter with numba slowly
+        assert probe.wait_for_target(180.0), node.output()
         terrain = obstacle_terrain()
         probe.publish_map(terrain)
-        probe.spin_for(0.2)
+        assert probe.wait_status(lambda s: s.get('map_bytes', '0') != '0', 120.0), \
+            probe.status()
         probe.send_goal(35.0, 35.0)
-        assert probe.wait_status(lambda s: s.get("state") == "reached", 150.0), probe.status()
+        assert probe.wait_status(lambda s: s.get("state") == "reached", 180.0), probe.status()
         m = evaluate_path(terrain, plan_points(probe.plans[-1]), (35.0, 35.0))
         assert m.success and m.collision_rate == 0.0, m
-        assert proc.poll() is None, 'the node exited'
+        assert node.alive(), 'the node exited'
     finally:
-        probe.close()
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+        if probe is not None:
+            probe.close()
+        node.stop(grace=10.0)

@@ -185,7 +185,7 @@ class DemoDriver(Node):
 
 
 class _ChildExited(RuntimeError):
-    pass
+    """A node of the graph exited or failed: the demo cannot go on."""
 
 
 def _spin(executor: Any, launch: Launch, until: Callable[[], bool], timeout: float,
@@ -228,7 +228,12 @@ def _drive(executor: Any, launch: Launch, driver: DemoDriver, goal_w: np.ndarray
     """Send the goal once the graph is ready and wait for the episode's end; wall seconds
     from the goal to its end (or to the timeout)."""
     t0 = time.monotonic()
-    if not _spin(executor, launch, lambda: driver.ready(opts.record), STARTUP_TIMEOUT):
+
+    def ready() -> bool:
+        if driver.status.get('state') == 'error':   # e.g. a planner that cannot be built
+            raise _ChildExited(f'hybrid_planner: {driver.status.get("last_error")}')
+        return driver.ready(opts.record)
+    if not _spin(executor, launch, ready, STARTUP_TIMEOUT):
         raise _ChildExited(f'the graph was not ready after {STARTUP_TIMEOUT:g} s: planner '
                            f'status {driver.status or "never received"}')
     print(f'demo: planner warm after {time.monotonic() - t0:.1f} s')
@@ -244,8 +249,8 @@ def _drive(executor: Any, launch: Launch, driver: DemoDriver, goal_w: np.ndarray
               f'ticks late {f["ticks_late"]}/{f["ticks"]}')
     _spin(executor, launch, lambda: driver.ended is not None, opts.timeout, report)
     wall = (driver.t_end if driver.ended is not None else time.monotonic()) - t_goal
-    # the plan published after the end holds the whole track (at plan_rate_hz: <= 0.5 s)
-    _spin(executor, launch, driver.final_plan, 10.0)
+    if driver.ended is not None:   # the plan published after it holds the whole track
+        _spin(executor, launch, driver.final_plan, 10.0)
     return wall
 
 

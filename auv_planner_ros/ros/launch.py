@@ -84,13 +84,18 @@ class ChildProcess:
     """One executable run with parameter overrides; output to ``log``."""
 
     def __init__(self, name: str, params: Mapping[str, Any], *, domain_id: int,
-                 log: Path, extra_args: Iterable[str] = ()) -> None:
+                 log: Path, extra_args: Iterable[str] = (), command: Iterable[str] = (),
+                 env: Mapping[str, str] | None = None) -> None:
+        """``command`` replaces the looked-up executable (e.g. one of an install space);
+        ``env`` adds to the environment."""
         self.name = name
         self.log = log
         log.parent.mkdir(parents=True, exist_ok=True)
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+        env = dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(domain_id),
+                   PYTHONUNBUFFERED='1')
         self._fh = open(log, 'w')
-        self.args = executable(name) + ros_arguments(params) + list(extra_args)
+        self.args = (list(command) or executable(name)) + ros_arguments(params) \
+            + list(extra_args)
         self.proc = subprocess.Popen(self.args, env=env, stdout=self._fh,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      start_new_session=True,
@@ -173,4 +178,3 @@ class Launch:
 
     def __exit__(self, *exc: Any) -> None:
         self.stop()
-
