@@ -55,7 +55,8 @@ from ..terrain import Terrain
 
 __all__ = ['APFConfig', 'attraction', 'repulsion', 'apf_force', 'momentum_update',
            'StagnationDetector', 'PerturbationKicks', 'RepulsionField', 'attraction_xy',
-           'repulsion_xy', 'step_record', 'APFStepper', 'APFPlanner']
+           'gradient_cell', 'gradient_source', 'repulsion_xy', 'step_record', 'APFStepper',
+           'APFPlanner']
 
 
 @dataclass(frozen=True)
@@ -100,18 +101,25 @@ def attraction_xy(px, py, gx, gy, d_th, gain_far):
     return ax, ay
 
 
+def gradient_source(terrain: Terrain) -> tuple[np.ndarray, None]:
+    """What the laws hand :func:`repulsion_xy` for grad Z: ``(elevation, None)``. The central
+    differences are taken at the cells a lookup reads (:func:`gradient_cell`), so no gradient
+    grid is held: two float32 grids, 134 MB on a 4096^2 map, per map in use."""
+    return terrain.elevation, None
+
+
 class RepulsionField:
     """grad Z of a terrain, bilinear at any point, amplified where the nearest cell is unsafe.
 
-    Holds references to the terrain's cached arrays, so building one costs nothing; a lookup is
-    one call of the compiled :func:`repulsion_xy`. ``at(x, y)`` equals ``Terrain.gradient_at``
+    Holds references to the terrain's arrays, so building one costs nothing; a lookup is one
+    call of the compiled :func:`repulsion_xy`. ``at(x, y)`` equals ``Terrain.gradient_at``
     (same clamping at the grid edge), times ``gain`` on unsafe cells.
     """
 
     __slots__ = ('gx', 'gy', 'unsafe', 'gain')
 
     def __init__(self, terrain: Terrain, gain: float) -> None:
-        self.gx, self.gy = terrain.gradient
+        self.gx, self.gy = gradient_source(terrain)
         self.unsafe = terrain.unsafe_u8
         self.gain = float(gain)
 
@@ -120,11 +128,35 @@ class RepulsionField:
 
 
 @njit(cache=True, nogil=True)
+def gradient_cell(z, r, c):
+    """``np.gradient(z)`` at cell (r, c) as (dZ/dx, dZ/dy), bit for bit: central differences
+    inside, one-sided at the edges, in ``z``'s dtype (a float32 difference, halved in
+    float32, as numpy computes it)."""
+    h, w = z.shape
+    if c == 0:
+        gx = z[r, 1] - z[r, 0]
+    elif c == w - 1:
+        gx = z[r, c] - z[r, c - 1]
+    else:
+        gx = (z[r, c + 1] - z[r, c - 1]) / np.float32(2.0)
+    if r == 0:
+        gy = z[1, c] - z[0, c]
+    elif r == h - 1:
+        gy = z[r, c] - z[r - 1, c]
+    else:
+        gy = (z[r + 1, c] - z[r - 1, c]) / np.float32(2.0)
+    return gx, gy
+
+
+@njit(cache=True, nogil=True)
 def repulsion_xy(gx, gy, unsafe, gain, px, py):
     """F_rep at (px, py) as two floats, compiled (callable from other numba kernels).
 
     Bilinear (gx, gy) = grad Z, clamped at the grid edge like ``Terrain.gradient_at``, times
-    ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``)."""
+    ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``). ``gx, gy``
+    are the gradient grids (``Terrain.gradient``), or ``gx`` the elevation and ``gy`` None
+    (:func:`gradient_source`): the gradient at the four cells is then taken from the
+    elevation, the same float32 values as the grids hold."""
     # The weights are formed as products, not as currents.bilinear's nested blend: the two
     # orders round differently, and this one is what the APF paths were recorded with.
     x, y, r0, c0, fx, fy = bilinear_cell(gx.shape[0], gx.shape[1], px, py)
@@ -132,10 +164,18 @@ def repulsion_xy(gx, gy, unsafe, gain, px, py):
     w01 = fx * (1.0 - fy)
     w10 = (1.0 - fx) * fy
     w11 = fx * fy
-    rx = (gx[r0, c0] * w00 + gx[r0, c0 + 1] * w01
-          + gx[r0 + 1, c0] * w10 + gx[r0 + 1, c0 + 1] * w11)
-    ry = (gy[r0, c0] * w00 + gy[r0, c0 + 1] * w01
-          + gy[r0 + 1, c0] * w10 + gy[r0 + 1, c0 + 1] * w11)
+    if gy is None:
+        x00, y00 = gradient_cell(gx, r0, c0)
+        x01, y01 = gradient_cell(gx, r0, c0 + 1)
+        x10, y10 = gradient_cell(gx, r0 + 1, c0)
+        x11, y11 = gradient_cell(gx, r0 + 1, c0 + 1)
+    else:
+        x00, y00 = gx[r0, c0], gy[r0, c0]
+        x01, y01 = gx[r0, c0 + 1], gy[r0, c0 + 1]
+        x10, y10 = gx[r0 + 1, c0], gy[r0 + 1, c0]
+        x11, y11 = gx[r0 + 1, c0 + 1], gy[r0 + 1, c0 + 1]
+    rx = x00 * w00 + x01 * w01 + x10 * w10 + x11 * w11
+    ry = y00 * w00 + y01 * w01 + y10 * w10 + y11 * w11
     # Z > tau is judged on the nearest cell, like the unsafe mask and collision_rate.
     if unsafe[int(math.floor(y + 0.5)), int(math.floor(x + 0.5))]:
         return gain * rx, gain * ry
@@ -350,7 +390,7 @@ class APFStepper(SteppingLaw):
         self._stagnations = 0
 
     def _begin(self, terrain: Terrain, seed: int) -> None:
-        self._grad_x, self._grad_y = terrain.gradient
+        self._grad_x, self._grad_y = gradient_source(terrain)
         self._unsafe = terrain.unsafe_u8
         self._xmax = terrain.width - 1.0
         self._ymax = terrain.height - 1.0

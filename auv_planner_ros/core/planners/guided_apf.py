@@ -38,7 +38,7 @@ from typing import Any, ClassVar, Sequence
 from numba import njit
 import numpy as np
 
-from .apf import repulsion_xy, StagnationDetector, step_record
+from .apf import gradient_source, repulsion_xy, StagnationDetector, step_record
 from .base import failure, PlanResult, rollout, StepperPlanner, StepStatus
 from .stepping import SteppingLaw
 from ..geometry import arc_lengths, as_path, first_blocked_segment, path_length, segment_is_free
@@ -345,7 +345,7 @@ class GuidedAPFStepper(SteppingLaw):
 
     def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked_u8 = terrain.unsafe_u8
-        self._grad_x, self._grad_y = terrain.gradient
+        self._grad_x, self._grad_y = gradient_source(terrain)
         st = self._state
         st[4], st[5] = self._project_global(st[0], st[1])
         self._stag.reset()

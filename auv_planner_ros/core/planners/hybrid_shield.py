@@ -14,7 +14,7 @@ import weakref
 from numba import njit
 import numpy as np
 
-from .apf import attraction_xy, repulsion_xy
+from .apf import attraction_xy, gradient_source, repulsion_xy
 from .base import StepStatus
 from .navigation_field import NavigationField
 from .stepping import candidate_heading
@@ -306,7 +306,7 @@ class ShieldedLaw:
         h = self.host
         assert h._terrain is not None
         d_learned = h.learned(p, d_goal)
-        gx, gy = h._terrain.gradient
+        gx, gy = gradient_source(h._terrain)
         out = np.empty((6, 2))
         ok = shielded_blend(gx, gy, h._blocked, p, h._v, carrot, dist, d_learned, d_goal,
                             self.params, out)
