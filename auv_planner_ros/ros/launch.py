@@ -75,7 +75,8 @@ except (OSError, AttributeError):   # not Linux
 
 
 def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the parent dies."""
+    """In the child, before exec: SIGTERM when the parent dies (strictly: when the thread
+    that started it ends, so children are started from the main thread)."""
     if _prctl is not None:
         _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
