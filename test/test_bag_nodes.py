@@ -166,28 +166,30 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, st
     check_readable_elsewhere(killed, 201)
 
 
-def run_replay(start_node: Callable[..., NodeProcess], graph: Graph, tmp_path: Path,
-               domain: int, params: dict[str, Any], until: Callable[[], bool],
-               timeout: float = 120) -> NodeProcess:
-    rep = start_node('replay', domain, tmp_path, params)
-    end = time.monotonic() + timeout
-    while rep.alive() and time.monotonic() < end:
-        graph.executor.spin_once(timeout_sec=0.02)
-    assert not rep.alive(), 'replay did not exit at the end of the bag: ' + rep.output()
-    assert rep.proc.returncode == 0, rep.output()
-    graph.spin_until(until, 5)
-    rep.stop()
+def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],
+               until: Callable[[], bool], timeout: float = 120) -> NodeProcess:
+    """Play a bag to its end with ``replay``; the process is stopped whatever happens."""
+    rep = NodeProcess('replay', domain, tmp_path, params)
+    try:
+        end = time.monotonic() + timeout
+        while rep.alive() and time.monotonic() < end:
+            graph.executor.spin_once(timeout_sec=0.02)
+        assert not rep.alive(), 'replay did not exit at the end of the bag: ' + rep.output()
+        assert rep.proc.returncode == 0, rep.output()
+        graph.spin_until(until, 5)
+    finally:
+        rep.stop()
     return rep
 
 
-def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, start_node, tmp_path):
+def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_path):
     path = SHARED_BAGS / 'wbag'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
     graph = graph_factory()
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
     boxes = {t: graph.listen('/' + t, String) for t in expected}
-    run_replay(start_node, graph, tmp_path, graph.domain,
+    run_replay(graph, tmp_path, graph.domain,
                {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
@@ -195,7 +197,7 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, start_
     assert boxes['AAA'][0].data == BagReader(path).deserialize(first).data
 
 
-def test_replay_talker_bag_with_remap(graph_factory, start_node, tmp_path):
+def test_replay_talker_bag_with_remap(graph_factory, tmp_path):
     path = SHARED_BAGS / 'talker'
     if not path.is_dir():
         pytest.skip('../shared/data/rosbag2 is not present')
@@ -203,7 +205,7 @@ def test_replay_talker_bag_with_remap(graph_factory, start_node, tmp_path):
     # remap so the replay node's own /rosout output is not counted as replayed
     logs = graph.listen('/replayed_rosout', Log)
     strings = graph.listen('/chat', String)
-    run_replay(start_node, graph, tmp_path, graph.domain,
+    run_replay(graph, tmp_path, graph.domain,
                {'bag': str(path), 'rate': 10.0, 'wait_for_subscribers': 20.0, 'delay': 0.2,
                 # quoted: ':=' inside an unquoted YAML list item does not parse
                 'remap': "['/rosout:=/replayed_rosout', '/topic:=/chat']"},
@@ -306,7 +308,7 @@ def test_recorder_in_process_with_multithreaded_executor(tmp_path, ros_domain):
         rclpy.try_shutdown(context=context)
 
 
-def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, start_node, tmp_path):
+def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, tmp_path):
     src = tmp_path / 'whole'
     with BagWriter(src, chunk_size=400) as w:
         w.add_topic('/chatter', 'std_msgs/msg/String')
@@ -320,7 +322,7 @@ def test_replay_plays_the_valid_prefix_of_a_truncated_file(graph_factory, start_
     assert 0 < prefix < 200
     graph = graph_factory()
     got = graph.listen('/chatter', String)
-    rep = run_replay(start_node, graph, tmp_path, graph.domain,
+    rep = run_replay(graph, tmp_path, graph.domain,
                      {'bag': str(cut), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                      lambda: len(got) >= prefix)
     assert [m.data for m in got] == [f'm{i}' for i in range(prefix)]
@@ -375,8 +377,7 @@ def test_replay_in_process_offset_filter_rate_and_loop(tmp_path, ros_domain):
 
 @pytest.mark.parametrize('name', ['cdr_test', 'test_bag_for_seek',
                                   'bag_with_topics_and_service_events'])
-def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, start_node,
-                                                                tmp_path, name):
+def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, tmp_path, name):
     """rosbag2's own test bags of test_msgs messages and service events replay whole (topics
     with no recorded messages, e.g. rosbag2's split events, need no subscriber)."""
     from auv_planner_ros.bag.errors import MessageDefinitionNotFound
@@ -394,7 +395,7 @@ def test_replay_delivers_every_message_of_the_other_shared_bags(graph_factory, s
         except MessageDefinitionNotFound as e:
             pytest.skip(f'interface package not installed: {e}')
         boxes[topic] = graph.listen(topic if topic.startswith('/') else '/' + topic, cls)
-    run_replay(start_node, graph, tmp_path, graph.domain,
+    run_replay(graph, tmp_path, graph.domain,
                {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
                lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
     assert {t: len(b) for t, b in boxes.items()} == expected
