@@ -94,19 +94,20 @@ def test_oracles_steer_the_hybrid_and_turning_by_cause_adds_up():
     from auv_planner_ros.core.metrics import evaluate_path
     from auv_planner_ros.core.planners.base import rollout
     from auv_planner_ros.core.planners.hybrid import HybridConfig, HybridStepper
-    from auv_planner_ros.training.oracle import FieldOracle, RouteOracle, turning_by_cause
+    from auv_planner_ros.training.oracle import AimOracle, FieldOracle, Pursuit, turning_by_cause
 
     t = _wall()
     start, goal = np.array([5.0, 30.0]), np.array([55.0, 30.0])
     base = HybridConfig(w2=0.0)
     own, ok, _ = rollout(HybridStepper(base), t, start, goal, seed=0, max_steps=2000)
     assert ok
-    cfg = HybridConfig(model_every=1, backward_cos=-1.0)
-    for oracle in (FieldOracle(t, goal), RouteOracle(t, own)):
-        path, ok, _ = rollout(HybridStepper(cfg, oracle), t, start, goal, seed=0,
-                              max_steps=2000)
-        m = evaluate_path(t, path, goal, start=start)
-        assert ok and m.success and m.collision_rate == 0.0
+    for role in ('blend', 'residual', 'carrot'):
+        cfg = HybridConfig(model_every=1, backward_cos=-1.0, learned_role=role, w2=0.7)
+        for oracle in (FieldOracle(t, goal), AimOracle(Pursuit(t, own))):
+            path, ok, _ = rollout(HybridStepper(cfg, oracle), t, start, goal, seed=0,
+                                  max_steps=2000)
+            m = evaluate_path(t, path, goal, start=start)
+            assert ok and m.success and m.collision_rate == 0.0
     causes = turning_by_cause(t, start, goal, config=base)
     assert set(causes) <= {'blended step', 'carrot switch', 'shield deflection',
                            'field change', 'escape', 'arrival', 'recovery'}
@@ -146,3 +147,49 @@ def test_class_gap_tells_which_side_of_each_region_a_path_passes():
     assert removed == 1 and floor is not None
     assert turning(floor)[0] <= evaluate_path(t, other, (35.0, 20.0)).turning
     assert parse_seeds('0,3-5') == [0, 3, 4, 5]
+
+
+def test_residual_direction_turns_the_blend_onto_the_heading():
+    """Within w2's reach the blend (after the momentum update) points exactly along the wanted
+    heading; beyond it the learned term pushes straight against the across component."""
+    from auv_planner_ros.core.planners.hybrid_shield import residual_direction
+
+    a = np.array([0.8, 0.0])
+    for ang in (0.2, 0.4, -0.7):
+        h = np.array([np.cos(ang), np.sin(ang)])
+        v = np.array([0.6, -0.3])
+        d = np.array(residual_direction(a[0], a[1], h[0], h[1], v[0], v[1], 0.5, 0.7))
+        assert np.hypot(*d) == pytest.approx(1.0)
+        blend = a + 0.7 * d
+        nv = 0.5 * v + 0.5 * blend / np.hypot(*blend)
+        assert nv[0] * h[1] - nv[1] * h[0] == pytest.approx(0.0, abs=1e-9) and nv @ h > 0
+    d = residual_direction(0.8, 0.6, 0.0, 1.0, 0.0, 0.0, 0.0, 0.15)
+    assert d == pytest.approx((-1.0, 0.0))
+
+
+def test_learned_roles_are_one_law_without_the_learned_term():
+    """w2 = 0 is today's law in every role: the same path, bit for bit."""
+    from auv_planner_ros.core.planners.base import rollout
+    from auv_planner_ros.core.planners.hybrid import HybridConfig, HybridStepper
+
+    t = _wall()
+    start, goal = np.array([5.0, 30.0]), np.array([55.0, 30.0])
+    paths = [rollout(HybridStepper(HybridConfig(w2=0.0, learned_role=role)), t, start, goal,
+                     seed=0, max_steps=2000)[0] for role in ('blend', 'residual', 'carrot')]
+    assert all(np.array_equal(paths[0], p) for p in paths[1:])
+
+
+def test_hybrid_model_training_is_deterministic(tmp_path):
+    """The hybrid's own model on a tiny config, twice: byte-identical weights; the card says
+    what went in and the model reads the carrot as its first context point."""
+    from auv_planner_ros.core.learning.weights import load_weights
+    from auv_planner_ros.training.hybrid_model import (HybridDataSpec, train_hybrid_model,
+                                                        WEIGHTS_NAME)
+
+    spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800)
+    cards = [train_hybrid_model(tmp_path / k, spec=spec, epochs=1, dagger_rounds=1,
+                                dagger_epochs=1) for k in ('a', 'b')]
+    assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
+    assert cards[0]['data']['samples'] > 0 and len(cards[0]['data']['rounds']) == 2
+    cfg, _ = load_weights(tmp_path / 'a' / WEIGHTS_NAME)
+    assert cfg.context == 'carrot'

@@ -30,16 +30,21 @@ import numpy as np
 import yaml
 
 from .expert import FieldExpert
+from .turn_bound import parse_seeds
+from ..core.ablations import paired_ratio
 from ..core.geometry import resample, segment_is_free, shortcut
 from ..core.learning.model import ModelConfig
 from ..core.metrics import evaluate_path
+from ..core.planners import make_planner
 from ..core.planners.base import rollout, StepStatus
 from ..core.planners.hybrid import HybridConfig, HybridStepper
+from ..core.planners.hybrid_shield import unit
+from ..core.planners.navigation_field import close_gaps
 from ..core.scenarios import scaled_scenario, SCENARIOS
 from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
-__all__ = ['FieldOracle', 'RouteOracle', 'turning_by_cause', 'main']
+__all__ = ['FieldOracle', 'Pursuit', 'AimOracle', 'FieldAim', 'turning_by_cause', 'main']
 
 
 class FieldOracle:
@@ -58,29 +63,75 @@ class FieldOracle:
         return np.asarray(goal, dtype=np.float64) if d is None else p + 2.0 * d
 
 
-class RouteOracle:
-    """Pure pursuit along a reference path: the farthest visible point within ``look`` cells
-    on from the vehicle's nearest point of it (searched forward only)."""
+class Pursuit:
+    """Pure pursuit along a reference path: the farthest visible point within ``look`` cells on
+    from the vehicle's nearest point of it (searched forward only, so the index only grows)."""
 
     def __init__(self, terrain: Terrain, reference: np.ndarray, *, look: int = 48) -> None:
-        self.cfg = ModelConfig()
         self.ref = resample(shortcut(terrain.unsafe_u8, reference), 1.0)
         self.blocked = terrain.unsafe_u8
         self.look = int(look)
         self.i = 0
 
-    def bind(self, terrain: Terrain) -> None:
+    def reset(self) -> None:
         self.i = 0
 
-    def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        p = np.asarray(window[-1], dtype=np.float64)
+    def point(self, p: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(aim point, whether it is in line of sight)."""
         hi = min(len(self.ref), self.i + 60)
         self.i += int(np.argmin(np.hypot(*(self.ref[self.i:hi] - p).T)))
         for j in range(min(len(self.ref) - 1, self.i + self.look), self.i, -1):
             q = self.ref[j]
             if segment_is_free(self.blocked, p[0], p[1], q[0], q[1]):
-                return p + 2.0 * (q - p) / max(1e-9, math.hypot(*(q - p)))
-        return self.ref[min(self.i + 1, len(self.ref) - 1)]
+                return q, True
+        return self.ref[min(self.i + 1, len(self.ref) - 1)], False
+
+    def heading(self, p: np.ndarray) -> np.ndarray | None:
+        q, _ = self.point(p)
+        return unit(q - p)
+
+
+class FieldAim:
+    """The exact expert's heading (no cone) as an aim, on the mask the hybrid's guidance
+    plans on: gaps of up to ``2 * gap_width`` cells closed (:func:`close_gaps`), so that it
+    passes the obstacles on the sides the hybrid does (none where that field has no heading).
+    """
+
+    def __init__(self, terrain: Terrain, goal: np.ndarray, *, gap_width: int = 2,
+                 look: float = 64.0) -> None:
+        t = terrain
+        if gap_width > 0:
+            closed = close_gaps(terrain.unsafe, gap_width)
+            r, c = terrain.nearest_cell(goal)
+            closed[max(0, r - 2):r + 3, max(0, c - 2):c + 3] = \
+                terrain.unsafe[max(0, r - 2):r + 3, max(0, c - 2):c + 3]
+            t = Terrain.from_occupancy(closed)
+        self.expert = FieldExpert(t, goal, lookahead=look, cone_deg=180.0)
+
+    def reset(self) -> None:
+        """Nothing to reset: the field holds no episode state."""
+
+    def heading(self, p: np.ndarray) -> np.ndarray | None:
+        if not self.expert.clearance_ok(p):
+            return None
+        return self.expert.heading(p, cone=False)
+
+
+class AimOracle:
+    """The heading of an aim (:class:`Pursuit`, :class:`FieldAim`) as the learned term; where
+    the aim has none, an invalid prediction (the law's fallback)."""
+
+    def __init__(self, aim: Pursuit | FieldAim) -> None:
+        self.cfg = ModelConfig()
+        self.aim = aim
+
+    def bind(self, terrain: Terrain) -> None:
+        self.aim.reset()
+
+    def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        p = np.asarray(window[-1], dtype=np.float64)
+        h = self.aim.heading(p)
+        return p.copy() if h is None else p + 2.0 * h
 
 
 def _step_cause(law: Any, before: tuple, forces: dict, prev_carrot: np.ndarray | None) -> str:
@@ -129,14 +180,56 @@ def turning_by_cause(terrain: Terrain, start: Sequence[float], goal: Sequence[fl
     return total
 
 
+ROWS = ('shipped model', 'field oracle', 'route oracle', 'residual: route oracle',
+        'residual: optimum', 'residual: field (gaps closed)', 'carrot: field oracle',
+        'carrot: field (gaps closed)', 'carrot: route oracle', 'carrot: optimum',
+        'model (weights option)')
+
+
+def _episode_runs(t: Terrain, start: np.ndarray, goal: np.ndarray, seed: int, names: Sequence[str],
+                  look: int, weights: tuple[float, float, float], law: dict[str, Any],
+                  own: np.ndarray, model: str) -> dict[str, np.ndarray]:
+    """One episode's path per oracle row in ``names`` (see :data:`ROWS`)."""
+    w1, w2, w3 = weights
+    oracle = {**law, 'w1': w1, 'w2': w2, 'w3': w3, 'model_every': 1, 'backward_cos': -1.0}
+    cfg = {role: HybridConfig(**oracle, learned_role=role)
+           for role in ('blend', 'residual', 'carrot')}
+    optimum = None
+    if any('optimum' in n for n in names):
+        optimum = make_planner('optimal_any_angle').plan(t, start, goal, seed=seed).path
+
+    def aims(kind: str) -> Any:
+        if kind == 'route':
+            return AimOracle(Pursuit(t, own, look=look))
+        if kind == 'optimum':
+            return AimOracle(Pursuit(t, optimum, look=look))
+        if kind == 'closed':
+            return AimOracle(FieldAim(t, goal))
+        return FieldOracle(t, goal)
+
+    makers = {
+        'shipped model': lambda: HybridStepper(HybridConfig(**law)),
+        'field oracle': lambda: HybridStepper(cfg['blend'], aims('field')),
+        'route oracle': lambda: HybridStepper(cfg['blend'], aims('route')),
+        'residual: route oracle': lambda: HybridStepper(cfg['residual'], aims('route')),
+        'residual: optimum': lambda: HybridStepper(cfg['residual'], aims('optimum')),
+        'residual: field (gaps closed)': lambda: HybridStepper(cfg['residual'], aims('closed')),
+        'carrot: field oracle': lambda: HybridStepper(cfg['carrot'], aims('field')),
+        'carrot: field (gaps closed)': lambda: HybridStepper(cfg['carrot'], aims('closed')),
+        'carrot: route oracle': lambda: HybridStepper(cfg['carrot'], aims('route')),
+        'carrot: optimum': lambda: HybridStepper(cfg['carrot'], aims('optimum')),
+        'model (weights option)': lambda: HybridStepper(HybridConfig(**{**law, 'weights': model})),
+    }
+    return {name: rollout(makers[name](), t, start, goal, seed=seed, max_steps=20000)[0]
+            for name in names}
+
+
 def _rows(seeds: Sequence[int], look: int, weights: tuple[float, float, float],
-          law: dict[str, Any]) -> tuple[dict[str, list], Counter]:
+          law: dict[str, Any], names: Sequence[str],
+          model: str = '') -> tuple[dict[str, list], Counter]:
     rows: dict[str, list] = {}
     causes: Counter = Counter()
     base = HybridConfig(**{**law, 'w2': 0.0})
-    w1, w2, w3 = weights
-    oracle_cfg = HybridConfig(**{**law, 'w1': w1, 'w2': w2, 'w3': w3, 'model_every': 1,
-                                 'backward_cos': -1.0})
     for seed in seeds:
         t = generate_seabed(992, seed)
         for sc in SCENARIOS.values():
@@ -144,14 +237,8 @@ def _rows(seeds: Sequence[int], look: int, weights: tuple[float, float, float],
             start, goal = np.array(s.start, float), np.array(s.goal, float)
             own = rollout(HybridStepper(base), t, start, goal, seed=seed, max_steps=20000)[0]
             causes.update(turning_by_cause(t, start, goal, config=base))
-            runs = {'w2=0': own,
-                    'shipped model': rollout(HybridStepper(HybridConfig(**law)), t, start, goal,
-                                             seed=seed, max_steps=20000)[0],
-                    'field oracle': rollout(HybridStepper(oracle_cfg, FieldOracle(t, goal)), t,
-                                            start, goal, seed=seed, max_steps=20000)[0],
-                    'route oracle': rollout(
-                        HybridStepper(oracle_cfg, RouteOracle(t, own, look=look)), t, start,
-                        goal, seed=seed, max_steps=20000)[0]}
+            runs = {'w2=0': own, **_episode_runs(t, start, goal, seed, names, look, weights,
+                                                 law, own, model)}
             for name, path in runs.items():
                 m = evaluate_path(t, path, goal, start=start)
                 rows.setdefault(name, []).append((m.length, m.turning, m.max_turn,
@@ -159,30 +246,44 @@ def _rows(seeds: Sequence[int], look: int, weights: tuple[float, float, float],
     return rows, causes
 
 
+def _ratio(a: np.ndarray, b: np.ndarray) -> str:
+    r = paired_ratio(a, b)
+    return f'{r["ratio"]:.3f} ({r["ci95"][0]:.3f}-{r["ci95"][1]:.3f})'
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--seeds', default='1,2,3', help='held-out seabeds (comma list)')
+    ap.add_argument('--seeds', default='1,2,3', help='held-out seabeds: 1-10 or 1,2,3')
     ap.add_argument('--look', type=int, default=48, help="route oracle's look-ahead, cells")
     ap.add_argument('--weights', default='0.8/0.15/0.05',
                     help='w1/w2/w3 of the oracle rows (default: the shipped weights)')
+    ap.add_argument('--rows', default='shipped model,field oracle,route oracle',
+                    help=f'comma list of rows beside w2=0, from: {", ".join(ROWS)}; or all')
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                     help='a hybrid option for every row, e.g. nav_gap_close=0 (repeatable)')
+    ap.add_argument('--model', default='',
+                    help="weights file of the row 'model (weights option)', run with the "
+                         '--set options (e.g. learned_role=residual, w2=0.7)')
     args = ap.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(',')]
+    seeds = parse_seeds(args.seeds)
+    names = list(ROWS) if args.rows == 'all' else [n.strip() for n in args.rows.split(',')]
+    unknown = sorted(set(names) - set(ROWS))
+    if unknown:
+        ap.error(f'unknown row(s) {unknown}; expected some of {list(ROWS)}')
     w1, w2, w3 = (float(w) for w in args.weights.split('/'))
     law = {k: yaml.safe_load(v) for k, v in (kv.split('=', 1) for kv in args.set)}
-    rows, causes = _rows(seeds, args.look, (w1, w2, w3), law)
+    rows, causes = _rows(seeds, args.look, (w1, w2, w3), law, names, args.model)
     base = np.array(rows['w2=0'])
     print(f'{len(base)} episodes (seabeds {args.seeds} at 992^2 x 5 scenarios); ratios are '
-          'sums over episodes against w2=0')
+          'paired against w2=0 (mean over episodes, 95 % bootstrap interval)')
     print(f'oracle rows at w = {args.weights}' + (f', every row with {law}' if law else ''))
     print('| learned term | length x | turning (rad) | turning x | max turn | collisions | '
           'success |')
     print('|---|---:|---:|---:|---:|---:|---:|')
     for name, v in rows.items():
         a = np.array(v)
-        print(f'| {name} | {a[:, 0].sum() / base[:, 0].sum():.4f} | {a[:, 1].mean():.2f} | '
-              f'{a[:, 1].sum() / base[:, 1].sum():.3f} | {a[:, 2].max():.2f} | '
+        print(f'| {name} | {_ratio(a[:, 0], base[:, 0])} | {a[:, 1].mean():.2f} | '
+              f'{_ratio(a[:, 1], base[:, 1])} | {a[:, 2].max():.2f} | '
               f'{a[:, 3].max():.3f} | {a[:, 4].mean():.0%} |')
     n = len(base)
     print('w2=0 turning by cause (rad per episode): ' + ', '.join(

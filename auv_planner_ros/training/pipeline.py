@@ -36,7 +36,7 @@ from ..core.learning.train import environment, fit, TrainSpec, write_card
 from ..core.learning.weights import load_model, save_weights
 from ..core.sweep import read_results, run_sweep
 
-__all__ = ['PipelineSpec', 'train_pipeline', 'map_task']
+__all__ = ['PipelineSpec', 'train_pipeline', 'map_task', 'fit_round']
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ def train_pipeline(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
         rounds.append({'round': 0, 'kind': 'expert paths', **meta})
         torch.manual_seed(spec.seed)
         model = STTransformer(model_cfg)
-        history += _fit_round(model, samples, spec, 0, progress)
+        history += fit_round(model, samples, spec, 0, progress)
         save_weights(model, weights)
         for r in range(1, dagger.rounds + 1):
             new, meta = _round_samples(work, r, base, data, pipe, progress is not None)
@@ -137,7 +137,7 @@ def train_pipeline(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
             model = load_model(weights).train()
             tune = TrainSpec(**{**spec.to_dict(), 'epochs': pipe.dagger_epochs,
                                 'lr': spec.lr * pipe.dagger_lr_scale})
-            history += _fit_round(model, samples, tune, r, progress)
+            history += fit_round(model, samples, tune, r, progress)
             save_weights(model, weights)
     finally:
         if own_work:
@@ -151,7 +151,7 @@ def train_pipeline(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
     return card
 
 
-def _fit_round(model: STTransformer, samples: Samples, spec: TrainSpec, r: int,
+def fit_round(model: STTransformer, samples: Samples, spec: TrainSpec, r: int,
                progress) -> list[dict]:
     prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()

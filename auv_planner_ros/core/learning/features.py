@@ -38,6 +38,8 @@ class ModelConfig:
     patch_stride: float = 2.0  # cells between patch samples (covers (patch-1)*stride cells)
     far_stride: float = 6.0    # cells between far-field samples; 0 = no far-field channel
     wide_stride: float = 0.0   # cells between wide-field samples; 0 = no wide-field channel
+    context: str = 'start'     # the first context point: the episode's start, or (a hybrid's
+    #                            own model) the carrot of its navigation field at the query
 
     @property
     def strides(self) -> tuple[float, ...]:

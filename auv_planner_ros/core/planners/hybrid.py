@@ -180,6 +180,13 @@ class HybridConfig:
                                  'steps where a free heading within it exists (0 = unbounded, '
                                  'the default: see the module docstring, item 7)',
                                  low=0.0, high=3.1416)
+    learned_role: str = param('blend', 'shielded: what the learned direction does -- blend: '
+                              'the paper\'s term of d_final; residual: it is the heading the '
+                              'vehicle should take and the learned term is the unit direction '
+                              'that turns the blend (after momentum) onto it as far as w2 '
+                              'allows; carrot: it also aims the APF attraction (module '
+                              'docstring, item 8). w2 = 0 is the same law in every role',
+                              choices=('blend', 'residual', 'carrot'))
     max_steps: int = param(20000, 'step budget of one plan() rollout', low=1)
 
     def check(self) -> None:
@@ -274,6 +281,7 @@ class HybridStepper(SteppingLaw):
         self.law: PaperLaw | ShieldedLaw = self._law_type(self)
         self._fallbacks = self._stagnations = self._inferences = 0
         self._learned_last: np.ndarray | None = None
+        self.learned_valid = False  # the last learned direction is the model's own
 
     def prepare(self) -> None:
         """After :meth:`reset`: compute now what a later step might otherwise compute on the
@@ -309,15 +317,22 @@ class HybridStepper(SteppingLaw):
         """d_learned at ``p``: the model's direction, or ``d_goal`` when the prediction is
         invalid; held between inferences (``model_every``), zero for the ablation w2 = 0."""
         if self.config.w2 == 0.0:
+            self.learned_valid = False
             return np.zeros(2)  # the ablation: no learned term, so no inference either
         every = self.config.model_every
         if every > 1 and self._learned_last is not None and self._steps % every:
             return self._learned_last  # between inferences: the last learned direction
         self._inferences += 1
         assert self._trail is not None
-        p_hat = self.predictor.predict(self._trail.view(), self._start, self._goal)
-        if prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
-                         backward_cos=self.config.backward_cos):
+        first = self._start
+        if self.predictor.cfg.context == 'carrot':
+            # a hybrid's own model reads the rule's carrot where the start would be
+            carrot = getattr(self.law, 'rule_carrot', None)
+            first = self._start if carrot is None else carrot
+        p_hat = self.predictor.predict(self._trail.view(), first, self._goal)
+        self.learned_valid = prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
+                                           backward_cos=self.config.backward_cos)
+        if self.learned_valid:
             self._learned_last = p_hat - p
         else:
             self._fallbacks += 1

@@ -23,7 +23,8 @@ from ..geometry import segment_is_free
 if TYPE_CHECKING:
     from .hybrid import HybridStepper
 
-__all__ = ['ShieldedLaw', 'bounded_step', 'shield_step', 'shielded_blend', 'unit']
+__all__ = ['ShieldedLaw', 'bounded_step', 'residual_direction', 'shield_step', 'shielded_blend',
+           'unit']
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -95,9 +96,42 @@ def bounded_step(blocked, px, py, hx, hy, wx, wy, max_turn, angle_step, min_len)
 
 # ``params`` of shielded_blend: the weights and gains of HybridConfig, in this order.
 _W1, _W2, _W3, _LAMBDA_ATT, _LAMBDA_REP, _REP_GAIN, _D_TH, _GAIN_FAR, _BETA, _ETA, \
-    _MIN_SPEED, _ANGLE_STEP = range(12)
+    _MIN_SPEED, _ANGLE_STEP, _RESIDUAL = range(13)
 # Rows of shielded_blend's ``out``.
 _F_ATT, _F_REP, _F_APF, _D_FINAL, _VELOCITY, _STEP = range(6)
+
+
+@njit(cache=True, nogil=True)
+def residual_direction(ax, ay, hx, hy, vx, vy, beta, w2):
+    """The unit d for which the momentum update ``beta v + (1 - beta) unit(a + w2 d)`` points
+    as nearly along the unit heading h as it can (``learned_role='residual'``).
+
+    First the blend direction x that would make the updated velocity point along h exactly
+    (x = s h - b with b = beta / (1 - beta) v, |x| = 1, the forward root; x = h when no root
+    exists); then d: exactly onto x when ``a``'s component across x is at most ``w2``
+    (forward root), else straight against that component (the largest rotation toward x).
+    """
+    xx, xy = hx, hy
+    if beta > 0.0:
+        k = beta / (1.0 - beta)
+        bx, by = k * vx, k * vy
+        hb = hx * bx + hy * by
+        disc = hb * hb - (bx * bx + by * by) + 1.0
+        if disc >= 0.0:
+            sc = hb + math.sqrt(disc)
+            xx, xy = sc * hx - bx, sc * hy - by
+            n = math.hypot(xx, xy)
+            if n > 0.0:
+                xx, xy = xx / n, xy / n
+            else:
+                xx, xy = hx, hy
+    along = ax * xx + ay * xy
+    cx, cy = ax - along * xx, ay - along * xy
+    n = math.hypot(cx, cy)
+    if n <= w2:
+        f = math.sqrt(max(0.0, 1.0 - (n / w2) ** 2))
+        return -cx / w2 + f * xx, -cy / w2 + f * xy
+    return -cx / n, -cy / n
 
 
 @njit(cache=True, nogil=True)
@@ -121,6 +155,11 @@ def shielded_blend(grad_x, grad_y, blocked, p, v, carrot, dist_goal, d_learned, 
     ux, uy = (fx / n, fy / n) if n > 0.0 else (0.0, 0.0)
     n = math.hypot(d_learned[0], d_learned[1])
     lx, ly = (d_learned[0] / n, d_learned[1] / n) if n > 0.0 else (0.0, 0.0)
+    if params[_RESIDUAL] > 0.0 and n > 0.0 and params[_W2] > 0.0:
+        # the learned heading is where to go; the learned term is what brings the law there
+        lx, ly = residual_direction(params[_W1] * ux + params[_W3] * d_goal[0],
+                                    params[_W1] * uy + params[_W3] * d_goal[1], lx, ly,
+                                    v[0], v[1], params[_BETA], params[_W2])
     dfx = params[_W1] * ux + params[_W2] * lx + params[_W3] * d_goal[0]
     dfy = params[_W1] * uy + params[_W2] * ly + params[_W3] * d_goal[1]
     n = math.hypot(dfx, dfy)
@@ -168,13 +207,16 @@ class ShieldedLaw:
         self.shield_turns = self.recoveries = self.stalls = 0
         self.turn_limited = self.sharp_turns = self.arrival_steps = 0
         self.escape_left = 0
+        self.carrot_refusals = 0
+        self.rule_carrot: np.ndarray | None = None  # the rule's carrot of the last blend
         self.best_value = math.inf
         self.since_progress = 0
         self.nav_version = 0
         self.angle_step = math.radians(cfg.shield_angle)
         self.params = np.array([cfg.w1, cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep,
                                 cfg.rep_gain_above_tau, cfg.d_th, cfg.att_gain_far, cfg.beta,
-                                cfg.eta, cfg.min_speed, self.angle_step])
+                                cfg.eta, cfg.min_speed, self.angle_step,
+                                float(cfg.learned_role == 'residual')])
 
     def begin(self, seed: int) -> StepStatus:
         """The episode's navigation field; the status it starts in."""
@@ -203,6 +245,7 @@ class ShieldedLaw:
         nav = self.nav
         terrain = h._terrain
         assert nav is not None and terrain is not None
+        self.rule_carrot = None  # set again by a blended step
         if not terrain.is_safe_point(p):
             return self._recover(p)
         if nav.fine is not None:
@@ -305,7 +348,13 @@ class ShieldedLaw:
         """The blend of the balanced terms, shielded; (step x, y, free?, intended step)."""
         h = self.host
         assert h._terrain is not None
+        self.rule_carrot = carrot
         d_learned = h.learned(p, d_goal)
+        role = h.config.learned_role
+        if role != 'blend' and not h.learned_valid:
+            d_learned = np.zeros(2)  # no heading from the model: this step is the rule's
+        elif role == 'carrot':
+            carrot = self._learned_carrot(p, carrot, d_learned)
         gx, gy = h._terrain.gradient
         out = np.empty((6, 2))
         ok = shielded_blend(gx, gy, h._blocked, p, h._v, carrot, dist, d_learned, d_goal,
@@ -318,6 +367,22 @@ class ShieldedLaw:
                      'd_learned': d_learned, 'd_goal': d_goal, 'd_final': out[_D_FINAL],
                      'carrot': carrot}
         return float(out[_STEP, 0]), float(out[_STEP, 1]), bool(ok), w
+
+    def _learned_carrot(self, p: np.ndarray, carrot: np.ndarray,
+                        d_learned: np.ndarray) -> np.ndarray:
+        """The carrot the learned direction names: as far from ``p`` along it as the rule's
+        ``carrot``, if that point is in line of sight and on the grid; else the rule's."""
+        u = unit(d_learned)
+        reach = math.hypot(carrot[0] - p[0], carrot[1] - p[1])
+        q = np.array((p[0] + reach * u[0], p[1] + reach * u[1]))
+        rows, cols = self.host._blocked.shape
+        if (u[0] == 0.0 and u[1] == 0.0) or not (0.0 <= q[0] <= cols - 1 and
+                                                 0.0 <= q[1] <= rows - 1):
+            return carrot
+        if not segment_is_free(self.host._blocked, p[0], p[1], q[0], q[1]):
+            self.carrot_refusals += 1
+            return carrot
+        return q
 
     def _note_progress(self, new: np.ndarray) -> None:
         """Progress on the cost-to-go and stagnation after a shielded step to ``new``:

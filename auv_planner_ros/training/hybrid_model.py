@@ -1,0 +1,220 @@
+"""The hybrid's own model: the heading of the law's own smoothed path, learned by DAgger.
+
+The oracles (:mod:`.oracle`) show which learned term can help the hybrid: not a direction
+blended into ``d_final`` nor a learned carrot, but a *residual* (``learned_role='residual'``):
+the learned direction is the heading the vehicle should take, and the law turns its own blend
+(after momentum) onto it as far as ``w2`` allows. With the heading of pure pursuit along the
+``w2=0`` hybrid's own path, string-pulled (:class:`.oracle.Pursuit`: the law's own future
+without its wiggles), that oracle roughly halves the turning at a slightly shorter length.
+
+This module trains a model to give that heading from what the law has at the query: the recent
+trajectory, the navigation field's carrot (the first context point, ``ModelConfig.context =
+'carrot'``), the goal and the terrain around the vehicle. Data, per training map (seeds from
+:data:`.dataset.TRAIN_SEED_BASE`, never an evaluation seed) and start/goal pair
+(:func:`.dataset.map_pairs`): the ``w2=0`` rollout gives the reference path; round 0 records the
+states the residual hybrid visits with the oracle in the model's place, each labelled with the
+oracle's heading; every DAgger round (Ross, Gordon & Bagnell 2011) rolls the residual hybrid out
+with the current model and labels the states *it* visits with the oracle's heading there. The
+fits are :func:`..core.learning.train.fit` (seeded, single-threaded, deterministic).
+
+``python -m auv_planner_ros.training.hybrid_model --out DIR --seed 0`` writes
+``hybrid_residual.pt`` and its card into ``DIR``.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass
+import datetime
+from pathlib import Path
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from .dataset import check_training_seed, map_pairs, TRAIN_SEED_BASE
+from .oracle import Pursuit
+from ..core.learning.dataset import concat_samples, encode_states, Samples
+from ..core.learning.features import ModelConfig
+from ..core.planners.base import rollout
+from ..core.planners.hybrid import HybridConfig, HybridStepper
+from ..core.seabed import generate_seabed
+from ..core.terrain import Terrain
+
+__all__ = ['HybridDataSpec', 'RecordingPredictor', 'map_samples', 'train_hybrid_model',
+           'WEIGHTS_NAME', 'main']
+
+WEIGHTS_NAME = 'hybrid_residual.pt'
+
+
+@dataclass(frozen=True)
+class HybridDataSpec:
+    """Where the data comes from and the law it is gathered under."""
+    n_maps: int = 16
+    sizes: tuple[int, ...] = (256, 384, 512)
+    pairs_per_map: int = 4
+    seed: int = 0
+    look: int = 48               # the oracle's pursuit look-ahead, cells
+    w1: float = 0.8
+    w2: float = 0.7
+    w3: float = 0.05
+    max_steps: int = 6000
+
+    def law(self, **over: Any) -> HybridConfig:
+        return HybridConfig(**{'w1': self.w1, 'w2': self.w2, 'w3': self.w3,
+                               'learned_role': 'residual', **over})
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), 'sizes': list(self.sizes)}
+
+
+class RecordingPredictor:
+    """A predictor that records every query with the oracle's heading as its label, and
+    answers with ``inner`` (the current model) or, without one, with the oracle itself."""
+
+    def __init__(self, cfg: ModelConfig, pursuit: Pursuit, inner: Any = None) -> None:
+        self.cfg = cfg
+        self.pursuit = pursuit
+        self.inner = inner
+        self.windows: list[np.ndarray] = []
+        self.carrots: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+
+    def bind(self, terrain: Terrain) -> None:
+        self.pursuit.reset()
+        if self.inner is not None:
+            self.inner.bind(terrain)
+
+    def predict(self, window: np.ndarray, first: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        p = np.asarray(window[-1], dtype=np.float64)
+        h = self.pursuit.heading(p)
+        if h is not None and np.any(h) and not np.array_equal(first, p):
+            self.windows.append(np.array(window, dtype=np.float64))
+            self.carrots.append(np.array(first, dtype=np.float64))
+            self.labels.append(h)
+        if self.inner is not None:
+            return self.inner.predict(window, first, goal)
+        return p + 2.0 * h if h is not None and np.any(h) else p.copy()
+
+
+def map_samples(cfg: ModelConfig, spec: HybridDataSpec, index: int,
+                model: Any = None) -> tuple[Samples, dict]:
+    """Samples of training map ``index``: the residual hybrid's visited states, driven by the
+    oracle (``model`` None, round 0) or by ``model`` (a DAgger round), with oracle labels."""
+    seed = TRAIN_SEED_BASE + index
+    check_training_seed(seed)
+    terrain = generate_seabed(spec.sizes[index % len(spec.sizes)], seed)
+    rng = np.random.default_rng((spec.seed, seed))
+    base = spec.law(w2=0.0)
+    parts: list[Samples] = []
+    episodes = 0
+    for k, (s, g) in enumerate(map_pairs(terrain, spec.pairs_per_map, rng)):
+        s, g = np.asarray(s, float), np.asarray(g, float)
+        own, ok, _ = rollout(HybridStepper(base), terrain, s, g, seed=k,
+                             max_steps=spec.max_steps)
+        if not ok:
+            continue
+        rec = RecordingPredictor(cfg, Pursuit(terrain, own, look=spec.look), model)
+        law = spec.law(model_every=1 if model is None else 2,
+                       backward_cos=-1.0 if model is None else 0.5)
+        rollout(HybridStepper(law, rec), terrain, s, g, seed=k, max_steps=spec.max_steps)
+        episodes += 1
+        if rec.windows:
+            parts.append(encode_states(cfg, terrain.elevation, terrain.tau, rec.windows,
+                                       np.array(rec.carrots), g, rec.labels))
+    out = concat_samples(parts) if parts else Samples.empty(cfg)
+    return out, {'episodes': episodes, 'samples': len(out)}
+
+
+def _round(cfg: ModelConfig, spec: HybridDataSpec, model: Any) -> tuple[Samples, dict]:
+    parts, totals = [], {'episodes': 0, 'samples': 0}
+    for i in range(spec.n_maps):
+        s, meta = map_samples(cfg, spec, i, model)
+        parts.append(s)
+        for key in totals:
+            totals[key] += meta[key]
+    return concat_samples(parts), totals
+
+
+def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = None,
+                       model_cfg: ModelConfig | None = None, epochs: int = 6,
+                       dagger_rounds: int = 1, dagger_epochs: int = 3, lr: float = 3e-3,
+                       threads: int = 1, seed: int = 0) -> dict:
+    """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it."""
+    from ..core.learning.model import STTransformer
+    from ..core.learning.train import environment, TrainSpec, write_card
+    from ..core.learning.weights import load_model, make_predictor, save_weights
+    from .pipeline import fit_round
+
+    t0 = time.perf_counter()
+    spec = spec or HybridDataSpec(seed=seed)
+    cfg = model_cfg or ModelConfig(wide_stride=16.0, context='carrot')
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    weights = out / WEIGHTS_NAME
+    train = TrainSpec(epochs=epochs, lr=lr, seed=seed, threads=threads)
+    samples, meta = _round(cfg, spec, None)
+    rounds = [{'round': 0, 'kind': 'residual hybrid driven by the oracle', **meta,
+               'wall_s': round(time.perf_counter() - t0, 1)}]
+    import torch
+    torch.manual_seed(seed)
+    model = STTransformer(cfg)
+    history = fit_round(model, samples, train, 0, None)
+    save_weights(model, weights)
+    for r in range(1, dagger_rounds + 1):
+        t1 = time.perf_counter()
+        new, meta = _round(cfg, spec, make_predictor(weights=str(weights)))
+        rounds.append({'round': r, 'kind': 'DAgger: residual hybrid driven by the model',
+                       **meta, 'wall_s': round(time.perf_counter() - t1, 1)})
+        samples = concat_samples([samples, new])
+        model = load_model(weights).train()
+        tune = TrainSpec(epochs=dagger_epochs, lr=lr * 0.3, seed=seed, threads=threads)
+        history += fit_round(model, samples, tune, r, None)
+        sha = save_weights(model, weights)
+    sha = save_weights(model, weights)
+    card = {
+        'model': 'ST-Transformer of the hybrid (learned_role residual; '
+                 'auv_planner_ros.training.hybrid_model)',
+        'weights_file': weights.name, 'weights_sha256': sha,
+        'weights_bytes': weights.stat().st_size, 'model_config': cfg.to_dict(),
+        'parameters': model.n_parameters(),
+        'data': {**spec.to_dict(), 'samples': len(samples), 'rounds': rounds,
+                 'labels': 'heading of pure pursuit along the w2=0 hybrid\'s own path of the '
+                           'episode, string-pulled (training.oracle.Pursuit)',
+                 'evaluation_seeds_excluded': f'every seed below {TRAIN_SEED_BASE}'},
+        'training': {**train.to_dict(), 'dagger_rounds': dagger_rounds,
+                     'dagger_epochs': dagger_epochs, 'dagger_lr_scale': 0.3,
+                     'loss': 'MSE on tanh output (normalised next waypoint)',
+                     'optimizer': 'AdamW + one-cycle cosine LR', 'deterministic': True},
+        'losses': history,
+        'train_seconds': round(time.perf_counter() - t0, 1),
+        'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+        'environment': environment(threads),
+    }
+    write_card(weights.with_suffix('.card.json'), card)
+    return card
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--out', required=True, type=Path, help='output directory')
+    ap.add_argument('--seed', type=int, default=0, help='seed of data, init and shuffling')
+    ap.add_argument('--maps', type=int, default=16, help='training seabeds (default 16)')
+    ap.add_argument('--pairs', type=int, default=4,
+                    help='random start/goal pairs per map besides the five scenarios')
+    ap.add_argument('--epochs', type=int, default=6, help='epochs of the first fit')
+    ap.add_argument('--dagger-rounds', type=int, default=1)
+    ap.add_argument('--dagger-epochs', type=int, default=3)
+    ap.add_argument('--threads', type=int, default=1, help='torch threads (1: byte-identical)')
+    args = ap.parse_args(argv)
+    spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed)
+    card = train_hybrid_model(args.out, spec=spec, epochs=args.epochs,
+                              dagger_rounds=args.dagger_rounds,
+                              dagger_epochs=args.dagger_epochs, threads=args.threads,
+                              seed=args.seed)
+    print(f"{card['weights_file']} sha256 {card['weights_sha256'][:12]}: "
+          f"{card['data']['samples']} samples, {card['train_seconds']} s")
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
