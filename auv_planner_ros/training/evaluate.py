@@ -34,13 +34,13 @@ from ..core.ablations import comparisons, spread, variant_summary
 from ..core.bench import (bench_task, bench_tasks, BenchRow, claim_results, collect_rows,
                           failed_task_row, resolve_scenarios)
 from ..core.jsonsafe import json_safe
-from ..core.learning.weights import sha256_file
+from ..core.learning.weights import load_weights, sha256_file
 from ..core.machine import cpu_model, load_average, version
 from ..core.sweep import default_workers, read_results, run_sweep
 from ..core.variants import ABLATIONS, params_json, parse_variant, variant_label
 
 __all__ = ['HELDOUT_FIRST_SEED', 'HELDOUT_SEABEDS', 'SHIPPED_WEIGHTS', 'evaluate_heldout',
-           'heldout_rows', 'summarize_heldout', 'update_card', 'main', 'LEARNED',
+           'heldout_rows', 'summarize_heldout', 'update_card', 'main', 'LEARNED', 'learned_rows',
            'SHIPPED_CARD']
 
 HELDOUT_FIRST_SEED = 1
@@ -49,6 +49,17 @@ SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / 'data' / 'st_transformer
 SHIPPED_CARD = SHIPPED_WEIGHTS.with_suffix('.card.json')
 # The ablation rows that read a weights file; the others are the same for every file.
 LEARNED = ('hybrid_apf_st', 'st_transformer')
+
+
+def learned_rows(path: Path) -> tuple[str, ...]:
+    """The learned rows a weights file is evaluated in: a hybrid's own model (it reads the
+    carrot, ``ModelConfig.context``) in the hybrid's; a standalone model in the standalone's,
+    and in the hybrid's too where the hybrid's default role blends that model."""
+    from ..core.planners.hybrid import HybridConfig
+    cfg, _ = load_weights(path)
+    if cfg.context == 'carrot':
+        return ('hybrid_apf_st',)
+    return LEARNED if HybridConfig().learned_role == 'blend' else ('st_transformer',)
 
 
 def _weights_rows(weights: Sequence[Path]) -> tuple[list[tuple[str, str, str]],
@@ -60,10 +71,11 @@ def _weights_rows(weights: Sequence[Path]) -> tuple[list[tuple[str, str, str]],
     for w in weights:
         m = {}
         sha = sha256_file(w)[:16]
+        mine = learned_rows(w)
         for a in ABLATIONS:
             v = parse_variant(a)
             label = v.label
-            if a in LEARNED:
+            if a in mine:
                 v = parse_variant(variant_label(a, {'weights': str(w)}))
                 # the file's content is part of the row's name (and so of its stored key):
                 # new weights at the same path are never mistaken for stored results
@@ -129,7 +141,7 @@ def _one_weights(rows: Sequence[BenchRow], label_map: Mapping[str, str],
         rs = [r for r in mine if r.planner == a]
         results[a] = _with_fallbacks(variant_summary(mine, a), rs)
         results[a]['params'] = parse_variant(label_map[a].split('@')[0]).options
-    for a in LEARNED:
+    for a in learned_rows(weights):
         results[a]['params'] = {'weights': _shown(weights)}
     return {'weights': _shown(weights), 'weights_sha256': sha256_file(weights),
             'results': results, 'paired': comparisons(mine)}

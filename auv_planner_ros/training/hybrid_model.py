@@ -49,13 +49,13 @@ WEIGHTS_NAME = 'hybrid_residual.pt'
 @dataclass(frozen=True)
 class HybridDataSpec:
     """Where the data comes from and the law it is gathered under."""
-    n_maps: int = 16
+    n_maps: int = 24
     sizes: tuple[int, ...] = (256, 384, 512)
     pairs_per_map: int = 4
     seed: int = 0
     look: int = 48               # the oracle's pursuit look-ahead, cells
     w1: float = 0.8
-    w2: float = 0.7
+    w2: float = 0.3
     w3: float = 0.05
     max_steps: int = 6000
 
@@ -114,8 +114,7 @@ def map_samples(cfg: ModelConfig, spec: HybridDataSpec, index: int,
         if not ok:
             continue
         rec = RecordingPredictor(cfg, Pursuit(terrain, own, look=spec.look), model)
-        law = spec.law(model_every=1 if model is None else 2,
-                       backward_cos=-1.0 if model is None else 0.5)
+        law = spec.law(model_every=1, backward_cos=-1.0)
         rollout(HybridStepper(law, rec), terrain, s, g, seed=k, max_steps=spec.max_steps)
         episodes += 1
         if rec.windows:
@@ -137,7 +136,7 @@ def _round(cfg: ModelConfig, spec: HybridDataSpec, model: Any) -> tuple[Samples,
 
 def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = None,
                        model_cfg: ModelConfig | None = None, epochs: int = 6,
-                       dagger_rounds: int = 1, dagger_epochs: int = 3, lr: float = 3e-3,
+                       dagger_rounds: int = 2, dagger_epochs: int = 3, lr: float = 3e-3,
                        threads: int = 1, seed: int = 0) -> dict:
     """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it."""
     from ..core.learning.model import STTransformer
@@ -198,11 +197,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', required=True, type=Path, help='output directory')
     ap.add_argument('--seed', type=int, default=0, help='seed of data, init and shuffling')
-    ap.add_argument('--maps', type=int, default=16, help='training seabeds (default 16)')
+    ap.add_argument('--maps', type=int, default=24, help='training seabeds (default 24)')
     ap.add_argument('--pairs', type=int, default=4,
                     help='random start/goal pairs per map besides the five scenarios')
     ap.add_argument('--epochs', type=int, default=6, help='epochs of the first fit')
-    ap.add_argument('--dagger-rounds', type=int, default=1)
+    ap.add_argument('--dagger-rounds', type=int, default=2)
     ap.add_argument('--dagger-epochs', type=int, default=3)
     ap.add_argument('--threads', type=int, default=1, help='torch threads (1: byte-identical)')
     args = ap.parse_args(argv)

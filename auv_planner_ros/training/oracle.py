@@ -1,23 +1,31 @@
-"""What the hybrid's learned term could add at best: oracle directions and turning by cause.
+"""What the hybrid's learned term could add at best: oracles in the model's place, by role.
 
 Before training a model for the hybrid, the question is whether *any* learned direction can
 improve it under the law. An oracle stands in for the model (the same ``bind`` / ``predict``
 interface as :class:`..core.learning.weights.Predictor`) and gives a direction no model could
-beat:
+beat. The directions (aims):
 
 - ``field``: the exact expert the shipped model imitates (:class:`.expert.FieldExpert`, the
-  string-pulled descent of the exact cost-to-go, no cone);
+  string-pulled descent of the exact cost-to-go, no cone); ``field (gaps closed)`` the same on
+  the mask the hybrid's guidance plans on (:class:`FieldAim`, gaps closed as ``nav_gap_close``);
 - ``route``: pure pursuit along the ``w2=0`` hybrid's own path of the episode, string-pulled
-  (:func:`..core.geometry.shortcut`): the heading the vehicle will want ``look`` cells on,
-  i.e. a perfect prediction of the law's own smoothed future.
+  (:class:`Pursuit`): the heading the vehicle will want ``look`` cells on, i.e. a perfect
+  prediction of the law's own smoothed future; ``optimum`` the same along the exact any-angle
+  shortest path (``optimal_any_angle``).
 
-Both run with ``model_every=1`` and no validity cone (``backward_cos=-1``), so nothing of the
-oracle is thrown away. :func:`turning_by_cause` splits the total turning of one rollout by what
+Each aim is tried in the roles of ``HybridConfig.learned_role``: ``blend`` (the paper's term of
+d_final: the rows without a prefix), ``residual:`` (the law turns its blend onto the aim's
+heading as far as w2 allows) and ``carrot:`` (the APF attraction aims along it). All oracle
+rows run with ``model_every=1`` and no validity cone (``backward_cos=-1``), so nothing of the
+oracle is thrown away; ``--weights`` sets w1/w2/w3 of the oracle rows (the ``w2=0`` row is the
+same law whatever w2). :func:`turning_by_cause` splits the total turning of one rollout by what
 each step did (a plain blended step, a carrot switch, a shield deflection, a field change,
 escape, arrival), which is where a learned term would have to act.
 
-``python -m auv_planner_ros.training.oracle --seeds 1,2,3`` prints both for the held-out
-seabeds given (992^2, the five scenarios), against ``w2=0`` and the shipped model.
+``python -m auv_planner_ros.training.oracle --seeds 1-10 --rows all --weights 0.8/0.7/0.05``
+prints every row for the held-out seabeds given (992^2, the five scenarios) with paired 95 %
+bootstrap intervals against ``w2=0``; ``--model FILE --set KEY=VALUE`` adds a trained model's
+row run with those options.
 """
 from __future__ import annotations
 
@@ -192,7 +200,7 @@ def _episode_runs(t: Terrain, start: np.ndarray, goal: np.ndarray, seed: int, na
     """One episode's path per oracle row in ``names`` (see :data:`ROWS`)."""
     w1, w2, w3 = weights
     oracle = {**law, 'w1': w1, 'w2': w2, 'w3': w3, 'model_every': 1, 'backward_cos': -1.0}
-    cfg = {role: HybridConfig(**oracle, learned_role=role)
+    cfg = {role: HybridConfig(**{**oracle, 'learned_role': role})
            for role in ('blend', 'residual', 'carrot')}
     optimum = None
     if any('optimum' in n for n in names):

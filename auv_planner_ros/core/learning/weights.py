@@ -32,12 +32,15 @@ if TYPE_CHECKING:
 
 __all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights', 'predict',
            'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',
-           'make_predictor', 'predictor_for']
+           'make_predictor', 'predictor_for', 'HYBRID_WEIGHTS', 'HYBRID_CARD']
 
 FORMAT = 'auv_planner_ros.st_transformer/1'
 DATA_DIR = Path(__file__).resolve().parents[2] / 'data'
 SHIPPED_WEIGHTS = DATA_DIR / 'st_transformer.pt'
 SHIPPED_CARD = DATA_DIR / 'st_transformer.card.json'
+# The hybrid's own model (training.hybrid_model): the heading its residual term steers to.
+HYBRID_WEIGHTS = DATA_DIR / 'hybrid_residual.pt'
+HYBRID_CARD = DATA_DIR / 'hybrid_residual.card.json'
 
 
 def sha256_file(path: str | Path) -> str:
@@ -194,19 +197,21 @@ class Predictor:
 _CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
 
 
-def predictor_for(config: Any) -> 'Predictor':
-    """The predictor a planner config names (``weights``, ``untrained``, ``untrained_seed``)."""
+def predictor_for(config: Any, *, default: Path = SHIPPED_WEIGHTS) -> 'Predictor':
+    """The predictor a planner config names (``weights``, ``untrained``, ``untrained_seed``);
+    ``default`` is the planner's shipped file, read for ``weights=''``."""
     return make_predictor(weights=config.weights, untrained=config.untrained,
-                          untrained_seed=config.untrained_seed)
+                          untrained_seed=config.untrained_seed, default=default)
 
 
-def make_predictor(*, weights: str = '', untrained: bool = False,
-                   untrained_seed: int = 0) -> Predictor:
-    """A predictor from a weights file ('' = shipped) or the untrained model (cached per key)."""
+def make_predictor(*, weights: str = '', untrained: bool = False, untrained_seed: int = 0,
+                   default: Path = SHIPPED_WEIGHTS) -> Predictor:
+    """A predictor from a weights file ('' = ``default``, the shipped one) or the untrained
+    model (cached per key)."""
     if untrained:
         key: Any = ('untrained', int(untrained_seed))
     else:
-        path = Path(weights).resolve() if weights else SHIPPED_WEIGHTS
+        path = Path(weights).resolve() if weights else Path(default)
         if not path.is_file():
             raise FileNotFoundError(f'ST-Transformer weights not found: {path}')
         key = ('file', str(path), path.stat().st_mtime_ns)
@@ -215,6 +220,6 @@ def make_predictor(*, weights: str = '', untrained: bool = False,
             m = untrained_model(untrained_seed)
             _CACHE[key] = (m.cfg, {k: v.detach().clone() for k, v in m.state_dict().items()})
         else:
-            _CACHE[key] = load_weights(weights or SHIPPED_WEIGHTS)
+            _CACHE[key] = load_weights(path)
     cfg, sd = _CACHE[key]
     return Predictor(cfg, sd)

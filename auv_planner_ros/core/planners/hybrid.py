@@ -78,6 +78,17 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    the gap closing, bounds of 0.8-1.0 rad still leave the shipped hybrid's 1.37 rad (no free
    heading within the bound there) and raise the largest held-out turn (README, "Does the
    model earn its place?"; ``python -m auv_planner_ros.training.turn_bound --no-optimum``).
+8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
+   one more direction in d_final. ``residual``: d_learned is the heading the vehicle should
+   take, and the learned term becomes the unit direction that turns the blend, after the
+   momentum update, onto it as far as ``w2`` allows
+   (:func:`.hybrid_shield.residual_direction`): a correction of the law's own wiggles.
+   ``carrot``: the APF attraction aims along d_learned, as far as the rule's carrot, when that
+   point is in line of sight. The model of the residual role is the hybrid's own
+   (``training.hybrid_model``: it reads the carrot as its first context point and imitates
+   the heading of pure pursuit along the ``w2=0`` hybrid's own path, string-pulled). Oracles
+   of each role: ``python -m auv_planner_ros.training.oracle`` (README, "Does the model earn
+   its place?"). With w2 = 0 every role is the same law.
 
 The model runs every ``model_every`` steps (default 2; its direction is held in between),
 which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
@@ -110,7 +121,7 @@ from .navigation_field import NavigationField, warm_kernels
 from .st_transformer import ModelStepperPlanner, prediction_ok
 from .stepping import SteppingLaw, TrajectoryWindow
 from ..errors import ParameterError
-from ..learning.weights import Predictor, predictor_for
+from ..learning.weights import HYBRID_WEIGHTS, Predictor, predictor_for, SHIPPED_WEIGHTS
 from ..params import param
 from ..terrain import Terrain
 
@@ -145,7 +156,9 @@ class HybridConfig:
     max_perturbations: int = param(10, 'kicks per episode before STUCK, shield off', low=0)
     goal_reach: float = param(1.0, 'REACHED within this distance (cells), shield off; the '
                               'shielded stepper steps exactly onto the goal', low=1e-3)
-    weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model')
+    weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model '
+                         '(st_transformer.pt for learned_role blend, the hybrid\'s own '
+                         'hybrid_residual.pt for the other roles)')
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
     backward_cos: float = param(0.5, 'the model falls back to the goal direction when its '
@@ -269,7 +282,10 @@ class HybridStepper(SteppingLaw):
                  predictor: Predictor | None = None) -> None:
         super().__init__()
         self.config = cfg = config if config is not None else HybridConfig()
-        self.predictor = predictor if predictor is not None else predictor_for(cfg)
+        # the blend's model is the standalone one; the other roles have the hybrid's own
+        default = SHIPPED_WEIGHTS if cfg.learned_role == 'blend' else HYBRID_WEIGHTS
+        self.predictor = predictor if predictor is not None else predictor_for(
+            cfg, default=default)
         self.step_size = self.velocity_scale = float(cfg.eta)
         self._law_type = ShieldedLaw if cfg.shield else PaperLaw
         self._trail = TrajectoryWindow(self.predictor.cfg.window)
