@@ -15,10 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from .derived import derived
 from .geometry import first_blocked_segment, resample
+from .labelling import label_free
 from .terrain import Terrain
 
 __all__ = ['MAP_MARGIN', 'PlanCheck', 'Reachability', 'plan_affected', 'prepare_terrain',
@@ -30,19 +30,11 @@ __all__ = ['MAP_MARGIN', 'PlanCheck', 'Reachability', 'plan_affected', 'prepare_
 MAP_MARGIN = 2
 
 
-def _label(free: np.ndarray) -> np.ndarray:
-    # two bytes a cell while the components fit (a few thousand on a seabed), else four
-    out = np.empty(free.shape, dtype=np.uint16)
-    try:
-        ndimage.label(free, output=out)
-    except RuntimeError:   # more than 65535 components
-        out = ndimage.label(free)[0]
-    return out
-
-
 def safe_components(terrain: Terrain) -> np.ndarray:
-    """Labels of the 4-connected safe components (module doc), computed once per terrain."""
-    return derived(terrain, 'safe_components', lambda: _label(~terrain.unsafe))
+    """Labels of the 4-connected safe components (module doc), computed once per terrain:
+    :func:`~.labelling.label_free` (scipy's labels, uint16 while they fit, compiled without
+    the interpreter lock and without grid-sized temporaries)."""
+    return derived(terrain, 'safe_components', lambda: label_free(terrain.unsafe_u8))
 
 
 def prepare_terrain(terrain: Terrain) -> None:

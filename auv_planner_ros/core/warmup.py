@@ -9,8 +9,9 @@ instead (a ``warm_up_variants()`` method returning planner instances, e.g. every
 RRT*, each with a tiny budget).
 
 A node's ticks have kernels of their own (the line-of-sight tests of the follower and the
-surge limiter): :func:`warm_drive` loads them once per process, with the argument types a tick
-passes (read-only masks), so the first driving tick does not pay it.
+surge limiter), and so has its map thread (the safe components' labelling): :func:`warm_drive`
+loads them once per process, with the argument types a tick and a map pass (read-only masks),
+so neither the first driving tick nor the first map pays it.
 
 What it does not do is prepare a particular terrain: the fields a planner derives from a
 terrain are computed on its first plan on that terrain (:mod:`core.derived`).
@@ -29,6 +30,7 @@ from typing import Any, Hashable
 
 import numpy as np
 
+from .episode_maps import prepare_terrain
 from .geometry import segment_is_free
 from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
@@ -68,12 +70,14 @@ _DRIVE_WARM = False
 
 
 def warm_drive() -> None:
-    """Run the kernels a driving tick calls once, on a tiny open grid (once per process)."""
+    """Run the kernels a driving tick and a map's preparation call once, on a tiny open grid
+    (once per process)."""
     global _DRIVE_WARM
     if _DRIVE_WARM:
         return
     _DRIVE_WARM = True
     tiny = Terrain(np.zeros((TINY_GRID, TINY_GRID)))
+    prepare_terrain(tiny)
     segment_is_free(tiny.unsafe_u8, 2.0, 2.0, 5.0, 5.0)
     model = UnicycleModel()
     model.reset(2.0, 2.0)

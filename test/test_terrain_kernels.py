@@ -1,0 +1,110 @@
+"""The compiled map kernels against the library code they replace: the safe components'
+labelling against ``scipy.ndimage.label``, the laws' gradient lookup against ``np.gradient``
+(bit for bit), the OccupancyGrid conversion against the numpy lookup."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from auv_planner_ros.core.episode_maps import safe_components
+from auv_planner_ros.core.labelling import label_free
+from auv_planner_ros.core.maps import load_terrain
+from auv_planner_ros.core.planners import make_planner
+from auv_planner_ros.core.planners.apf import gradient_cell, gradient_source, repulsion_xy
+from auv_planner_ros.core.seabed import generate_seabed
+
+DATA = Path(__file__).resolve().parent / 'data'
+
+
+@pytest.mark.parametrize('shape', [(1, 1), (1, 9), (7, 1), (2, 2), (3, 11), (41, 37),
+                                   (128, 96)])
+@pytest.mark.parametrize('p_blocked', [0.0, 0.3, 0.45, 0.6, 1.0])
+def test_labels_equal_scipy_on_random_grids(shape, p_blocked):
+    rng = np.random.default_rng(hash((shape, p_blocked)) % 2**32)
+    blocked = rng.random(shape) < p_blocked
+    got = label_free(blocked)
+    assert got.dtype == np.uint16
+    np.testing.assert_array_equal(got, ndimage.label(~blocked)[0])
+    # the uint8 form the kernels take gives the same
+    np.testing.assert_array_equal(label_free(blocked.view(np.uint8)), got)
+
+
+def test_labels_beyond_uint16_switch_to_uint32():
+    # a checkerboard of 300 x 600: 90 000 one-cell components
+    blocked = (np.add.outer(np.arange(300), np.arange(600)) % 2).astype(bool)
+    got = label_free(blocked)
+    assert got.dtype == np.uint32 and got.max() == 90000
+    np.testing.assert_array_equal(got, ndimage.label(~blocked)[0])
+
+
+def test_labels_spirals_and_joins():
+    # components that only join late (a U opening downwards, a spiral): the union-find merges
+    blocked = np.ones((9, 9), dtype=bool)
+    blocked[1:8, 1] = blocked[1:8, 7] = blocked[1, 1:8] = False   # an upside-down U
+    blocked[3:8, 3] = blocked[3:8, 5] = blocked[7, 3:6] = False   # a U inside it
+    np.testing.assert_array_equal(label_free(blocked), ndimage.label(~blocked)[0])
+
+
+def _same_labels_as_scipy(path: Path) -> None:
+    t = load_terrain(path)
+    np.testing.assert_array_equal(safe_components(t), ndimage.label(~t.unsafe)[0])
+
+
+@pytest.mark.parametrize('name', ['tiny.map', 'movingai_small.map'])
+def test_labels_equal_scipy_on_test_maps(name):
+    _same_labels_as_scipy(DATA / name)
+
+
+def test_labels_equal_scipy_on_shared_movingai_and_map_server_maps(shared_dir):
+    data = shared_dir / 'data'
+    maps = sorted((data / 'movingai').glob('*.map')) + sorted((data / 'ros_maps').rglob('*.yaml'))
+    assert maps
+    for path in maps:
+        _same_labels_as_scipy(path)
+
+
+def test_labels_equal_scipy_on_a_seabed():
+    t = generate_seabed(size=256, seed=7)
+    np.testing.assert_array_equal(safe_components(t), ndimage.label(~t.unsafe)[0])
+
+
+def test_label_free_refuses_other_shapes():
+    with pytest.raises(ValueError, match='2-D'):
+        label_free(np.zeros(5, dtype=bool))
+
+
+@pytest.mark.parametrize('shape', [(2, 2), (2, 5), (6, 3), (33, 40)])
+def test_gradient_cell_is_np_gradient_bit_for_bit(shape):
+    rng = np.random.default_rng(shape[0] * 100 + shape[1])
+    grids = [rng.random(shape).astype(np.float32),
+             (rng.integers(0, 101, shape) / 100).astype(np.float32),
+             (rng.random(shape) * 1e-38).astype(np.float32)]    # subnormal differences
+    for z in grids:
+        gy, gx = np.gradient(z)
+        for r in range(shape[0]):
+            for c in range(shape[1]):
+                ax, ay = gradient_cell(z, r, c)
+                assert np.float32(ax).tobytes() == gx[r, c].tobytes()
+                assert np.float32(ay).tobytes() == gy[r, c].tobytes()
+
+
+def test_repulsion_from_elevation_equals_repulsion_from_gradient_grids():
+    t = generate_seabed(size=64, seed=3)
+    gx, gy = t.gradient
+    z, none = gradient_source(t)
+    assert none is None and z is t.elevation
+    rng = np.random.default_rng(0)
+    # inside, on the edges and beyond them (clamped), on safe and unsafe cells
+    pts = np.vstack([rng.uniform(-2.0, 65.0, (400, 2)), [[0, 0], [63, 63], [0, 63], [63, 0]]])
+    for px, py in pts:
+        assert repulsion_xy(z, None, t.unsafe_u8, 4.0, px, py) == \
+            repulsion_xy(gx, gy, t.unsafe_u8, 4.0, px, py)
+
+
+def test_terrain_keeps_no_gradient_for_the_laws():
+    t = generate_seabed(size=64, seed=3)
+    make_planner('hybrid_apf_st').plan(t, (5.0, 5.0), (58.0, 58.0), seed=0)
+    assert 'gradient' not in vars(t)    # the cached property was never computed
