@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 import sys
+import threading
 import time
 from typing import Any
 
@@ -37,6 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .conversions import (convert_map, goal_request, map_key, occupancy_grid_from_cdr,
                           odometry_fields, path_cdr)
 from .currents_input import CurrentsInput
+from .map_take import NeverExecuted, SerializedTake
 from .params import ParameterTable
 from ..core.episode import EpisodeController
 from ..core.episode_maps import prepare_terrain
@@ -57,6 +59,11 @@ __all__ = ['PlannerNode', 'NodeConfig', 'State', 'MAP_QOS', 'run_node', 'node_pa
 MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# How often the map thread looks for a new map when it takes maps itself (map_take), and how
+# long a goal that arrives before any map waits for one taken meanwhile (s).
+MAP_POLL_S = 0.01
+FIRST_MAP_GRACE_S = 0.1
 
 _LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
            'error': DiagnosticStatus.ERROR}
@@ -97,6 +104,7 @@ class PlannerNode(Node):
         self.ctrl.map_frame = self.cfg['frame_id']
         self.stats = TickStats()
         self._pending_goal: PoseStamped | None = None
+        self._pending_goal_t = 0.0
         self._counters = {'maps_received': 0, 'maps_rejected': 0, 'goals_received': 0,
                           'goals_coalesced': 0, 'cmd_vel_published': 0, 'plans_published': 0}
         self._last_map: bytes | None = None     # digest of the newest map converted
@@ -104,13 +112,25 @@ class PlannerNode(Node):
         self._map_jobs: deque[Future] = deque()
         self._map_worker = ThreadPoolExecutor(max_workers=1,
                                               thread_name_prefix=f'{node_name}_map')
+        self._map_take: SerializedTake | None = None
+        self._map_stop = threading.Event()
+        self._map_thread: threading.Thread | None = None
         self._odom_warned = (0.0, 0)
 
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.plan_pub = self.create_publisher(Path, 'plan', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        # serialised: the map thread decodes it (conversions.occupancy_grid_from_cdr)
-        self.create_subscription(OccupancyGrid, 'map', self._on_map, MAP_QOS, raw=True)
+        # serialised: the map thread decodes it (conversions.occupancy_grid_from_cdr); where
+        # rcl can be bound the map thread also takes it, without the interpreter lock
+        # (map_take), else the executor does and hands it over (_on_map)
+        take_here = SerializedTake.available()
+        map_sub = self.create_subscription(
+            OccupancyGrid, 'map', self._on_map, MAP_QOS, raw=True,
+            callback_group=NeverExecuted() if take_here else None)
+        if take_here:
+            self._map_take = SerializedTake(map_sub)
+            self._map_thread = threading.Thread(target=self._take_maps, daemon=True,
+                                                name=f'{node_name}_map_take')
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.currents = CurrentsInput(self, self.ctrl.currents, self.ctrl.errors.report)
@@ -124,6 +144,8 @@ class PlannerNode(Node):
             self._emit(self._rebuild_planner())
         log.info(f'{node_name}: planner {planner_name}, {self.cfg["rate_hz"]:g} Hz'
                  + (f' — {unavailable}' if unavailable else ''))
+        if self._map_thread is not None:
+            self._map_thread.start()
 
     # ------------------------------------------------------------------ read-only views
     @property
@@ -214,11 +236,32 @@ class PlannerNode(Node):
         self._map_jobs.append(self._map_worker.submit(
             self._convert, msg, self.cfg['tau'], self.cfg['frame_id']))
 
-    def _convert(self, msg: OccupancyGrid | bytes, tau: float, frame: str) -> tuple:
-        """(terrain | None, frame, error, digest, plan check) on the map thread; terrain and
-        error both empty: the same map as the last one converted (identical content changes
-        nothing)."""
-        if isinstance(msg, bytes):
+    def _take_maps(self) -> None:
+        """The map thread when it takes the maps itself (:mod:`.map_take`): the newest map
+        is taken, converted here and handed to the next tick as a finished job."""
+        take = self._map_take
+        assert take is not None
+        while not self._map_stop.wait(MAP_POLL_S):
+            try:
+                raw = take.take()
+            except Exception:  # noqa: BLE001 — InvalidHandle: the node is being destroyed
+                return
+            if raw is None:
+                continue
+            self._counters['maps_received'] = take.taken
+            job: Future = Future()
+            job.set_running_or_notify_cancel()
+            self._map_jobs.append(job)
+            try:
+                job.set_result(self._convert(raw, self.cfg['tau'], self.cfg['frame_id']))
+            except Exception as e:  # noqa: BLE001 — reported by the tick that adopts it
+                job.set_exception(e)
+
+    def _convert(self, msg: Any, tau: float, frame: str) -> tuple:
+        """(terrain | None, frame, error, digest, plan check) on the map thread, from a map
+        or its CDR bytes; terrain and error both empty: the same map as the last one
+        converted (identical content changes nothing)."""
+        if not isinstance(msg, OccupancyGrid):
             try:
                 msg = occupancy_grid_from_cdr(msg)
             except MapFormatError as e:
@@ -256,13 +299,17 @@ class PlannerNode(Node):
         if self._pending_goal is not None:
             self._counters['goals_coalesced'] += 1
         self._pending_goal = msg
+        self._pending_goal_t = time.monotonic()
         self._counters['goals_received'] += 1
 
     def _take_goal(self) -> PoseStamped | None:
         """The goal received since the last tick. While the first map is still being
         converted the goal waits for it: that map has been received, so the goal is not one
-        sent before any map (those are refused)."""
-        if self.ctrl.terrain is None and self._map_jobs:
+        sent before any map (those are refused). A map thread that takes maps itself looks
+        for them every MAP_POLL_S: a first goal gives it FIRST_MAP_GRACE_S to do so."""
+        if self.ctrl.terrain is None and (self._map_jobs or (
+                self._map_take is not None and self._pending_goal is not None
+                and time.monotonic() - self._pending_goal_t < FIRST_MAP_GRACE_S)):
             return None
         goal, self._pending_goal = self._pending_goal, None
         return goal
@@ -338,6 +385,12 @@ class PlannerNode(Node):
         self.diag_pub.publish(arr)
 
     def destroy_node(self) -> None:
+        self._map_stop.set()
+        if self._map_thread is not None and self._map_thread.is_alive():
+            self._map_thread.join(10.0)
+        if self._map_take is not None and not (self._map_thread and
+                                               self._map_thread.is_alive()):
+            self._map_take.close()
         self._map_worker.shutdown(wait=False, cancel_futures=True)
         self.ctrl.shutdown()
         super().destroy_node()
