@@ -108,6 +108,7 @@ def test_time_cost_astar_equals_dijkstra_on_random_fields(seed):
         if a.success:
             assert a.info['cost'] == pytest.approx(d.info['cost'], rel=1e-9)
             assert a.info['expansions'] <= d.info['expansions']
+            assert a.info['heuristic'] == 'move bound'
             assert path_is_free(t.unsafe_u8, a.path)
             # The pulled path is never slower than the graph path it came from.
             assert a.info['travel_time_s'] <= a.info['cost'] * (1.0 + 0.02)
@@ -118,7 +119,40 @@ def test_time_cost_astar_equals_dijkstra_on_random_fields(seed):
             if lm.success:
                 assert lm.info['cost'] == pytest.approx(d.info['cost'], rel=1e-9)
                 assert lm.info['expansions'] <= a.info['expansions']
-                assert lm.info['heuristic'] == f'octile + {marks} landmarks'
+                assert lm.info['heuristic'] == f'move bound + {marks} landmarks'
+
+
+def test_move_bound_is_admissible_and_exact_in_a_uniform_crossflow():
+    from auv_planner_ros.core.planners._grid import prepare_grid
+    from auv_planner_ros.core.planners.flow_edges import edge_costs, gauge
+    from auv_planner_ros.core.planners.flow_search import goal_time_field
+
+    rng = np.random.default_rng(5)
+    h, w = 40, 50
+    blocked = ndimage.gaussian_filter(rng.random((h, w)), 2.0) > 0.55
+    blocked[:3, :3] = blocked[-3:, -3:] = False
+    t = Terrain.from_occupancy(blocked)
+    u = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
+    v = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
+    peak = 0.8 * V / float(np.hypot(u, v).max())
+    open_map = Terrain(np.zeros((h, w)))
+    for t, f in ((t, CurrentField(u * peak, v * peak)),
+                 (open_map, parse_currents('uniform:0.9:90', open_map))):
+        grid = prepare_grid(t, [])
+        goal = (h - 2) * w + (w - 2)
+        _, facets = edge_costs(f, speed=V, scale=1.0)
+        to_goal = goal_time_field(grid, f, goal, speed=V, scale=1.0)
+        ys, xs = np.nonzero(np.isfinite(to_goal.reshape(h, w)))
+        bound = np.array([gauge(facets, float(w - 2 - x), float(h - 2 - y))
+                          for x, y in zip(xs, ys)])
+        assert np.all(bound <= to_goal.reshape(h, w)[ys, xs] * (1 + 1e-12))
+    # On an open map in a 0.9 V crossflow the straight run along the goal's row is optimal, and
+    # the bound is its exact time (the octile bound / (V + max current) would be 4.4 x lower).
+    row = h - 2
+    exact = to_goal[row * w + 3]
+    assert math.isfinite(exact)
+    assert gauge(facets, float(w - 5), 0.0) == pytest.approx(exact, rel=1e-9)
+    assert exact == pytest.approx((w - 5) / math.sqrt(1.0 - 0.81), rel=1e-6)
 
 
 # ----------------------------------------------------------------------------- references

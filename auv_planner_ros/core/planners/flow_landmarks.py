@@ -95,7 +95,7 @@ def landmark_fields(grid: SearchGrid, field: CurrentField, count: int, *, speed:
     """(forward, backward) costs, (K, cells) each, of up to ``count`` landmarks (steady
     ``field``); kept per (grid, current, count, speed, scale) while the grid and current live
     and are read-only."""
-    from .flow_search import _flow, _NO_FIELD, _search
+    from .flow_search import steady_dijkstra
 
     key = (int(count), speed, scale, grid.risk_weight)
     refs = (grid.blocked, field.u, field.v)
@@ -103,9 +103,7 @@ def landmark_fields(grid: SearchGrid, field: CurrentField, count: int, *, speed:
         if k == key and all(r() is a for r, a in zip(wrefs, refs)):
             return value
     cells = _landmark_cells(grid.blocked, min(int(count), MAX_LANDMARKS))
-    flow = _flow(field, 0.0)
-    fwd, back = (np.stack([_search(grid.blocked, grid.elevation, grid.risk_weight, flow, speed,
-                                   scale, 0.0, _NO_FIELD, NO_MARKS, sign, c, -1, False)[0]
+    fwd, back = (np.stack([steady_dijkstra(grid, field, c, sign=sign, speed=speed, scale=scale)
                            for c in cells]) for sign in (1.0, -1.0))
     if not any(a.flags.writeable for a in refs):  # a writeable array could change under it
         _FIELDS.append((tuple(weakref.ref(a) for a in refs), key, (fwd, back)))

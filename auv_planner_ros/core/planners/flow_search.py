@@ -13,13 +13,18 @@ cutting, the same ``clearance`` and ``risk_weight`` options); only the edge cost
   implemented).
 
 The currents come from the terrain: ``terrain.with_currents(field)`` (still water when it has
-none). The heuristic is the octile distance over the fastest possible ground speed,
-``octile * resolution / (V + max |current|)``: no edge is faster than that, so it is
-admissible and consistent and A* returns the same optimal cost as Dijkstra. With
-``goal_field`` it is instead the exact cost-to-go of a backward Dijkstra from the goal
-(:func:`goal_time_field`, steady fields only), built once per goal, map and field; with
-``landmarks`` the larger of the octile bound and the ALT bound of :mod:`.flow_landmarks`
-(steady fields only), whose Dijkstras are built once per map and field for every goal.
+none). In a steady field every edge cost is computed once per field, speed and cost and
+kept (:func:`.flow_edges.edge_costs`), and the heuristic is the *move bound*: the least cost of
+making good the displacement to the goal with moves each no cheaper than the cheapest move of
+its direction anywhere on the grid (:mod:`.flow_edges`; the exact open-grid cost in a uniform
+current). In a time-varying field the costs are evaluated as the search reaches them and the
+heuristic is the octile distance over the fastest possible ground speed, ``octile *
+resolution / (V + max |current|)``. Both are admissible and consistent, so A* returns the same
+optimal cost as Dijkstra. With ``goal_field`` the heuristic is instead the exact cost-to-go of
+a backward Dijkstra from the goal (:func:`goal_time_field`, steady fields only), built once
+per goal, map and field; with ``landmarks`` the larger of the move bound and the ALT bound of
+:mod:`.flow_landmarks` (steady fields only), whose Dijkstras are built once per map and field
+for every goal.
 
 Time-varying fields (time-dependent Dijkstra / A*, Kaufman & Smith 1993): a move leaving cell
 ``u`` sees the current at the time the vehicle is there, ``g(u)`` (the search's cost is the
@@ -51,9 +56,11 @@ import numpy as np
 from ._grid import MOVE_DX, MOVE_DY, move_target, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import failure
+from .flow_edges import cell_current, edge_costs, gauge, move_cost, MOVE_UX, MOVE_UY, \
+    octile_facets, REVERSE
 from .flow_landmarks import goal_marks, landmark_bound, landmark_fields, MAX_LANDMARKS, NO_MARKS
-from ..currents import CurrentField, frame_weight, ground_speed, path_travel_time, \
-    SAMPLE_STEP, segment_time
+from ..currents import CurrentField, frame_weight, path_travel_time, SAMPLE_STEP, \
+    segment_time
 from ..errors import CurrentsError
 from ..geometry import segment_is_free
 from ..params import param
@@ -65,10 +72,6 @@ __all__ = ['COST_MODELS', 'CostOptions', 'FlowOptions', 'current_field', 'flow_p
            'time_smooth']
 
 COST_MODELS = ('distance', 'time', 'energy')
-_SQRT2 = math.sqrt(2.0)
-_LEN = np.array([1.0, 1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2, _SQRT2])
-_UX = MOVE_DX / _LEN
-_UY = MOVE_DY / _LEN
 # Vertices a shortcut may skip in one pass (passes repeat on the shortened path), and the
 # longest shortcut tried (cells): the time of a try is integrated along its whole length, so
 # an unbounded reach makes the later passes, on few far-apart vertices, quadratic in length.
@@ -102,24 +105,12 @@ class FlowOptions(CostOptions):
         False, "A* with cost 'time'/'energy' in a steady current: use the exact time-to-goal "
         'field as heuristic, one backward Dijkstra over the whole grid per goal, map and '
         'current (kept for the next query to that goal, which then only traces it); off: '
-        'octile / (V + max current), cheaper for a single query')
+        'the move bound (least move costs of the field), cheaper for a single query')
     landmarks: int = param(
         0, "A* with cost 'time'/'energy' in a steady current, without goal_field: landmarks of "
-        'the ALT heuristic (the larger of its bound and the octile one), two Dijkstras over '
+        'the ALT heuristic (the larger of its bound and the move bound), two Dijkstras over '
         'the whole grid each, built once per map and current and kept for every later goal '
         '(16 bytes a cell each); 0: none', low=0, high=MAX_LANDMARKS)
-
-
-@njit(cache=True, nogil=True, inline='always')
-def _cell_current(fu, fv, j, a, c):
-    """(u, v) at flat cell ``c`` between frames j and j + 1, in float64 (sums of float32
-    values would round to float32)."""
-    cu = np.float64(fu[j, c])
-    cv = np.float64(fv[j, c])
-    if a > 0.0:
-        cu += a * (fu[j + 1, c] - cu)
-        cv += a * (fv[j + 1, c] - cv)
-    return cu, cv
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -155,19 +146,22 @@ def open_move(b, h, w, ux, uy, k, closed):
 
 
 @njit(cache=True, nogil=True)
-def _expand(b, z, risk_weight, flow, speed, scale, hscale, hfield, marks, sign, w, h, target,
-            use_heuristic, g, came, closed, keys, nodes, size, counters):
+def _expand(b, z, risk_weight, flow, edges, speed, scale, facets, hfield, marks, sign, w, h,
+            target, use_heuristic, g, came, closed, keys, nodes, size, counters):
     """The search loop; returns ``(size, found)``, ``counters`` = [expanded, refused moves].
 
     ``flow`` = (frames_u, frames_v as (K, cells), knots, period, start_time, seconds per unit
-    of g). ``hfield`` (one value per cell, or empty for the octile bound times ``hscale``) is
-    the heuristic; with landmarks in ``marks`` (:mod:`.flow_landmarks`) the larger of their
-    bound and the octile one; ``sign`` -1 searches backwards (the cost of a move is that of
-    its reverse, so g is the time *to* the source; steady fields only). Returns early (not
-    found, heap non-empty) when the next expansion could overflow the heap, so the caller grows
-    it outside the hot loop (see :mod:`.grid_search`).
+    of g); ``edges`` the steady field's move costs (:func:`edge_costs`), empty to evaluate
+    them as searched (a time-varying field). ``hfield`` (one value per cell, or empty for the
+    bound of ``facets``, :func:`_gauge`) is the heuristic; with landmarks in ``marks``
+    (:mod:`.flow_landmarks`) the larger of their bound and that one; ``sign`` -1 searches
+    backwards (the cost of a move is that of its reverse, so g is the time *to* the source;
+    steady fields only). Returns early (not found, heap non-empty) when the next expansion
+    could overflow the heap, so the caller grows it outside the hot loop (see
+    :mod:`.grid_search`).
     """
     fu, fv, knots, period, start, per_g = flow
+    use_edges = edges.shape[0] > 0
     use_field = hfield.shape[0] > 0
     fwd, back, at_goal = marks
     use_marks = fwd.shape[0] > 0
@@ -175,33 +169,30 @@ def _expand(b, z, risk_weight, flow, speed, scale, hscale, hfield, marks, sign, 
     ty = target // w if target >= 0 else 0
     limit = keys.shape[0] - 8
     j, fa = 0, 0.0
+    cuu, cvu = 0.0, 0.0
     while True:
         u, ux, uy, size, found = next_open(keys, nodes, size, closed, limit, target, w,
                                            counters)
         if u < 0:
             return size, found
         gu = g[u]
-        if knots.shape[0] > 1:  # the field as the vehicle leaves u
-            j, fa = frame_weight(knots, period, start, gu * per_g)
-        cuu, cvu = _cell_current(fu, fv, j, fa, u)
+        if not use_edges:
+            if knots.shape[0] > 1:  # the field as the vehicle leaves u
+                j, fa = frame_weight(knots, period, start, gu * per_g)
+            cuu, cvu = cell_current(fu, fv, j, fa, u)
         for k in range(8):
             v, vx, vy = open_move(b, h, w, ux, uy, k, closed)
             if v < 0:
                 continue
-            cuv, cvv = _cell_current(fu, fv, j, fa, v)
-            if k < 4:
-                mu = 0.5 * (cuu + cuv)
-                mv = 0.5 * (cvu + cvv)
-            else:
-                cua, cva = _cell_current(fu, fv, j, fa, uy * w + vx)
-                cuc, cvc = _cell_current(fu, fv, j, fa, vy * w + ux)
-                mu = 0.25 * (cuu + cuv + cua + cuc)
-                mv = 0.25 * (cvu + cvv + cva + cvc)
-            s = ground_speed(sign * _UX[k], sign * _UY[k], mu, mv, speed)
-            if s <= 0.0:
+            if not use_edges:
+                cost = move_cost(fu, fv, j, fa, w, ux, uy, k, cuu, cvu, sign, speed, scale)
+            elif sign > 0.0:
+                cost = edges[u * 8 + k]
+            else:  # the reverse move, v to u
+                cost = edges[v * 8 + REVERSE[k]]
+            if cost == np.inf:
                 counters[1] += 1
                 continue
-            cost = _LEN[k] * scale / s
             if risk_weight > 0.0:
                 cost *= 1.0 + risk_weight * 0.5 * (z[u] + z[v])
             gv = gu + cost
@@ -212,9 +203,7 @@ def _expand(b, z, risk_weight, flow, speed, scale, hscale, hfield, marks, sign, 
                 if use_field:
                     f += hfield[v]
                 elif use_heuristic:
-                    dx = abs(vx - tx)
-                    dy = abs(vy - ty)
-                    hv = (dx + dy + (_SQRT2 - 2.0) * min(dx, dy)) * hscale
+                    hv = gauge(facets, tx - vx, ty - vy)
                     if use_marks:
                         hv = max(hv, landmark_bound(fwd, back, at_goal, v))
                         if hv == np.inf:
@@ -224,8 +213,8 @@ def _expand(b, z, risk_weight, flow, speed, scale, hscale, hfield, marks, sign, 
 
 
 @njit(cache=True, nogil=True)
-def _search(blocked, elevation, risk_weight, flow, speed, scale, hscale, hfield, marks, sign,
-            source, target, use_heuristic):
+def _search(blocked, elevation, risk_weight, flow, edges, speed, scale, facets, hfield, marks,
+            sign, source, target, use_heuristic):
     """``(g, came, expanded, refused, found)`` of a best-first search from ``source``.
 
     ``flow``: (frames_u, frames_v (K, H, W), knots, period, start_time, seconds per unit of g).
@@ -245,9 +234,9 @@ def _search(blocked, elevation, risk_weight, flow, speed, scale, hscale, hfield,
     size = heap_push(keys, nodes, 0, 0.0, source)
     counters = np.zeros(2, dtype=np.int64)
     while True:
-        size, found = _expand(b, z, risk_weight, flat, speed, scale, hscale, hfield, marks,
-                              sign, w, h, target, use_heuristic, g, came, closed, keys, nodes,
-                              size, counters)
+        size, found = _expand(b, z, risk_weight, flat, edges, speed, scale, facets, hfield,
+                              marks, sign, w, h, target, use_heuristic, g, came, closed, keys,
+                              nodes, size, counters)
         if found or size == 0:
             return g, came, counters[0], counters[1], found
         keys, nodes = heap_grow(keys, nodes)
@@ -329,8 +318,8 @@ def _relax(blocked, fu, fv, knots, period, start, speed, path, rounds, res, step
                                res, step)
                 best = before
                 for k in range(8):
-                    nx = x + delta * _UX[k]
-                    ny = y + delta * _UY[k]
+                    nx = x + delta * MOVE_UX[k]
+                    ny = y + delta * MOVE_UY[k]
                     t = _legs(fu, fv, knots, period, start, speed, ax, ay, nx, ny, bx, by, t0,
                               res, step)
                     if t < best - 1e-12 and segment_is_free(blocked, ax, ay, nx, ny) and \
@@ -418,12 +407,21 @@ def goal_time_field(grid: SearchGrid, field: CurrentField, target: int, *, speed
     for wrefs, k, value in _GOAL_FIELDS:
         if k == key and all(r() is a for r, a in zip(wrefs, refs)):
             return value
-    g = _search(grid.blocked, grid.elevation, grid.risk_weight, _flow(field, 0.0), speed,
-                scale, 0.0, _NO_FIELD, NO_MARKS, -1.0, target, -1, False)[0]
+    g = steady_dijkstra(grid, field, target, sign=-1.0, speed=speed, scale=scale)
     if not any(a.flags.writeable for a in refs):  # a writeable array could change under it
         _GOAL_FIELDS.append((tuple(weakref.ref(a) for a in refs), key, g))
         del _GOAL_FIELDS[:-_GOAL_FIELDS_KEPT]
     return g
+
+
+def steady_dijkstra(grid: SearchGrid, field: CurrentField, source: int, *, sign: float,
+                    speed: float, scale: float) -> np.ndarray:
+    """The cost of the cheapest path from (``sign`` 1) or to (-1) flat cell ``source`` to or
+    from every cell in the steady ``field`` (inf: none), by Dijkstra over the whole grid."""
+    edges, facets = edge_costs(field, speed=speed, scale=scale)
+    return _search(grid.blocked, grid.elevation, grid.risk_weight, _flow(field, 0.0), edges,
+                   speed, scale, facets, _NO_FIELD, NO_MARKS, float(sign), source, -1,
+                   False)[0]
 
 
 def _flow(field: CurrentField, per_g: float) -> tuple:
@@ -434,21 +432,26 @@ def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
                 heuristic: bool, cost: str, vehicle_speed: float, goal_field: bool = False,
                 landmarks: int = 0, timings: dict | None = None):
     """``(g, came, expanded, refused, found)`` of the time/energy-cost search (flat cells);
-    ``timings`` (when given) gets ``heuristic_s`` and ``search_s``, the wall time of building
-    the heuristic (the goal field or the landmarks; 0 when they came from the cache or it is
-    the octile bound) and of the search."""
+    ``timings`` (when given) gets ``edges_s``, ``heuristic_s`` and ``search_s``: the wall time
+    of building the steady field's edge costs (:func:`.flow_edges.edge_costs`; 0 when cached),
+    of building the heuristic (the goal field or the landmarks; 0 when they came from the cache
+    or it is the move bound) and of the search."""
     if cost not in COST_MODELS[1:]:
         raise ValueError(f'flow_search cost must be time or energy, got {cost!r}')
     field = current_field(terrain)
     speed = float(vehicle_speed)
     factor = speed ** 3 if cost == 'energy' else 1.0
     scale = terrain.resolution * factor
-    hscale = scale / (speed + field.max_speed)
     if not field.steady and grid.risk_weight > 0.0:
         raise CurrentsError('a time-varying current needs risk_weight 0: the search reads the '
                             'field at the arrival time, which a risk-weighted cost is not')
     hfield, marks = _NO_FIELD, NO_MARKS
     t0 = time.perf_counter()
+    if field.steady:
+        edges, facets = edge_costs(field, speed=speed, scale=scale)
+    else:  # the costs change as the search goes: evaluated as it reaches them
+        edges, facets = _NO_FIELD, octile_facets(scale / (speed + field.max_speed))
+    t_edges = time.perf_counter()
     if heuristic and goal_field and field.steady:
         hfield = goal_time_field(grid, field, target, speed=speed, scale=scale)
     elif heuristic and landmarks > 0 and field.steady:
@@ -456,9 +459,10 @@ def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
                            target)
     t1 = time.perf_counter()
     out = _search(grid.blocked, grid.elevation, grid.risk_weight, _flow(field, 1.0 / factor),
-                  speed, scale, hscale, hfield, marks, 1.0, source, target, heuristic)
+                  edges, speed, scale, facets, hfield, marks, 1.0, source, target, heuristic)
     if timings is not None:
-        timings.update(heuristic_s=t1 - t0, search_s=time.perf_counter() - t1)
+        timings.update(edges_s=t_edges - t0, heuristic_s=t1 - t_edges,
+                       search_s=time.perf_counter() - t1)
     return out
 
 
@@ -512,6 +516,8 @@ def flow_plan(terrain: Terrain, grid: SearchGrid, start: np.ndarray, goal: np.nd
 def _heuristic_name(heuristic: bool, goal_field: bool, landmarks: int, steady: bool) -> str:
     if not heuristic:
         return 'none'
-    if steady and goal_field:
+    if not steady:
+        return 'octile'
+    if goal_field:
         return 'goal field'
-    return f'octile + {landmarks} landmarks' if steady and landmarks > 0 else 'octile'
+    return f'move bound + {landmarks} landmarks' if landmarks > 0 else 'move bound'
