@@ -25,4 +25,4 @@ optimal_any_angle_planner:
     max_yaw_accel: 4.0
     look_ahead: 2.0
     compensate_current: true
-    planner: {prune_with_theta_star: true}
+    planner: {cost: distance, vehicle_speed: 1.0, prune_with_theta_star: true}

@@ -23,6 +23,20 @@ without one, so the result never depends on it.
 
 Cost: on the default 992 x 992 seabed about 12 500 corner nodes; one query takes seconds, not
 the milliseconds of Theta*: this planner is the yardstick, not a vehicle's planner.
+
+``cost='time'`` or ``'energy'`` (in the terrain's currents, ``vehicle_speed`` V through the
+water): the same graph, nodes and tangent rule, each edge costing its crab-angle travel time
+integrated along the segment (:func:`core.currents.segment_time`, the integrator of flow
+Theta* and of every path's flight; time-dependent in a time-varying field, leaving a node when
+the vehicle reaches it), times ``V^3`` for energy; a segment with a piece the vehicle cannot
+make good is refused. The heuristic is the Euclidean distance over ``V + max |current|``; the
+bound is time-cost A*'s graph cost. What it returns is the fastest path among those that bend
+only at convex obstacle corners, tangentially. In a uniform current that is the fastest path
+there is (the time to cross a segment is then a strictly convex norm of it, whose shortest
+paths among polygons are such corner paths, as for length); in a varying current the fastest
+path curves in open water and this is an upper bound of it (``test/test_currents_any_angle.py``:
+within 2 % of flow Theta* in a vortex and a shear, 3-12 % slower in a double gyre, whose
+optimum bends away from every corner).
 """
 from __future__ import annotations
 
@@ -34,7 +48,9 @@ from numba import njit
 import numpy as np
 
 from .base import BasePlanner, failure
+from .flow_search import CostOptions, current_field
 from .theta_star import free_radius, line_of_sight
+from ..currents import CurrentField, path_travel_time, SAMPLE_STEP, segment_time
 from ..geometry import first_blocked_segment, segment_is_free
 from ..params import param
 from ..terrain import Terrain
@@ -43,10 +59,16 @@ __all__ = ['OptimalAnyAngleConfig', 'OptimalAnyAnglePlanner', 'corner_nodes']
 
 
 @dataclass(frozen=True)
-class OptimalAnyAngleConfig:
+class OptimalAnyAngleConfig(CostOptions):
     prune_with_theta_star: bool = param(
-        True, "prune with Theta*'s length as an upper bound (the result is the same; without "
-        'it the search explores every corner that is closer than the optimum)')
+        True, "prune with Theta*'s length as an upper bound (cost time/energy: the graph cost "
+        'of time-cost A*; the result is the same; without it the search explores every '
+        'corner that is closer than the optimum)')
+
+
+# Still-water placeholders for the kernel's current arguments under cost 'distance'.
+_STILL = (np.zeros((1, 2, 2), dtype=np.float32), np.zeros((1, 2, 2), dtype=np.float32),
+          np.zeros(1), 0.0, 0.0)
 
 
 # Corner offset into free water: a segment that touches an unsafe cell, even at a corner point,
@@ -152,18 +174,28 @@ def _queue(heap, pos, key, size, v, k):
 
 
 @njit(cache=True, nogil=True)
-def _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, bound, counters):
+def _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, bound, flow, timing, counters):
     """Lazy A* over the visibility graph of nodes (xs, ys); returns (parent, g).
 
-    ``counters`` = [expansions, line-of-sight tests]. Nodes whose f exceeds ``bound`` are not
-    generated; g[dst] is inf when nothing was found under it. The open list is an indexed heap
-    (one entry per node, decrease-key in place): nodes are few and improve often.
+    ``counters`` = [expansions, line-of-sight tests, segments refused by the current]. Nodes
+    whose f exceeds ``bound`` are not generated; g[dst] is inf when nothing was found under
+    it. The open list is an indexed heap (one entry per node, decrease-key in place): nodes are
+    few and improve often. ``timing`` = (V, resolution, cost factor, heuristic scale): with V
+    above 0 an edge costs the factor times its crab-angle travel time in ``flow`` = (frames_u,
+    frames_v, knots, period, start_time), leaving when the vehicle reaches its first node
+    (:func:`core.currents.segment_time`), and a lower bound (its length times the heuristic
+    scale) prunes it before that is integrated; with V 0 an edge costs its length.
     """
+    fu, fv, knots, period, start = flow
+    speed, res, factor, hscale = timing
+    timed = speed > 0.0
     n = xs.shape[0]
     g = np.full(n, np.inf)
     hh = np.empty(n)
     for i in range(n):
         hh[i] = math.hypot(xs[i] - xs[dst], ys[i] - ys[dst])
+        if timed:
+            hh[i] *= hscale
     parent = np.full(n, -1, dtype=np.int64)
     closed = np.zeros(n, dtype=np.uint8)
     heap = np.empty(n, dtype=np.int64)
@@ -183,10 +215,20 @@ def _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, bound, counters):
         for v in range(n):
             if closed[v] or not _tangent(sgn, xs, ys, u, v):
                 continue
-            ng = gu + math.hypot(xs[v] - xs[u], ys[v] - ys[u])
+            d = math.hypot(xs[v] - xs[u], ys[v] - ys[u])
+            ng = gu + d * hscale if timed else gu + d
             if ng < g[v] - 1e-12 and ng + hh[v] <= bound + slack:
                 counters[1] += 1
                 if line_of_sight(blocked, radius, xs[u], ys[u], xs[v], ys[v]):
+                    if timed:
+                        t = segment_time(fu, fv, knots, period, start, speed, xs[u], ys[u],
+                                         xs[v], ys[v], gu / factor, res, SAMPLE_STEP)
+                        if t == math.inf:
+                            counters[2] += 1
+                            continue
+                        ng = gu + factor * t
+                        if not (ng < g[v] - 1e-12 and ng + hh[v] <= bound + slack):
+                            continue
                     g[v] = ng
                     parent[v] = u
                     size = _queue(heap, pos, key, size, v, ng + hh[v])
@@ -202,7 +244,8 @@ class OptimalAnyAnglePlanner(BasePlanner):
     def _plan(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray,
               seed: int) -> tuple[np.ndarray, bool, dict]:
         blocked = terrain.unsafe_u8
-        if segment_is_free(blocked, start[0], start[1], goal[0], goal[1]):
+        timed = self.config.cost != 'distance'
+        if not timed and segment_is_free(blocked, start[0], start[1], goal[0], goal[1]):
             return np.stack([start, goal]), True, {'nodes': 2, 'expansions': 0,
                                                    'los_checks': 1, 'bounded': False}
         corners, signs = corner_nodes(terrain)
@@ -213,20 +256,28 @@ class OptimalAnyAnglePlanner(BasePlanner):
         xs = np.ascontiguousarray(pts[:, 0])
         ys = np.ascontiguousarray(pts[:, 1])
         src, dst = len(pts) - 2, len(pts) - 1
+        flow, timing, field = self._cost_model(terrain)
         bound = self._bound(terrain, start, goal)
-        counters = np.zeros(2, dtype=np.int64)
-        parent, g = _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, bound, counters)
+        counters = np.zeros(3, dtype=np.int64)
+        parent, g = _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, bound, flow,
+                                      timing, counters)
         bounded = math.isfinite(bound)
         if not math.isfinite(g[dst]) and bounded:
             bounded = False
-            parent, g = _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, np.inf,
-                                          counters)
+            parent, g = _visibility_astar(blocked, radius, xs, ys, sgn, src, dst, np.inf, flow,
+                                          timing, counters)
         info = {'nodes': int(len(pts)), 'expansions': int(counters[0]),
                 'iterations': int(counters[0]), 'los_checks': int(counters[1]),
                 'bounded': bounded}
+        if timed:
+            info['refused_segments'] = int(counters[2])
         if not math.isfinite(g[dst]):
-            return failure(start, 'goal unreachable: no chain of visible corners joins start '
-                           'and goal', **info)
+            why = 'no chain of visible corners joins start and goal'
+            if timed and counters[2]:
+                why += (f' that the vehicle can make good at vehicle_speed '
+                        f'{self.config.vehicle_speed:g} m/s against the current (up to '
+                        f'{field.max_speed:.3g} m/s; {int(counters[2])} segments refused)')
+            return failure(start, f'goal unreachable: {why}', **info)
         chain = [dst]
         while chain[-1] != src:
             chain.append(int(parent[chain[-1]]))
@@ -235,11 +286,34 @@ class OptimalAnyAnglePlanner(BasePlanner):
         if first_blocked_segment(blocked, path) >= 0:  # a guard: every edge was tested
             return failure(start, 'internal error: a path segment failed the line of sight',
                            **info)
+        if timed:
+            t, e = path_travel_time(field, path, vehicle_speed=self.config.vehicle_speed,
+                                    resolution=terrain.resolution)
+            info.update(travel_time_s=t, energy=e, currents=field.name,
+                        time_varying=not field.steady)
         return path, True, info
+
+    def _cost_model(self, terrain: Terrain) -> tuple[tuple, tuple, CurrentField | None]:
+        """The kernel's (flow, timing) arguments and the field: still-water placeholders and
+        V 0 (edges cost their length) for ``cost='distance'``."""
+        if self.config.cost == 'distance':
+            return _STILL, (0.0, 1.0, 1.0, 1.0), None
+        field = current_field(terrain)
+        speed = float(self.config.vehicle_speed)
+        factor = speed ** 3 if self.config.cost == 'energy' else 1.0
+        res = float(terrain.resolution)
+        return field.kernel_args(), (speed, res, factor,
+                                     res * factor / (speed + field.max_speed)), field
 
     def _bound(self, terrain: Terrain, start: np.ndarray, goal: np.ndarray) -> float:
         if not self.config.prune_with_theta_star:
             return math.inf
+        if self.config.cost != 'distance':
+            from .grid_search import AStarPlanner
+
+            res = AStarPlanner(cost=self.config.cost,
+                               vehicle_speed=self.config.vehicle_speed).plan(terrain, start, goal)
+            return float(res.info.get('cost', math.inf)) if res.success else math.inf
         from .theta_star import ThetaStarPlanner
         res = ThetaStarPlanner().plan(terrain, start, goal)
         if not res.success:
