@@ -3,4 +3,4 @@
 map_publisher:
   ros__parameters: {terrain: seabed, frame_id: map, resolution: 0.0, tau: -1.0, size: 0,
     operating_depth: 0.0, clearance: -1.0, projection: laea, max_cells: 16777216,
-    publish_period: 0.0, currents: ''}
+    publish_period: 0.0, currents: '', currents_step: 0.0}

@@ -90,3 +90,39 @@ def test_crossflow_compensated_holds_the_line_and_uncompensated_drifts(ros_domai
     assert cross_track(off).mean() > 2.0 * cross_track(on).mean() + 0.5, \
         (cross_track(off).mean(), cross_track(on).mean(), off_status)
     assert (off[:, 1] - START[1]).mean() > 0.0
+
+
+def test_map_publisher_sends_a_time_varying_field_as_stamped_snapshots(tmp_path, ros_domain):
+    """A double gyre with a 40 s period and ``currents_step`` 5: each publication is the latched
+    series of 8 snapshots 5 s apart, each the field at its stamp, which a subscriber that joins
+    later still receives whole."""
+    from sensor_msgs.msg import Image
+
+    from auv_planner_ros.core.currents import double_gyre
+    from auv_planner_ros.ros.currents_input import CURRENTS_QOS
+
+    proc = NodeProcess('map_publisher', ros_domain, tmp_path,
+                       {'terrain': 'seabed', 'size': 48, 'currents': 'double_gyre:0.5:40',
+                        'currents_step': 5.0})
+    probe = Probe(ros_domain, 'map_publisher')
+    got: list[Image] = []
+    try:
+        assert probe.wait_status(lambda s: s.get('publications') == '1', 30.0), proc.output()
+        probe.node.create_subscription(Image, 'currents', got.append, CURRENTS_QOS)
+        assert probe.spin_until(lambda: len(got) >= 8, 20.0), (len(got), proc.output())
+    finally:
+        probe.close()
+        proc.stop()
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got[:8]])
+    np.testing.assert_allclose(np.diff(stamps), 5.0, atol=1e-6)
+    gyre = double_gyre((48, 48), 0.5, 40.0)
+    uv = [np.frombuffer(bytes(m.data), dtype=np.float32).reshape(48, 48, 2) for m in got[:8]]
+    # The field's clock starts at the load, a moment before the first publication: find that
+    # moment (within 2 s), then every snapshot is the field at it plus 5 s per step.
+    def err(i, t):
+        snap = gyre.at(t)
+        return max(np.abs(uv[i][..., 0] - snap.u).max(), np.abs(uv[i][..., 1] - snap.v).max())
+    lag = min(np.arange(0.0, 2.0, 0.005), key=lambda t: err(0, t))
+    for i in range(8):
+        assert err(i, lag + 5.0 * i) < 5e-4, (i, lag, err(i, lag + 5.0 * i))
+    assert np.abs(uv[2] - uv[0]).max() > 0.05  # it does change over the series

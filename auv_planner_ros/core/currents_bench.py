@@ -13,9 +13,10 @@ over a quiver plot of the field).
 time-cost A* against distance-cost A* on the five scenarios over seabeds 0, 7 and 123 at 992^2
 in a uniform current and the double gyre at 0.5 m/s (V = 1 m/s), the planners of a scenario
 timed in turn in one process so machine load hits them alike. Distance A* as shipped (jump
-point search) and on the binary heap (JPS off); time A* with the ``octile / (V + max
-current)`` heuristic, and with the per-goal time-to-goal field on a first query (which builds
-it) and a repeat query; each time-cost query split into heuristic, search and smoothing.
+point search) and on the binary heap (JPS off); time A* with the move bound heuristic on a
+cold query (the edge costs of the map and current built) and with them kept, with landmarks,
+and with the per-goal time-to-goal field on a first query (which builds it) and a repeat
+query; each time-cost query split into edge costs, heuristic, search and smoothing.
 """
 from __future__ import annotations
 
@@ -296,7 +297,7 @@ def _json(rows: Sequence[FlowRow], meta: dict[str, Any]) -> str:
 SPEED_SEABEDS = (0, 7, 123)
 SPEED_CURRENTS = ('uniform:0.5:30', 'double_gyre:0.5')
 # What one query is timed as, in the order of the table's columns.
-SPEED_COLUMNS = ('jps', 'heap', 'octile', 'landmarks', 'field_first', 'field_repeat')
+SPEED_COLUMNS = ('jps', 'heap', 'cold', 'kept', 'landmarks', 'field_first', 'field_repeat')
 # Landmarks of the ALT heuristic the speed comparison builds once per map and current.
 SPEED_LANDMARKS = 4
 
@@ -332,12 +333,15 @@ def speed_rows(terrain: Terrain, field: CurrentField, *, repeats: int = 3,
                vehicle_speed: float = 1.0) -> list[dict[str, Any]]:
     """Per scenario, seconds (best of ``repeats``, each planner's runs in turn, so load hits
     all alike) of: distance-cost A* as shipped (jump point search), distance-cost A* on the
-    binary heap (JPS off), time-cost A* with the octile / (V + max current) heuristic, with
-    the octile and ALT bound (:data:`SPEED_LANDMARKS` landmarks, built once for the map and
-    current before the first scenario: ``landmarks_build_s``; every query is then a new goal),
-    and with the time-to-goal field on a first query (the field built: caches cleared) and a
-    repeat query (the field kept); with the time-cost queries' split into heuristic, search
-    and smoothing, their expansions, and the travel times of the paths in the current."""
+    binary heap (JPS off), time-cost A* with the move bound on a cold query (nothing cached:
+    the edge costs built, ``cold``) and with the edge costs of the map and current kept (a new
+    goal, ``kept``), with the larger of the move bound and the ALT
+    bound (:data:`SPEED_LANDMARKS` landmarks, built once for the map and current before the
+    first scenario: ``landmarks_build_s``; every query is then a new goal), and with the
+    time-to-goal field on a first query (the field built) and a repeat query (the field kept);
+    with the time-cost queries' split into edge costs, heuristic, search and smoothing, their
+    expansions, and the travel times of the paths in the current."""
+    from .planners.flow_edges import _EDGES
     from .planners.flow_search import _GOAL_FIELDS
 
     tc = terrain.with_currents(field)
@@ -357,6 +361,8 @@ def speed_rows(terrain: Terrain, field: CurrentField, *, repeats: int = 3,
     for sc in scenarios:
         t_d, rd = _timed(lambda: dist.plan(tc, sc.start, sc.goal), repeats)
         t_h, _ = _timed(lambda: heap(sc.start, sc.goal), repeats)
+        t_0, r0 = _timed(lambda: cold.plan(tc, sc.start, sc.goal), repeats,
+                         before=_EDGES.clear)
         t_c, rc = _timed(lambda: cold.plan(tc, sc.start, sc.goal), repeats)
         t_l, rl = _timed(lambda: marked.plan(tc, sc.start, sc.goal), repeats)
         t_f1, rf1 = _timed(lambda: fielded.plan(tc, sc.start, sc.goal), repeats,
@@ -367,16 +373,16 @@ def speed_rows(terrain: Terrain, field: CurrentField, *, repeats: int = 3,
         times = [path_travel_time(field, r.path, vehicle_speed=vehicle_speed,
                                   resolution=terrain.resolution)[0] if r.success else math.nan
                  for r in (rd, rc, rf)]
-        row = {'scenario': sc.name, 'jps_s': t_d, 'heap_s': t_h, 'octile_s': t_c,
+        row = {'scenario': sc.name, 'jps_s': t_d, 'heap_s': t_h, 'cold_s': t_0, 'kept_s': t_c,
                'landmarks_s': t_l, 'field_first_s': t_f1, 'field_repeat_s': t_f,
-               'landmarks_build_s': build, 'expansions_octile': rc.info.get('expansions', -1),
+               'landmarks_build_s': build, 'expansions_kept': rc.info.get('expansions', -1),
                'expansions_landmarks': rl.info.get('expansions', -1),
                'expansions_field': rf.info.get('expansions', -1),
                'travel_distance_opt_s': times[0], 'travel_time_opt_s': times[1],
                'travel_field_s': times[2], 'collision_free': ok}
-        for tag, r in (('octile', rc), ('landmarks', rl), ('field_first', rf1),
+        for tag, r in (('cold', r0), ('kept', rc), ('landmarks', rl), ('field_first', rf1),
                        ('field_repeat', rf)):
-            for part in ('heuristic_s', 'search_s', 'smoothing_s'):
+            for part in ('edges_s', 'heuristic_s', 'search_s', 'smoothing_s'):
                 row[f'{tag}_{part}'] = r.info.get(part, math.nan)
         out.append(row)
     return out
@@ -388,17 +394,20 @@ def _median(rows: Sequence[dict[str, Any]], num: str, den: str) -> float:
 
 def _speed_line(r: dict[str, Any]) -> str:
     ms = {k: 1e3 * r[f'{k}_s'] for k in SPEED_COLUMNS}
-    return (f'| {r["scenario"]} | {ms["jps"]:.1f} | {ms["heap"]:.1f} | {ms["octile"]:.0f} | '
-            f'{1e3 * r["octile_search_s"]:.0f} / {1e3 * r["octile_smoothing_s"]:.0f} | '
+    return (f'| {r["scenario"]} | {ms["jps"]:.1f} | {ms["heap"]:.1f} | {ms["cold"]:.0f} '
+            f'({1e3 * r["cold_edges_s"]:.0f}) | {ms["kept"]:.0f} | '
+            f'{1e3 * r["kept_search_s"]:.0f} / {1e3 * r["kept_smoothing_s"]:.0f} | '
             f'{ms["landmarks"]:.0f} | {ms["field_first"]:.0f} '
             f'({1e3 * r["field_first_heuristic_s"]:.0f}) | {ms["field_repeat"]:.0f} | '
-            f'{r["expansions_octile"]} / {r["expansions_landmarks"]} / {r["expansions_field"]} '
+            f'{r["expansions_kept"]} / {r["expansions_landmarks"]} / {r["expansions_field"]} '
             f'| {r["travel_time_opt_s"]:.1f} vs {r["travel_distance_opt_s"]:.1f}'
             + ('' if r['collision_free'] else ' COLLISION') + ' |')
 
 
 # (label, numerator, denominator) of the median-ratio table.
-_RATIOS = (('octile / JPS', 'octile_s', 'jps_s'), ('octile / heap', 'octile_s', 'heap_s'),
+_RATIOS = (('cold / JPS', 'cold_s', 'jps_s'), ('cold / heap', 'cold_s', 'heap_s'),
+           ('edges kept / JPS', 'kept_s', 'jps_s'),
+           ('edges kept / heap', 'kept_s', 'heap_s'),
            ('ALT / JPS', 'landmarks_s', 'jps_s'), ('ALT / heap', 'landmarks_s', 'heap_s'),
            ('field 1st / JPS', 'field_first_s', 'jps_s'),
            ('field repeat / JPS', 'field_repeat_s', 'jps_s'),
@@ -417,8 +426,10 @@ def speed_report(runs: Sequence[tuple[str, str, list[dict[str, Any]]]],
              f'V = {meta["vehicle_speed"]:g} m/s, best of {meta["repeats"]} runs per query, '
              'the planners of one scenario timed in turn.', '',
              'Columns (ms): distance-cost A\\* as shipped (jump point search) and on the binary '
-             'heap (JPS off); time-cost A\\* with the octile / (V + max current) heuristic and '
-             'that query split into search / smoothing; with the larger of the octile and '
+             'heap (JPS off); time-cost A\\* with the move bound heuristic on a cold query '
+             '(nothing cached: the edge costs of the map and current built, their share in '
+             'brackets) and with the edge costs kept (a new goal on a known map and current), '
+             'that query split into search / smoothing; with the larger of the move bound and '
              f'the ALT bound of {SPEED_LANDMARKS} landmarks built once per map and current '
              '(a new goal); with the exact time-to-goal field on a first query (the field '
              'built; its share in brackets) and on a repeat query to the same goal.', '']
@@ -427,10 +438,11 @@ def speed_report(runs: Sequence[tuple[str, str, list[dict[str, Any]]]],
         allrows += rows
         lines += [f'## seabed {seabed}, `{spec}`', '',
                   f'Landmarks built once: {rows[0]["landmarks_build_s"]:.1f} s.', '',
-                  '| scenario | A\\* JPS | A\\* heap | time A\\* octile | search / smoothing '
+                  '| scenario | A\\* JPS | A\\* heap | time A\\* cold (edges) | edges kept '
+                  '| search / smoothing '
                   '| ALT, new goal | goal field 1st (field) | repeat | '
-                  'expansions octile / ALT / field | time-optimal vs shortest (s) |',
-                  '|---|---:|---:|---:|---|---:|---:|---:|---|---|']
+                  'expansions move bound / ALT / field | time-optimal vs shortest (s) |',
+                  '|---|---:|---:|---:|---:|---|---:|---:|---:|---|---|']
         lines += [_speed_line(r) for r in rows] + ['']
     lines += ['## Median ratios', '',
               '| currents | queries | ' + ' | '.join(label for label, _, _ in _RATIOS) + ' |',

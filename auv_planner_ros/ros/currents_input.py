@@ -2,8 +2,10 @@
 
 Each pixel is the water velocity (u, v) in m/s of the map cell with the same row and column
 (row 0 first, as in the OccupancyGrid; see :func:`.conversions.currents_image`), with the same
-width, height and frame as ``map``; QoS as ``map`` (reliable, transient_local, depth 1), so a
-latched field from ``map_publisher`` or a replayed bag reaches a node that starts later.
+width, height and frame as ``map``; QoS reliable and transient_local as ``map``, keeping the
+last :data:`~core.current_drive.MAX_SNAPSHOTS` (:data:`CURRENTS_QOS`), so the latched field, or
+the latched series of a time-varying one, from ``map_publisher`` or a replayed bag reaches a
+node that starts later.
 
 Each message is the field at its ``header.stamp``: the node keeps the last
 :data:`~core.current_drive.MAX_SNAPSHOTS` (a same stamp replaces), and several make a
@@ -21,6 +23,7 @@ from __future__ import annotations
 from typing import Callable
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from .conversions import currents_from_image
@@ -28,22 +31,25 @@ from ..core.current_drive import CurrentsLink, MAX_SNAPSHOTS
 from ..core.errors import CurrentsError
 from ..core.terrain import Terrain
 
-__all__ = ['CurrentsInput']
+__all__ = ['CurrentsInput', 'CURRENTS_QOS']
+
+# The map's QoS with room for a series of snapshots: a late subscriber gets them all.
+CURRENTS_QOS = QoSProfile(depth=MAX_SNAPSHOTS, history=HistoryPolicy.KEEP_LAST,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class CurrentsInput:
     """Subscribes ``currents`` on ``node``; :meth:`update` converts onto the map in use."""
 
     def __init__(self, node: Node, link: CurrentsLink, report: Callable[[str], None]) -> None:
-        from .planner_node import MAP_QOS  # the map's QoS (imported late: no import cycle)
-
         self.link = link
         self._report = report
         self._msgs: list[tuple[float, Image]] = []  # (stamp s, message), stamp order
         self._done_for: tuple[int, int] | None = None
         self.rejected = 0
         link.clock = lambda: node.get_clock().now().nanoseconds * 1e-9
-        node.create_subscription(Image, 'currents', self._on_msg, MAP_QOS)
+        node.create_subscription(Image, 'currents', self._on_msg, CURRENTS_QOS)
 
     def _on_msg(self, msg: Image) -> None:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec

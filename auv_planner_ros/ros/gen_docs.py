@@ -90,7 +90,8 @@ TOPICS = """| topic | direction | type | QoS |
 | `odom` | in (optional) | nav_msgs/msg/Odometry | reliable, volatile, depth 10 |
 | `currents` | in (optional) | sensor_msgs/msg/Image, encoding `32FC2`: pixel (row, col) = water \
 velocity (u along +x, v along +y, m/s) of map cell (row, col), row 0 first as in `map`; same \
-width, height and frame as `map` | reliable, transient_local, keep last 1 (as `map`) |
+width, height and frame as `map` | reliable, transient_local, keep last 8 (a latched series \
+of snapshots) |
 | `plan` | out | nav_msgs/msg/Path (frame `map`) | reliable, volatile, depth 10 |
 | `cmd_vel` | out | geometry_msgs/msg/Twist (body: surge `linear.x`, yaw rate `angular.z`) | \
 reliable, volatile, depth 10 |
@@ -271,8 +272,9 @@ def map_publisher_page() -> str:
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
         '| `currents` | out (with `currents` set) | sensor_msgs/msg/Image, `32FC2` (u, v m/s '
-        'per map cell, row 0 first), the snapshot at the start of a time-varying field | '
-        'reliable, transient_local, keep last 1 |',
+        'per map cell, row 0 first), stamped with its field time: a steady field once, a '
+        'time-varying one now (or, with `currents_step`, 8 snapshots `currents_step` s apart) | '
+        'reliable, transient_local, keep last 8 |',
         '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
         'depth 10 |',
         '', '## Diagnostics', '',

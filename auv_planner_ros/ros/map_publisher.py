@@ -14,7 +14,12 @@ load is logged and reported on ``diagnostics`` (level ERROR, or WARN while an ol
 still served) and the node keeps running. Cell values are
 elevation x 100, nudged so the unsafe mask at the terrain's tau survives the rounding; give the
 planner nodes the same ``tau``. ``publish_period`` 0 publishes once (latched); > 0 republishes
-with a fresh stamp every that many seconds. See ``msg_docs/map_publisher.md``.
+with a fresh stamp every that many seconds. ``currents`` adds the ``currents`` topic: a steady
+field as one message; a time-varying one (the double gyre with a period, a NetCDF time series)
+as one snapshot, or with ``currents_step`` > 0 as a series of
+:data:`~core.current_drive.MAX_SNAPSHOTS` snapshots ``currents_step`` s apart, each stamped with
+its field time (now, now + step, ...; the field's clock starts at the load), which the planner
+nodes blend into a time-varying field. See ``msg_docs/map_publisher.md``.
 """
 from __future__ import annotations
 
@@ -25,12 +30,15 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import Image
 
 from .conversions import currents_image, occupancy_grid_from_terrain
+from .currents_input import CURRENTS_QOS
 from .params import ParameterTable
 from .planner_node import MAP_QOS, run_node
-from ..core.currents import parse_currents
+from ..core.current_drive import MAX_SNAPSHOTS
+from ..core.currents import CurrentField, parse_currents
 from ..core.georef import MAX_CELLS
 from ..core.maps import load_terrain
 from ..core.params import param, param_specs
@@ -70,6 +78,11 @@ class MapPublisherConfig:
                           '32FC2 on the map grid): uniform:SPEED:DIRECTION_DEG, shear:SPEED, '
                           'vortex:SPEED[:RADIUS[:X:Y]], double_gyre:AMPLITUDE[:PERIOD_S'
                           '[:START_S]] or a NetCDF file; empty: none')
+    currents_step: float = param(0.0, 'seconds between the published snapshots of a '
+                                 'time-varying current: each publication sends 8, stamped '
+                                 'now, now + step, ... with the field at those times (its '
+                                 'clock starts at the load); 0: one snapshot, the field now',
+                                 low=0.0, high=86400.0)
 
 
 class MapPublisherNode(Node):
@@ -86,8 +99,9 @@ class MapPublisherNode(Node):
                               'must be -1 (keep) or in (0, 1)')
         self.params.on_change(self._on_change)
         self.pub = self.create_publisher(OccupancyGrid, 'map', MAP_QOS)
-        self.currents_pub = self.create_publisher(Image, 'currents', MAP_QOS)
-        self.currents_msg: Image | None = None
+        self.currents_pub = self.create_publisher(Image, 'currents', CURRENTS_QOS)
+        self.currents: CurrentField | None = None
+        self._currents_t0 = 0  # ns on the node clock: time 0 of the field
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.terrain: Terrain | None = None
         self.msg: OccupancyGrid | None = None
@@ -127,10 +141,7 @@ class MapPublisherNode(Node):
                             origin=cfg['origin'] or t.origin, name=t.name, crs=t.crs,
                             geotransform=t.geotransform, operating_depth=t.operating_depth)
             msg = occupancy_grid_from_terrain(t, frame_id=cfg['frame_id'])
-            currents = None
-            if cfg['currents']:
-                currents = currents_image(parse_currents(cfg['currents'], t),
-                                          frame_id=cfg['frame_id'])
+            currents = parse_currents(cfg['currents'], t) if cfg['currents'] else None
         except Exception as e:  # noqa: BLE001 - a node keeps serving whatever the file did
             self.load_failures += 1
             self.last_error = f'cannot load terrain {cfg["terrain"]!r}: {type(e).__name__}: {e}'
@@ -141,7 +152,8 @@ class MapPublisherNode(Node):
             return
         self.terrain = t
         self.msg = msg
-        self.currents_msg = currents
+        self.currents = currents
+        self._currents_t0 = self.get_clock().now().nanoseconds
         self.loads += 1
         self.last_error = ''
         self.get_logger().info(f'terrain {t!r} ready on {self.pub.topic_name}')
@@ -193,10 +205,26 @@ class MapPublisherNode(Node):
         self.msg.header.stamp = now
         self.msg.info.map_load_time = now
         self.pub.publish(self.msg)
-        if self.currents_msg is not None:
-            self.currents_msg.header.stamp = now
-            self.currents_pub.publish(self.currents_msg)
+        if self.currents is not None:
+            for msg in self.currents_series(self.get_clock().now().nanoseconds):
+                self.currents_pub.publish(msg)
         self.publications += 1
+
+    def currents_series(self, now_ns: int) -> list[Image]:
+        """The ``currents`` messages of one publication at ``now_ns``: the field now, then with
+        ``currents_step`` (time-varying fields) the field every step after, each stamped with
+        its time."""
+        field = self.currents
+        step = self.params.get('currents_step')
+        count = MAX_SNAPSHOTS if step > 0 and not field.steady else 1
+        out = []
+        for i in range(count):
+            at_ns = now_ns + int(round(i * step * 1e9))
+            msg = currents_image(field.at((at_ns - self._currents_t0) * 1e-9),
+                                 frame_id=self.params.get('frame_id'))
+            msg.header.stamp = Time(nanoseconds=at_ns).to_msg()
+            out.append(msg)
+        return out
 
     def _schedule(self) -> None:
         if self._timer is not None:

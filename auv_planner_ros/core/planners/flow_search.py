@@ -46,7 +46,6 @@ at a vertex never delays the rest, so the same local tests keep the path no slow
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 import time
 import weakref
 
