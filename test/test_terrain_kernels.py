@@ -10,11 +10,13 @@ import pytest
 from scipy import ndimage
 
 from auv_planner_ros.core.episode_maps import safe_components
-from auv_planner_ros.core.labelling import label_free
-from auv_planner_ros.core.maps import load_terrain
+from auv_planner_ros.core.map_kernels import label_free, lookup_codes
+from auv_planner_ros.core.errors import MapFormatError
+from auv_planner_ros.core.maps import load_terrain, occupancy_terrain
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.apf import gradient_cell, gradient_source, repulsion_xy
 from auv_planner_ros.core.seabed import generate_seabed
+from auv_planner_ros.core.terrain import as_elevation
 
 DATA = Path(__file__).resolve().parent / 'data'
 
@@ -108,3 +110,30 @@ def test_terrain_keeps_no_gradient_for_the_laws():
     t = generate_seabed(size=64, seed=3)
     make_planner('hybrid_apf_st').plan(t, (5.0, 5.0), (58.0, 58.0), seed=0)
     assert 'gradient' not in vars(t)    # the cached property was never computed
+
+
+def test_lookup_codes_equals_numpy_gather_and_finds_bad_codes():
+    rng = np.random.default_rng(5)
+    codes = rng.integers(0, 256, (37, 53)).astype(np.uint8)
+    table = rng.random(256).astype(np.float32)
+    table[[7, 200]] = np.nan
+    got, first, bad = lookup_codes(codes, table)
+    np.testing.assert_array_equal(got, table[codes])
+    invalid = np.isin(codes, [7, 200]).ravel()
+    assert bad == int(invalid.sum()) and first == int(np.argmax(invalid))
+    ok = np.where(np.isin(codes, [7, 200]), 0, codes).astype(np.uint8)
+    assert lookup_codes(ok, table)[1:] == (-1, 0)
+
+
+def test_occupancy_terrain_matches_value_over_100_and_names_the_first_bad_value():
+    values = np.array([[-1, 0, 59, 60], [61, 100, 100, 0]], dtype=np.int8)
+    t = occupancy_terrain(values, tau=0.6)
+    expect = np.where(values < 0, 1.0, values / 100.0)
+    np.testing.assert_array_equal(t.unsafe, expect > 0.6)
+    # the numpy reference: value / 100 in float64, narrowed keeping the mask (as_elevation)
+    np.testing.assert_array_equal(t.elevation, as_elevation(expect, 0.6))
+    bad = values.copy()
+    bad[1, 2] = 101
+    bad[1, 3] = -2
+    with pytest.raises(MapFormatError, match='found 101 at index 6 \\(2 such cells\\)'):
+        occupancy_terrain(bad, tau=0.6)

@@ -18,7 +18,7 @@ import numpy as np
 
 from .derived import derived
 from .geometry import first_blocked_segment, resample
-from .labelling import label_free
+from .map_kernels import label_free
 from .terrain import Terrain
 
 __all__ = ['MAP_MARGIN', 'PlanCheck', 'Reachability', 'plan_affected', 'prepare_terrain',
@@ -32,7 +32,7 @@ MAP_MARGIN = 2
 
 def safe_components(terrain: Terrain) -> np.ndarray:
     """Labels of the 4-connected safe components (module doc), computed once per terrain:
-    :func:`~.labelling.label_free` (scipy's labels, uint16 while they fit, compiled without
+    :func:`~.map_kernels.label_free` (scipy's labels, uint16 while they fit, compiled without
     the interpreter lock and without grid-sized temporaries)."""
     return derived(terrain, 'safe_components', lambda: label_free(terrain.unsafe_u8))
 

@@ -9,9 +9,9 @@ instead (a ``warm_up_variants()`` method returning planner instances, e.g. every
 RRT*, each with a tiny budget).
 
 A node's ticks have kernels of their own (the line-of-sight tests of the follower and the
-surge limiter), and so has its map thread (the safe components' labelling): :func:`warm_drive`
-loads them once per process, with the argument types a tick and a map pass (read-only masks),
-so neither the first driving tick nor the first map pays it.
+surge limiter), and so has its map thread (an OccupancyGrid's conversion, the safe components'
+labelling): :func:`warm_drive` loads them once per process, with the argument types a tick and
+a map pass (read-only masks), so neither the first driving tick nor the first map pays it.
 
 What it does not do is prepare a particular terrain: the fields a planner derives from a
 terrain are computed on its first plan on that terrain (:mod:`core.derived`).
@@ -32,6 +32,7 @@ import numpy as np
 
 from .episode_maps import prepare_terrain
 from .geometry import segment_is_free
+from .maps import occupancy_terrain
 from .surge_limiter import SurgeLimiter
 from .terrain import Terrain
 from .vehicle import UnicycleModel
@@ -76,7 +77,7 @@ def warm_drive() -> None:
     if _DRIVE_WARM:
         return
     _DRIVE_WARM = True
-    tiny = Terrain(np.zeros((TINY_GRID, TINY_GRID)))
+    tiny = occupancy_terrain(np.zeros((TINY_GRID, TINY_GRID), dtype=np.int8), tau=0.6)
     prepare_terrain(tiny)
     segment_is_free(tiny.unsafe_u8, 2.0, 2.0, 5.0, 5.0)
     model = UnicycleModel()

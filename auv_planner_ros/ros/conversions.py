@@ -27,8 +27,9 @@ object for callers that need one. Both produce the same message.
 
 The other way, a map of 4096^2 cells takes rclpy ~60 ms to deserialise, all of it holding the
 interpreter lock, on the executor thread that also runs the control timer; the nodes take the
-map serialised (``raw=True``) and :func:`occupancy_grid_from_cdr` reads it on the map thread:
-the fixed fields with ``struct``, the cells as one copy of the bytes.
+map serialised (``raw=True``, on the map thread: ``ros.map_take``) and :func:`map_from_cdr`
+reads it there: the fixed fields with ``struct``, the cells as a view of the bytes
+(:func:`occupancy_grid_from_cdr` gives the whole message, the cells copied).
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ import array
 import hashlib
 import math
 import struct
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
@@ -52,20 +54,22 @@ from ..core.terrain import Terrain
 __all__ = ['terrain_from_occupancy_grid', 'occupancy_grid_from_terrain', 'yaw_to_quaternion',
            'quaternion_to_yaw', 'pose_to_grid', 'odometry_to_grid', 'odometry_fields',
            'goal_request', 'map_key', 'convert_map', 'path_msg', 'path_cdr', 'currents_image',
-           'currents_from_image', 'CURRENTS_ENCODING', 'occupancy_grid_from_cdr']
+           'currents_from_image', 'CURRENTS_ENCODING', 'occupancy_grid_from_cdr', 'map_from_cdr']
 
 
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6) -> Terrain:
-    """The Terrain an OccupancyGrid describes (see the module docstring for the mapping)."""
+def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6,
+                                cells: np.ndarray | None = None) -> Terrain:
+    """The Terrain an OccupancyGrid describes (see the module docstring for the mapping);
+    ``cells``: its cells when ``msg.data`` is left empty (:func:`map_from_cdr`)."""
     info = msg.info
     w, h = int(info.width), int(info.height)
     if w == 0 or h == 0:
         raise MapFormatError(f'empty map: width x height is {w} x {h}')
-    n = len(msg.data)
+    n = len(msg.data) if cells is None else len(cells)
     if n != w * h:
         raise MapFormatError(f'map data has {n} cells but width x height is {w} x {h} = '
                              f'{w * h}')
@@ -84,40 +88,41 @@ def terrain_from_occupancy_grid(msg: OccupancyGrid, *, tau: float = 0.6) -> Terr
                              'aligned with its frame')
     if h < 2 or w < 2:
         raise MapFormatError(f'map must be at least 2 x 2 cells, got {w} x {h}')
-    try:  # array.array / bytes: zero-copy
-        data = np.frombuffer(msg.data, dtype=np.int8)
-    except TypeError:  # a plain list
-        data = np.asarray(msg.data, dtype=np.int8)
-    bad = (data < -1) | (data > 100)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise MapFormatError(f'map cell values must be -1 (unknown) or 0..100, found '
-                             f'{int(data[i])} at index {i} ({int(bad.sum())} such cells)')
+    if cells is not None:
+        data = cells.view(np.int8)
+    else:
+        try:  # array.array / bytes: zero-copy
+            data = np.frombuffer(msg.data, dtype=np.int8)
+        except TypeError:  # a plain list
+            data = np.asarray(msg.data, dtype=np.int8)
+    # values outside -1..100 are refused there, with the first one and its index
     return occupancy_terrain(data.reshape(h, w), tau=tau, resolution=res, origin=(ox, oy),
                              unknown='unsafe')
 
 
-def map_key(msg: OccupancyGrid) -> bytes:
+def map_key(msg: OccupancyGrid, cells: np.ndarray | None = None) -> bytes:
     """What makes two maps the same map: geometry and cell values (not the stamp), as a
-    digest. The cells are hashed through the buffer protocol, without a copy (a 4096^2 grid
-    is 16 MB), and hashlib releases the interpreter lock while it hashes them."""
+    digest. The cells (``msg.data``, or ``cells`` when given) are hashed through the buffer
+    protocol, without a copy (a 4096^2 grid is 16 MB), and hashlib releases the interpreter
+    lock while it hashes them."""
     i, o = msg.info, msg.info.origin
     head = repr((i.width, i.height, i.resolution, o.position.x, o.position.y, o.position.z,
                  o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w,
                  msg.header.frame_id)).encode()
     h = hashlib.blake2b(head, digest_size=20)
-    data = msg.data
-    h.update(data if isinstance(data, (bytes, bytearray, memoryview, array.array))
+    data = msg.data if cells is None else cells
+    h.update(data if isinstance(data, (bytes, bytearray, memoryview, array.array, np.ndarray))
              else bytes(array.array('b', data)))
     return h.digest()
 
 
-def convert_map(msg: OccupancyGrid, *, tau: float,
-                frame: str) -> tuple[Terrain | None, str, str]:
+def convert_map(msg: OccupancyGrid, *, tau: float, frame: str,
+                cells: np.ndarray | None = None) -> tuple[Terrain | None, str, str]:
     """(terrain, frame, '') or (None, frame, why it is refused); the masks every tick reads
-    are computed here too, so no tick pays for them."""
+    are computed here too, so no tick pays for them. ``cells``: as for
+    :func:`terrain_from_occupancy_grid`."""
     try:
-        terrain = terrain_from_occupancy_grid(msg, tau=tau)
+        terrain = terrain_from_occupancy_grid(msg, tau=tau, cells=cells)
     except (AuvPlannerError, ValueError) as e:
         return None, frame, str(e)
     terrain.unsafe_u8  # noqa: B018 — computed now, on this thread
@@ -128,6 +133,18 @@ def occupancy_grid_from_cdr(raw: bytes) -> OccupancyGrid:
     """The ``nav_msgs/OccupancyGrid`` of serialised little-endian CDR bytes (what every rmw
     on x86 and ARM writes), as rclpy's ``deserialize_message`` gives it;
     :class:`MapFormatError` for bytes that are not one."""
+    msg, cells = map_from_cdr(raw)
+    data = array.array('b')
+    data.frombytes(cells)
+    msg.data = data
+    return msg
+
+
+def map_from_cdr(raw: Any) -> tuple[OccupancyGrid, np.ndarray]:
+    """:func:`occupancy_grid_from_cdr` without copying the cells: the message with its
+    ``data`` left empty, and the cells as a uint8 view of ``raw`` (bytes or a buffer; valid
+    while it is). A node's map thread reads a 16 MB map this way: copying the cells into the
+    message's array holds the interpreter lock."""
     buf = memoryview(raw)
     if len(buf) < 4 or buf[0] != 0 or buf[1] != 1:
         raise MapFormatError('map message: not little-endian CDR (encapsulation header '
@@ -167,10 +184,7 @@ def occupancy_grid_from_cdr(raw: bytes) -> OccupancyGrid:
     if pos + n > len(buf):
         raise MapFormatError(f'map message truncated: {n} cells announced, '
                              f'{len(buf) - pos} bytes follow')
-    data = array.array('b')
-    data.frombytes(buf[pos:pos + n])
-    msg.data = data
-    return msg
+    return msg, np.frombuffer(buf, dtype=np.uint8, count=n, offset=pos)
 
 
 def occupancy_grid_from_terrain(terrain: Terrain, *, frame_id: str = 'map',

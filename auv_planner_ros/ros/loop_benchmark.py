@@ -27,9 +27,10 @@ the measured node for its executor, its interpreter lock or its memory figure.
 ``--map-memory`` measures instead, in this process and without DDS, where a map's bytes go as
 the node adopts it: resident memory and numpy's traced allocations after each step (first the
 process of a ``hybrid_planner`` before any map: its imports, the shipped model, warm kernels;
-then the serialised message, decoded, converted to a float32 ``Terrain`` with its mask, the safe
-components, the gradient the hybrid's law reads, the clearance one-shot planners with a
-clearance read, a second map beside the first as during an adoption).
+then the serialised message, its header decoded, converted to a float32 ``Terrain`` with its
+mask, the safe components, a second map beside the first as during an adoption, then the
+clearance one-shot planners with a clearance read; the laws compute the gradient they read
+from the elevation, so no row holds one).
 
 It runs in ROS domain ``--domain-id`` (default 57, not the default domain 0 of a user's graph
 or of ``demo``, so a benchmark never hears their maps and goals, nor they its).
@@ -300,7 +301,7 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
 
     from rclpy.serialization import serialize_message
 
-    from .conversions import convert_map, occupancy_grid_from_cdr
+    from .conversions import convert_map, map_from_cdr
     from ..core.episode_maps import prepare_terrain
 
     from . import hybrid_planner  # noqa: F401 - the node's imports, as its process has them
@@ -331,22 +332,21 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     gc.collect()
     tracemalloc.start()
 
-    row('serialised message (bytes)')
-    msg = occupancy_grid_from_cdr(raw)
-    row('decoded OccupancyGrid')
-    t, _, _ = convert_map(msg, tau=0.6, frame='map')
+    row('serialised message (the bytes the map thread takes)')
+    msg, cells = map_from_cdr(raw)
+    row('decoded header (the cells read in place)')
+    t, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t is not None
     row('Terrain: float32 elevation + mask')
     prepare_terrain(t)
     row('+ safe components (uint16)')
-    t.gradient  # noqa: B018 — a cached property, computed here
-    row('+ gradient (2 x float32)')
-    t.clearance  # noqa: B018
-    row('+ clearance (float32)')
-    t2, _, _ = convert_map(msg, tau=0.6, frame='map')
+    t2, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t2 is not None
     prepare_terrain(t2)
-    row('+ a second map, prepared')
+    row('+ a second map, prepared (as during an adoption)')
+    del t2
+    t.clearance  # noqa: B018 — a cached property, computed here
+    row('+ clearance of the first (float32; grid planners with clearance > 0, metrics)')
     tracemalloc.stop()
     return rows
 

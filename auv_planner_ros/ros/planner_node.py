@@ -35,7 +35,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .conversions import (convert_map, goal_request, map_key, occupancy_grid_from_cdr,
+from .conversions import (convert_map, goal_request, map_from_cdr, map_key,
                           odometry_fields, path_cdr)
 from .currents_input import CurrentsInput
 from .map_take import NeverExecuted, SerializedTake
@@ -261,17 +261,18 @@ class PlannerNode(Node):
         """(terrain | None, frame, error, digest, plan check) on the map thread, from a map
         or its CDR bytes; terrain and error both empty: the same map as the last one
         converted (identical content changes nothing)."""
+        cells = None
         if not isinstance(msg, OccupancyGrid):
             try:
-                msg = occupancy_grid_from_cdr(msg)
+                msg, cells = map_from_cdr(msg)
             except MapFormatError as e:
                 return None, frame, str(e), None, None
         frame = msg.header.frame_id or frame
-        key = map_key(msg)
+        key = map_key(msg, cells)
         if key == self._last_map:
             return None, frame, '', key, None
         self._last_map = key
-        terrain, frame, error = convert_map(msg, tau=tau, frame=frame)
+        terrain, frame, error = convert_map(msg, tau=tau, frame=frame, cells=cells)
         if terrain is None:
             self._last_map = self._map_in_use   # the same bad map again is reported again
             return None, frame, error, key, None

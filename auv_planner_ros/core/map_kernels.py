@@ -1,6 +1,10 @@
-"""4-connected component labels of a grid's free cells, compiled and without the interpreter lock.
+"""Compiled kernels a map's conversion runs on a node's map thread, without the interpreter lock.
 
-The same labels as ``scipy.ndimage.label(free)`` (its default cross structure), numbered in the
+:func:`lookup_codes`: a grid of one-byte codes (OccupancyGrid cells) through a 256-entry table
+(their float32 elevations) in one pass, counting codes the table marks invalid: numpy's
+``table[codes]`` casts the index grid to intp first and holds the lock for the gather.
+
+:func:`label_free`: the 4-connected components of a grid's free cells. The same labels as ``scipy.ndimage.label(free)`` (its default cross structure), numbered in the
 order of each component's first cell in row-major order, 0 on blocked cells. Two reasons not
 to call scipy on a node's map thread: scipy holds the interpreter lock for the whole
 labelling (~0.1 s at 4096^2, during which the control timer cannot run), and it needs its
@@ -18,7 +22,7 @@ from __future__ import annotations
 from numba import njit
 import numpy as np
 
-__all__ = ['label_free']
+__all__ = ['label_free', 'lookup_codes']
 
 
 @njit(cache=True, nogil=True)
@@ -131,3 +135,29 @@ def label_free(blocked: np.ndarray) -> np.ndarray:
     out = np.zeros(b.shape, dtype=np.uint16 if count <= 0xFFFF else np.uint32)
     _paint(out, runs, label)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _lookup(codes, table, out):
+    first = -1
+    bad = 0
+    for i in range(codes.shape[0]):
+        v = table[codes[i]]
+        if v != v:          # NaN: an invalid code
+            if first < 0:
+                first = i
+            bad += 1
+        out[i] = v
+    return first, bad
+
+
+def lookup_codes(codes: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``table[codes]`` for uint8 ``codes`` (any shape) and a 256-entry float ``table`` in
+    which NaN marks an invalid code: (the looked-up grid, the flat index of the first invalid
+    code or -1, how many there are)."""
+    c = np.ascontiguousarray(codes)
+    if c.dtype != np.uint8 or table.shape != (256,):
+        raise ValueError('lookup_codes takes uint8 codes and a 256-entry table')
+    out = np.empty(c.shape, dtype=table.dtype)
+    first, bad = _lookup(c.reshape(-1), np.ascontiguousarray(table), out.reshape(-1))
+    return out, int(first), int(bad)
