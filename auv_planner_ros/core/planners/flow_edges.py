@@ -81,8 +81,9 @@ def move_cost(fu, fv, j, fa, w, ux, uy, k, cuu, cvu, sign, speed, scale):
 
 @njit(cache=True, nogil=True)
 def _edge_kernel(fu, fv, h, w, speed, scale):
-    """(cells * 8,) cost of every move of frame 0 (:func:`_move_cost`; inf off the grid)."""
-    out = np.full(h * w * 8, np.inf)
+    """(cells * 8,) cost of every move of frame 0 (:func:`move_cost`; inf off the grid). Every
+    entry is written once (no fill first: the array is 64 bytes a cell)."""
+    out = np.empty(h * w * 8)
     for uy in range(h):
         for ux in range(w):
             u = uy * w + ux
@@ -93,6 +94,8 @@ def _edge_kernel(fu, fv, h, w, speed, scale):
                 if 0 <= vx < w and 0 <= vy < h:
                     out[u * 8 + k] = move_cost(fu, fv, 0, 0.0, w, ux, uy, k, cuu, cvu, 1.0,
                                                speed, scale)
+                else:
+                    out[u * 8 + k] = np.inf
     return out
 
 

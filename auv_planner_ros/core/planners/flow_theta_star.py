@@ -42,8 +42,11 @@ from ..terrain import Terrain
 
 __all__ = ['flow_theta_plan']
 
-# Cells: the longest parent segment tried (its cost is integrated along its length).
-_REACH = 48.0
+# Cells: the longest parent segment tried (its cost is integrated along its length, so the
+# search's time grows with it). The string pulling afterwards joins the short segments: on the
+# five 992^2 scenarios in the steady gyre, 16 against 48 is 2-3 x faster at travel times
+# within 0.02 % (either way).
+_REACH = 16.0
 
 
 @njit(cache=True, nogil=True)
