@@ -90,7 +90,8 @@ TOPICS = """| topic | direction | type | QoS |
 | `odom` | in (optional) | nav_msgs/msg/Odometry | reliable, volatile, depth 10 |
 | `currents` | in (optional) | sensor_msgs/msg/Image, encoding `32FC2`: pixel (row, col) = water \
 velocity (u along +x, v along +y, m/s) of map cell (row, col), row 0 first as in `map`; same \
-width, height and frame as `map` | reliable, transient_local, keep last 1 (as `map`) |
+width, height and frame as `map` | reliable, transient_local, keep last 8 (a latched series \
+of snapshots) |
 | `plan` | out | nav_msgs/msg/Path (frame `map`) | reliable, volatile, depth 10 |
 | `cmd_vel` | out | geometry_msgs/msg/Twist (body: surge `linear.x`, yaw rate `angular.z`) | \
 reliable, volatile, depth 10 |
@@ -271,8 +272,9 @@ def map_publisher_page() -> str:
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
         '| `currents` | out (with `currents` set) | sensor_msgs/msg/Image, `32FC2` (u, v m/s '
-        'per map cell, row 0 first), the snapshot at the start of a time-varying field | '
-        'reliable, transient_local, keep last 1 |',
+        'per map cell, row 0 first), stamped with its field time: a steady field once, a '
+        'time-varying one now (or, with `currents_step`, 8 snapshots `currents_step` s apart) | '
+        'reliable, transient_local, keep last 8 |',
         '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
         'depth 10 |',
         '', '## Diagnostics', '',
@@ -289,16 +291,22 @@ def demo_page() -> str:
     return '\n'.join([
         '# demo', '',
         '`make demo` (= `.venv/bin/demo`), or `ros2 run auv_planner_ros demo --out DIR`.', '',
-        'One process, a `MultiThreadedExecutor` running `map_publisher` (the built-in 992 x 992',
-        'seabed), `hybrid_planner` (kinematic vehicle model, `time_scale` x real time), the',
-        '`recorder` (bag under `OUT/bag`, topics `map`, `goal_pose`, `plan`, `cmd_vel`,',
-        "`diagnostics`) and a driver node `demo` that sends the `long` scenario's goal once the",
-        'planner listens. On arrival it prints the track length, the collision rate of the',
-        'executed track against the terrain, wall and simulated time, ticks late and tick p99,',
-        'and writes `OUT/track.png` (the executed track on the terrain), `OUT/bag/` and',
-        '`OUT/summary.json`. Exit status 0 when the goal was reached, 2 otherwise. When the',
-        'trained ST-Transformer weights are not installed the hybrid runs its untrained model',
-        '(said on stderr). Topics and parameters of the nodes it runs: `hybrid_planner.md`,',
+        'The graph as a launch file starts it: `map_publisher` (the built-in 992 x 992 seabed),',
+        '`hybrid_planner` (kinematic vehicle model, `time_scale` x real time) and the `recorder`',
+        '(bag under `OUT/bag`, topics `map`, `goal_pose`, `plan`, `cmd_vel`, `diagnostics`) run',
+        'as child processes — the executables `ros2 run` starts, with their parameters as `-p`',
+        'overrides, logs in `OUT/log/` — and the `demo` process runs a driver node `demo` that',
+        "sends the `long` scenario's goal once the planner has the map and is warm and the",
+        'recorder listens on every topic. When the planner reports the end of the episode it',
+        'prints the track length, the collision rate of the executed track (the `plan` published',
+        'after the end) against the terrain, wall and simulated time, ticks late since the goal',
+        "and tick p99 (the planner's `diagnostics`), and writes `OUT/track.png` (the executed",
+        'track on the terrain), `OUT/bag/` and `OUT/summary.json`. The nodes are stopped however',
+        'the demo ends (reached, timeout, Ctrl-C, a node dying): the recorder first, so the bag',
+        'is finalised (repaired if its recorder died). Exit status 0 when the goal was reached,',
+        '2 when it was not, 1 when a node failed or the demo was interrupted. When the trained',
+        'ST-Transformer weights are not installed the hybrid runs its untrained model (said on',
+        'stderr). Topics and parameters of the nodes it runs: `hybrid_planner.md`,',
         '`map_publisher.md`, `recorder.md`.', '',
         '## Options (command-line flags; the same names in `config/demo.yaml`)', '',
         param_table(param_specs(DemoConfig)), ''])

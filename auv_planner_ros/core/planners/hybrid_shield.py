@@ -14,7 +14,7 @@ import weakref
 from numba import njit
 import numpy as np
 
-from .apf import attraction_xy, repulsion_xy
+from .apf import attraction_xy, gradient_source, repulsion_xy
 from .base import StepStatus
 from .navigation_field import NavigationField
 from .stepping import candidate_heading
@@ -355,7 +355,7 @@ class ShieldedLaw:
             d_learned = np.zeros(2)  # no heading from the model: this step is the rule's
         elif role == 'carrot':
             carrot = self._learned_carrot(p, carrot, d_learned)
-        gx, gy = h._terrain.gradient
+        gx, gy = gradient_source(h._terrain)
         out = np.empty((6, 2))
         ok = shielded_blend(gx, gy, h._blocked, p, h._v, carrot, dist, d_learned, d_goal,
                             self.params, out)
