@@ -16,7 +16,7 @@ from auv_planner_ros.core.maps import load_terrain, occupancy_terrain
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.apf import gradient_cell, gradient_source, repulsion_xy
 from auv_planner_ros.core.seabed import generate_seabed
-from auv_planner_ros.core.terrain import as_elevation
+from auv_planner_ros.core.terrain import as_elevation, Terrain
 
 DATA = Path(__file__).resolve().parent / 'data'
 
@@ -137,3 +137,19 @@ def test_occupancy_terrain_matches_value_over_100_and_names_the_first_bad_value(
     bad[1, 3] = -2
     with pytest.raises(MapFormatError, match='found 101 at index 6 \\(2 such cells\\)'):
         occupancy_terrain(bad, tau=0.6)
+
+
+def test_a_terrain_from_codes_computes_its_elevation_only_when_read():
+    values = np.array([[-1, 0, 59, 60], [61, 100, 100, 0]], dtype=np.int8)
+    t = occupancy_terrain(values, tau=0.6)
+    assert t._elevation is None and t.shape == (2, 4)     # one byte a cell so far
+    np.testing.assert_array_equal(t.unsafe, [[True, False, False, False],
+                                             [True, True, True, False]])
+    assert t.cell_elevation(1, 0) == np.float32(0.61) and t._elevation is None
+    eager = Terrain(as_elevation(np.where(values < 0, 1.0, values / 100.0), 0.6), tau=0.6)
+    np.testing.assert_array_equal(t.elevation, eager.elevation)
+    assert t.elevation.dtype == np.float32 and not t.elevation.flags.writeable
+    buf = values.copy()
+    t2 = occupancy_terrain(buf, tau=0.6)
+    buf[:] = 0                        # the terrain keeps its own copy of the codes
+    np.testing.assert_array_equal(t2.elevation, eager.elevation)

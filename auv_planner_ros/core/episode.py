@@ -282,7 +282,7 @@ class EpisodeController:
         if not terrain.is_safe_point(g):
             row, col = terrain.nearest_cell(g)
             return None, (f'goal ({wx:.2f}, {wy:.2f}) m is in unsafe terrain (cell {row}, '
-                          f'{col}: elevation {terrain.elevation[row, col]:.2f} > tau '
+                          f'{col}: elevation {terrain.cell_elevation(row, col):.2f} > tau '
                           f'{terrain.tau:.2f})')
         return g, ''
 

@@ -4,8 +4,12 @@
 (their float32 elevations) in one pass, counting codes the table marks invalid: numpy's
 ``table[codes]`` casts the index grid to intp first and holds the lock for the gather.
 
-:func:`label_free`: the 4-connected components of a grid's free cells. The same labels as ``scipy.ndimage.label(free)`` (its default cross structure), numbered in the
-order of each component's first cell in row-major order, 0 on blocked cells. Two reasons not
+:func:`copy_codes_and_mask`: the same codes copied (out of a buffer the next message
+overwrites) and their unsafe mask through a table of flags, in one pass.
+
+:func:`label_free`: the 4-connected components of a grid's free cells. The same labels as
+``scipy.ndimage.label(free)`` (its default cross structure), numbered in the order of each
+component's first cell in row-major order, 0 on blocked cells. Two reasons not
 to call scipy on a node's map thread: scipy holds the interpreter lock for the whole
 labelling (~0.1 s at 4096^2, during which the control timer cannot run), and it needs its
 input as a bool array of free cells and an intermediate label grid (~100 MB of temporaries
@@ -22,7 +26,7 @@ from __future__ import annotations
 from numba import njit
 import numpy as np
 
-__all__ = ['label_free', 'lookup_codes']
+__all__ = ['copy_codes_and_mask', 'label_free', 'lookup_codes']
 
 
 @njit(cache=True, nogil=True)
@@ -161,3 +165,35 @@ def lookup_codes(codes: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, int,
     out = np.empty(c.shape, dtype=table.dtype)
     first, bad = _lookup(c.reshape(-1), np.ascontiguousarray(table), out.reshape(-1))
     return out, int(first), int(bad)
+
+
+@njit(cache=True, nogil=True)
+def _copy_mask(codes, flags, own, mask):
+    first = -1
+    bad = 0
+    for i in range(codes.shape[0]):
+        c = codes[i]
+        own[i] = c
+        f = flags[c]
+        if f > 1:           # an invalid code
+            if first < 0:
+                first = i
+            bad += 1
+            f = 0
+        mask[i] = f
+    return first, bad
+
+
+def copy_codes_and_mask(codes: np.ndarray,
+                        flags: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """A copy of uint8 ``codes`` and the bool mask ``flags[codes] == 1`` for 256 uint8
+    ``flags`` (0, 1, or 255 for an invalid code): (copy, mask, flat index of the first
+    invalid code or -1, how many there are)."""
+    c = np.ascontiguousarray(codes)
+    if c.dtype != np.uint8 or flags.shape != (256,) or flags.dtype != np.uint8:
+        raise ValueError('copy_codes_and_mask takes uint8 codes and 256 uint8 flags')
+    own = np.empty(c.shape, dtype=np.uint8)
+    mask = np.empty(c.shape, dtype=np.bool_)
+    first, bad = _copy_mask(c.reshape(-1), flags, own.reshape(-1),
+                            mask.view(np.uint8).reshape(-1))
+    return own, mask, int(first), int(bad)

@@ -57,9 +57,8 @@ import numpy as np
 import yaml
 
 from .bathymetry import GEOTIFF_SUFFIXES, load_bathymetry, NETCDF_SUFFIXES
-from .errors import MapFormatError
+from .errors import MapFormatError, TerrainError
 from .georef import check_cells, MAX_CELLS
-from .map_kernels import lookup_codes
 from .movingai import read_movingai_map, read_scen, ScenQuery
 from .terrain import as_elevation, Terrain
 
@@ -117,19 +116,25 @@ def occupancy_terrain(data: np.ndarray, *, tau: float = 0.5, resolution: float =
             raise MapFormatError(f'occupancy values must be -1..100; {int(bad.sum())} cells '
                                  'are not')
     d = np.ascontiguousarray(d, dtype=np.int8)
-    # One float32 elevation per value, looked up through the bytes in one compiled pass that
-    # also finds bad values (no float64 grid, no index grid on the way, no interpreter lock
-    # held); the table carries the exact unsafe mask of value / 100 at this tau.
+    # One float32 elevation per value, kept as the values themselves (Terrain.from_codes: one
+    # byte a cell until a planner reads the elevation; compiled passes that also find bad
+    # values and hold no interpreter lock); the table carries the exact unsafe mask of
+    # value / 100 at this tau.
     table = np.arange(256, dtype=np.int16)
     table[128:] -= 256                  # the uint8 view of an int8 value
     levels = np.where(table < 0, 1.0 if unknown == 'unsafe' else 0.0, table / 100.0)
     lut = as_elevation(np.clip(levels, 0.0, 1.0), tau)
     lut[(table < -1) | (table > 100)] = np.nan
-    z, first, bad = lookup_codes(d.view(np.uint8), lut)
-    if bad:
+    try:
+        return Terrain.from_codes(d.view(np.uint8), lut, tau, resolution=resolution,
+                                  origin=origin, name=name)
+    except TerrainError as e:
+        first = getattr(e, 'first', None)
+        if first is None:
+            raise
         raise MapFormatError(f'occupancy values must be -1 (unknown) or 0..100, found '
-                             f'{int(d.flat[first])} at index {first} ({bad} such cells)')
-    return Terrain(z, tau=tau, resolution=resolution, origin=origin, name=name)
+                             f'{int(d.flat[first])} at index {first} ({e.count} such '
+                             'cells)') from None
 
 
 # ---------------------------------------------------------------------- images

@@ -41,7 +41,7 @@ def measure(planner: str, size: int, seed: int = 0) -> dict:
     from .seabed import generate_seabed
 
     terrain = generate_seabed(size=size, seed=seed)
-    terrain.unsafe_u8, terrain.gradient, terrain.clearance  # noqa: B018 (derived fields, once)
+    terrain.unsafe_u8, terrain.clearance  # noqa: B018 (derived fields, once)
     p = make_planner(planner)
     small = generate_seabed(size=128, seed=seed)
     sc_small = scaled_scenario(SCENARIOS['long'], small.shape)

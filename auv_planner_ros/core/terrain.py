@@ -56,6 +56,14 @@ def as_elevation(z: np.ndarray, tau: float) -> np.ndarray:
     return out
 
 
+def _check_values(z: np.ndarray, what: str) -> None:
+    if not np.all(np.isfinite(z)):
+        bad = int(np.count_nonzero(~np.isfinite(z)))
+        raise TerrainError(f'{what} has {bad} non-finite (NaN or inf) cells')
+    if z.size and (z.min() < 0.0 or z.max() > 1.0):
+        raise TerrainError(f'{what} must lie in [0, 1], got [{z.min():.6g}, {z.max():.6g}]')
+
+
 class Terrain:
     """Normalised seabed elevation ``Z`` in [0, 1]; cells with ``Z > tau`` are unsafe.
 
@@ -74,16 +82,23 @@ class Terrain:
         z = np.asarray(elevation)
         if z.dtype != np.float32:
             z = np.asarray(z, dtype=np.float64)
-        if z.ndim != 2:
-            raise TerrainError(f'elevation must be a 2-D (H, W) array, got shape {z.shape}')
-        if z.shape[0] < 2 or z.shape[1] < 2:
-            raise TerrainError(f'elevation must be at least 2 x 2, got {z.shape}')
-        if not np.all(np.isfinite(z)):
-            bad = int(np.count_nonzero(~np.isfinite(z)))
-            raise TerrainError(f'elevation has {bad} non-finite (NaN or inf) cells')
-        if z.min() < 0.0 or z.max() > 1.0:
-            raise TerrainError(
-                f'elevation must lie in [0, 1], got [{z.min():.6g}, {z.max():.6g}]')
+        _check_values(z, 'elevation')
+        self._setup(z.shape, tau, resolution, origin, name=name, crs=crs,
+                    geotransform=geotransform, operating_depth=operating_depth)
+        z = np.ascontiguousarray(as_elevation(z, self.tau))
+        z.setflags(write=False)
+        self._elevation: np.ndarray | None = z
+        self._codes: np.ndarray | None = None
+        self._table: np.ndarray | None = None
+
+    def _setup(self, shape: tuple[int, ...], tau: float, resolution: float,
+               origin: Sequence[float], *, name: str, crs: str | None,
+               geotransform: Sequence[float] | None, operating_depth: float | None) -> None:
+        if len(shape) != 2:
+            raise TerrainError(f'elevation must be a 2-D (H, W) array, got shape {shape}')
+        if shape[0] < 2 or shape[1] < 2:
+            raise TerrainError(f'elevation must be at least 2 x 2, got {shape}')
+        self._shape = (int(shape[0]), int(shape[1]))
         tau = float(tau)
         if not (0.0 < tau < 1.0) or not np.isfinite(tau):
             raise TerrainError(f'tau must lie in (0, 1), got {tau}')
@@ -93,9 +108,6 @@ class Terrain:
         ox, oy = (float(v) for v in origin)
         if not (np.isfinite(ox) and np.isfinite(oy)):
             raise TerrainError(f'origin must be finite, got {origin}')
-        z = np.ascontiguousarray(as_elevation(z, tau))
-        z.setflags(write=False)
-        self.elevation = z
         self.tau = tau
         self.resolution = resolution
         self.origin = (ox, oy)
@@ -111,6 +123,42 @@ class Terrain:
         self.crs = crs
         self.geotransform = gt
         self.operating_depth = None if operating_depth is None else float(operating_depth)
+
+    @classmethod
+    def from_codes(cls, codes: np.ndarray, table: np.ndarray, tau: float, *,
+                   resolution: float = 1.0, origin: Sequence[float] = (0.0, 0.0),
+                   name: str = '') -> 'Terrain':
+        """A terrain whose elevation is ``table[codes]``: (H, W) uint8 codes (an
+        OccupancyGrid's cells) and 256 float32 elevations, NaN for a code that must not occur
+        (:class:`TerrainError` naming the first such cell, its ``first`` and ``count``).
+
+        The terrain keeps the codes (one byte a cell, copied) and its unsafe mask; the float32
+        elevation (four bytes a cell) is computed when something first reads it, which the
+        one-shot grid planners never do. Both passes are compiled and release the interpreter
+        lock. ``table`` must be in :func:`as_elevation`'s form for this ``tau``.
+        """
+        from .map_kernels import copy_codes_and_mask
+        c = np.ascontiguousarray(codes)
+        t = np.ascontiguousarray(table, dtype=ELEVATION_DTYPE)
+        if c.dtype != np.uint8 or t.shape != (256,):
+            raise TerrainError('from_codes takes (H, W) uint8 codes and 256 float32 elevations')
+        _check_values(t[~np.isnan(t)], 'the table of elevations')
+        self = cls.__new__(cls)
+        self._setup(c.shape, tau, resolution, origin, name=name, crs=None, geotransform=None,
+                    operating_depth=None)
+        flags = np.where(np.isnan(t), 255, above(t, self.tau)).astype(np.uint8)
+        own, unsafe, first, count = copy_codes_and_mask(c, flags)
+        if count:
+            err = TerrainError(f'{count} cells have a code without an elevation (the first at '
+                               f'flat index {first}: code {int(c.flat[first])})')
+            err.first, err.count = first, count   # type: ignore[attr-defined]
+            raise err
+        own.setflags(write=False)
+        unsafe.setflags(write=False)
+        t.setflags(write=False)
+        self._elevation, self._codes, self._table = None, own, t
+        self.__dict__['unsafe'] = unsafe      # the cached property, computed with the copy
+        return self
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -158,16 +206,35 @@ class Terrain:
 
     # ----------------------------------------------------------------- basic fields
     @property
+    def elevation(self) -> np.ndarray:
+        """float32 (H, W), read-only; for a terrain made :meth:`from_codes`, computed on the
+        first read (two threads reading it first may both compute it: the same values)."""
+        z = self._elevation
+        if z is None:
+            from .map_kernels import lookup_codes
+            assert self._codes is not None and self._table is not None
+            z = lookup_codes(self._codes, self._table)[0]
+            z.setflags(write=False)
+            self._elevation = z
+        return z
+
+    def cell_elevation(self, row: int, col: int) -> float:
+        """The elevation of one cell, without computing a lazy elevation grid."""
+        if self._elevation is None and self._codes is not None and self._table is not None:
+            return float(self._table[self._codes[row, col]])
+        return float(self.elevation[row, col])
+
+    @property
     def shape(self) -> tuple[int, int]:
-        return self.elevation.shape  # type: ignore[return-value]
+        return self._shape
 
     @property
     def height(self) -> int:
-        return self.elevation.shape[0]
+        return self._shape[0]
 
     @property
     def width(self) -> int:
-        return self.elevation.shape[1]
+        return self._shape[1]
 
     @cached_property
     def unsafe(self) -> np.ndarray:

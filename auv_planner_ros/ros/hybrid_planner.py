@@ -24,7 +24,7 @@ class HybridPlannerNode(PlannerNode):
     """The ``hybrid_apf_st`` planner behind the standard planner-node interface."""
 
     PLANNER = 'hybrid_apf_st'
-    MAP_FIELDS: tuple[str, ...] = ()   # the law's gradient is taken from the elevation
+    MAP_FIELDS = ('elevation',)   # its law reads it (a map's elevation is computed lazily)
 
     def __init__(self, node_name: str = 'hybrid_planner', **kwargs: Any) -> None:
         super().__init__(self.PLANNER, node_name, **kwargs)

@@ -27,10 +27,11 @@ the measured node for its executor, its interpreter lock or its memory figure.
 ``--map-memory`` measures instead, in this process and without DDS, where a map's bytes go as
 the node adopts it: resident memory and numpy's traced allocations after each step (first the
 process of a ``hybrid_planner`` before any map: its imports, the shipped model, warm kernels;
-then the serialised message, its header decoded, converted to a float32 ``Terrain`` with its
-mask, the safe components, a second map beside the first as during an adoption, then the
-clearance one-shot planners with a clearance read; the laws compute the gradient they read
-from the elevation, so no row holds one).
+then the serialised message, its header decoded, converted to a ``Terrain`` holding the cells
+and the mask, the safe components, the float32 elevation (computed when first read: the
+hybrid's law reads it, the grid planners do not), a second map beside the first as during an
+adoption, then the clearance one-shot planners with a clearance read; the laws compute the
+gradient they read from the elevation, so no row holds one).
 
 It runs in ROS domain ``--domain-id`` (default 57, not the default domain 0 of a user's graph
 or of ``demo``, so a benchmark never hears their maps and goals, nor they its).
@@ -337,16 +338,19 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     row('decoded header (the cells read in place)')
     t, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t is not None
-    row('Terrain: float32 elevation + mask')
+    row('Terrain: the cells (uint8 codes) + mask')
     prepare_terrain(t)
     row('+ safe components (uint16)')
+    t.elevation  # noqa: B018 — computed on its first read
+    row("+ elevation (float32; computed when read: the hybrid's law)")
     t2, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t2 is not None
     prepare_terrain(t2)
     row('+ a second map, prepared (as during an adoption)')
     del t2
     t.clearance  # noqa: B018 — a cached property, computed here
-    row('+ clearance of the first (float32; grid planners with clearance > 0, metrics)')
+    row('the second map released; + clearance of the first (float32; grid planners with '
+        'clearance > 0, metrics)')
     tracemalloc.stop()
     return rows
 
