@@ -135,10 +135,19 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _flat(terrain: Terrain) -> np.ndarray:
+    # Without a risk weight the edge cost is 1 + 0 * Z whatever Z is: the kernels get zeros
+    # (calloc'd pages that are never written cost no memory), so a terrain whose elevation
+    # is computed lazily (Terrain.from_codes) never computes it for a pure-length search.
+    def build() -> np.ndarray:
+        return _readonly(np.zeros(terrain.shape, dtype=np.float32))
+    return derived(terrain.unsafe_u8, 'flat_elevation', build)
+
+
 def prepare_grid(terrain: Terrain, endpoints: Sequence[tuple[str, Sequence[float]]], *,
                  risk_weight: float = 0.0, clearance: float = 0.0) -> SearchGrid:
     """The search grid for one query; ``endpoints`` are ``(label, (x, y))`` pairs to exempt."""
-    elevation = _readonly(terrain.elevation)
+    elevation = _readonly(terrain.elevation) if risk_weight > 0.0 else _flat(terrain)
     if clearance <= 0.0:
         return SearchGrid(terrain.unsafe_u8, elevation, float(risk_weight), ())
     unsafe = terrain.unsafe
