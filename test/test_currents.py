@@ -109,6 +109,13 @@ def test_time_cost_astar_equals_dijkstra_on_random_fields(seed):
             assert a.info['cost'] == pytest.approx(d.info['cost'], rel=1e-9)
             assert a.info['expansions'] <= d.info['expansions']
             assert a.info['heuristic'] == 'move bound'
+            # The first query evaluates the moves as it searches, the next builds and reads
+            # the kept array (flow_edges.query_edge_costs): the same numbers, the same search.
+            again = [_plan(tc, (1.0, 1.0), (w - 2.0, h - 2.0), 'astar', cost) for _ in '12']
+            for b in again:
+                assert b.info['cost'] == a.info['cost']
+                assert b.info['expansions'] == a.info['expansions']
+                assert np.array_equal(b.path, a.path)
             assert path_is_free(t.unsafe_u8, a.path)
             # The pulled path is never slower than the graph path it came from.
             assert a.info['travel_time_s'] <= a.info['cost'] * (1.0 + 0.02)

@@ -429,9 +429,11 @@ def speed_report(runs: Sequence[tuple[str, str, list[dict[str, Any]]]],
              'the planners of one scenario timed in turn.', '',
              'Columns (ms): distance-cost A\\* as shipped (jump point search) and on the binary '
              'heap (JPS off); time-cost A\\* with the move bound heuristic on a cold query '
-             '(nothing cached: the edge costs of the map and current built, their share in '
-             'brackets) and with the edge costs kept (a new goal on a known map and current), '
-             'that query split into search / smoothing; with the larger of the move bound and '
+             '(nothing cached: the first query on the map and current, which evaluates the '
+             'moves as it searches after one pass over the field for the bound, that pass\'s '
+             'share in brackets) and with the edge costs kept (a new goal on a known map and '
+             'current), that query split into search / smoothing; with the larger of the move '
+             'bound and '
              f'the ALT bound of {SPEED_LANDMARKS} landmarks built once per map and current '
              '(a new goal); with the exact time-to-goal field on a first query (the field '
              'built; its share in brackets) and on a repeat query to the same goal.', '']

@@ -4,7 +4,10 @@ The graph of :mod:`.flow_search`: a move's cost is its length over the crab-angl
 speed at its midpoint (:func:`move_cost`, the one definition). In a steady field those costs do
 not change between queries, so :func:`edge_costs` evaluates all ``8 x cells`` of them once per
 field, speed and cost scale (one compiled pass, 64 bytes a cell) and keeps them: a search then
-reads one number per edge instead of sampling the current and solving the crab angle.
+reads one number per edge instead of sampling the current and solving the crab angle. A single
+A* query reaches a fraction of the moves, so the first one on a field evaluates them as it
+goes and only the next builds the array (:func:`query_edge_costs`); the whole-grid Dijkstras
+(goal field, landmarks) build it at once.
 
 The same array gives a heuristic that knows the current's direction. Let ``T_k`` be the least
 cost of move ``k`` anywhere on the grid. Any path of moves to the goal makes good the
@@ -31,7 +34,7 @@ from ._grid import MOVE_DX, MOVE_DY
 from ..currents import CurrentField, ground_speed
 
 __all__ = ['MOVE_LEN', 'MOVE_UX', 'MOVE_UY', 'REVERSE', 'bound_facets', 'cell_current',
-           'edge_costs', 'gauge', 'move_cost', 'octile_facets']
+           'edge_costs', 'gauge', 'move_cost', 'octile_facets', 'query_edge_costs']
 
 _SQRT2 = math.sqrt(2.0)
 MOVE_LEN = np.array([1.0, 1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2, _SQRT2])
@@ -80,10 +83,12 @@ def move_cost(fu, fv, j, fa, w, ux, uy, k, cuu, cvu, sign, speed, scale):
 
 
 @njit(cache=True, nogil=True)
-def _edge_kernel(fu, fv, h, w, speed, scale):
-    """(cells * 8,) cost of every move of frame 0 (:func:`move_cost`; inf off the grid). Every
-    entry is written once (no fill first: the array is 64 bytes a cell)."""
-    out = np.empty(h * w * 8)
+def _edge_pass(fu, fv, h, w, speed, scale, out):
+    """The least cost of each move direction over frame 0 (8,), and every move's cost
+    (:func:`move_cost`; inf off the grid) written into ``out`` (cells * 8,) unless it is
+    empty. Each entry of ``out`` is written once (no fill first: it is 64 bytes a cell)."""
+    store = out.shape[0] > 0
+    least = np.full(8, np.inf)
     for uy in range(h):
         for ux in range(w):
             u = uy * w + ux
@@ -91,12 +96,14 @@ def _edge_kernel(fu, fv, h, w, speed, scale):
             for k in range(8):
                 vx = ux + MOVE_DX[k]
                 vy = uy + MOVE_DY[k]
+                c = np.inf
                 if 0 <= vx < w and 0 <= vy < h:
-                    out[u * 8 + k] = move_cost(fu, fv, 0, 0.0, w, ux, uy, k, cuu, cvu, 1.0,
-                                               speed, scale)
-                else:
-                    out[u * 8 + k] = np.inf
-    return out
+                    c = move_cost(fu, fv, 0, 0.0, w, ux, uy, k, cuu, cvu, 1.0, speed, scale)
+                    if c < least[k]:
+                        least[k] = c
+                if store:
+                    out[u * 8 + k] = c
+    return least
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -137,29 +144,53 @@ def bound_facets(least: np.ndarray, fallback_scale: float) -> np.ndarray:
     return np.ascontiguousarray(eq[:, :2] / -eq[:, 2:3] * _SAFETY)
 
 
-# (frames_u, frames_v) weak references, (speed, scale), and (edges, facets), newest last.
-_EDGES: list[tuple[tuple, tuple, tuple[np.ndarray, np.ndarray]]] = []
+# (frames_u, frames_v) weak references, (speed, scale), and (edges or None, facets), newest last.
+_EDGES: list[tuple[tuple, tuple, tuple[np.ndarray | None, np.ndarray]]] = []
 _EDGES_KEPT = 2
 
 
-def edge_costs(field: CurrentField, *, speed: float, scale: float) -> tuple[np.ndarray,
-                                                                            np.ndarray]:
-    """(edges, facets) of a steady ``field``: ``edges[8 u + k]`` the cost of move ``k`` from
-    flat cell ``u`` (:func:`move_cost`; inf off the grid or where it cannot be made good),
-    ``facets`` its heuristic (:func:`bound_facets`). Built once per field, speed and scale and
-    kept while the field lives (its arrays are read-only)."""
-    key = (float(speed), float(scale))
+def _kept(field: CurrentField, key: tuple) -> tuple[np.ndarray | None, np.ndarray] | None:
     refs = (field.frames_u, field.frames_v)
     for wrefs, k, value in _EDGES:
         if k == key and all(r() is a for r, a in zip(wrefs, refs)):
             return value
+    return None
+
+
+def edge_costs(field: CurrentField, *, speed: float, scale: float,
+               build: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+    """(edges, facets) of a steady ``field``: ``edges[8 u + k]`` the cost of move ``k`` from
+    flat cell ``u`` (:func:`move_cost`; inf off the grid or where it cannot be made good),
+    ``facets`` its heuristic (:func:`bound_facets`). Built once per field, speed and scale and
+    kept while the field lives (its arrays are read-only). With ``build`` False and no array
+    kept yet, edges is None and only the facets are computed (one pass without storing, kept):
+    for a single search, which evaluates a fraction of the moves, the array costs more than
+    it saves."""
+    key = (float(speed), float(scale))
+    kept = _kept(field, key)
+    if kept is not None and (kept[0] is not None or not build):
+        return kept
     h, w = field.shape
     fu = field.frames_u.reshape(field.frames_u.shape[0], h * w)
     fv = field.frames_v.reshape(field.frames_v.shape[0], h * w)
-    edges = _edge_kernel(fu, fv, h, w, float(speed), float(scale))
-    least = edges.reshape(h * w, 8).min(axis=0)
+    edges = np.empty(h * w * 8) if build else np.empty(0)
+    least = _edge_pass(fu, fv, h, w, float(speed), float(scale), edges)
     facets = bound_facets(least, scale / (speed + field.max_speed))
-    edges.setflags(write=False)
-    _EDGES.append((tuple(weakref.ref(a) for a in refs), key, (edges, facets)))
+    if build:
+        edges.setflags(write=False)
+    value = (edges if build else None, facets)
+    refs = (field.frames_u, field.frames_v)
+    _EDGES[:] = [e for e in _EDGES if not (e[1] == key and all(r() is a for r, a in
+                                                               zip(e[0], refs)))]
+    _EDGES.append((tuple(weakref.ref(a) for a in refs), key, value))
     del _EDGES[:-_EDGES_KEPT]
-    return edges, facets
+    return value
+
+
+def query_edge_costs(field: CurrentField, *, speed: float,
+                     scale: float) -> tuple[np.ndarray | None, np.ndarray]:
+    """:func:`edge_costs` for one A* query: the first query on a field, speed and scale gets
+    the facets only (its search evaluates the moves it reaches, a fraction of them); the next
+    builds the array, which every later query reads."""
+    seen = _kept(field, (float(speed), float(scale))) is not None
+    return edge_costs(field, speed=speed, scale=scale, build=seen)

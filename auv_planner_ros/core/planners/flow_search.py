@@ -56,7 +56,7 @@ from ._grid import MOVE_DX, MOVE_DY, move_target, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import failure
 from .flow_edges import cell_current, edge_costs, gauge, move_cost, MOVE_UX, MOVE_UY, \
-    octile_facets, REVERSE
+    octile_facets, query_edge_costs, REVERSE
 from .flow_landmarks import goal_marks, landmark_bound, landmark_fields, MAX_LANDMARKS, NO_MARKS
 from ..currents import CurrentField, frame_weight, path_travel_time, SAMPLE_STEP, \
     segment_time
@@ -446,8 +446,11 @@ def flow_search(terrain: Terrain, grid: SearchGrid, source: int, target: int, *,
                             'field at the arrival time, which a risk-weighted cost is not')
     hfield, marks = _NO_FIELD, NO_MARKS
     t0 = time.perf_counter()
-    if field.steady:
-        edges, facets = edge_costs(field, speed=speed, scale=scale)
+    if field.steady and heuristic and (goal_field or landmarks > 0):
+        edges, facets = edge_costs(field, speed=speed, scale=scale)  # whole-grid searches
+    elif field.steady:
+        edges, facets = query_edge_costs(field, speed=speed, scale=scale)
+        edges = _NO_FIELD if edges is None else edges
     else:  # the costs change as the search goes: evaluated as it reaches them
         edges, facets = _NO_FIELD, octile_facets(scale / (speed + field.max_speed))
     t_edges = time.perf_counter()
