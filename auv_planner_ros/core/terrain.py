@@ -70,7 +70,8 @@ class Terrain:
     ``elevation`` is float32 (:func:`as_elevation`: the unsafe mask is exactly that of the
     values given); derived fields (gradient and clearance in float32, the unsafe mask as bool
     and as a uint8 view of the same bytes) are computed once, lazily, and cached: the grid is
-    immutable after construction. Paths and points stay float64.
+    immutable after construction. A terrain made :meth:`from_codes` (an OccupancyGrid's
+    cells) computes its elevation lazily too. Paths and points stay float64.
     """
 
     def __init__(self, elevation: np.ndarray, tau: float = 0.6, resolution: float = 1.0,

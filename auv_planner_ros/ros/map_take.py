@@ -2,9 +2,9 @@
 
 rclpy's executor takes a message (``rcl_take_serialized_message``, then a copy into Python
 bytes) on the thread that runs the control timer, holding the interpreter lock: a 4096^2
-``OccupancyGrid`` (16 MB) costs 30-70 ms of it, longer than a 20 Hz period, so every map
-published made a control tick late (``py-spy record --gil`` on a node under map churn: the
-executor's ``_take_subscription`` held the lock ~3 s per minute).
+``OccupancyGrid`` (16 MB) costs ~50 ms of it on a loaded machine, a whole 20 Hz period, so
+maps made control ticks late (``py-spy record --gil`` on a node under map churn: the
+executor's ``_take_subscription`` was the largest holder of the lock).
 
 Here the subscription is created in a callback group the executor never runs
 (:class:`NeverExecuted`: rclpy's documented extension point, ``CallbackGroup.can_execute``),
