@@ -31,4 +31,4 @@ hybrid_planner:
       weights: '', untrained: false, untrained_seed: 0, backward_cos: 0.5, model_every: 2,
       shield: true, shield_angle: 10.0, lookahead: 128.0, nav_cells: 256, nav_block_fraction: 0.5,
       nav_gap_close: 2, min_speed: 0.5, arrive_radius: 6.0, stall_steps: 40, escape_steps: 30,
-      max_turn_step: 0.0, max_steps: 20000}
+      max_turn_step: 0.0, learned_role: blend, max_steps: 20000}
