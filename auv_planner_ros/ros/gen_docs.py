@@ -90,7 +90,8 @@ TOPICS = """| topic | direction | type | QoS |
 | `odom` | in (optional) | nav_msgs/msg/Odometry | reliable, volatile, depth 10 |
 | `currents` | in (optional) | sensor_msgs/msg/Image, encoding `32FC2`: pixel (row, col) = water \
 velocity (u along +x, v along +y, m/s) of map cell (row, col), row 0 first as in `map`; same \
-width, height and frame as `map` | reliable, transient_local, keep last 1 (as `map`) |
+width, height and frame as `map` | reliable, transient_local, keep last 8 (a latched series \
+of snapshots) |
 | `plan` | out | nav_msgs/msg/Path (frame `map`) | reliable, volatile, depth 10 |
 | `cmd_vel` | out | geometry_msgs/msg/Twist (body: surge `linear.x`, yaw rate `angular.z`) | \
 reliable, volatile, depth 10 |
@@ -177,8 +178,8 @@ The episode logic is `core/episode.py` (ROS-free); the node converts messages at
   the last 8 (a same stamp replaces) and several make a time-varying field, linear between
   stamps and held beyond them, read at the node's clock (a zero stamp: the field for all time,
   replacing the kept ones). They are converted onto the map in use on the next tick (again
-  after a map change) and apply from the next plan: `astar` / `dijkstra` / `theta_star` with
-  `planner.cost` `time` or `energy` plan in the field from now on (time-dependent) at
+  after a map change) and apply from the next plan: `astar` / `dijkstra` / `theta_star` /
+  `optimal_any_angle` with `planner.cost` `time` or `energy` plan in the field from now on (time-dependent) at
   `planner.vehicle_speed`; the follower steers
   the crab heading whose water velocity plus the current points along the path
   (`compensate_current`, `core.currents.crab_heading`); without odometry the vehicle model
@@ -271,8 +272,9 @@ def map_publisher_page() -> str:
         '| topic | direction | type | QoS |', '| --- | --- | --- | --- |',
         '| `map` | out | nav_msgs/msg/OccupancyGrid | reliable, transient_local, keep last 1 |',
         '| `currents` | out (with `currents` set) | sensor_msgs/msg/Image, `32FC2` (u, v m/s '
-        'per map cell, row 0 first), the snapshot at the start of a time-varying field | '
-        'reliable, transient_local, keep last 1 |',
+        'per map cell, row 0 first), stamped with its field time: a steady field once, a '
+        'time-varying one now (or, with `currents_step`, 8 snapshots `currents_step` s apart) | '
+        'reliable, transient_local, keep last 8 |',
         '| `diagnostics` | out | diagnostic_msgs/msg/DiagnosticArray | reliable, volatile, '
         'depth 10 |',
         '', '## Diagnostics', '',
