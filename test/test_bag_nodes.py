@@ -3,6 +3,7 @@ replay delivers every message with the recorded QoS, a planner node reaches the 
 replayed map. Each test owns one ROS_DOMAIN_ID (conftest ``ros_domains``)."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 import signal
 import sys
@@ -167,10 +168,20 @@ def test_recorder_sigint_sigterm_complete_and_kill9_repairable(graph_factory, st
 
 
 def run_replay(graph: Graph, tmp_path: Path, domain: int, params: dict[str, Any],
-               until: Callable[[], bool], timeout: float = 120) -> NodeProcess:
-    """Play a bag to its end with ``replay``; the process is stopped whatever happens."""
+               until: Callable[[], bool], timeout: float = 120, *,
+               listen: dict[str, Callable[[], Any]] | None = None) -> NodeProcess:
+    """Play a bag to its end with ``replay``; the process is stopped whatever happens.
+
+    ``listen`` (topic -> subscribe) subscribes only once the replay's publishers are known
+    here: each reader then matches its writer as it is created, before the writer (waiting
+    for subscribers) sends; a reader matched after a burst began starts after the burst."""
     rep = NodeProcess('replay', domain, tmp_path, params)
     try:
+        if listen:
+            assert graph.spin_until(lambda: all(graph.node.count_publishers(t) > 0
+                                                for t in listen), timeout), rep.output()
+            for subscribe in listen.values():
+                subscribe()
         end = time.monotonic() + timeout
         while rep.alive() and time.monotonic() < end:
             graph.executor.spin_once(timeout_sec=0.02)
@@ -188,10 +199,12 @@ def test_replay_delivers_every_message_of_split_shared_bag(graph_factory, tmp_pa
         pytest.skip('../shared/data/rosbag2 is not present')
     graph = graph_factory()
     expected = BagReader(path).counts  # 6074 strings, 8 topics, all within 411 ns
-    boxes = {t: graph.listen('/' + t, String) for t in expected}
+    boxes: dict[str, list[Any]] = {t: [] for t in expected}
+    listen = {'/' + t: functools.partial(graph.node.create_subscription, String, '/' + t,
+                                         boxes[t].append, DEEP) for t in expected}
     run_replay(graph, tmp_path, graph.domain,
-               {'bag': str(path), 'wait_for_subscribers': 20.0, 'delay': 0.2},
-               lambda: all(len(boxes[t]) >= n for t, n in expected.items()))
+               {'bag': str(path), 'wait_for_subscribers': 60.0, 'delay': 0.0},
+               lambda: all(len(boxes[t]) >= n for t, n in expected.items()), listen=listen)
     assert {t: len(b) for t, b in boxes.items()} == expected
     first = next(BagReader(path).messages(['AAA']))
     assert boxes['AAA'][0].data == BagReader(path).deserialize(first).data
