@@ -36,22 +36,24 @@ def test_the_map_thread_takes_the_newest_map_and_the_executor_never_does(ros_dom
         maps = [occupancy_grid_from_terrain(generate_seabed(size=64, seed=s)) for s in (1, 2)]
         for m in maps:
             pub.publish(m)
-        newest = serialize_message(maps[-1])
-        got, last = None, None
+        def cells(raw) -> np.ndarray:
+            return map_from_cdr(raw)[1].view(np.int8)
+
+        newest = np.frombuffer(maps[-1].data, dtype=np.int8)
+        last = None
         end = time.monotonic() + 20.0
-        while last != newest and time.monotonic() < end:
+        while (last is None or not np.array_equal(cells(last), newest)) and \
+                time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
             got = take.take()
             if got is not None:
                 last = bytes(got)
-        # the newest map (a depth-1 history keeps no older one once it arrived), byte for
-        # byte what a raw callback would get
-        assert last == newest
-        got = np.frombuffer(last, dtype=np.uint8)
-        header, cells = map_from_cdr(got)
+        # the newest map (a depth-1 history keeps no older one once it arrived), as a raw
+        # callback would get it (CDR alignment padding aside: rclpy leaves it uninitialised)
+        assert last is not None and len(last) == len(serialize_message(maps[-1]))
+        header, got_cells = map_from_cdr(last)
         assert (header.info.width, header.info.height) == (64, 64)
-        np.testing.assert_array_equal(cells.view(np.int8), np.frombuffer(maps[-1].data,
-                                                                         dtype=np.int8))
+        np.testing.assert_array_equal(got_cells.view(np.int8), newest)
         assert take.taken >= 1 and take.take() is None
         for _ in range(10):
             ex.spin_once(timeout_sec=0.02)
