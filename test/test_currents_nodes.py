@@ -119,6 +119,7 @@ def test_map_publisher_sends_a_time_varying_field_as_stamped_snapshots(tmp_path,
     uv = [np.frombuffer(bytes(m.data), dtype=np.float32).reshape(48, 48, 2) for m in got[:8]]
     # The field's clock starts at the load, a moment before the first publication: find that
     # moment (within 2 s), then every snapshot is the field at it plus 5 s per step.
+
     def err(i, t):
         snap = gyre.at(t)
         return max(np.abs(uv[i][..., 0] - snap.u).max(), np.abs(uv[i][..., 1] - snap.v).max())

@@ -179,8 +179,8 @@ The episode logic is `core/episode.py` (ROS-free); the node converts messages at
   stamps and held beyond them, read at the node's clock (a zero stamp: the field for all time,
   replacing the kept ones). They are converted onto the map in use on the next tick (again
   after a map change) and apply from the next plan: `astar` / `dijkstra` / `theta_star` /
-  `optimal_any_angle` with `planner.cost` `time` or `energy` plan in the field from now on (time-dependent) at
-  `planner.vehicle_speed`; the follower steers
+  `optimal_any_angle` with `planner.cost` `time` or `energy` plan in the field from now on
+  (time-dependent) at `planner.vehicle_speed`; the follower steers
   the crab heading whose water velocity plus the current points along the path
   (`compensate_current`, `core.currents.crab_heading`); without odometry the vehicle model
   drifts with it (ground velocity = body velocity + current). A message whose encoding or size
