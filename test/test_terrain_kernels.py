@@ -10,8 +10,8 @@ import pytest
 from scipy import ndimage
 
 from auv_planner_ros.core.episode_maps import safe_components
-from auv_planner_ros.core.map_kernels import label_free, lookup_codes
 from auv_planner_ros.core.errors import MapFormatError
+from auv_planner_ros.core.map_kernels import label_free, lookup_codes
 from auv_planner_ros.core.maps import load_terrain, occupancy_terrain
 from auv_planner_ros.core.planners import make_planner
 from auv_planner_ros.core.planners.apf import gradient_cell, gradient_source, repulsion_xy
