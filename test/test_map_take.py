@@ -36,6 +36,7 @@ def test_the_map_thread_takes_the_newest_map_and_the_executor_never_does(ros_dom
         maps = [occupancy_grid_from_terrain(generate_seabed(size=64, seed=s)) for s in (1, 2)]
         for m in maps:
             pub.publish(m)
+
         def cells(raw) -> np.ndarray:
             return map_from_cdr(raw)[1].view(np.int8)
 
