@@ -42,12 +42,14 @@ bench-etopo: setup
 # The learned planners against their ablations on 50 held-out seabeds x 5 scenarios (paired
 # bootstrap intervals): the model card's heldout section, docs/heldout.md and the README's block.
 # Resumes from heldout_out/ when interrupted (refused after a source change: delete it then);
-# WEIGHTS="a.pt b.pt c.pt" evaluates several, one per training seed.
-WEIGHTS ?= auv_planner_ros/data/st_transformer.pt
+# WEIGHTS="a.pt b.pt c.pt" evaluates several, one per training seed; each file runs in the
+# rows of its model (the hybrid's own hybrid_residual.pt in the hybrid's, a standalone
+# st_transformer.pt in the standalone's) and CARD is the first file's card.
+WEIGHTS ?= auv_planner_ros/data/hybrid_residual.pt
+CARD ?= $(basename $(firstword $(WEIGHTS))).card.json
 evaluate: setup
 	$(VENV)/bin/auv-planner evaluate --weights $(WEIGHTS) --seabeds 50 --out heldout_out \
-	    --card auv_planner_ros/data/st_transformer.card.json --docs docs/heldout.md \
-	    --readme README.md
+	    --card $(CARD) --docs docs/heldout.md --readme README.md
 
 contract: setup
 	$(PY) ../shared/checks/contract.py
