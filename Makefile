@@ -45,7 +45,7 @@ bench-etopo: setup
 # WEIGHTS="a.pt b.pt c.pt" evaluates several, one per training seed; each file runs in the
 # rows of its model (the hybrid's own hybrid_residual.pt in the hybrid's, a standalone
 # st_transformer.pt in the standalone's) and CARD is the first file's card.
-WEIGHTS ?= auv_planner_ros/data/hybrid_residual.pt
+WEIGHTS ?= auv_planner_ros/data/st_transformer.pt
 CARD ?= $(basename $(firstword $(WEIGHTS))).card.json
 evaluate: setup
 	$(VENV)/bin/auv-planner evaluate --weights $(WEIGHTS) --seabeds 50 --out heldout_out \

@@ -193,3 +193,34 @@ def test_hybrid_model_training_is_deterministic(tmp_path):
     assert cards[0]['data']['samples'] > 0 and len(cards[0]['data']['rounds']) == 2
     cfg, _ = load_weights(tmp_path / 'a' / WEIGHTS_NAME)
     assert cfg.context == 'carrot'
+
+
+def test_evaluate_runs_each_weights_file_in_the_rows_of_its_model():
+    """The hybrid's own model goes to the hybrid's row, in the options it was trained under;
+    the standalone model to the standalone's row and, while the hybrid blends it, the hybrid's."""
+    from pathlib import Path
+
+    from auv_planner_ros.core.learning.weights import HYBRID_WEIGHTS, SHIPPED_WEIGHTS
+    from auv_planner_ros.core.variants import parse_variant
+    from auv_planner_ros.training.evaluate import _weights_rows
+    from auv_planner_ros.training.hybrid_model import RESIDUAL_OPTIONS
+
+    _, (own,) = _weights_rows([Path(HYBRID_WEIGHTS)])
+    opts = parse_variant(own['hybrid_apf_st'].split('@')[0]).options
+    assert opts == {**RESIDUAL_OPTIONS, 'weights': str(HYBRID_WEIGHTS)}
+    assert own['st_transformer'] == 'st_transformer'
+    _, (st,) = _weights_rows([Path(SHIPPED_WEIGHTS)])
+    assert 'weights=' in st['hybrid_apf_st'] and 'weights=' in st['st_transformer']
+
+
+def test_hybrid_weights_match_their_card_and_read_the_carrot():
+    import json
+
+    from auv_planner_ros.core.learning.weights import (HYBRID_CARD, HYBRID_WEIGHTS,
+                                                       load_weights, sha256_file)
+
+    card = json.loads(HYBRID_CARD.read_text())
+    assert card['weights_sha256'] == sha256_file(HYBRID_WEIGHTS)
+    assert len(card['training_seeds']) == 3 and card['heldout']['episodes'] >= 250
+    cfg, _ = load_weights(HYBRID_WEIGHTS)
+    assert cfg.context == 'carrot'

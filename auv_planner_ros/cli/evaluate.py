@@ -17,7 +17,7 @@ from .bench import DEFAULT_WORKERS
 __all__ = ['register', 'run', 'add_arguments', 'run_from_args']
 
 # The defaults of training.evaluate, here so building the parser imports nothing heavy
-_SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / 'data' / 'hybrid_residual.pt'
+_SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / 'data' / 'st_transformer.pt'
 _SEABEDS = 50
 _FIRST_SEED = 1
 
@@ -42,9 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``auv-planner evaluate`` (and ``python -m ...training.evaluate``)."""
     p.add_argument('--weights', nargs='+', type=Path, default=[_SHIPPED_WEIGHTS],
                    help='weights files (one per training seed; the first is the one the card '
-                        "describes), each run in the rows of its model (the hybrid's own or the "
-                        'standalone one); default the shipped auv_planner_ros/data/'
-                        'hybrid_residual.pt')
+                        "describes), each run in the rows of its model (the hybrid's own, in "
+                        'its residual options, or the standalone one); default the shipped '
+                        'auv_planner_ros/data/st_transformer.pt')
     p.add_argument('--seabeds', type=positive_int, default=_SEABEDS,
                    help=f'held-out seabeds (default {_SEABEDS})')
     p.add_argument('--first-seed', type=nonnegative_int, default=_FIRST_SEED,

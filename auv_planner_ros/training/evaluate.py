@@ -34,6 +34,7 @@ from ..core.ablations import comparisons, spread, variant_summary
 from ..core.bench import (bench_task, bench_tasks, BenchRow, claim_results, collect_rows,
                           failed_task_row, resolve_scenarios)
 from ..core.jsonsafe import json_safe
+from .hybrid_model import RESIDUAL_OPTIONS
 from ..core.learning.weights import load_weights, sha256_file
 from ..core.machine import cpu_model, load_average, version
 from ..core.sweep import default_workers, read_results, run_sweep
@@ -76,7 +77,9 @@ def _weights_rows(weights: Sequence[Path]) -> tuple[list[tuple[str, str, str]],
             v = parse_variant(a)
             label = v.label
             if a in mine:
-                v = parse_variant(variant_label(a, {'weights': str(w)}))
+                # a hybrid's own model runs in the options it was trained under
+                opts = RESIDUAL_OPTIONS if a == 'hybrid_apf_st' and mine == (a,) else {}
+                v = parse_variant(variant_label(a, {**opts, 'weights': str(w)}))
                 # the file's content is part of the row's name (and so of its stored key):
                 # new weights at the same path are never mistaken for stored results
                 label = f'{v.label}@{sha}'
@@ -142,7 +145,7 @@ def _one_weights(rows: Sequence[BenchRow], label_map: Mapping[str, str],
         results[a] = _with_fallbacks(variant_summary(mine, a), rs)
         results[a]['params'] = parse_variant(label_map[a].split('@')[0]).options
     for a in learned_rows(weights):
-        results[a]['params'] = {'weights': _shown(weights)}
+        results[a]['params'] = {**results[a]['params'], 'weights': _shown(weights)}
     return {'weights': _shown(weights), 'weights_sha256': sha256_file(weights),
             'results': results, 'paired': comparisons(mine)}
 

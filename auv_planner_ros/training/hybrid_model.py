@@ -41,9 +41,12 @@ from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
 __all__ = ['HybridDataSpec', 'RecordingPredictor', 'map_samples', 'train_hybrid_model',
-           'WEIGHTS_NAME', 'main']
+           'WEIGHTS_NAME', 'RESIDUAL_OPTIONS', 'main']
 
 WEIGHTS_NAME = 'hybrid_residual.pt'
+# The hybrid options the model is trained and evaluated under (besides its weights file).
+RESIDUAL_OPTIONS = {'learned_role': 'residual', 'w2': 0.3, 'model_every': 1,
+                    'backward_cos': -1.0}
 
 
 @dataclass(frozen=True)
