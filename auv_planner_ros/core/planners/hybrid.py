@@ -94,7 +94,10 @@ The model runs every ``model_every`` steps (default 2; its direction is held in 
 which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
 with the carrot in the APF term, the learned direction (which sees only +-42 cells) mostly
 adds small heading changes -- on the default seabed w = (0.7, 0.2, 0.1) gives paths 1.03 x
-Theta*'s with ~35 rad of total turning, (0.8, 0.15, 0.05) 1.02 x with ~25 rad.
+Theta*'s with ~35 rad of total turning, (0.8, 0.15, 0.05) 1.02 x with ~25 rad. The residual
+role with the hybrid's own model runs with ``learned_role=residual, w2=0.3, model_every=1,
+backward_cos=-1`` (``training.hybrid_model.RESIDUAL_OPTIONS``; held-out figures in its card
+and the README); it is not the default (README, "Does the model earn its place?").
 
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
@@ -161,11 +164,13 @@ class HybridConfig:
                          'hybrid_residual.pt for the other roles)')
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
-    backward_cos: float = param(0.5, 'the model falls back to the goal direction when its '
-                                "direction's cosine with the goal direction is below this",
+    backward_cos: float = param(0.5, 'the model falls back (to the goal direction in the '
+                                "blend, to the rule's step otherwise) when its direction's "
+                                'cosine with the goal direction is below this (-1: never)',
                                 low=-1.0, high=1.0)
     model_every: int = param(2, 'run the model every this many steps (the learned direction '
-                             'is held in between: a 2-cell step changes it little)',
+                             'is held in between: a 2-cell step changes it little; the '
+                             'residual role wants 1, a held heading turns it in steps)',
                              low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          "(False = the paper's method as written)")
@@ -283,7 +288,9 @@ class HybridStepper(SteppingLaw):
         super().__init__()
         self.config = cfg = config if config is not None else HybridConfig()
         # the blend's model is the standalone one; the other roles have the hybrid's own
-        default = SHIPPED_WEIGHTS if cfg.learned_role == 'blend' else HYBRID_WEIGHTS
+        # (w2 = 0 reads no model: the shipped standalone one stands in, never queried)
+        own = cfg.learned_role != 'blend' and cfg.w2 > 0.0
+        default = HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS
         self.predictor = predictor if predictor is not None else predictor_for(
             cfg, default=default)
         self.step_size = self.velocity_scale = float(cfg.eta)
