@@ -184,7 +184,7 @@ def test_hybrid_model_training_is_deterministic(tmp_path):
     what went in and the model reads the carrot as its first context point."""
     from auv_planner_ros.core.learning.weights import load_weights
     from auv_planner_ros.training.hybrid_model import (HybridDataSpec, train_hybrid_model,
-                                                        WEIGHTS_NAME)
+                                                       WEIGHTS_NAME)
 
     spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800)
     cards = [train_hybrid_model(tmp_path / k, spec=spec, epochs=1, dagger_rounds=1,

@@ -30,11 +30,11 @@ import sys
 import time
 from typing import Any, Mapping, Sequence
 
+from .hybrid_model import RESIDUAL_OPTIONS
 from ..core.ablations import comparisons, spread, variant_summary
 from ..core.bench import (bench_task, bench_tasks, BenchRow, claim_results, collect_rows,
                           failed_task_row, resolve_scenarios)
 from ..core.jsonsafe import json_safe
-from .hybrid_model import RESIDUAL_OPTIONS
 from ..core.learning.weights import load_weights, sha256_file
 from ..core.machine import cpu_model, load_average, version
 from ..core.sweep import default_workers, read_results, run_sweep

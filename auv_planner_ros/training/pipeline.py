@@ -152,7 +152,7 @@ def train_pipeline(out_dir: str | Path, *, model_cfg: ModelConfig | None = None,
 
 
 def fit_round(model: STTransformer, samples: Samples, spec: TrainSpec, r: int,
-               progress) -> list[dict]:
+              progress) -> list[dict]:
     prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()
     torch.set_num_threads(spec.threads)
