@@ -90,15 +90,21 @@ def test_strong_head_current_is_routed_around_or_reported():
     assert r2.info['refused_moves'] > 0
 
 
-@pytest.mark.parametrize('seed', [0, 1, 2, 3])
-def test_time_cost_astar_equals_dijkstra_on_random_fields(seed):
+def _random_map_and_flow(seed: int) -> tuple[Terrain, np.ndarray, np.ndarray]:
+    """A 40 x 50 map of smooth random obstacles (corners free) and a smooth random (u, v)."""
     rng = np.random.default_rng(seed)
     h, w = 40, 50
     blocked = ndimage.gaussian_filter(rng.random((h, w)), 2.0) > 0.55
     blocked[:3, :3] = blocked[-3:, -3:] = False
-    t = Terrain.from_occupancy(blocked)
     u = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
     v = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
+    return Terrain.from_occupancy(blocked), u, v
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2, 3])
+def test_time_cost_astar_equals_dijkstra_on_random_fields(seed):
+    t, u, v = _random_map_and_flow(seed)
+    h, w = t.shape
     peak = 1.2 * V / float(np.hypot(u, v).max())  # some water faster than the vehicle
     tc = t.with_currents(CurrentField(u * peak, v * peak))
     for cost in ('time', 'energy'):
@@ -134,13 +140,8 @@ def test_move_bound_is_admissible_and_exact_in_a_uniform_crossflow():
     from auv_planner_ros.core.planners.flow_edges import edge_costs, gauge
     from auv_planner_ros.core.planners.flow_search import goal_time_field
 
-    rng = np.random.default_rng(5)
-    h, w = 40, 50
-    blocked = ndimage.gaussian_filter(rng.random((h, w)), 2.0) > 0.55
-    blocked[:3, :3] = blocked[-3:, -3:] = False
-    t = Terrain.from_occupancy(blocked)
-    u = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
-    v = ndimage.gaussian_filter(rng.normal(size=(h, w)), 3.0)
+    t, u, v = _random_map_and_flow(5)
+    h, w = t.shape
     peak = 0.8 * V / float(np.hypot(u, v).max())
     open_map = Terrain(np.zeros((h, w)))
     for t, f in ((t, CurrentField(u * peak, v * peak)),
