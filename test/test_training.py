@@ -224,3 +224,54 @@ def test_hybrid_weights_match_their_card_and_read_the_carrot():
     assert len(card['training_seeds']) == 3 and card['heldout']['episodes'] >= 250
     cfg, _ = load_weights(HYBRID_WEIGHTS)
     assert cfg.context == 'carrot'
+
+
+def test_the_stepper_runs_a_python_predictor_as_it_runs_the_compiled_model():
+    """An object with the predictor's interface drives the standalone stepper through the same
+    move (validity test, unsafe-step test, fallback): wrapping the compiled model in one gives
+    the compiled rollout's path, point for point."""
+    from auv_planner_ros.core.learning.weights import make_predictor
+    from auv_planner_ros.core.planners.base import rollout
+    from auv_planner_ros.core.planners.st_transformer import (STTransformerConfig,
+                                                             STTransformerStepper)
+
+    class Wrapped:
+        def __init__(self, inner):
+            self.inner, self.cfg = inner, inner.cfg
+
+        def bind(self, terrain):
+            self.inner.bind(terrain)
+
+        def predict(self, window, start, goal):
+            return self.inner.predict(window, start, goal)
+
+    t = _wall()
+    start, goal = np.array((5.0, 30.0)), np.array((55.0, 30.0))
+    cfg = STTransformerConfig(model_every=2, max_steps=300)
+    model = make_predictor()
+    compiled = STTransformerStepper(cfg, model)
+    compiled.reset(t, start, goal, seed=0)
+    points, n = compiled.run(cfg.max_steps)
+    python = rollout(STTransformerStepper(cfg, Wrapped(model)), t, start, goal, seed=0,
+                     max_steps=cfg.max_steps)[0]
+    np.testing.assert_array_equal(python[:n], points[:n])
+
+
+def test_combined_expert_goes_around_and_its_oracle_drives_the_stepper_clear():
+    """Where the cone allows the way around the wall, the combined expert's path (the expert
+    driving the standalone stepper) reaches the goal without entering it, every heading in the
+    cone; the string-pulled cone expert alone does too."""
+    from auv_planner_ros.training.cone_expert import CombinedExpert, ConeExpert, stepper_path
+
+    blocked = np.zeros((80, 80), dtype=bool)
+    blocked[30:70, 38:42] = True  # open above row 30
+    t = Terrain.from_occupancy(blocked)
+    start, goal = (5.0, 45.0), (75.0, 45.0)
+    for ex in (CombinedExpert(t, goal), ConeExpert(t, goal, pull=32)):
+        path = stepper_path(ex, start, 2.0)
+        assert path is not None and path_is_free(t.unsafe_u8, path)
+        np.testing.assert_allclose(path[-1], goal)
+        for p in path[:-1]:
+            u = ex.heading(p)
+            g = np.asarray(goal) - p
+            assert u @ g / np.hypot(*g) >= np.cos(np.radians(55.0)) - 1e-9

@@ -37,9 +37,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='seabed sizes, cycled over the maps (default 256 384 512)')
     p.add_argument('--pairs', type=int, default=8,
                    help='random start/goal pairs per map, besides the five scenarios (default 8)')
-    p.add_argument('--expert', choices=('field', 'cone'), default='field',
-                   help='expert labels: the exact field (default) or the least-collision way '
-                        'within the validity cone')
+    p.add_argument('--expert', choices=('field', 'cone', 'combined'), default='field',
+                   help='expert labels: the exact field (default), the least-collision way '
+                        'within the validity cone, or combined (the field where the cone '
+                        'allows its heading, else the cone way)')
     p.add_argument('--dagger-rounds', type=int, default=2, help='DAgger rounds (default 2)')
     p.add_argument('--dagger-epochs', type=int, default=2, help='epochs per DAgger round')
     p.add_argument('--batch-size', type=int, default=512)

@@ -12,6 +12,10 @@ least cost to the goal -- an allowed move always brings the vehicle closer to th
 pass over the cells in order of distance does it -- so the expert knows, from any state -- inside
 an obstacle too -- the least-collision way on that the cone allows; its heading points ``horizon``
 moves ahead along that way (then limited to ``cone_deg``, as :class:`.expert.FieldExpert`'s).
+With ``pull`` > 0 the heading is string-pulled instead: it aims at the farthest of the next
+``pull`` cells of the way that the position sees (every cell between passes the planners'
+line-of-sight test) within ``cone_deg``, so a step along it is neither refused by the unsafe-step
+test nor cut across a corner; only where no such cell exists does the ``horizon`` aim apply.
 """
 from __future__ import annotations
 
@@ -20,11 +24,11 @@ import math
 from numba import njit
 import numpy as np
 
-from .expert import heading_toward
-from ..core.geometry import resample
+from .expert import FieldExpert, heading_toward
+from ..core.geometry import resample, segment_is_free
 from ..core.terrain import Terrain
 
-__all__ = ['ConeExpert']
+__all__ = ['ConeExpert', 'CombinedExpert', 'ExpertOracle', 'stepper_path']
 
 
 # The 16 moves: 8 neighbours and the 8 knight moves, so that headings near 26.6 and 63.4 degrees
@@ -93,11 +97,14 @@ class ConeExpert:
 
     def __init__(self, terrain: Terrain, goal, *, cos_min: float = 0.5,
                  length_weight: float = 0.02, horizon: int = 8,
-                 cone_deg: float = 55.0) -> None:
+                 cone_deg: float = 55.0, pull: int = 0) -> None:
         self.terrain = terrain
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
         self.horizon = int(horizon)
         self.cone_deg = float(cone_deg)
+        self.pull = int(pull)
+        self.cos_cone = math.cos(math.radians(self.cone_deg))
+        self.blocked = terrain.unsafe_u8
         gr, gc = terrain.nearest_cell(self.goal)
         self.cost_to_go, self.next_cell = _cone_cost_to_go(
             terrain.unsafe.astype(np.float64), gr, gc, float(cos_min), float(length_weight))
@@ -121,11 +128,39 @@ class ConeExpert:
             i = j
         return divmod(i, w)
 
+    def _pulled(self, p: np.ndarray, r: int, c: int) -> np.ndarray | None:
+        """The farthest of the next ``pull`` cells of the way that ``p`` sees within the cone
+        (a step toward it passes the line-of-sight test the planners apply); None if none."""
+        w = self.shape[1]
+        i = r * w + c
+        flat = self.next_cell.ravel()
+        pts = []
+        for _ in range(self.pull):
+            j = int(flat[i])
+            if j == i:
+                break
+            i = j
+            pts.append((float(i % w), float(i // w)))
+        g = self.goal - p
+        gn = math.hypot(g[0], g[1])
+        for q in reversed(pts):
+            d = np.array(q) - p
+            n = math.hypot(d[0], d[1])
+            if n < 1e-9 or (gn > 0 and float(d @ g) / (n * gn) < self.cos_cone):
+                continue
+            if segment_is_free(self.blocked, p[0], p[1], q[0], q[1]):
+                return d / n
+        return None
+
     def heading(self, p, *, cone: bool = True) -> np.ndarray | None:
         p = np.asarray(p, dtype=np.float64)
         r, c = self.terrain.nearest_cell(p)
         if not math.isfinite(self.cost_to_go[r, c]):
             return None
+        if self.pull > 0:
+            u = self._pulled(p, r, c)
+            if u is not None:
+                return u
         ar, ac = self._ahead(r, c, self.horizon)
         return heading_toward(p, np.array((float(ac), float(ar))), self.goal,
                               self.cone_deg if cone else None)
@@ -148,3 +183,76 @@ class ConeExpert:
         pts[0] = np.asarray(start, dtype=np.float64)
         pts[-1] = self.goal
         return resample(pts, step)
+
+
+class CombinedExpert:
+    """The field expert where the cone allows its heading, else the cone expert's way.
+
+    :class:`.expert.FieldExpert`'s heading (the string-pulled exact cost-to-go) is the shortest
+    safe way on wherever it lies within ``cone_deg`` of the goal direction; where it does not,
+    limiting it to the cone leads into the obstacle, and the least-collision way the cone allows
+    (:class:`ConeExpert`, string-pulled with ``pull`` cells) takes over. ``path`` is this
+    expert driving the standalone stepper itself (its validity test and fallback), so the
+    expert's states are the ones a cone-limited planner following it visits.
+    """
+
+    def __init__(self, terrain: Terrain, goal, *, lookahead: float = 64.0,
+                 cone_deg: float = 55.0, pull: int = 32) -> None:
+        self.terrain = terrain
+        self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        self.cone_deg = float(cone_deg)
+        self._cos = math.cos(math.radians(self.cone_deg))
+        self.field = FieldExpert(terrain, goal, lookahead=lookahead, cone_deg=cone_deg)
+        self.cone = ConeExpert(terrain, goal, cone_deg=cone_deg, pull=pull)
+
+    def reachable(self, p) -> bool:
+        return self.cone.reachable(p)
+
+    def clearance_ok(self, p) -> bool:
+        return self.cone.clearance_ok(p)
+
+    def heading(self, p, *, cone: bool = True) -> np.ndarray | None:
+        p = np.asarray(p, dtype=np.float64)
+        u = self.field.heading(p, cone=False) if self.field.reachable(p) else None
+        g = self.goal - p
+        gn = math.hypot(g[0], g[1])
+        if u is not None and (gn < 1e-9 or float(u @ g) / gn >= self._cos):
+            return u
+        return self.cone.heading(p, cone=cone)
+
+    def path(self, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
+        return stepper_path(self, start, step, max_points)
+
+
+def stepper_path(expert, start, step: float, max_points: int = 100_000) -> np.ndarray | None:
+    """The path of ``expert`` (any expert of this package) driving the standalone stepper from
+    ``start`` at steps of ``step`` cells (None: not reachable, or the goal not reached)."""
+    from ..core.planners.base import rollout
+    from ..core.planners.st_transformer import STTransformerConfig, STTransformerStepper
+    if not expert.reachable(start):
+        return None
+    cfg = STTransformerConfig(eta=float(step))
+    stepper = STTransformerStepper(cfg, ExpertOracle(expert, step))
+    path, ok, _ = rollout(stepper, expert.terrain, np.asarray(start, dtype=np.float64),
+                          expert.goal, seed=0, max_steps=min(max_points, cfg.max_steps))
+    return path if ok else None
+
+
+class ExpertOracle:
+    """An expert's heading as the standalone model's prediction (the predictor interface:
+    ``cfg``, ``bind``, ``predict``): what a model that learned the expert perfectly would
+    predict. Where the expert has none, an invalid prediction (the stepper's fallback)."""
+
+    def __init__(self, expert, step: float = 2.0) -> None:
+        from ..core.learning.model import ModelConfig
+        self.cfg = ModelConfig()
+        self.expert = expert
+        self.step = float(step)
+
+    def bind(self, terrain: Terrain) -> None:
+        """Nothing to bind: the expert holds its terrain."""
+
+    def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        p = np.asarray(window[-1], dtype=np.float64)
+        h = self.expert.heading(p)
+        return p.copy() if h is None else p + self.step * h

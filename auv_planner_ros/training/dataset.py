@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .cone_expert import ConeExpert
+from .cone_expert import CombinedExpert, ConeExpert
 from .expert import FieldExpert
 from ..core.geometry import path_length
 from ..core.learning.dataset import concat_samples, encode_states, Samples
@@ -51,7 +51,8 @@ class DatasetSpec:
     noise_frac: float = 0.3
     noise_std: float = 1.5
     seed_base: int = TRAIN_SEED_BASE
-    expert: str = 'field'       # 'field' (FieldExpert) or 'cone' (ConeExpert)
+    expert: str = 'field'       # 'field' (FieldExpert), 'cone' (ConeExpert), 'combined'
+    #                             (CombinedExpert)
     lookahead: float = 64.0     # cells along the expert field's descent (the string pulling)
     cone_deg: float = 55.0      # labels limited to this angle from the goal direction
 
@@ -65,13 +66,17 @@ class DatasetSpec:
         return asdict(self)
 
 
-def make_expert(terrain: Terrain, goal, spec: DatasetSpec) -> FieldExpert | ConeExpert:
-    """The spec's expert toward ``goal`` (one cost-to-go computed here)."""
+def make_expert(terrain: Terrain, goal, spec: DatasetSpec
+                ) -> FieldExpert | ConeExpert | CombinedExpert:
+    """The spec's expert toward ``goal`` (its cost-to-go computed here)."""
     if spec.expert == 'cone':
         return ConeExpert(terrain, goal, cone_deg=spec.cone_deg)
+    if spec.expert == 'combined':
+        return CombinedExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
     if spec.expert == 'field':
         return FieldExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
-    raise ValueError(f"unknown expert {spec.expert!r} (expected 'cone' or 'field')")
+    raise ValueError(f"unknown expert {spec.expert!r} (expected 'field', 'cone' or "
+                     "'combined')")
 
 
 def check_training_seed(seed: int) -> None:

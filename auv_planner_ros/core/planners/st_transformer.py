@@ -93,6 +93,29 @@ def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal
              backward_cos, min_disp, fallback_on_unsafe, model_every):
     """One step of :class:`STTransformerStepper`, in place on its state (see above)."""
     p = fst[0:2].copy()
+    p_hat = p.copy()
+    if math.hypot(goal[0] - p[0], goal[1] - p[1]) > eta:
+        if _holds(ist, fst, model_every):
+            p_hat = p + fst[4:6]
+        else:
+            ist[_INFERENCES] += 1
+            p_hat = predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
+    _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach, backward_cos,
+             min_disp, fallback_on_unsafe)
+
+
+@njit(cache=True, nogil=True)
+def _holds(ist, fst, model_every):
+    """Whether this step reuses the held prediction instead of querying the model."""
+    return model_every > 1 and fst[6] != 0.0 and ist[_STEPS] % model_every != 0
+
+
+@njit(cache=True, nogil=True)
+def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach, backward_cos,
+             min_disp, fallback_on_unsafe):
+    """The step from the prediction ``p_hat``: the validity test, the unsafe-step test and
+    the paper's unchecked fallback to the goal direction (whatever predicted ``p_hat``)."""
+    p = fst[0:2].copy()
     gx = goal[0] - p[0]
     gy = goal[1] - p[1]
     dist = math.hypot(gx, gy)
@@ -102,11 +125,6 @@ def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal
         nx, ny = goal[0], goal[1]
         lx, ly, ux, uy = dgx, dgy, dgx, dgy
     else:
-        if model_every > 1 and fst[6] != 0.0 and ist[_STEPS] % model_every:
-            p_hat = p + fst[4:6]
-        else:
-            ist[_INFERENCES] += 1
-            p_hat = predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
         lx = p_hat[0] - p[0]
         ly = p_hat[1] - p[1]
         fst[6] = 0.0
@@ -188,11 +206,16 @@ class STTransformerStepper(SteppingLaw):
         self._trail = TrajectoryWindow(self.predictor.cfg.window)
         self._ist = np.zeros(4, dtype=np.int64)
         self._f = np.zeros((3, 2))
+        self._compiled = True
+        self._pargs: tuple | None = None
 
     def _begin(self, terrain: Terrain, seed: int) -> None:
         self._blocked = terrain.unsafe_u8
         self.predictor.bind(terrain)
-        self._pargs = self.predictor.kernel_args
+        # Anything with the predictor's ``predict`` can stand in for the model (an oracle of
+        # :mod:`...training.st_pilot`); only a compiled model runs inside the kernel.
+        self._compiled = isinstance(self.predictor, Predictor)
+        self._pargs = self.predictor.kernel_args if self._compiled else None
         self._ist[:] = 0
         if math.hypot(*(self._goal - self._start)) <= self.config.goal_reach:
             self._ist[_REACHED] = 1
@@ -217,8 +240,28 @@ class STTransformerStepper(SteppingLaw):
                             'direction': f[2].copy()}
 
     def _advance(self) -> None:
-        _st_step(*self._kernel_args())
+        if self._compiled:
+            _st_step(*self._kernel_args())
+        else:
+            self._python_step()
         self._sync()
+
+    def _python_step(self) -> None:
+        """:func:`_st_step` with a Python predictor: the same held prediction and move."""
+        cfg = self.config
+        w = self._trail
+        p = self._state[0:2].copy()
+        p_hat = p.copy()
+        if math.hypot(*(self._goal - p)) > cfg.eta:
+            if _holds(self._ist, self._state, int(cfg.model_every)):
+                p_hat = p + self._state[4:6]
+            else:
+                self._ist[_INFERENCES] += 1
+                p_hat = np.asarray(self.predictor.predict(w.buf[w.size - w.n:], self._start,
+                                                          self._goal), dtype=np.float64)
+        _st_move(p_hat, w.buf, w.fill, self._ist, self._state, self._f, self._goal,
+                 self._blocked, float(cfg.eta), float(cfg.goal_reach), float(cfg.backward_cos),
+                 float(cfg.min_displacement), bool(cfg.fallback_on_unsafe))
 
     def run(self, max_steps: int) -> tuple[np.ndarray, int]:
         """Step until the goal is reached or ``max_steps``, in one compiled loop (after
@@ -229,7 +272,16 @@ class STTransformerStepper(SteppingLaw):
         points[0] = self._p
         if self.status is not StepStatus.RUNNING:
             return points, 1
-        n = _st_rollout(points, *self._kernel_args(), int(max_steps))
+        if self._compiled:
+            n = _st_rollout(points, *self._kernel_args(), int(max_steps))
+        else:
+            n = 1
+            for _ in range(int(max_steps)):
+                self._python_step()
+                points[n] = self._state[0:2]
+                n += 1
+                if self._ist[_REACHED]:
+                    break
         self._steps = int(self._ist[_STEPS])
         self._sync()
         return points, n
