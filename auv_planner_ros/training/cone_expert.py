@@ -26,6 +26,7 @@ import numpy as np
 
 from .expert import FieldExpert, heading_toward
 from ..core.geometry import resample, segment_is_free
+from ..core.learning.features import ModelConfig
 from ..core.terrain import Terrain
 
 __all__ = ['ConeExpert', 'CombinedExpert', 'ExpertOracle', 'stepper_path']
@@ -244,7 +245,6 @@ class ExpertOracle:
     predict. Where the expert has none, an invalid prediction (the stepper's fallback)."""
 
     def __init__(self, expert, step: float = 2.0) -> None:
-        from ..core.learning.model import ModelConfig
         self.cfg = ModelConfig()
         self.expert = expert
         self.step = float(step)
