@@ -7,9 +7,11 @@ features scale with the grid, so mixing sizes shows the model obstacles of sever
 
 Per map: the five paper scenarios scaled to the map plus ``pairs_per_map`` random start/goal pairs
 on safe cells at least a quarter of the map apart. Per pair, one exact cost-to-go (``expert``:
-:class:`.expert.FieldExpert`, the exact field's string-pulled descent, by default; or
-:class:`.cone_expert.ConeExpert`, the least-collision way within the planners' validity cone); the
-expert path is followed from the start and resampled every ``ModelConfig.step`` cells, and each of
+:class:`.expert.FieldExpert`, the exact field's string-pulled descent, by default;
+:class:`.cone_expert.ConeExpert`, the least-collision way within the planners' validity cone; or
+:class:`.cone_expert.CombinedExpert`, the field where the cone allows its heading, else the cone
+way); the expert path is followed from the start and resampled every ``ModelConfig.step`` cells
+(the combined expert's path is the expert driving the standalone stepper), and each of
 its states is labelled with the expert heading there (limited to the cone). A fraction
 ``noise_frac`` of the states also gets a copy whose current position is displaced by Gaussian noise
 (``noise_std`` cells, kept when safe and connected), labelled with the expert heading *at the

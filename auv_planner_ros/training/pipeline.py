@@ -166,6 +166,14 @@ def fit_round(model: STTransformer, samples: Samples, spec: TrainSpec, r: int,
     return [{'round': r, 'samples': len(samples), **h} for h in hist]
 
 
+_EXPERTS = {
+    'field': 'string-pulled descent of the exact cost-to-go (lookahead {look:g} cells)',
+    'cone': 'least-collision way within the validity cone (16 moves, aim 8 moves ahead)',
+    'combined': 'the exact cost-to-go (lookahead {look:g} cells) where the cone allows its '
+                'heading, else the least-collision way within the cone, string-pulled',
+}
+
+
 def _card(model, model_cfg, data, spec, dagger, samples, rounds, history, sha, weights,
           seconds) -> dict:
     return {
@@ -176,9 +184,8 @@ def _card(model, model_cfg, data, spec, dagger, samples, rounds, history, sha, w
         'model_config': model_cfg.to_dict(),
         'parameters': model.n_parameters(),
         'data': {**data.to_dict(), 'samples': len(samples), 'rounds': rounds,
-                 'expert': 'string-pulled descent of the exact cost-to-go (lookahead '
-                           f'{data.lookahead:g} cells), labels within {data.cone_deg:g} deg '
-                           'of the goal direction',
+                 'expert': _EXPERTS[data.expert].format(look=data.lookahead) +
+                 f', labels within {data.cone_deg:g} deg of the goal direction',
                  'evaluation_seeds_excluded': f'every seed below {data.seed_base}'},
         'dagger': dagger.to_dict(),
         'training': {**spec.to_dict(), 'loss': 'MSE on tanh output (normalised next waypoint)',
