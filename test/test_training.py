@@ -275,3 +275,14 @@ def test_combined_expert_goes_around_and_its_oracle_drives_the_stepper_clear():
             u = ex.heading(p)
             g = np.asarray(goal) - p
             assert u @ g / np.hypot(*g) >= np.cos(np.radians(55.0)) - 1e-9
+
+
+def test_st_pilot_pairs_every_row_with_greedy_and_refuses_unknown_rows(capsys):
+    from auv_planner_ros.training.st_pilot import main
+
+    assert main(['--seeds', '1', '--size', '96', '--rows', 'oracle:combined']) == 0
+    out = capsys.readouterr().out
+    assert '5 episodes' in out and '| greedy | ' in out and '| oracle:combined | ' in out
+    with pytest.raises(SystemExit) as e:
+        main(['--seeds', '1', '--size', '96', '--rows', 'bogus'])
+    assert e.value.code == 2
