@@ -252,6 +252,24 @@ def test_prepare_computes_the_full_field_ahead_and_changes_no_step():
     np.testing.assert_array_equal(follow.points, ref.path)
 
 
+@pytest.mark.parametrize('role', ['blend', 'residual'])
+def test_the_planner_reads_the_shipped_model_of_its_role(role):
+    """``weights=''`` is the shipped model of the role, in the planner as in a bare stepper:
+    the residual role's is the hybrid's own (it reads the carrot), so a plan of the planner
+    is the stepper's rollout, step for step."""
+    from auv_planner_ros.core.planners.base import rollout
+
+    t, s, g = u_trap()
+    opts = {'learned_role': role, 'w2': 0.3, 'model_every': 1, 'backward_cos': -1.0}
+    planner = make_planner('hybrid_apf_st', **opts)
+    stepper = HybridStepper(HybridConfig(**opts))
+    context = 'carrot' if role == 'residual' else 'start'
+    assert planner.make_stepper().predictor.cfg.context == context
+    assert stepper.predictor.cfg.context == context
+    path = rollout(stepper, t, s, g, seed=0, max_steps=2000)[0]
+    np.testing.assert_array_equal(planner.plan(t, s, g, seed=0).path, path)
+
+
 def test_trained_hybrid_on_a_procedural_seabed():
     """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
     five scaled scenarios: every one reached, exactly, without a collision."""

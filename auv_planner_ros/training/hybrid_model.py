@@ -203,12 +203,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--maps', type=int, default=24, help='training seabeds (default 24)')
     ap.add_argument('--pairs', type=int, default=4,
                     help='random start/goal pairs per map besides the five scenarios')
+    ap.add_argument('--sizes', default='256,384,512',
+                    help='sides of the training seabeds, cycled over the maps')
     ap.add_argument('--epochs', type=int, default=6, help='epochs of the first fit')
     ap.add_argument('--dagger-rounds', type=int, default=2)
     ap.add_argument('--dagger-epochs', type=int, default=3)
     ap.add_argument('--threads', type=int, default=1, help='torch threads (1: byte-identical)')
     args = ap.parse_args(argv)
-    spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed)
+    spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
+                          sizes=tuple(int(v) for v in args.sizes.split(',')))
     card = train_hybrid_model(args.out, spec=spec, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,
                               dagger_epochs=args.dagger_epochs, threads=args.threads,

@@ -128,8 +128,9 @@ from ..learning.weights import HYBRID_WEIGHTS, Predictor, predictor_for, SHIPPED
 from ..params import param
 from ..terrain import Terrain
 
+# NavigationField, shield_step: re-exported from .navigation_field, .hybrid_shield
 __all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'PaperLaw', 'ShieldedLaw',
-           'NavigationField', 'shield_step']  # re-exported: .navigation_field, .hybrid_shield
+           'NavigationField', 'hybrid_predictor', 'shield_step']
 
 
 @dataclass(frozen=True)
@@ -273,6 +274,14 @@ class PaperLaw:
 
 
 # --------------------------------------------------------------------------- stepper
+def hybrid_predictor(cfg: HybridConfig) -> Predictor:
+    """The model ``cfg`` names; ``weights=''`` reads the shipped file of its role: the
+    standalone model for the blend, the hybrid's own for the other roles (w2 = 0 reads no
+    model: the shipped standalone one stands in, never queried)."""
+    own = cfg.learned_role != 'blend' and cfg.w2 > 0.0
+    return predictor_for(cfg, default=HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS)
+
+
 class HybridStepper(SteppingLaw):
     """The hybrid law one step at a time (the Stepper protocol); see the module docstring.
 
@@ -287,12 +296,7 @@ class HybridStepper(SteppingLaw):
                  predictor: Predictor | None = None) -> None:
         super().__init__()
         self.config = cfg = config if config is not None else HybridConfig()
-        # the blend's model is the standalone one; the other roles have the hybrid's own
-        # (w2 = 0 reads no model: the shipped standalone one stands in, never queried)
-        own = cfg.learned_role != 'blend' and cfg.w2 > 0.0
-        default = HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS
-        self.predictor = predictor if predictor is not None else predictor_for(
-            cfg, default=default)
+        self.predictor = predictor if predictor is not None else hybrid_predictor(cfg)
         self.step_size = self.velocity_scale = float(cfg.eta)
         self._law_type = ShieldedLaw if cfg.shield else PaperLaw
         self._trail = TrajectoryWindow(self.predictor.cfg.window)
@@ -380,6 +384,12 @@ class HybridAPFSTPlanner(ModelStepperPlanner):
     name = 'hybrid_apf_st'
     Config = HybridConfig
     stepper_type = HybridStepper
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        # the model of the configured role, as the stepper alone would read it (the base
+        # class reads the standalone file, which is the blend's only)
+        self._predictor = hybrid_predictor(self.config)
 
     def warm_up_variants(self) -> list[HybridAPFSTPlanner]:
         """Itself (see core.warmup), after the kernels of a coarsened navigation field, which
