@@ -270,6 +270,21 @@ def test_the_planner_reads_the_shipped_model_of_its_role(role):
     np.testing.assert_array_equal(planner.plan(t, s, g, seed=0).path, path)
 
 
+@pytest.mark.parametrize('nav_cells', [256, 16])
+def test_route_point_follows_the_field_to_the_goal(nav_cells):
+    """The route beyond a point (what a carrot+route model reads): lower on the cost-to-go,
+    and the goal itself once the descent gets there; on the full field and the coarse one."""
+    from auv_planner_ros.core.planners.navigation_field import NavigationField
+
+    t, s, g = u_trap()
+    start, goal = np.array(s), np.array(g)
+    nav = NavigationField(t, start, goal, nav_cells=nav_cells, block_fraction=0.5)
+    assert (nav.factor == 1) == (nav_cells == 256)
+    q = nav.route_point(start, 16.0)
+    assert t.is_safe_point(q) and nav.value(q) < nav.value(start)
+    np.testing.assert_array_equal(nav.route_point(start, 1e4), goal)
+
+
 def test_trained_hybrid_on_a_procedural_seabed():
     """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
     five scaled scenarios: every one reached, exactly, without a collision."""

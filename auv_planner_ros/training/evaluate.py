@@ -58,7 +58,7 @@ def learned_rows(path: Path) -> tuple[str, ...]:
     and in the hybrid's too where the hybrid's default role blends that model."""
     from ..core.planners.hybrid import HybridConfig
     cfg, _ = load_weights(path)
-    if cfg.context == 'carrot':
+    if cfg.context != 'start':
         return ('hybrid_apf_st',)
     return LEARNED if HybridConfig().learned_role == 'blend' else ('st_transformer',)
 

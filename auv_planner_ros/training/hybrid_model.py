@@ -80,6 +80,7 @@ class RecordingPredictor:
         self.inner = inner
         self.windows: list[np.ndarray] = []
         self.carrots: list[np.ndarray] = []
+        self.aims: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
 
     def bind(self, terrain: Terrain) -> None:
@@ -93,6 +94,7 @@ class RecordingPredictor:
         if h is not None and np.any(h) and not np.array_equal(first, p):
             self.windows.append(np.array(window, dtype=np.float64))
             self.carrots.append(np.array(first, dtype=np.float64))
+            self.aims.append(np.array(goal, dtype=np.float64))
             self.labels.append(h)
         if self.inner is not None:
             return self.inner.predict(window, first, goal)
@@ -122,7 +124,7 @@ def map_samples(cfg: ModelConfig, spec: HybridDataSpec, index: int,
         episodes += 1
         if rec.windows:
             parts.append(encode_states(cfg, terrain.elevation, terrain.tau, rec.windows,
-                                       np.array(rec.carrots), g, rec.labels))
+                                       np.array(rec.carrots), np.array(rec.aims), rec.labels))
     out = concat_samples(parts) if parts else Samples.empty(cfg)
     return out, {'episodes': episodes, 'samples': len(out)}
 
@@ -209,10 +211,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--dagger-rounds', type=int, default=2)
     ap.add_argument('--dagger-epochs', type=int, default=3)
     ap.add_argument('--threads', type=int, default=1, help='torch threads (1: byte-identical)')
+    ap.add_argument('--context', default='carrot', choices=('carrot', 'carrot+route'),
+                    help="the model's context points: the carrot and the goal, or the carrot "
+                         'and the route beyond it')
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
                           sizes=tuple(int(v) for v in args.sizes.split(',')))
-    card = train_hybrid_model(args.out, spec=spec, epochs=args.epochs,
+    cfg = ModelConfig(wide_stride=16.0, context=args.context)
+    card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,
                               dagger_epochs=args.dagger_epochs, threads=args.threads,
                               seed=args.seed)

@@ -66,8 +66,9 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
                   headings: Sequence[np.ndarray]) -> Samples:
     """Samples of one episode's states: ``windows[i]`` labelled with unit ``headings[i]``.
 
-    ``start`` is one point for every state, or one per state (``(n, 2)``: a hybrid's own
-    model reads the carrot of each query there, ``ModelConfig.context``).
+    ``start`` and ``goal`` are one point for every state, or one per state (``(n, 2)``: a
+    hybrid's own model reads the carrot of each query as its start and may read the route
+    beyond it as its goal, ``ModelConfig.context``).
 
     A label whose target falls outside the model's tanh range cannot occur: the target is
     ``cfg.step`` cells long and ``cfg.step < cfg.out_scale`` is required.
@@ -83,8 +84,9 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
     patch = np.zeros((n, ch, side, side), dtype=np.float32)
     target = np.empty((n, 2), dtype=np.float32)
     starts = np.broadcast_to(np.asarray(start, dtype=np.float64), (n, 2))
+    goals = np.broadcast_to(np.asarray(goal, dtype=np.float64), (n, 2))
     for i, (w, u) in enumerate(zip(windows, headings)):
-        t, c, p, rot = encode_inputs(cfg, w, starts[i], goal, elev, tau, offsets)
+        t, c, p, rot = encode_inputs(cfg, w, starts[i], goals[i], elev, tau, offsets)
         traj[i] = t
         ctx[i] = c
         if p is not None:

@@ -351,12 +351,16 @@ class HybridStepper(SteppingLaw):
             return self._learned_last  # between inferences: the last learned direction
         self._inferences += 1
         assert self._trail is not None
-        first = self._start
-        if self.predictor.cfg.context == 'carrot':
-            # a hybrid's own model reads the rule's carrot where the start would be
-            carrot = getattr(self.law, 'rule_carrot', None)
-            first = self._start if carrot is None else carrot
-        p_hat = self.predictor.predict(self._trail.view(), first, self._goal)
+        first, aim = self._start, self._goal
+        context = self.predictor.cfg.context
+        carrot = getattr(self.law, 'rule_carrot', None)
+        if context != 'start' and carrot is not None:
+            # a hybrid's own model reads the rule's carrot where the start would be and
+            # ('carrot+route') the route beyond it where the goal would be
+            first = carrot
+            if context == 'carrot+route':
+                aim = self.law.route_beyond(carrot)
+        p_hat = self.predictor.predict(self._trail.view(), first, aim)
         self.learned_valid = prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
                                            backward_cos=self.config.backward_cos)
         if self.learned_valid:

@@ -287,6 +287,13 @@ class ShieldedLaw:
         self._note_progress(new)
         return new
 
+    def route_beyond(self, carrot: np.ndarray) -> np.ndarray:
+        """Where the navigation field leads ``lookahead`` cells beyond ``carrot`` (the goal
+        where it has no route): what a carrot+route model reads in place of the goal."""
+        assert self.nav is not None
+        q = self.nav.route_point(carrot, self.host.config.lookahead)
+        return self.host._goal if q is None else q
+
     def _limit_turn(self, p: np.ndarray, prev: np.ndarray, wx: float,
                     wy: float) -> tuple[float, float]:
         """The step (wx, wy), or the free one nearest to it within ``max_turn_step`` of the

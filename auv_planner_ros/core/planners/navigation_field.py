@@ -273,6 +273,29 @@ class NavigationField:
         f = self.factor
         return float(self.coarse[r // f, c // f]) * f
 
+    def route_point(self, q: np.ndarray, cells: float) -> np.ndarray | None:
+        """The point about ``cells`` on from ``q`` along the descent of the field in use (the
+        coarse guide points, or the full field), the goal where the descent reaches it; None
+        where ``q`` has no finite cost-to-go. No visibility test and no state: where the route
+        goes beyond a carrot, for a model that reads it (``ModelConfig.context``)."""
+        r, c = self.terrain.nearest_cell(q)
+        if self.fine is not None:
+            if not math.isfinite(self.fine[r, c]):
+                return None
+            chain = descent(self.fine, self.blocked, r, c, max(1, int(cells)))
+            gr, gc = self.terrain.nearest_cell(self.goal)
+            if chain[-1, 0] == gr and chain[-1, 1] == gc:
+                return np.array(self.goal, dtype=np.float64)
+            return chain[-1, ::-1].astype(np.float64)
+        f = self.factor
+        cr, cc = r // f, c // f
+        if not math.isfinite(self.coarse[cr, cc]):
+            return None
+        chain = descent(self.coarse, self.coarse_blocked, cr, cc, max(1, int(cells / f)))
+        if chain[-1, 0] == self.goal_coarse[0] and chain[-1, 1] == self.goal_coarse[1]:
+            return np.array(self.goal, dtype=np.float64)
+        return self.guide[chain[-1, 0], chain[-1, 1]].copy()
+
     def carrot(self, p: np.ndarray, lookahead: float) -> np.ndarray | None:
         """The farthest visible point along the descent path within ``lookahead``, or None.
 
