@@ -90,14 +90,15 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    of each role: ``python -m auv_planner_ros.training.oracle`` (README, "Does the model earn
    its place?"). With w2 = 0 every role is the same law.
 
-The model runs every ``model_every`` steps (default 2; its direction is held in between),
-which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
-with the carrot in the APF term, the learned direction (which sees only +-42 cells) mostly
-adds small heading changes -- on the default seabed w = (0.7, 0.2, 0.1) gives paths 1.03 x
-Theta*'s with ~35 rad of total turning, (0.8, 0.15, 0.05) 1.02 x with ~25 rad. The residual
-role with the hybrid's own model runs with ``learned_role=residual, w2=0.3, model_every=1,
-backward_cos=-1`` (``training.hybrid_model.RESIDUAL_OPTIONS``; held-out figures in its card
-and the README); it is not the default (README, "Does the model earn its place?").
+Defaults: the residual role with the hybrid's own model (``data/hybrid_residual.pt``),
+queried every step (``model_every`` 1; a held heading turns the residual in steps), no
+validity cone (``backward_cos`` -1: the heading of a path round an obstacle may point away
+from the goal), weights (0.8, 0.3, 0.05) (``training.hybrid_model.RESIDUAL_OPTIONS``): on the
+held-out seabeds it turns less than ``w2=0`` at a slightly shorter length, and on the default
+seabed it is not worse (README, "Does the model earn its place?"). The paper's blend with the
+standalone model is ``learned_role=blend, w2=0.15, model_every=2, backward_cos=0.5`` (the
+previous default: with the carrot in the APF term, the blended direction only added heading
+changes, x 1.296 the turning of ``w2=0`` held-out).
 
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
@@ -139,7 +140,7 @@ class HybridConfig:
 
     w1: float = param(0.8, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.15, 'w2: weight of the learned direction d_learned (0 = the '
+    w2: float = param(0.3, 'w2: weight of the learned direction d_learned (0 = the '
                       'ablation without the model)', low=0.0)
     w3: float = param(0.05, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
@@ -161,17 +162,17 @@ class HybridConfig:
     goal_reach: float = param(1.0, 'REACHED within this distance (cells), shield off; the '
                               'shielded stepper steps exactly onto the goal', low=1e-3)
     weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model '
-                         '(st_transformer.pt for learned_role blend, the hybrid\'s own '
-                         'hybrid_residual.pt for the other roles)')
+                         '(st_transformer.pt for learned_role blend and for shield false, '
+                         'the hybrid\'s own hybrid_residual.pt for the other roles)')
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
-    backward_cos: float = param(0.5, 'the model falls back (to the goal direction in the '
+    backward_cos: float = param(-1.0, 'the model falls back (to the goal direction in the '
                                 "blend, to the rule's step otherwise) when its direction's "
                                 'cosine with the goal direction is below this (-1: never)',
                                 low=-1.0, high=1.0)
-    model_every: int = param(2, 'run the model every this many steps (the learned direction '
-                             'is held in between: a 2-cell step changes it little; the '
-                             'residual role wants 1, a held heading turns it in steps)',
+    model_every: int = param(1, 'run the model every this many steps (the learned direction '
+                             'is held in between; a held heading turns the residual role in '
+                             'steps, so it queries every step)',
                              low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          "(False = the paper's method as written)")
@@ -199,7 +200,7 @@ class HybridConfig:
                                  'steps where a free heading within it exists (0 = unbounded, '
                                  'the default: see the module docstring, item 7)',
                                  low=0.0, high=3.1416)
-    learned_role: str = param('blend', 'shielded: what the learned direction does -- blend: '
+    learned_role: str = param('residual', 'shielded: what the learned direction does -- blend: '
                               'the paper\'s term of d_final; residual: it is the heading the '
                               'vehicle should take and the learned term is the unit direction '
                               'that turns the blend (after momentum) onto it as far as w2 '
@@ -276,9 +277,10 @@ class PaperLaw:
 # --------------------------------------------------------------------------- stepper
 def hybrid_predictor(cfg: HybridConfig) -> Predictor:
     """The model ``cfg`` names; ``weights=''`` reads the shipped file of its role: the
-    standalone model for the blend, the hybrid's own for the other roles (w2 = 0 reads no
-    model: the shipped standalone one stands in, never queried)."""
-    own = cfg.learned_role != 'blend' and cfg.w2 > 0.0
+    standalone model for the blend and for the paper's law (``shield=False``, which has no
+    carrot and blends), the hybrid's own for the shielded residual and carrot roles (w2 = 0
+    reads no model: the shipped standalone one stands in, never queried)."""
+    own = cfg.shield and cfg.learned_role != 'blend' and cfg.w2 > 0.0
     return predictor_for(cfg, default=HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS)
 
 
