@@ -53,9 +53,12 @@ def mission_bag(path: Path) -> Path:
 
 
 def fly(domain: int, tmp: Path, bag: Path, compensate: bool) -> tuple[dict, np.ndarray]:
+    # the law without its learned term: what is compared is the follower's compensation, and
+    # a learned heading that reads the drifted trail would steer part of the drift back
     node = NodeProcess('hybrid_planner', domain, tmp,
                        {'start': list(START), 'rate_hz': 40.0, 'time_scale': 8.0,
-                        'max_surge': SPEED, 'compensate_current': compensate})
+                        'max_surge': SPEED, 'compensate_current': compensate,
+                        'planner.w2': 0.0})
     probe = Probe(domain, 'hybrid_planner')
     try:
         assert probe.wait_for_target(60.0), node.output()
