@@ -209,8 +209,12 @@ def test_evaluate_runs_each_weights_file_in_the_rows_of_its_model():
     opts = parse_variant(own['hybrid_apf_st'].split('@')[0]).options
     assert opts == {**RESIDUAL_OPTIONS, 'weights': str(HYBRID_WEIGHTS)}
     assert own['st_transformer'] == 'st_transformer'
+    from auv_planner_ros.core.planners.hybrid import HybridConfig
+
     _, (st,) = _weights_rows([Path(SHIPPED_WEIGHTS)])
-    assert 'weights=' in st['hybrid_apf_st'] and 'weights=' in st['st_transformer']
+    assert 'weights=' in st['st_transformer']
+    blends = HybridConfig().learned_role == 'blend'  # the default role reads which model
+    assert ('weights=' in st['hybrid_apf_st']) == blends
 
 
 def test_hybrid_weights_match_their_card_and_read_the_carrot():
