@@ -252,6 +252,39 @@ def test_prepare_computes_the_full_field_ahead_and_changes_no_step():
     np.testing.assert_array_equal(follow.points, ref.path)
 
 
+@pytest.mark.parametrize('role', ['blend', 'residual'])
+def test_the_planner_reads_the_shipped_model_of_its_role(role):
+    """``weights=''`` is the shipped model of the role, in the planner as in a bare stepper:
+    the residual role's is the hybrid's own (it reads the carrot), so a plan of the planner
+    is the stepper's rollout, step for step."""
+    from auv_planner_ros.core.planners.base import rollout
+
+    t, s, g = u_trap()
+    opts = {'learned_role': role, 'w2': 0.3, 'model_every': 1, 'backward_cos': -1.0}
+    planner = make_planner('hybrid_apf_st', **opts)
+    stepper = HybridStepper(HybridConfig(**opts))
+    context = 'carrot' if role == 'residual' else 'start'
+    assert planner.make_stepper().predictor.cfg.context == context
+    assert stepper.predictor.cfg.context == context
+    path = rollout(stepper, t, s, g, seed=0, max_steps=2000)[0]
+    np.testing.assert_array_equal(planner.plan(t, s, g, seed=0).path, path)
+
+
+@pytest.mark.parametrize('nav_cells', [256, 16])
+def test_route_point_follows_the_field_to_the_goal(nav_cells):
+    """The route beyond a point (what a carrot+route model reads): lower on the cost-to-go,
+    and the goal itself once the descent gets there; on the full field and the coarse one."""
+    from auv_planner_ros.core.planners.navigation_field import NavigationField
+
+    t, s, g = u_trap()
+    start, goal = np.array(s), np.array(g)
+    nav = NavigationField(t, start, goal, nav_cells=nav_cells, block_fraction=0.5)
+    assert (nav.factor == 1) == (nav_cells == 256)
+    q = nav.route_point(start, 16.0)
+    assert t.is_safe_point(q) and nav.value(q) < nav.value(start)
+    np.testing.assert_array_equal(nav.route_point(start, 1e4), goal)
+
+
 def test_trained_hybrid_on_a_procedural_seabed():
     """The shipped model, the coarse navigation field (nav_cells 64 on a 192 grid) and the
     five scaled scenarios: every one reached, exactly, without a collision."""
