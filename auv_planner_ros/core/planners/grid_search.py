@@ -14,7 +14,8 @@ graph, so each node is expanded once).
 
 Speed: the loop is one ``@njit`` kernel over flat arrays (g-values, a one-byte arrival
 direction and a closed flag per cell, and the array heap of :mod:`._heap`), so no Python
-object is touched per node. Memory is about 10 bytes per cell plus 16 per heap entry.
+object is touched per node. Memory is about 10 bytes per cell plus 16 per heap entry;
+uniform-cost Dijkstra (:mod:`.dijkstra_ring`) holds one byte per cell plus its wavefront.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from ._grid import GridOptions, MOVE_DX, MOVE_DY, move_target, padded_cell, padd
     prepare_grid, SearchGrid
 from ._heap import heap_grow, heap_new, heap_pop, heap_push
 from .base import BasePlanner, check_endpoints, failure
+from .dijkstra_ring import CLOSED, dial_search
 from .flow_search import flow_plan, FlowOptions
 from .jps import jps_search
 from ..terrain import Terrain
@@ -96,105 +98,6 @@ def _expand(b, z, risk_weight, w, h, target, use_heuristic, g, came, closed, key
     return size, expanded, False
 
 
-# Dijkstra on a uniform-cost grid with a ring of unit buckets (Dial, "Algorithm 360:
-# shortest-path forest with topological ordering", CACM 12(11), 1969). Every move costs at
-# least 1, so every cell whose distance falls in bucket i = floor(g) has its final distance when
-# bucket i is reached (its predecessor on a shortest path lies at least one unit closer, so was
-# settled and relaxed it; Dinic 1978 for buckets narrower than the smallest edge), and the cells
-# of one bucket may leave in any order: push and pop are O(1) instead of O(log n). A move costs
-# at most sqrt(2), so only buckets cur + 1 and cur + 2 receive cells while bucket cur drains: a
-# ring of 4 contiguous arrays, filled and drained in order (FIFO, so neighbours in memory are
-# expanded together).
-#
-# The ring search runs on the mask with a one-cell blocked border (:func:`._grid.padded_mask`): a
-# neighbour is then a fixed offset of the flat index, with no bounds test and no division to
-# recover the row, and a settled cell is marked in the high bit of its arrival byte instead of
-# a separate closed array. Those two took a fifth of the loop's time.
-_RING = 4
-_CLOSED = 0x80
-
-
-@njit(cache=True, nogil=True)
-def _expand_ring(bp, pw, target, g, came, ring, counts, queue):
-    """The loop on the padded mask ``bp`` (flat, row width ``pw``); ``queue`` = [current
-    bucket, read position in it, expanded] (in and out).
-
-    Returns ``(found, full)``: ``full`` when a bucket could overflow on the next expansion (it
-    pushes at most 8 cells), so the caller grows the ring and calls again. A settled cell is
-    never relaxed again: its distance is at most a neighbour's plus the move, as relaxing it
-    would need, because buckets are one unit wide and moves at least one long.
-    """
-    cur, pos, expanded = queue[0], queue[1], queue[2]
-    cap = ring.shape[1] - 8
-    found = False
-    full = False
-    off_x = _DX
-    off_y = _DY * pw
-    off = off_x + off_y
-    while True:
-        slot = cur & (_RING - 1)
-        if pos == counts[slot]:
-            counts[slot] = 0
-            pos = 0
-            if counts[(cur + 1) & (_RING - 1)] == 0 and counts[(cur + 2) & (_RING - 1)] == 0:
-                break
-            cur += 1
-            continue
-        if counts[(cur + 1) & (_RING - 1)] > cap or counts[(cur + 2) & (_RING - 1)] > cap:
-            full = True
-            break
-        u = ring[slot, pos]
-        pos += 1
-        cu = came[u]
-        if cu & _CLOSED:
-            continue  # a stale entry: u was pushed again with a lower distance
-        came[u] = cu | _CLOSED
-        expanded += 1
-        if u == target:
-            found = True
-            break
-        gu = g[u]
-        for k in range(8):
-            v = u + off[k]
-            if bp[v] != 0:
-                continue
-            if k >= 4 and (bp[u + off_x[k]] != 0 or bp[u + off_y[k]] != 0):
-                continue  # a cut corner
-            gv = gu + (_SQRT2 if k >= 4 else 1.0)
-            if gv < g[v]:
-                g[v] = gv
-                came[v] = k + 1
-                s = int(gv) & (_RING - 1)
-                ring[s, counts[s]] = v
-                counts[s] += 1
-    queue[0], queue[1], queue[2] = cur, pos, expanded
-    return found, full
-
-
-@njit(cache=True, nogil=True)
-def _dijkstra_uniform(bp, source, target):
-    """Dijkstra on the bucket ring over the padded mask, flat cells of the padded grid;
-    returns ``(g, came, expanded, found)``."""
-    ph, pw = bp.shape
-    n = ph * pw
-    g = np.full(n, np.inf)
-    came = np.zeros(n, dtype=np.uint8)
-    ring = np.empty((_RING, 1024 + 8 * (ph + pw)), dtype=np.int64)
-    counts = np.zeros(_RING, dtype=np.int64)
-    queue = np.zeros(3, dtype=np.int64)
-    g[source] = 0.0
-    ring[0, 0] = source
-    counts[0] = 1
-    b = bp.reshape(n)
-    while True:
-        found, full = _expand_ring(b, pw, target, g, came, ring, counts, queue)
-        if not full:
-            return g, came, queue[2], found
-        grown = np.empty((_RING, 2 * ring.shape[1]), dtype=np.int64)
-        grown[:, :ring.shape[1]] = ring
-        ring = grown
-
-
 @njit(cache=True, nogil=True)
 def _unpad(g, came, h, w):
     """The padded search's fields on the grid proper (arrival codes without the closed bit)."""
@@ -205,7 +108,7 @@ def _unpad(g, came, h, w):
         for x in range(w):
             q = (y + 1) * pw + x + 1
             g_out[y * w + x] = g[q]
-            c_out[y * w + x] = came[q] & (_CLOSED - 1)
+            c_out[y * w + x] = came[q] & (CLOSED - 1)
     return g_out, c_out
 
 
@@ -215,14 +118,15 @@ def _search(blocked: np.ndarray, elevation: np.ndarray, risk_weight: float, sour
 
     Returns ``(g, came, expanded, found)``: g-values (inf = not reached), the move index + 1 by
     which each cell was reached (0 = not reached / source), the number of expansions, and
-    whether ``target`` was settled. Uniform-cost Dijkstra runs on the bucket ring.
+    whether ``target`` was settled. Uniform-cost Dijkstra runs on the bucket ring
+    (:mod:`.dijkstra_ring`), keeping every settled distance.
     """
     if use_heuristic or risk_weight > 0.0:
         return _heap_search(blocked, elevation, risk_weight, source, target, use_heuristic)
     h, w = blocked.shape
-    g, came, expanded, found = _dijkstra_uniform(
+    came, g, _, expanded, found = dial_search(
         padded_mask(blocked), padded_cell(source, w),
-        padded_cell(target, w) if target >= 0 else -1)
+        padded_cell(target, w) if target >= 0 else -1, True)
     g, came = _unpad(g, came, h, w)
     return g, came, int(expanded), bool(found)
 
@@ -319,19 +223,21 @@ def shortest_grid_path(grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
         g, came, expanded, found = _heap_search(grid.blocked, grid.elevation, grid.risk_weight,
                                                 source, target, heuristic)
         width, shift = grid.shape[1], 0
+        cost = g[target]
     else:
         # Traced on the padded grid itself: unpadding the fields would cost a pass over them.
         width, shift = grid.shape[1] + 2, 1
         source = padded_cell(source, grid.shape[1])
         target = padded_cell(target, grid.shape[1])
-        g, came, expanded, found = _dijkstra_uniform(padded_mask(grid.blocked), source, target)
+        came, _, cost, expanded, found = dial_search(padded_mask(grid.blocked), source, target,
+                                                     False)
     if not found:
         return GridSearchResult(
             None, math.inf, int(expanded),
             f'goal unreachable: the {int(expanded)} cells reachable from the start do not '
             'include it', grid.relaxed)
     cells = _trace(came, width, source, target) - shift
-    return GridSearchResult(_with_endpoints(cells, start, goal), float(g[target]), int(expanded),
+    return GridSearchResult(_with_endpoints(cells, start, goal), float(cost), int(expanded),
                             '', grid.relaxed)
 
 

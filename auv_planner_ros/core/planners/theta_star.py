@@ -135,17 +135,33 @@ def _row(u, pw, inv_pw):
     return r
 
 
-@njit(cache=True, nogil=True)
-def _expand(rows, cols, field, bp, elevation, risk_weight, target, g, parent, keys, nodes, size,
-            counters, max_expansions):
-    """The Lazy Theta* loop on the padded grid; returns ``(size, found)``. ``counters`` =
-    [expansions, LOS tests].
+@njit(cache=True, nogil=True, inline='always')
+def _g_of(vcell, vg, elevation, risk_weight, pw, inv_pw, j, v):
+    """The cost of reaching padded cell ``v`` from vertex ``j``: exactly the float64 a full
+    cost array held for it (the same sum of the same operands)."""
+    p = vcell[j]
+    py = _row(p, pw, inv_pw)
+    vy = _row(v, pw, inv_pw)
+    return vg[j] + _cost(elevation, risk_weight, p - py * pw - 1, py - 1, v - vy * pw - 1,
+                         vy - 1)
 
-    Cell state, indexed by padded flat cell: ``g`` and ``parent`` (the parent's index + 1:
-    0 = never reached, negative = closed). Stops early (not found, heap non-empty) when the
-    next expansion could overflow the heap, or once ``counters[0]`` reaches
-    ``max_expansions``; the caller grows the heap (see ``grid_search._expand`` for why outside)
-    or reads the clock, and calls again: the search resumes exactly where it stopped.
+
+@njit(cache=True, nogil=True)
+def _expand(rows, cols, field, bp, elevation, risk_weight, target, parent, vcell, vg, keys,
+            nodes, size, counters, max_expansions):
+    """The Lazy Theta* loop on the padded grid; returns ``(size, found)``. ``counters`` =
+    [expansions, LOS tests, vertices].
+
+    Cell state, indexed by padded flat cell: ``parent``, the index + 1 of the parent's entry
+    in the vertex table (``vcell``: its cell, ``vg``: its cost; 0 = never reached, negative =
+    closed). A cell's cost is never stored: it is its parent's plus the segment's
+    (:func:`_g_of`), as it was computed when the parent was set, and a vertex is a cell some
+    other cell's parent is (the source, and each neighbour a failed line of sight falls back
+    to): 4 bytes a cell and 16 a vertex instead of 12 bytes a cell. Stops early (not found,
+    heap non-empty) when the next expansion could overflow the heap or the vertex table, or
+    once ``counters[0]`` reaches ``max_expansions``; the caller grows them (see
+    ``grid_search._expand`` for why outside) or reads the clock, and calls again: the search
+    resumes exactly where it stopped.
     """
     ph, pw = bp.shape
     b = bp.reshape(ph * pw)
@@ -156,44 +172,55 @@ def _expand(rows, cols, field, bp, elevation, risk_weight, target, g, parent, ke
     ty = _row(target, pw, inv_pw)
     tx = target - ty * pw
     limit = keys.shape[0] - 8
+    n_vert = counters[2]
     while size > 0:
-        if size > limit or counters[0] >= max_expansions:
+        if size > limit or counters[0] >= max_expansions or n_vert >= vcell.shape[0]:
+            counters[2] = n_vert
             return size, False
         _, u, size = heap_pop(keys, nodes, size)
         if parent[u] < 0:
             continue  # a stale entry: u was pushed again with a lower key and settled
         uy = _row(u, pw, inv_pw)
         ux = u - uy * pw
-        p = parent[u] - 1
+        i = parent[u] - 1
+        p = vcell[i]
         if p != u:
             py = _row(p, pw, inv_pw)
             px = p - py * pw
             counters[1] += 1
             if not centre_line_of_sight(rows, cols, field, ux - 1, uy - 1, px - 1, py - 1):
                 # The assumed grandparent is hidden: take the best expanded neighbour (there is
-                # one, the node that generated u).
+                # one, the node that generated u), which becomes a vertex.
                 best = np.inf
                 best_v = -1
+                best_g = 0.0
                 for k in range(8):
                     v = u + off[k]
                     if parent[v] >= 0 or b[v] != 0:
                         continue
                     if k >= 4 and (b[u + off_x[k]] != 0 or b[u + off_y[k]] != 0):
                         continue
-                    c = g[v] + _cost(elevation, risk_weight, ux + off_x[k] - 1,
-                                     uy + _DY[k] - 1, ux - 1, uy - 1)
+                    gv = _g_of(vcell, vg, elevation, risk_weight, pw, inv_pw, -parent[v] - 1,
+                               v)
+                    c = gv + _cost(elevation, risk_weight, ux + off_x[k] - 1,
+                                   uy + _DY[k] - 1, ux - 1, uy - 1)
                     if c < best:
                         best = c
                         best_v = v
+                        best_g = gv
+                vcell[n_vert] = best_v
+                vg[n_vert] = best_g
+                i = n_vert
+                n_vert += 1
                 p = best_v
-                g[u] = best
-        parent[u] = -(p + 1)
+        parent[u] = -(i + 1)
         counters[0] += 1
         if u == target:
+            counters[2] = n_vert
             return size, True
         py = _row(p, pw, inv_pw)
         px = p - py * pw
-        gp = g[p]
+        gp = vg[i]
         for k in range(8):
             v = u + off[k]
             pv = parent[v]
@@ -201,31 +228,45 @@ def _expand(rows, cols, field, bp, elevation, risk_weight, target, g, parent, ke
                 continue
             if k >= 4 and (b[u + off_x[k]] != 0 or b[u + off_y[k]] != 0):
                 continue  # a cut corner
+            if pv == i + 1:
+                continue  # the same parent gives the same cost, which is not lower
             vx = ux + off_x[k]
             vy = uy + _DY[k]
             gv = gp + _cost(elevation, risk_weight, px - 1, py - 1, vx - 1, vy - 1)
-            if pv == 0 or gv < g[v]:
-                g[v] = gv
-                parent[v] = p + 1
+            if pv == 0 or gv < _g_of(vcell, vg, elevation, risk_weight, pw, inv_pw, pv - 1, v):
+                parent[v] = i + 1
                 size = heap_push(keys, nodes, size, gv + norm2(vx - tx, vy - ty), v)
+    counters[2] = n_vert
     return size, False
 
 
 @njit(cache=True, nogil=True)
-def _vertices(parent, pw, source, target):
-    """The closed parent chain from ``source`` to ``target`` as (N, 2) x/y of the grid."""
+def _vertices(parent, vcell, vg, elevation, risk_weight, pw, source, target):
+    """The closed parent chain from ``source`` to ``target`` as (N, 2) x/y of the grid, and
+    the target's cost."""
+    cost = _g_of(vcell, vg, elevation, risk_weight, pw, 1.0 / pw, -parent[target] - 1, target)
     count = 1
     u = target
     while u != source:
-        u = -parent[u] - 1
+        u = vcell[-parent[u] - 1]
         count += 1
     out = np.empty((count, 2))
     u = target
     for i in range(count - 1, -1, -1):
         out[i, 0] = u % pw - 1
         out[i, 1] = u // pw - 1
-        u = -parent[u] - 1
-    return out
+        u = vcell[-parent[u] - 1]
+    return out, cost
+
+
+@njit(cache=True, nogil=True)
+def _grown_vertices(vcell, vg):
+    n = vcell.shape[0]
+    c = np.empty(2 * n, dtype=np.int64)
+    g = np.empty(2 * n)
+    c[:n] = vcell
+    g[:n] = vg
+    return c, g
 
 
 # Expansions between two looks at the clock when a deadline applies: a few milliseconds of
@@ -234,32 +275,36 @@ _CLOCK_EVERY = 4096
 _NO_LIMIT = int(np.iinfo(np.int64).max)
 
 
-def _lazy_theta_star(rows, cols, field, bp, elevation, risk_weight, source, target, g, parent,
+def _lazy_theta_star(rows, cols, field, bp, elevation, risk_weight, source, target, parent,
                      deadline: float | None = None) -> tuple[np.ndarray, float, int, int, bool]:
     """``(vertices (N, 2) x/y from source to target or empty, cost, expansions, los,
-    timed_out)``; ``source``, ``target``: padded flat cells; ``g``, ``parent``: zeroed
-    padded-size arrays. With a ``deadline`` (``time.perf_counter()`` seconds) the search
+    timed_out)``; ``source``, ``target``: padded flat cells; ``parent``: a zeroed
+    padded-size array. With a ``deadline`` (``time.perf_counter()`` seconds) the search
     gives up, ``timed_out``, at the first look at the clock past it."""
     pw = bp.shape[1]
     keys, nodes = heap_new(4096)
-    counters = np.zeros(2, dtype=np.int64)
-    g[source] = 0.0
-    parent[source] = source + 1
+    vcell, vg = np.empty(4096, dtype=np.int64), np.empty(4096)
+    counters = np.zeros(3, dtype=np.int64)
+    vcell[0], vg[0] = source, 0.0
+    counters[2] = 1
+    parent[source] = 1
     size = heap_push(keys, nodes, 0, 0.0, source)
     while True:
         limit = _NO_LIMIT if deadline is None else int(counters[0]) + _CLOCK_EVERY
-        size, found = _expand(rows, cols, field, bp, elevation, risk_weight, target, g, parent,
-                              keys, nodes, size, counters, limit)
+        size, found = _expand(rows, cols, field, bp, elevation, risk_weight, target, parent,
+                              vcell, vg, keys, nodes, size, counters, limit)
         if found or size == 0:
             break
         if deadline is not None and time.perf_counter() > deadline:
             return np.empty((0, 2)), np.inf, int(counters[0]), int(counters[1]), True
         if size > keys.shape[0] - 8:
             keys, nodes = heap_grow(keys, nodes)
+        if counters[2] >= vcell.shape[0]:
+            vcell, vg = _grown_vertices(vcell, vg)
     if not found:
         return np.empty((0, 2)), np.inf, int(counters[0]), int(counters[1]), False
-    return (_vertices(parent, pw, source, target), float(g[target]), int(counters[0]),
-            int(counters[1]), False)
+    cells, cost = _vertices(parent, vcell, vg, elevation, risk_weight, pw, source, target)
+    return cells, float(cost), int(counters[0]), int(counters[1]), False
 
 
 def theta_star_search(grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
@@ -274,12 +319,11 @@ def theta_star_search(grid: SearchGrid, start: np.ndarray, goal: np.ndarray, *,
     bp = padded_mask(grid.blocked)
     # Zeroed by the allocator: large blocks are mapped lazily, so the search's memory
     # follows the pages of cells it touches instead of the grid.
-    g = np.zeros(bp.size)
     parent = np.zeros(bp.size, dtype=np.int32)  # grids stay below 2**31 cells
     rows, cols = bit_lines(grid.blocked)
     cells, cost, expansions, los, timed_out = _lazy_theta_star(
         rows, cols, free_field(grid.blocked), bp, grid.elevation, grid.risk_weight,
-        padded_cell(source, grid.shape[1]), padded_cell(target, grid.shape[1]), g, parent,
+        padded_cell(source, grid.shape[1]), padded_cell(target, grid.shape[1]), parent,
         deadline)
     info = {'expansions': expansions, 'iterations': expansions, 'los_checks': los,
             'clearance_relaxed_at': list(grid.relaxed)}
