@@ -294,7 +294,7 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     return out
 
 
-def _map_memory(spec: str) -> list[dict[str, Any]]:
+def _map_memory(spec: str, planner: str) -> list[dict[str, Any]]:
     """The ``--map-memory`` table (module doc): one row per step of a map's adoption."""
     import ctypes
     import gc
@@ -305,32 +305,44 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     from .conversions import convert_map, map_from_cdr
     from ..core.episode_maps import prepare_terrain
 
-    from . import hybrid_planner  # noqa: F401 - the node's imports, as its process has them
     from ..core.planners import make_planner
     from ..core.warmup import warm_drive, warm_up
 
     libc = ctypes.CDLL('libc.so.6')
     rows: list[dict[str, Any]] = []
 
-    def row(step: str) -> None:
-        libc.malloc_trim(0)   # freed heap back to the kernel: RSS shows what is held
-        now, peak = tracemalloc.get_traced_memory()
+    def status_mb(key: str) -> float:
         with open('/proc/self/status') as f:
-            rss = next(int(line.split()[1]) for line in f if line.startswith('VmRSS:'))
-        rows.append({'step': step, 'rss_mb': round(rss / 1024, 1),
-                     'traced_mb': round(now / 1e6, 1), 'traced_peak_mb': round(peak / 1e6, 1)})
-        tracemalloc.reset_peak()
+            return round(next(int(ln.split()[1]) for ln in f if ln.startswith(key)) / 1024, 1)
 
-    # what a hybrid_planner process holds before its first map: modules, model, warm kernels
-    warm_up(make_planner('hybrid_apf_st'))
+    def row(step: str) -> None:
+        peak_rss = status_mb('VmHWM:')   # since the last row: the step's own peak
+        gc.collect()
+        libc.malloc_trim(0)   # freed heap back to the kernel: RSS shows what is held
+        now, peak = tracemalloc.get_traced_memory() if tracemalloc.is_tracing() else (0, 0)
+        rows.append({'step': step, 'rss_mb': status_mb('VmRSS:'), 'rss_peak_mb': peak_rss,
+                     'traced_mb': round(now / 1e6, 1), 'traced_peak_mb': round(peak / 1e6, 1)})
+        if tracemalloc.is_tracing():
+            tracemalloc.reset_peak()
+        with open('/proc/self/clear_refs', 'w') as f:
+            f.write('5')   # VmHWM back to the current RSS
+
+    # what the node's process holds before its first map: modules (this module imports both
+    # node classes: a baseline node's imports weigh the same), model, warm kernels
+    p = make_planner(planner)
+    warm_up(p)
     warm_drive()
     gc.collect()
-    row('hybrid_planner process before any map (torch imported: '
+    row(f'{planner} node process before any map (torch imported: '
         f"{'torch' in sys.modules})")
     terrain = load_terrain(spec)
     raw = serialize_message(occupancy_grid_from_terrain(terrain))
+    sc = scaled_scenario(SCENARIOS['long'], terrain.shape)
     del terrain
     gc.collect()
+    libc.malloc_trim(0)
+    with open('/proc/self/clear_refs', 'w') as f:
+        f.write('5')   # the seabed's generation is not a step
     tracemalloc.start()
 
     row('serialised message (the bytes the map thread takes)')
@@ -340,17 +352,28 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     assert t is not None
     row('Terrain: the cells (uint8 codes) + mask')
     prepare_terrain(t)
-    row('+ safe components (uint16)')
-    t.elevation  # noqa: B018 — computed on its first read
-    row("+ elevation (float32; computed when read: the hybrid's law)")
+    row('+ safe components')
+    if planner == 'hybrid_apf_st':
+        t.elevation  # noqa: B018 — computed on its first read
+        row("+ elevation (float32; computed when read: the hybrid's law)")
+    else:
+        p.plan(t, sc.start, sc.goal, seed=0)
+        row('the first plan (the long scenario; the search peak in the peak column) and '
+            'what it leaves on the map (padded mask, bit lines)')
     t2, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t2 is not None
     prepare_terrain(t2)
     row('+ a second map, prepared (as during an adoption)')
+    if planner != 'hybrid_apf_st':
+        del t
+        gc.collect()
+        p.plan(t2, sc.start, sc.goal, seed=0)
+        row('the first map released; a plan on the second (a re-plan, a second goal)')
+        t = t2
     del t2
     t.clearance  # noqa: B018 — a cached property, computed here
-    row('the second map released; + clearance of the first (float32; grid planners with '
-        'clearance > 0, metrics)')
+    row('the second map released; + clearance of the map in use (float32; grid planners '
+        'with clearance > 0, metrics)')
     tracemalloc.stop()
     return rows
 
@@ -375,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="where a map's bytes go during its adoption (no DDS; module doc)")
     a = ap.parse_args(argv)
     if a.map_memory:
-        rows = _map_memory(a.terrain)
+        rows = _map_memory(a.terrain, a.planner)
         print(json.dumps(rows, indent=2))
         return 0
     try:

@@ -100,17 +100,27 @@ def derived(source: np.ndarray, key: Hashable, build: Callable[[], Any]) -> Any:
     A terrain's unsafe mask and clearance field are read-only and live as long as the map, so
     what a planner derives from them (bit lines, a safe-radius field) is built once per map
     like the terrain's own derived fields, not once per plan; a writeable array could change
-    under the cache, so it gets a fresh build every time. The last few entries are kept.
+    under the cache, so it gets a fresh build every time. The last few entries are kept, each
+    only while its source lives.
     """
     if source.flags.writeable:
         return build()
-    hit = _DERIVED.get((id(source), key))
+    entry = (id(source), key)
+    hit = _DERIVED.get(entry)
     if hit is not None and hit[0]() is source:
         return hit[1]
     value = build()
     while len(_DERIVED) >= _DERIVED_SIZE:
         _DERIVED.pop(next(iter(_DERIVED)))
-    _DERIVED[(id(source), key)] = (weakref.ref(source), value)
+
+    def drop(ref: weakref.ref) -> None:
+        # The source is gone: so goes what was derived from it (a node's padded mask of a
+        # replaced map is 17 MB at 4096^2), not only when newer entries push it out.
+        hit = _DERIVED.get(entry)
+        if hit is not None and hit[0] is ref:   # not a newer source of the same id
+            _DERIVED.pop(entry, None)
+
+    _DERIVED[entry] = (weakref.ref(source, drop), value)
     return value
 
 
