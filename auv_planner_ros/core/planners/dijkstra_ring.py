@@ -150,12 +150,13 @@ def _grown_pool(pool, live, free):
 
 
 @njit(cache=True, nogil=True)
-def dial_search(bp, source, target, keep_all):
+def dial_search(bp, source, target, keep_all, first_slots=256):
     """Dijkstra on the bucket ring over the padded mask ``bp``, flat cells of the padded grid
     (``target`` -1: every reachable cell); returns ``(came, g_all, g of the target, expanded,
     found)``. ``came``: the move index + 1 by which each cell was reached, ``CLOSED`` set on
     settled cells; ``g_all``: every settled cell's distance (inf elsewhere) when
-    ``keep_all``, else empty."""
+    ``keep_all``, else empty. The pool starts with ``first_slots`` plus the grid's height and
+    width chunks and doubles when full."""
     ph, pw = bp.shape
     n = ph * pw
     came = np.zeros(n, dtype=np.uint8)
@@ -163,7 +164,7 @@ def dial_search(bp, source, target, keep_all):
     counts = np.zeros(_RING, dtype=np.int64)
     queue = np.zeros(5, dtype=np.int64)
     slot_of = np.full((n >> _CHUNK_BITS) + 1, -1, dtype=np.int32)
-    slots = 256 + ph + pw
+    slots = max(8, first_slots + ph + pw)
     pool = np.empty((slots, _CHUNK))
     live = np.zeros(slots, dtype=np.int32)
     free = np.empty(slots, dtype=np.int32)

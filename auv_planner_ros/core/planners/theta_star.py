@@ -276,14 +276,16 @@ _NO_LIMIT = int(np.iinfo(np.int64).max)
 
 
 def _lazy_theta_star(rows, cols, field, bp, elevation, risk_weight, source, target, parent,
-                     deadline: float | None = None) -> tuple[np.ndarray, float, int, int, bool]:
+                     deadline: float | None = None, *, first_vertices: int = 4096
+                     ) -> tuple[np.ndarray, float, int, int, bool]:
     """``(vertices (N, 2) x/y from source to target or empty, cost, expansions, los,
     timed_out)``; ``source``, ``target``: padded flat cells; ``parent``: a zeroed
     padded-size array. With a ``deadline`` (``time.perf_counter()`` seconds) the search
-    gives up, ``timed_out``, at the first look at the clock past it."""
+    gives up, ``timed_out``, at the first look at the clock past it. The vertex table starts
+    with ``first_vertices`` entries and doubles when full."""
     pw = bp.shape[1]
     keys, nodes = heap_new(4096)
-    vcell, vg = np.empty(4096, dtype=np.int64), np.empty(4096)
+    vcell, vg = np.empty(max(1, first_vertices), dtype=np.int64), np.empty(max(1, first_vertices))
     counters = np.zeros(3, dtype=np.int64)
     vcell[0], vg[0] = source, 0.0
     counters[2] = 1
