@@ -31,7 +31,10 @@ then the serialised message, its header decoded, converted to a ``Terrain`` hold
 and the mask, the safe components, the float32 elevation (computed when first read: the
 hybrid's law reads it, the grid planners do not), a second map beside the first as during an
 adoption, then the clearance one-shot planners with a clearance read; the laws compute the
-gradient they read from the elevation, so no row holds one).
+gradient they read from the elevation, so no row holds one). With a one-shot ``--planner``
+the process is that node's, the elevation row gives way to its first plan (the long
+scenario), and a plan on the second map follows; each row also has the peak resident set
+during its step, where a search's own memory shows (numba's allocations are not traced).
 
 It runs in ROS domain ``--domain-id`` (default 57, not the default domain 0 of a user's graph
 or of ``demo``, so a benchmark never hears their maps and goals, nor they its).
@@ -294,6 +297,11 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     return out
 
 
+def _status_mb(key: str) -> float:
+    with open('/proc/self/status') as f:
+        return round(next(int(ln.split()[1]) for ln in f if ln.startswith(key)) / 1024, 1)
+
+
 def _map_memory(spec: str, planner: str) -> list[dict[str, Any]]:
     """The ``--map-memory`` table (module doc): one row per step of a map's adoption."""
     import ctypes
@@ -311,16 +319,12 @@ def _map_memory(spec: str, planner: str) -> list[dict[str, Any]]:
     libc = ctypes.CDLL('libc.so.6')
     rows: list[dict[str, Any]] = []
 
-    def status_mb(key: str) -> float:
-        with open('/proc/self/status') as f:
-            return round(next(int(ln.split()[1]) for ln in f if ln.startswith(key)) / 1024, 1)
-
     def row(step: str) -> None:
-        peak_rss = status_mb('VmHWM:')   # since the last row: the step's own peak
+        peak_rss = _status_mb('VmHWM:')   # since the last row: the step's own peak
         gc.collect()
         libc.malloc_trim(0)   # freed heap back to the kernel: RSS shows what is held
         now, peak = tracemalloc.get_traced_memory() if tracemalloc.is_tracing() else (0, 0)
-        rows.append({'step': step, 'rss_mb': status_mb('VmRSS:'), 'rss_peak_mb': peak_rss,
+        rows.append({'step': step, 'rss_mb': _status_mb('VmRSS:'), 'rss_peak_mb': peak_rss,
                      'traced_mb': round(now / 1e6, 1), 'traced_peak_mb': round(peak / 1e6, 1)})
         if tracemalloc.is_tracing():
             tracemalloc.reset_peak()
