@@ -10,8 +10,9 @@ Here the subscription is created in a callback group the executor never runs
 (:class:`NeverExecuted`: rclpy's documented extension point, ``CallbackGroup.can_execute``),
 so the executor neither waits on it nor takes from it; the node's map thread takes instead
 (:class:`SerializedTake`), calling rcl through ``ctypes``, which releases the interpreter lock
-for the call, into one buffer kept across takes (no 16 MB allocation per map). The bytes
-are then read by that thread in place (a numpy view of the buffer), until its next take.
+for the call, into one buffer. The bytes are then read by that thread in place (a numpy
+view of the buffer) and converted, after which the buffer may be released
+(:meth:`SerializedTake.release`) until the next take.
 
 The subscription (its DDS reader, QoS, transient-local history) is rclpy's own; only who
 takes from it changes. Where rcl cannot be bound (:func:`SerializedTake.available`), the
@@ -133,6 +134,16 @@ class SerializedTake:
         if newest is None:
             return None
         return np.ctypeslib.as_array(self._msg.buffer, shape=(newest,))
+
+    def release(self) -> None:
+        """Free the buffer between takes (no view of it may be used afterwards): a one-shot
+        node's map thread holds no 16 MB of it while a search runs; the next take allocates
+        it again, on the map thread, with the interpreter lock released."""
+        self.close()
+        _, default, init, _ = _binding()
+        alloc = default()
+        if init(ctypes.byref(self._msg), 0, ctypes.byref(alloc)) != _RCL_RET_OK:
+            raise RuntimeError('rcutils_uint8_array_init failed')
 
     def close(self) -> None:
         """Free the buffer (no view of it may be used afterwards)."""

@@ -256,6 +256,9 @@ class PlannerNode(Node):
                 job.set_result(self._convert(raw, self.cfg['tau'], self.cfg['frame_id']))
             except Exception as e:  # noqa: BLE001 — reported by the tick that adopts it
                 job.set_exception(e)
+            # the terrain holds a copy of the cells: the 16 MB buffer waits for no one
+            del raw
+            take.release()
 
     def _convert(self, msg: Any, tau: float, frame: str) -> tuple:
         """(terrain | None, frame, error, digest, plan check) on the map thread, from a map
