@@ -17,7 +17,8 @@ prints, as JSON:
   compute p50/p99/max (everything one control tick does), ``tick_cpu_p99_ms`` (thread CPU
   time: on a shared, loaded machine the wall figure also holds other processes' time),
   re-plans, maps adopted with the plan kept, and ``map_bytes`` (what the map in use holds);
-- ``peak_rss_mb``: peak resident memory of this process: the node and the goal sender only.
+- ``peak_rss_mb``: peak resident memory of this process, the node and the goal sender only,
+  read once the second goal's episode is the one followed (its plan included).
 
 The map source and the ``plan`` listener run in a separate process, as in a user's graph
 (map_server and RViz are other processes): the maps are built there once, before the node
@@ -280,7 +281,11 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     out['maps_published'] = src.ask('sent') - sent0
     # the same goal again: a new episode of about the same length from where the vehicle is
     here = np.array([float(v) for v in d['position_m'].split()])
+    gen = node.ctrl.active.generation if node.ctrl.active is not None else -1
     t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol)
+    # the peak below covers the second plan: wait until its episode is the one followed
+    _spin_until(ex, lambda: node.ctrl.pending is None and node.ctrl.active is not None
+                and node.ctrl.active.generation > gen, 120, poll=0.02)
     d2 = node.diagnostics_values()
     out.update({
         'terrain': geo['repr'], 'goal_to_full_plan_s': round(t_plan - t_goal, 3),

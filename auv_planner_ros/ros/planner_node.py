@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
+import ctypes
 import sys
 import threading
 import time
@@ -69,6 +70,23 @@ _LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
            'error': DiagnosticStatus.ERROR}
 
 
+# glibc's M_MMAP_THRESHOLD: blocks at least this large are mapped on their own.
+_M_MMAP_THRESHOLD = -3
+_MMAP_FROM = 1 << 20
+
+
+def _map_large_blocks() -> None:
+    """Have glibc serve blocks of 1 MiB and more (grids, messages) by their own mappings, so
+    a freed map goes back to the system at once. By default the threshold rises to the size
+    of the first such block freed (up to 32 MiB), after which 16 MB grids come from the
+    threads' arenas, which keep freed memory: a node under map churn then held a replaced map
+    beside the one in use. Elsewhere than glibc this does nothing."""
+    try:
+        ctypes.CDLL(None).mallopt(_M_MMAP_THRESHOLD, _MMAP_FROM)
+    except (OSError, AttributeError):
+        pass
+
+
 class PlannerNode(Node):
     """A planner's ROS interface: ``map``/``goal_pose``/``odom`` in; ``plan``/``cmd_vel``/
     ``diagnostics`` out. Subclasses only choose the planner and the node name."""
@@ -78,6 +96,7 @@ class PlannerNode(Node):
     MAP_FIELDS: tuple[str, ...] = ()
 
     def __init__(self, planner_name: str, node_name: str, **kwargs: Any) -> None:
+        _map_large_blocks()
         super().__init__(node_name, **kwargs)
         self.planner_name = planner_name
         self._planner_cls: type[BasePlanner] | None = None
