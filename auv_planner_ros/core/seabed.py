@@ -17,15 +17,16 @@ carving below). Determinism: one ``numpy.random.default_rng(seed)`` stream drive
 
 Scenario guarantee (for the five ``SCENARIOS``, scaled to other sizes with
 ``scaled_scenario``): every start and goal cell is safe and all ten endpoints lie in one safe
-component, where connectivity is 8-connected moves with no corner cutting -- which on a grid
-is exactly 4-connectivity, so ``scipy.ndimage.label``'s default structure decides it. Where the
-noise breaks that, the field is edited minimally: a small disc around each endpoint is lowered
-below ``tau``, and a disconnected endpoint component is joined to the main one by a narrow
-straight channel along the shortest gap between them (found with a Euclidean distance
-transform of the main component). Edits only ever lower the relief (never raise it), to
-``0.9 tau`` on the disc or channel and blending back to the original relief a few cells
-beyond, so they look like (and are) a cut passage. On the default 992 grid a seed typically
-needs 1-8 discs and 0-4 channels of 3-4 cells width; the rest of the field is untouched.
+component, where connectivity is 8-connected moves with no corner cutting -- which on a grid is
+exactly 4-connectivity, so ``map_kernels.label_free`` (the labels of ``scipy.ndimage.label``'s
+default structure) decides it. Where the noise breaks that, the field is edited minimally: a
+small disc around each endpoint is lowered below ``tau``, and a disconnected endpoint component
+is joined to the main one by a narrow straight channel along the shortest gap between them
+(found with a Euclidean distance transform of the main component). Edits only ever lower the
+relief (never raise it), to ``0.9 tau`` on the disc or channel and blending back to the
+original relief a few cells beyond, so they look like (and are) a cut passage. On the default
+992 grid a seed typically needs 1-8 discs and 0-4 channels of 3-4 cells width; the rest of the
+field is untouched.
 """
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ import numpy as np
 from scipy import ndimage
 
 from .geometry import arc_lengths
+from .map_kernels import label_free
 from .scenarios import scaled_scenario, SCENARIO_GRID, SCENARIOS
 from .terrain import Terrain
 
@@ -189,9 +191,10 @@ def _ensure_connected(z: np.ndarray, tau: float, endpoints: np.ndarray, scale: f
         np.minimum(win, cap, out=win)
     channels = 0
     for _ in range(2 * len(cells) + 1):
-        labels, _n = ndimage.label(z <= tau)  # 4-connectivity == 8-connected, no corner cuts
+        # 4-connectivity == 8-connected, no corner cuts; ~(z <= tau) keeps a NaN cell out
+        labels = label_free(~(z <= tau))
         ids = labels[cells[:, 0], cells[:, 1]]
-        counts = np.bincount(ids, minlength=labels.max() + 1)
+        counts = np.bincount(ids, minlength=int(labels.max()) + 1)
         main = int(np.argmax(counts))  # the component holding most endpoints
         if np.all(ids == main):
             break

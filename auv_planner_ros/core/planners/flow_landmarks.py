@@ -27,6 +27,7 @@ import numpy as np
 
 from ._grid import SearchGrid
 from ..currents import CurrentField
+from ..map_kernels import label_free
 
 __all__ = ['NO_MARKS', 'landmark_bound', 'landmark_fields', 'goal_marks', 'MAX_LANDMARKS']
 
@@ -67,11 +68,9 @@ def _landmark_cells(blocked: np.ndarray, count: int) -> list[int]:
     """Cells of the largest free region nearest the anchors: a landmark in a pocket the queries
     cannot reach bounds nothing. The grid graph's regions are the 4-connected ones (a diagonal
     move needs both orthogonal neighbours free)."""
-    from scipy import ndimage
-
     h, w = blocked.shape
-    labels, n = ndimage.label(blocked == 0)
-    if n == 0:
+    labels = label_free(blocked)
+    if not labels.any():   # every cell blocked
         return []
     sizes = np.bincount(labels.reshape(-1))
     sizes[0] = 0

@@ -53,7 +53,6 @@ from typing import ClassVar
 
 from numba import njit
 import numpy as np
-from scipy import ndimage
 
 from ._grid import derived, GridOptions, norm2, prepare_grid, SearchGrid
 from ._rrt_tree import _COST, _DOMAIN, _GOAL, _ITER, _N, _REWIRES, \
@@ -63,6 +62,7 @@ from .base import BasePlanner, failure
 from .grid_search import shortest_grid_path
 from .theta_star import theta_star_search
 from ..geometry import first_blocked_segment, path_length, resample, segment_is_free, shortcut
+from ..map_kernels import label_free
 from ..params import param
 from ..terrain import Terrain
 from ..warmup import warm_up
@@ -328,7 +328,7 @@ def _reach_labels(blocked: np.ndarray) -> np.ndarray:
     Free space is connected exactly as the 4-connected free cells are (a segment through a
     cell corner touches both side cells), so the labels decide reachability at once.
     """
-    return derived(blocked, 'rrt_reach_labels', lambda: ndimage.label(blocked == 0)[0])
+    return derived(blocked, 'rrt_reach_labels', lambda: label_free(blocked))
 
 
 _WARM_TIGHTEN = False
