@@ -1,12 +1,16 @@
 """``demo``: the graph started as processes reaches the goal, and the same seed gives the same
 track however the machine's timing went (the vehicle model advances a fixed simulated period
-per tick); the bag is finalised and no node process outlives the demo, also when a node dies.
-On a small seabed so that it stays quick."""
+per tick); the bag is finalised and no node process outlives the demo, also when a node dies
+or the demo is sent SIGTERM. On a small seabed so that it stays quick."""
 from __future__ import annotations
 
 import argparse
+import json
 import os
+from pathlib import Path
 import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -93,3 +97,31 @@ def test_a_node_that_dies_ends_the_demo_with_the_bag_closed(tmp_path, ros_domain
     assert all(gone(c.pid) for c in launched)
     bag = BagReader(tmp_path / 'bag')
     assert bag.complete and bag.counts['/goal_pose'] == 1
+
+
+def test_sigterm_ends_the_demo_as_ctrl_c_does(tmp_path, ros_domain):
+    """``kill`` (a service manager's stop, a CI timeout) during the drive: every node stopped,
+    the recorder first so the bag is complete, the run so far summarised, exit status 1."""
+    cmd = [sys.executable, '-m', 'auv_planner_ros.ros.demo', '--terrain', 'seabed:0:160',
+           '--out', str(tmp_path), '--domain-id', str(ros_domain), '--time-scale', '2']
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    lines = []
+    for line in proc.stdout:   # bounded by the demo's own start-up timeout
+        lines.append(line)
+        if 'goal sent' in line:
+            break
+    assert lines and 'goal sent' in lines[-1], ''.join(lines)
+    children = [int(p) for p in
+                Path(f'/proc/{proc.pid}/task/{proc.pid}/children').read_text().split()]
+    proc.send_signal(signal.SIGTERM)
+    out = ''.join(lines) + proc.communicate(timeout=120)[0]
+    assert proc.returncode == 1, out
+    assert 'demo: interrupted; stopping the nodes' in out
+    assert 'demo summary (long scenario): interrupted' in out, out
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['state'] == 'interrupted' and not summary['success'], summary
+    assert len(children) == 3 and all(gone(pid) for pid in children), children
+    bag = BagReader(tmp_path / 'bag')
+    assert bag.complete and bag.counts['/goal_pose'] == 1
+    assert bag.message_count == summary['bag_messages']

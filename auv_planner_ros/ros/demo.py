@@ -13,9 +13,12 @@ tick compute p99 — and writes the bag and a PNG of the executed track under ``
 (default ``./demo_out/``). The executed track is the one the planner publishes on ``plan``
 once the episode has ended; the loop figures are the planner's own ``diagnostics``.
 
-Every child is stopped however the demo ends (done, timeout, Ctrl-C, a child dying): the
-recorder first, with SIGINT, so its bag is finalised; a bag its recorder could not finalise
-is repaired (``auv-planner bag repair``). Each node has a process and an interpreter of its
+Every child is stopped however the demo ends (done, timeout, Ctrl-C or SIGTERM, a child
+dying): the recorder first, with SIGINT, so its bag is finalised; a bag its recorder could not
+finalise is repaired (``auv-planner bag repair``). Interrupted after the goal was sent, the
+demo still prints and writes the summary of the run so far (state ``interrupted``). Exit
+status: 0 reached, 2 not reached (stuck, error, timeout), 1 a node failed or the demo was
+interrupted. Each node has a process and an interpreter of its
 own, so the 50 Hz timer of the planner shares its interpreter lock with nothing but its own
 worker: in one process with the publisher, the recorder and the driver on one executor, the
 loop was late more often and the demo's wall time varied 2 x between runs.
@@ -30,14 +33,17 @@ other's maps and goals: give each its own. ``loop_benchmark`` defaults to anothe
 from __future__ import annotations
 
 import argparse
+from contextlib import contextmanager
 from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
 import shutil
+import signal
 import sys
+import threading
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -133,7 +139,7 @@ class DemoDriver(Node):
         self.goal_sent = False
         self.at_goal: dict[str, str] | None = None   # the first status of the episode
         self.ended: tuple[dict[str, str], int] | None = None   # its first final status
-        self.t_end = 0.0
+        self.t_goal = self.t_end = 0.0
         self.plan: tuple[int, np.ndarray] | None = None   # (stamp ns, (N, 2) world)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
         self.create_subscription(PathMsg, 'plan', self._on_plan, 10)
@@ -175,8 +181,12 @@ class DemoDriver(Node):
         goal.header.stamp = self.get_clock().now().to_msg()
         goal.pose.position.x, goal.pose.position.y = (float(v) for v in goal_w)
         goal.pose.orientation.w = 1.0
-        self.goal_sent = True
+        self.goal_sent, self.t_goal = True, time.monotonic()
         self.goal_pub.publish(goal)
+
+    def wall(self) -> float:
+        """Wall seconds from the goal to the episode's end, or to now while it runs."""
+        return (self.t_end if self.ended is not None else time.monotonic()) - self.t_goal
 
     def final_plan(self) -> bool:
         """A plan published after the episode ended: the executed track, complete."""
@@ -238,7 +248,6 @@ def _drive(executor: Any, launch: Launch, driver: DemoDriver, goal_w: np.ndarray
                            f'status {driver.status or "never received"}')
     print(f'demo: planner warm after {time.monotonic() - t0:.1f} s')
     driver.send_goal(goal_w)
-    t_goal = time.monotonic()
     print(f'demo: goal sent; hybrid_planner at {opts.rate_hz:g} Hz, time scale '
           f'{opts.time_scale:g}x')
 
@@ -248,7 +257,7 @@ def _drive(executor: Any, launch: Launch, driver: DemoDriver, goal_w: np.ndarray
         print(f'demo: {d.get("state")}, {d.get("distance_to_goal_m", "?")} m to go, '
               f'ticks late {f["ticks_late"]}/{f["ticks"]}')
     _spin(executor, launch, lambda: driver.ended is not None, opts.timeout, report)
-    wall = (driver.t_end if driver.ended is not None else time.monotonic()) - t_goal
+    wall = driver.wall()
     if driver.ended is not None:   # the plan published after it holds the whole track
         _spin(executor, launch, driver.final_plan, 10.0)
     return wall
@@ -288,11 +297,12 @@ def _loop_figures(end: dict[str, str], at_goal: dict[str, str] | None,
     }
 
 
-def _summary(driver: DemoDriver, terrain, sc, wall: float,
-             opts: argparse.Namespace) -> tuple[dict[str, Any], np.ndarray, Any]:
+def _summary(driver: DemoDriver, terrain, sc, wall: float, opts: argparse.Namespace, *,
+             interrupted: bool = False) -> tuple[dict[str, Any], np.ndarray, Any]:
     track = _executed_track(driver, terrain)
     end = driver.ended[0] if driver.ended is not None else driver.status
-    state = end.get('state', 'no status') if driver.ended is not None else 'timeout'
+    state = end.get('state', 'no status') if driver.ended is not None else \
+        'interrupted' if interrupted else 'timeout'
     # the planner runs with the default goal tolerance (metres)
     m = evaluate_path(terrain, track, np.array(sc.goal),
                       goal_tolerance=NodeConfig().goal_tolerance / terrain.resolution + 1e-9,
@@ -357,8 +367,32 @@ def _scenario(opts: argparse.Namespace):
     return terrain, sc
 
 
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (``kill``, a service manager, a CI job's timeout) raises KeyboardInterrupt, so it
+    ends the demo as Ctrl-C does; left as it was outside the main thread, where Python cannot
+    set a handler."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f'signal {signal.Signals(signum).name}')
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_demo(opts: argparse.Namespace, ros_args: list[str] | None = None) -> DemoResult:
-    """One run (module doc); an empty summary when it was interrupted or a node failed."""
+    """One run (module doc); an empty summary when a node failed or the demo was interrupted
+    before the goal was sent."""
+    with _sigterm_as_interrupt():
+        return _run(opts, ros_args)
+
+
+def _run(opts: argparse.Namespace, ros_args: list[str] | None) -> DemoResult:
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     terrain, sc = _scenario(opts)
@@ -383,6 +417,9 @@ def run_demo(opts: argparse.Namespace, ros_args: list[str] | None = None) -> Dem
         print(f'demo: error: {e}', file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         print('demo: interrupted; stopping the nodes', file=sys.stderr)
+        if driver is not None and driver.goal_sent:   # the run so far
+            summary, track, m = _summary(driver, terrain, sc, driver.wall(), opts,
+                                         interrupted=True)
     finally:
         # the recorder first (SIGINT: it finalises the bag), then the others, newest first
         codes = launch.stop(first=[c for c in launch.children if c.name == 'recorder'])
@@ -401,7 +438,11 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv[1:] if args is None else list(args)
     opts, rest = _parse(argv)
     opts.record = not opts.no_record
-    s = run_demo(opts, ['demo'] + rest).summary
+    try:
+        s = run_demo(opts, ['demo'] + rest).summary
+    except KeyboardInterrupt:   # before the nodes started, or again while they stopped
+        print('demo: interrupted', file=sys.stderr)
+        return 1
     if not s:
         return 1
     print('\n'.join([
@@ -419,7 +460,7 @@ def main(args: list[str] | None = None) -> int:
         f'  outputs           {Path(s.get("png", "-"))}, {s.get("bag", "no bag")}'
         f' ({s.get("bag_messages", 0)} messages), summary.json',
     ]))
-    return 0 if s['state'] == 'reached' else 2
+    return {'reached': 0, 'interrupted': 1}.get(s['state'], 2)
 
 
 if __name__ == '__main__':
