@@ -74,10 +74,11 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    raised the total turning from 17.6 to 19.6 rad. The near about-turns were not a heading-law
    artefact but the guidance leading into one-cell-wide dead-end gaps, which item 2 now keeps
    it out of; what is left of the large turns is the vehicle rounding a visible carrot at a
-   hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad as shipped, on that seabed). With
-   the gap closing, bounds of 0.8-1.0 rad still leave the shipped hybrid's 1.37 rad (no free
-   heading within the bound there) and raise the largest held-out turn (README, "Does the
-   model earn its place?"; ``python -m auv_planner_ros.training.turn_bound --no-optimum``).
+   hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad with the paper's blend, 0.88 rad
+   with the default residual role, on that seabed). With the gap closing, bounds of 0.8-1.0
+   rad still leave the blend's 1.37 rad (no free heading within the bound there) and raise the
+   largest held-out turn (README, "Does the model earn its place?"; ``python -m
+   auv_planner_ros.training.turn_bound --no-optimum``).
 8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
    one more direction in d_final. ``residual``: d_learned is the heading the vehicle should
    take, and the learned term becomes the unit direction that turns the blend, after the
@@ -85,19 +86,22 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    (:func:`.hybrid_shield.residual_direction`): a correction of the law's own wiggles.
    ``carrot``: the APF attraction aims along d_learned, as far as the rule's carrot, when that
    point is in line of sight. The model of the residual role is the hybrid's own
-   (``training.hybrid_model``: it reads the carrot as its first context point and imitates
-   the heading of pure pursuit along the ``w2=0`` hybrid's own path, string-pulled). Oracles
+   (``training.hybrid_model``: it reads the carrot as its first context point -- and, for
+   ``ModelConfig.context = 'carrot+route'``, the field's route beyond the carrot in place of
+   the goal, :meth:`ShieldedLaw.route_beyond` -- and imitates the heading of pure pursuit
+   along the ``w2=0`` hybrid's own path, string-pulled). Oracles
    of each role: ``python -m auv_planner_ros.training.oracle`` (README, "Does the model earn
    its place?"). With w2 = 0 every role is the same law.
 
-The model runs every ``model_every`` steps (default 2; its direction is held in between),
-which keeps an episode on the default seabed near 0.15 s of CPU. Weights (0.8, 0.15, 0.05):
-with the carrot in the APF term, the learned direction (which sees only +-42 cells) mostly
-adds small heading changes -- on the default seabed w = (0.7, 0.2, 0.1) gives paths 1.03 x
-Theta*'s with ~35 rad of total turning, (0.8, 0.15, 0.05) 1.02 x with ~25 rad. The residual
-role with the hybrid's own model runs with ``learned_role=residual, w2=0.3, model_every=1,
-backward_cos=-1`` (``training.hybrid_model.RESIDUAL_OPTIONS``; held-out figures in its card
-and the README); it is not the default (README, "Does the model earn its place?").
+Defaults: the residual role with the hybrid's own model (``data/hybrid_residual.pt``),
+queried every step (``model_every`` 1; a held heading turns the residual in steps), no
+validity cone (``backward_cos`` -1: the heading of a path round an obstacle may point away
+from the goal), weights (0.8, 0.3, 0.05) (``training.hybrid_model.RESIDUAL_OPTIONS``): on the
+held-out seabeds it turns less than ``w2=0`` at a slightly shorter length, and on the default
+seabed it is not worse (README, "Does the model earn its place?"). The paper's blend with the
+standalone model is ``learned_role=blend, w2=0.15, model_every=2, backward_cos=0.5`` (the
+previous default: with the carrot in the APF term, the blended direction only added heading
+changes, x 1.296 the turning of ``w2=0`` held-out).
 
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
@@ -128,8 +132,9 @@ from ..learning.weights import HYBRID_WEIGHTS, Predictor, predictor_for, SHIPPED
 from ..params import param
 from ..terrain import Terrain
 
+# NavigationField, shield_step: re-exported from .navigation_field, .hybrid_shield
 __all__ = ['HybridConfig', 'HybridStepper', 'HybridAPFSTPlanner', 'PaperLaw', 'ShieldedLaw',
-           'NavigationField', 'shield_step']  # re-exported: .navigation_field, .hybrid_shield
+           'NavigationField', 'hybrid_predictor', 'shield_step']
 
 
 @dataclass(frozen=True)
@@ -138,7 +143,7 @@ class HybridConfig:
 
     w1: float = param(0.8, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.15, 'w2: weight of the learned direction d_learned (0 = the '
+    w2: float = param(0.3, 'w2: weight of the learned direction d_learned (0 = the '
                       'ablation without the model)', low=0.0)
     w3: float = param(0.05, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
@@ -160,17 +165,17 @@ class HybridConfig:
     goal_reach: float = param(1.0, 'REACHED within this distance (cells), shield off; the '
                               'shielded stepper steps exactly onto the goal', low=1e-3)
     weights: str = param('', 'ST-Transformer weights file; empty = the shipped trained model '
-                         '(st_transformer.pt for learned_role blend, the hybrid\'s own '
-                         'hybrid_residual.pt for the other roles)')
+                         '(st_transformer.pt for learned_role blend and for shield false, '
+                         'the hybrid\'s own hybrid_residual.pt for the other roles)')
     untrained: bool = param(False, 'use the untrained model (fixed torch seed)')
     untrained_seed: int = param(0, 'torch seed of the untrained model', low=0)
-    backward_cos: float = param(0.5, 'the model falls back (to the goal direction in the '
+    backward_cos: float = param(-1.0, 'the model falls back (to the goal direction in the '
                                 "blend, to the rule's step otherwise) when its direction's "
                                 'cosine with the goal direction is below this (-1: never)',
                                 low=-1.0, high=1.0)
-    model_every: int = param(2, 'run the model every this many steps (the learned direction '
-                             'is held in between: a 2-cell step changes it little; the '
-                             'residual role wants 1, a held heading turns it in steps)',
+    model_every: int = param(1, 'run the model every this many steps (the learned direction '
+                             'is held in between; a held heading turns the residual role in '
+                             'steps, so it queries every step)',
                              low=1, high=100)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          "(False = the paper's method as written)")
@@ -198,7 +203,7 @@ class HybridConfig:
                                  'steps where a free heading within it exists (0 = unbounded, '
                                  'the default: see the module docstring, item 7)',
                                  low=0.0, high=3.1416)
-    learned_role: str = param('blend', 'shielded: what the learned direction does -- blend: '
+    learned_role: str = param('residual', 'shielded: what the learned direction does -- blend: '
                               'the paper\'s term of d_final; residual: it is the heading the '
                               'vehicle should take and the learned term is the unit direction '
                               'that turns the blend (after momentum) onto it as far as w2 '
@@ -273,6 +278,15 @@ class PaperLaw:
 
 
 # --------------------------------------------------------------------------- stepper
+def hybrid_predictor(cfg: HybridConfig) -> Predictor:
+    """The model ``cfg`` names; ``weights=''`` reads the shipped file of its role: the
+    standalone model for the blend and for the paper's law (``shield=False``, which has no
+    carrot and blends), the hybrid's own for the shielded residual and carrot roles (w2 = 0
+    reads no model: the shipped standalone one stands in, never queried)."""
+    own = cfg.shield and cfg.learned_role != 'blend' and cfg.w2 > 0.0
+    return predictor_for(cfg, default=HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS)
+
+
 class HybridStepper(SteppingLaw):
     """The hybrid law one step at a time (the Stepper protocol); see the module docstring.
 
@@ -287,12 +301,7 @@ class HybridStepper(SteppingLaw):
                  predictor: Predictor | None = None) -> None:
         super().__init__()
         self.config = cfg = config if config is not None else HybridConfig()
-        # the blend's model is the standalone one; the other roles have the hybrid's own
-        # (w2 = 0 reads no model: the shipped standalone one stands in, never queried)
-        own = cfg.learned_role != 'blend' and cfg.w2 > 0.0
-        default = HYBRID_WEIGHTS if own else SHIPPED_WEIGHTS
-        self.predictor = predictor if predictor is not None else predictor_for(
-            cfg, default=default)
+        self.predictor = predictor if predictor is not None else hybrid_predictor(cfg)
         self.step_size = self.velocity_scale = float(cfg.eta)
         self._law_type = ShieldedLaw if cfg.shield else PaperLaw
         self._trail = TrajectoryWindow(self.predictor.cfg.window)
@@ -347,12 +356,16 @@ class HybridStepper(SteppingLaw):
             return self._learned_last  # between inferences: the last learned direction
         self._inferences += 1
         assert self._trail is not None
-        first = self._start
-        if self.predictor.cfg.context == 'carrot':
-            # a hybrid's own model reads the rule's carrot where the start would be
-            carrot = getattr(self.law, 'rule_carrot', None)
-            first = self._start if carrot is None else carrot
-        p_hat = self.predictor.predict(self._trail.view(), first, self._goal)
+        first, aim = self._start, self._goal
+        context = self.predictor.cfg.context
+        carrot = getattr(self.law, 'rule_carrot', None)
+        if context != 'start' and carrot is not None:
+            # a hybrid's own model reads the rule's carrot where the start would be and
+            # ('carrot+route') the route beyond it where the goal would be
+            first = carrot
+            if context == 'carrot+route':
+                aim = self.law.route_beyond(carrot)
+        p_hat = self.predictor.predict(self._trail.view(), first, aim)
         self.learned_valid = prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
                                            backward_cos=self.config.backward_cos)
         if self.learned_valid:
@@ -380,6 +393,12 @@ class HybridAPFSTPlanner(ModelStepperPlanner):
     name = 'hybrid_apf_st'
     Config = HybridConfig
     stepper_type = HybridStepper
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        # the model of the configured role, as the stepper alone would read it (the base
+        # class reads the standalone file, which is the blend's only)
+        self._predictor = hybrid_predictor(self.config)
 
     def warm_up_variants(self) -> list[HybridAPFSTPlanner]:
         """Itself (see core.warmup), after the kernels of a coarsened navigation field, which
