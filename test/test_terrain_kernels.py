@@ -11,6 +11,7 @@ from scipy import ndimage
 
 from auv_planner_ros.core.episode_maps import safe_components
 from auv_planner_ros.core.errors import MapFormatError
+from auv_planner_ros.core.geometry import bilinear_cell
 from auv_planner_ros.core.map_kernels import label_free, lookup_codes
 from auv_planner_ros.core.maps import load_terrain, occupancy_terrain
 from auv_planner_ros.core.planners import make_planner
@@ -93,17 +94,54 @@ def test_gradient_cell_is_np_gradient_bit_for_bit(shape):
                 assert np.float32(ay).tobytes() == gy[r, c].tobytes()
 
 
+def _repulsion_from_grids(gx, gy, unsafe, gain, px, py):
+    """F_rep from precomputed np.gradient grids, in the compiled law's arithmetic."""
+    h, w = gx.shape
+    x, y, r0, c0, fx, fy = bilinear_cell(h, w, px, py)
+    wts = ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy)
+    cells = ((r0, c0), (r0, c0 + 1), (r0 + 1, c0), (r0 + 1, c0 + 1))
+    rx = ry = 0.0
+    for (r, c), wt in zip(cells, wts):
+        rx += float(gx[r, c]) * wt
+        ry += float(gy[r, c]) * wt
+    if unsafe[int(np.floor(y + 0.5)), int(np.floor(x + 0.5))]:
+        return gain * rx, gain * ry
+    return rx, ry
+
+
+def _points(n, size):
+    rng = np.random.default_rng(0)
+    # inside, on the edges and beyond them (clamped), on safe and unsafe cells
+    m = size - 1
+    return np.vstack([rng.uniform(-2.0, size + 1.0, (n, 2)), [[0, 0], [m, m], [0, m], [m, 0]]])
+
+
 def test_repulsion_from_elevation_equals_repulsion_from_gradient_grids():
     t = generate_seabed(size=64, seed=3)
     gx, gy = t.gradient
     z, none = gradient_source(t)
     assert none is None and z is t.elevation
-    rng = np.random.default_rng(0)
-    # inside, on the edges and beyond them (clamped), on safe and unsafe cells
-    pts = np.vstack([rng.uniform(-2.0, 65.0, (400, 2)), [[0, 0], [63, 63], [0, 63], [63, 0]]])
-    for px, py in pts:
+    for px, py in _points(400, 64):
         assert repulsion_xy(z, None, t.unsafe_u8, 4.0, px, py) == \
-            repulsion_xy(gx, gy, t.unsafe_u8, 4.0, px, py)
+            _repulsion_from_grids(gx, gy, t.unsafe_u8, 4.0, px, py)
+
+
+def test_repulsion_from_codes_equals_repulsion_from_elevation_and_builds_no_grid():
+    rng = np.random.default_rng(11)
+    codes = rng.integers(0, 101, (48, 61)).astype(np.uint8)
+    table = np.full(256, np.nan, dtype=np.float32)
+    table[:101] = as_elevation(np.linspace(0.0, 1.0, 101), 0.6)
+    t = Terrain.from_codes(codes, table, tau=0.6)
+    src, tab = gradient_source(t)
+    assert src.dtype == np.uint8 and tab is not None
+    assert t._elevation is None                       # the laws' source built no grid
+    z = t.elevation
+    for r in range(codes.shape[0]):
+        for c in range(codes.shape[1]):
+            assert gradient_cell(src, r, c, tab) == gradient_cell(z, r, c)
+    for px, py in _points(400, 48):
+        assert repulsion_xy(src, tab, t.unsafe_u8, 4.0, px, py) == \
+            repulsion_xy(z, None, t.unsafe_u8, 4.0, px, py)
 
 
 def test_terrain_keeps_no_gradient_for_the_laws():

@@ -219,6 +219,15 @@ class Terrain:
             self._elevation = z
         return z
 
+    @property
+    def elevation_codes(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(codes, table)`` of a terrain made :meth:`from_codes` (``elevation`` is
+        ``table[codes]``, bit for bit; reading a cell through them builds no grid), else
+        None."""
+        if self._codes is None or self._table is None:
+            return None
+        return self._codes, self._table
+
     def cell_elevation(self, row: int, col: int) -> float:
         """The elevation of one cell, without computing a lazy elevation grid."""
         if self._elevation is None and self._codes is not None and self._table is not None:

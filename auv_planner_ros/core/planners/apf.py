@@ -101,10 +101,15 @@ def attraction_xy(px, py, gx, gy, d_th, gain_far):
     return ax, ay
 
 
-def gradient_source(terrain: Terrain) -> tuple[np.ndarray, None]:
-    """What the laws hand :func:`repulsion_xy` for grad Z: ``(elevation, None)``. The central
-    differences are taken at the cells a lookup reads (:func:`gradient_cell`), so no gradient
-    grid is held: two float32 grids, 134 MB on a 4096^2 map, per map in use."""
+def gradient_source(terrain: Terrain) -> tuple[np.ndarray, np.ndarray | None]:
+    """What the laws hand :func:`repulsion_xy` for grad Z: ``(elevation, None)``, or for a
+    terrain made from an OccupancyGrid's codes ``(codes, table)`` (``Terrain.elevation_codes``:
+    the same float32 elevations, read through the 256-entry table, so the laws never build the
+    float32 elevation grid, 67 MB at 4096^2). The central differences are taken at the cells a
+    lookup reads (:func:`gradient_cell`), so no gradient grid is held either."""
+    codes = terrain.elevation_codes
+    if codes is not None:
+        return codes
     return terrain.elevation, None
 
 
@@ -128,23 +133,31 @@ class RepulsionField:
 
 
 @njit(cache=True, nogil=True)
-def gradient_cell(z, r, c):
-    """``np.gradient(z)`` at cell (r, c) as (dZ/dx, dZ/dy), bit for bit: central differences
-    inside, one-sided at the edges, in ``z``'s dtype (a float32 difference, halved in
-    float32, as numpy computes it)."""
+def _z(z, table, r, c):
+    """Elevation of cell (r, c): ``z`` itself (``table`` None) or ``table[z]`` (codes)."""
+    if table is None:
+        return z[r, c]
+    return table[z[r, c]]
+
+
+@njit(cache=True, nogil=True)
+def gradient_cell(z, r, c, table=None):
+    """``np.gradient(Z)`` at cell (r, c) as (dZ/dx, dZ/dy), bit for bit: central differences
+    inside, one-sided at the edges, in float32 (a float32 difference, halved in float32, as
+    numpy computes it). Z is ``z``, or ``table[z]`` when ``z`` holds uint8 codes."""
     h, w = z.shape
     if c == 0:
-        gx = z[r, 1] - z[r, 0]
+        gx = _z(z, table, r, 1) - _z(z, table, r, 0)
     elif c == w - 1:
-        gx = z[r, c] - z[r, c - 1]
+        gx = _z(z, table, r, c) - _z(z, table, r, c - 1)
     else:
-        gx = (z[r, c + 1] - z[r, c - 1]) / np.float32(2.0)
+        gx = (_z(z, table, r, c + 1) - _z(z, table, r, c - 1)) / np.float32(2.0)
     if r == 0:
-        gy = z[1, c] - z[0, c]
+        gy = _z(z, table, 1, c) - _z(z, table, 0, c)
     elif r == h - 1:
-        gy = z[r, c] - z[r - 1, c]
+        gy = _z(z, table, r, c) - _z(z, table, r - 1, c)
     else:
-        gy = (z[r + 1, c] - z[r - 1, c]) / np.float32(2.0)
+        gy = (_z(z, table, r + 1, c) - _z(z, table, r - 1, c)) / np.float32(2.0)
     return gx, gy
 
 
@@ -154,9 +167,10 @@ def repulsion_xy(gx, gy, unsafe, gain, px, py):
 
     Bilinear (gx, gy) = grad Z, clamped at the grid edge like ``Terrain.gradient_at``, times
     ``gain`` where the nearest cell is unsafe (``unsafe``: ``Terrain.unsafe_u8``). ``gx, gy``
-    are the gradient grids (``Terrain.gradient``), or ``gx`` the elevation and ``gy`` None
-    (:func:`gradient_source`): the gradient at the four cells is then taken from the
-    elevation, the same float32 values as the grids hold."""
+    are :func:`gradient_source`'s pair: the elevation and None, or uint8 codes and their
+    256 float32 elevations. The gradient at the four cells is taken from the elevation as
+    ``np.gradient`` takes it (:func:`gradient_cell`), the same float32 values a gradient grid
+    would hold."""
     # The weights are formed as products, not as currents.bilinear's nested blend: the two
     # orders round differently, and this one is what the APF paths were recorded with.
     x, y, r0, c0, fx, fy = bilinear_cell(gx.shape[0], gx.shape[1], px, py)
@@ -164,16 +178,10 @@ def repulsion_xy(gx, gy, unsafe, gain, px, py):
     w01 = fx * (1.0 - fy)
     w10 = (1.0 - fx) * fy
     w11 = fx * fy
-    if gy is None:
-        x00, y00 = gradient_cell(gx, r0, c0)
-        x01, y01 = gradient_cell(gx, r0, c0 + 1)
-        x10, y10 = gradient_cell(gx, r0 + 1, c0)
-        x11, y11 = gradient_cell(gx, r0 + 1, c0 + 1)
-    else:
-        x00, y00 = gx[r0, c0], gy[r0, c0]
-        x01, y01 = gx[r0, c0 + 1], gy[r0, c0 + 1]
-        x10, y10 = gx[r0 + 1, c0], gy[r0 + 1, c0]
-        x11, y11 = gx[r0 + 1, c0 + 1], gy[r0 + 1, c0 + 1]
+    x00, y00 = gradient_cell(gx, r0, c0, gy)
+    x01, y01 = gradient_cell(gx, r0, c0 + 1, gy)
+    x10, y10 = gradient_cell(gx, r0 + 1, c0, gy)
+    x11, y11 = gradient_cell(gx, r0 + 1, c0 + 1, gy)
     rx = x00 * w00 + x01 * w01 + x10 * w10 + x11 * w11
     ry = y00 * w00 + y01 * w01 + y10 * w10 + y11 * w11
     # Z > tau is judged on the nearest cell, like the unsafe mask and collision_rate.
