@@ -17,7 +17,8 @@ prints, as JSON:
   compute p50/p99/max (everything one control tick does), ``tick_cpu_p99_ms`` (thread CPU
   time: on a shared, loaded machine the wall figure also holds other processes' time),
   re-plans, maps adopted with the plan kept, and ``map_bytes`` (what the map in use holds);
-- ``peak_rss_mb``: peak resident memory of this process: the node and the goal sender only.
+- ``peak_rss_mb``: peak resident memory of this process, the node and the goal sender only,
+  read once the second goal's episode is the one followed (its plan included).
 
 The map source and the ``plan`` listener run in a separate process, as in a user's graph
 (map_server and RViz are other processes): the maps are built there once, before the node
@@ -31,7 +32,10 @@ then the serialised message, its header decoded, converted to a ``Terrain`` hold
 and the mask, the safe components, the float32 elevation (computed when first read: the
 hybrid's law reads it, the grid planners do not), a second map beside the first as during an
 adoption, then the clearance one-shot planners with a clearance read; the laws compute the
-gradient they read from the elevation, so no row holds one).
+gradient they read from the elevation, so no row holds one). With a one-shot ``--planner``
+the process is that node's, the elevation row gives way to its first plan (the long
+scenario), and a plan on the second map follows; each row also has the peak resident set
+during its step, where a search's own memory shows (numba's allocations are not traced).
 
 It runs in ROS domain ``--domain-id`` (default 57, not the default domain 0 of a user's graph
 or of ``demo``, so a benchmark never hears their maps and goals, nor they its).
@@ -277,7 +281,11 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     out['maps_published'] = src.ask('sent') - sent0
     # the same goal again: a new episode of about the same length from where the vehicle is
     here = np.array([float(v) for v in d['position_m'].split()])
+    gen = node.ctrl.active.generation if node.ctrl.active is not None else -1
     t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol)
+    # the peak below covers the second plan: wait until its episode is the one followed
+    _spin_until(ex, lambda: node.ctrl.pending is None and node.ctrl.active is not None
+                and node.ctrl.active.generation > gen, 120, poll=0.02)
     d2 = node.diagnostics_values()
     out.update({
         'terrain': geo['repr'], 'goal_to_full_plan_s': round(t_plan - t_goal, 3),
@@ -294,7 +302,12 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     return out
 
 
-def _map_memory(spec: str) -> list[dict[str, Any]]:
+def _status_mb(key: str) -> float:
+    with open('/proc/self/status') as f:
+        return round(next(int(ln.split()[1]) for ln in f if ln.startswith(key)) / 1024, 1)
+
+
+def _map_memory(spec: str, planner: str) -> list[dict[str, Any]]:
     """The ``--map-memory`` table (module doc): one row per step of a map's adoption."""
     import ctypes
     import gc
@@ -305,7 +318,6 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     from .conversions import convert_map, map_from_cdr
     from ..core.episode_maps import prepare_terrain
 
-    from . import hybrid_planner  # noqa: F401 - the node's imports, as its process has them
     from ..core.planners import make_planner
     from ..core.warmup import warm_drive, warm_up
 
@@ -313,24 +325,33 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
 
     def row(step: str) -> None:
+        peak_rss = _status_mb('VmHWM:')   # since the last row: the step's own peak
+        gc.collect()
         libc.malloc_trim(0)   # freed heap back to the kernel: RSS shows what is held
-        now, peak = tracemalloc.get_traced_memory()
-        with open('/proc/self/status') as f:
-            rss = next(int(line.split()[1]) for line in f if line.startswith('VmRSS:'))
-        rows.append({'step': step, 'rss_mb': round(rss / 1024, 1),
+        now, peak = tracemalloc.get_traced_memory() if tracemalloc.is_tracing() else (0, 0)
+        rows.append({'step': step, 'rss_mb': _status_mb('VmRSS:'), 'rss_peak_mb': peak_rss,
                      'traced_mb': round(now / 1e6, 1), 'traced_peak_mb': round(peak / 1e6, 1)})
-        tracemalloc.reset_peak()
+        if tracemalloc.is_tracing():
+            tracemalloc.reset_peak()
+        with open('/proc/self/clear_refs', 'w') as f:
+            f.write('5')   # VmHWM back to the current RSS
 
-    # what a hybrid_planner process holds before its first map: modules, model, warm kernels
-    warm_up(make_planner('hybrid_apf_st'))
+    # what the node's process holds before its first map: modules (this module imports both
+    # node classes: a baseline node's imports weigh the same), model, warm kernels
+    p = make_planner(planner)
+    warm_up(p)
     warm_drive()
     gc.collect()
-    row('hybrid_planner process before any map (torch imported: '
+    row(f'{planner} node process before any map (torch imported: '
         f"{'torch' in sys.modules})")
     terrain = load_terrain(spec)
     raw = serialize_message(occupancy_grid_from_terrain(terrain))
+    sc = scaled_scenario(SCENARIOS['long'], terrain.shape)
     del terrain
     gc.collect()
+    libc.malloc_trim(0)
+    with open('/proc/self/clear_refs', 'w') as f:
+        f.write('5')   # the seabed's generation is not a step
     tracemalloc.start()
 
     row('serialised message (the bytes the map thread takes)')
@@ -340,17 +361,28 @@ def _map_memory(spec: str) -> list[dict[str, Any]]:
     assert t is not None
     row('Terrain: the cells (uint8 codes) + mask')
     prepare_terrain(t)
-    row('+ safe components (uint16)')
-    t.elevation  # noqa: B018 — computed on its first read
-    row("+ elevation (float32; computed when read: the hybrid's law)")
+    row('+ safe components')
+    if planner == 'hybrid_apf_st':
+        t.elevation  # noqa: B018 — computed on its first read
+        row("+ elevation (float32; computed when read: the hybrid's law)")
+    else:
+        p.plan(t, sc.start, sc.goal, seed=0)
+        row('the first plan (the long scenario; the search peak in the peak column) and '
+            'what it leaves on the map (padded mask, bit lines)')
     t2, _, _ = convert_map(msg, tau=0.6, frame='map', cells=cells)
     assert t2 is not None
     prepare_terrain(t2)
     row('+ a second map, prepared (as during an adoption)')
+    if planner != 'hybrid_apf_st':
+        del t
+        gc.collect()
+        p.plan(t2, sc.start, sc.goal, seed=0)
+        row('the first map released; a plan on the second (a re-plan, a second goal)')
+        t = t2
     del t2
     t.clearance  # noqa: B018 — a cached property, computed here
-    row('the second map released; + clearance of the first (float32; grid planners with '
-        'clearance > 0, metrics)')
+    row('the second map released; + clearance of the map in use (float32; grid planners '
+        'with clearance > 0, metrics)')
     tracemalloc.stop()
     return rows
 
@@ -375,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="where a map's bytes go during its adoption (no DDS; module doc)")
     a = ap.parse_args(argv)
     if a.map_memory:
-        rows = _map_memory(a.terrain)
+        rows = _map_memory(a.terrain, a.planner)
         print(json.dumps(rows, indent=2))
         return 0
     try:
