@@ -236,8 +236,8 @@ def test_the_stepper_runs_a_python_predictor_as_it_runs_the_compiled_model():
     the compiled rollout's path, point for point."""
     from auv_planner_ros.core.learning.weights import make_predictor
     from auv_planner_ros.core.planners.base import rollout
-    from auv_planner_ros.core.planners.st_transformer import (STTransformerConfig,
-                                                             STTransformerStepper)
+    from auv_planner_ros.core.planners.st_transformer import (
+        STTransformerConfig, STTransformerStepper)
 
     class Wrapped:
         def __init__(self, inner):
