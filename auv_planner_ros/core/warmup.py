@@ -50,8 +50,9 @@ def _key(planner: Any) -> Hashable:
 
 
 def warm_up(planner: Any) -> float:
-    """Plan once on a tiny open grid unless this planner class and options are warm already;
-    returns the seconds spent (0.0 when already warm). A planner that fails there raises, as
+    """Plan once on a tiny open grid (as elevation and as OccupancyGrid codes) unless this
+    planner class and options are warm already; returns the seconds spent (0.0 when already
+    warm). A planner that fails there raises, as
     it would on its first real plan; it is not tried again."""
     key = _key(planner)
     if key in _WARM:
@@ -61,9 +62,12 @@ def warm_up(planner: Any) -> float:
     # Marked before running: a planner may warm itself from inside plan().
     _WARM.update({key} | {_key(p) for p in runs})
     t0 = time.perf_counter()
-    tiny = Terrain(np.zeros((TINY_GRID, TINY_GRID)))
-    for p in runs:
-        p.plan(tiny, (2.0, 2.0), (TINY_GRID - 3.0, TINY_GRID - 3.0), seed=0)
+    # Both kinds of map a node is given: an elevation grid, and an OccupancyGrid's codes (the
+    # laws read its elevation through the codes, another compiled specialisation).
+    for tiny in (Terrain(np.zeros((TINY_GRID, TINY_GRID))),
+                 occupancy_terrain(np.zeros((TINY_GRID, TINY_GRID), dtype=np.int8), tau=0.6)):
+        for p in runs:
+            p.plan(tiny, (2.0, 2.0), (TINY_GRID - 3.0, TINY_GRID - 3.0), seed=0)
     return time.perf_counter() - t0
 
 
