@@ -95,6 +95,28 @@ def test_features_are_goal_aligned_and_bounded_window():
     assert edge.max() == pytest.approx(0.5) and edge.min() == pytest.approx(-0.5)
 
 
+def test_bilinear_terrain_samples_are_continuous_in_the_position():
+    """'bilinear' reads the nearest cell exactly at cell centres and moves smoothly in between;
+    'nearest' jumps a whole cell's difference at the half-cell boundary."""
+    rng = np.random.default_rng(3)
+    elev = rng.uniform(0.0, 1.0, (80, 80))
+    goal = np.array([70.0, 40.0])
+    near, bil = ModelConfig(), ModelConfig(sampling='bilinear')
+    at_centre = np.array([[40.0, 40.0]])
+    a = encode_inputs(near, at_centre, np.zeros(2), goal, elev, 0.5)[2]
+    b = encode_inputs(bil, at_centre, np.zeros(2), goal, elev, 0.5)[2]
+    np.testing.assert_allclose(a, b, atol=1e-12)
+
+    def jump(cfg):
+        lo = encode_inputs(cfg, np.array([[40.49, 40.0]]), np.zeros(2), goal, elev, 0.5)[2]
+        hi = encode_inputs(cfg, np.array([[40.51, 40.0]]), np.zeros(2), goal, elev, 0.5)[2]
+        return np.abs(hi - lo).max()
+    assert jump(bil) < 0.02 < jump(near)
+    assert ModelConfig.from_dict({'window': 12}).sampling == 'nearest'  # older weights files
+    with pytest.raises(ValueError, match='sampling'):
+        STTransformer(ModelConfig(sampling='cubic'))
+
+
 def test_untrained_model_is_deterministic():
     a = untrained_model(3).state_dict()
     b = untrained_model(3).state_dict()

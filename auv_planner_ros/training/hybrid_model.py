@@ -214,10 +214,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--context', default='carrot', choices=('carrot', 'carrot+route'),
                     help="the model's context points: the carrot and the goal, or the carrot "
                          'and the route beyond it')
+    ap.add_argument('--look', type=int, default=48,
+                    help="the oracle's pursuit look-ahead along the w2=0 path, cells")
+    ap.add_argument('--sampling', default='nearest', choices=('nearest', 'bilinear'),
+                    help='how the terrain patches are sampled')
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
-                          sizes=tuple(int(v) for v in args.sizes.split(',')))
-    cfg = ModelConfig(wide_stride=16.0, context=args.context)
+                          sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look)
+    cfg = ModelConfig(wide_stride=16.0, context=args.context, sampling=args.sampling)
     card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,
                               dagger_epochs=args.dagger_epochs, threads=args.threads,

@@ -40,6 +40,8 @@ class ModelConfig:
     wide_stride: float = 0.0   # cells between wide-field samples; 0 = no wide-field channel
     context: str = 'start'     # the first context point: the episode's start, or (a hybrid's
     #                            own model) the carrot of its navigation field at the query
+    sampling: str = 'nearest'  # terrain samples: the nearest cell, or 'bilinear' (continuous
+    #                            in the position, so the input does not jump from cell to cell)
 
     @property
     def strides(self) -> tuple[float, ...]:
@@ -60,6 +62,7 @@ class ModelConfig:
         values = {k: v for k, v in d.items() if k in names}
         values.setdefault('far_stride', 0.0)  # files written before the far-field channel
         values.setdefault('wide_stride', 0.0)  # ... and before the wide-field one
+        values.setdefault('sampling', 'nearest')  # ... and before bilinear sampling
         return cls(**values)
 
 
@@ -89,9 +92,34 @@ def patch_offsets(cfg: ModelConfig) -> np.ndarray:
     return np.concatenate(out)
 
 
+@njit(cache=True, nogil=True, inline='always')
+def _clipped(elevation, tau, r, c):
+    """``clip(Z - tau, -0.5, 0.5)`` of cell (r, c); off the grid counts as unsafe (+0.5)."""
+    h, w = elevation.shape
+    if 0 <= r < h and 0 <= c < w:
+        return min(0.5, max(-0.5, elevation[r, c] - tau))
+    return 0.5
+
+
+@njit(cache=True, nogil=True)
+def _sample(elevation, tau, x, y, bilinear):
+    """The terrain input at the point (x, y): the nearest cell's clipped value, or the bilinear
+    interpolation of the four nearest cells' clipped values (cell centres at integers)."""
+    if not bilinear:
+        return _clipped(elevation, tau, int(math.floor(y + 0.5)), int(math.floor(x + 0.5)))
+    r0 = int(math.floor(y))
+    c0 = int(math.floor(x))
+    fy = y - r0
+    fx = x - c0
+    top = (1.0 - fx) * _clipped(elevation, tau, r0, c0) + fx * _clipped(elevation, tau, r0, c0 + 1)
+    bot = ((1.0 - fx) * _clipped(elevation, tau, r0 + 1, c0)
+           + fx * _clipped(elevation, tau, r0 + 1, c0 + 1))
+    return (1.0 - fy) * top + fy * bot
+
+
 @njit(cache=True, nogil=True)
 def _encode(window, n_window, start, goal, elevation, tau, offsets, pos_scale, ctx_scale,
-            use_terrain, patch):
+            use_terrain, patch, bilinear):
     """Compiled feature assembly (see :func:`encode_inputs`); allocation of four small arrays."""
     k = window.shape[0]
     px = window[k - 1, 0]
@@ -129,19 +157,13 @@ def _encode(window, n_window, start, goal, elevation, tau, offsets, pos_scale, c
     n_ch = max(1, offsets.shape[0] // pp)
     out = np.zeros((n_ch, patch, patch))
     if use_terrain:
-        h, w = elevation.shape
         for i in range(offsets.shape[0]):
             ox = offsets[i, 0]
             oy = offsets[i, 1]
             x = px + rot[0, 0] * ox + rot[0, 1] * oy
             y = py + rot[1, 0] * ox + rot[1, 1] * oy
-            r = int(math.floor(y + 0.5))
-            cc = int(math.floor(x + 0.5))
-            v = 0.5
-            if 0 <= r < h and 0 <= cc < w:
-                v = min(0.5, max(-0.5, elevation[r, cc] - tau))
             k = i % pp
-            out[i // pp, k // patch, k % patch] = v
+            out[i // pp, k // patch, k % patch] = _sample(elevation, tau, x, y, bilinear)
     return traj, ctx, out, rot
 
 
@@ -165,7 +187,7 @@ def encode_inputs(cfg: ModelConfig, window: np.ndarray, start: np.ndarray, goal:
     traj, ctx, patch, rot = _encode(
         w, cfg.window, np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
         elev, float(tau), np.ascontiguousarray(off, dtype=np.float64), float(cfg.pos_scale),
-        float(cfg.ctx_scale), use, cfg.patch)
+        float(cfg.ctx_scale), use, cfg.patch, cfg.sampling == 'bilinear')
     return traj, ctx, (patch if use else None), rot
 
 
@@ -175,6 +197,8 @@ def check_config(cfg: ModelConfig) -> None:
         raise ValueError(f'd_model {cfg.d_model} is not divisible by n_heads {cfg.n_heads}')
     if cfg.patch % 2 == 0:
         raise ValueError(f'patch must be odd (centred on the vehicle), got {cfg.patch}')
+    if cfg.sampling not in ('nearest', 'bilinear'):
+        raise ValueError(f"sampling must be 'nearest' or 'bilinear', got {cfg.sampling!r}")
 
 
 def terrain_side(cfg: ModelConfig) -> int:

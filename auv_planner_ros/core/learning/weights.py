@@ -133,11 +133,11 @@ def predict(window, start, goal, args):
     read. Compiled callers (the ST-Transformer's step kernel) call this directly.
     """
     (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
-     out_scale, n_heads, w) = args
+     bilinear, out_scale, n_heads, w) = args
     k = window.shape[0]
     win = window[max(0, k - n_window):]
     traj, ctx, patch, rot = _encode(win, n_window, start, goal, elevation, tau, offsets,
-                                    pos_scale, ctx_scale, use_terrain, patch_side)
+                                    pos_scale, ctx_scale, use_terrain, patch_side, bilinear)
     y = _forward(traj, ctx, patch, use_terrain, n_heads, w[0], w[1], w[2], w[3], w[4], w[5],
                  w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15], w[16], w[17],
                  w[18], w[19], w[20], w[21], w[22], w[23], w[24], w[25], w[26], w[27], w[28],
@@ -172,7 +172,7 @@ class Predictor:
         offsets = self._offsets if cfg.use_terrain else self._offsets[:0]
         return (int(cfg.window), elevation, float(tau), offsets, float(cfg.pos_scale),
                 float(cfg.ctx_scale), bool(cfg.use_terrain), int(cfg.patch),
-                float(cfg.out_scale), int(cfg.n_heads), self.forward.weights)
+                cfg.sampling == 'bilinear', float(cfg.out_scale), int(cfg.n_heads), self.forward.weights)
 
     def bind(self, terrain: Terrain) -> None:
         # the terrain's own (float32) grid, not a float64 copy of it: the kernel reads it as
