@@ -373,3 +373,41 @@ def test_no_about_turn_into_a_dead_end_gap_on_the_default_seabed():
         assert res.success and m.collision_rate == 0.0
         turns[width] = m.max_turn
     assert turns[0] > 3.0 and turns[2] < 1.0, turns
+
+
+def test_preview_is_the_laws_own_future_and_changes_nothing():
+    """``HybridStepper.preview``: with the stepper's own options, exactly the steps it then
+    takes; with the learned term off, the ``w2=0`` law's steps from the same state; and the
+    previewed stepper's own path is the same as without any preview."""
+    from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
+    from auv_planner_ros.core.seabed import generate_seabed
+    terrain = generate_seabed(160, 5)
+    sc = scaled_scenario(SCENARIOS['diagonal'], terrain.shape)
+    start, goal = np.array(sc.start, float), np.array(sc.goal, float)
+
+    def run(cfg, *, previews=()):
+        s = HybridStepper(cfg)
+        s.reset(terrain, start, goal, seed=0)
+        path, seen = [s.position], {}
+        for k in range(120):
+            if k in previews:
+                seen[k] = (s.preview(15), s.preview(15, w2=0.0))
+            if s.step().status is not StepStatus.RUNNING:
+                break
+            path.append(s.position)
+        return np.array(path), seen
+
+    law = HybridConfig(w2=0.3, learned_role='residual', model_every=1, backward_cos=-1.0)
+    plain, _ = run(law)
+    watched, seen = run(law, previews=(0, 30, 60))
+    np.testing.assert_array_equal(watched, plain)  # previews leave the stepper as it was
+    for k, (own, alone) in seen.items():
+        np.testing.assert_array_equal(own, plain[k:k + len(own)])
+        assert len(own) == 16 and not np.array_equal(own, alone)
+    # from the start both laws are in the same state: the w2=0 preview is the w2=0 rollout
+    ablation, _ = run(HybridConfig(w2=0.0))
+    np.testing.assert_array_equal(seen[0][1], ablation[:16])
+    with pytest.raises(ValueError, match='shield'):
+        s = HybridStepper(HybridConfig(shield=False))
+        s.reset(terrain, start, goal, seed=0)
+        s.preview(3)

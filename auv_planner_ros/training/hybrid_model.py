@@ -32,7 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .dataset import check_training_seed, map_pairs, TRAIN_SEED_BASE
-from .oracle import Pursuit
+from .oracle import Preview, preview_stepper, Pursuit
 from ..core.learning.dataset import concat_samples, encode_states, Samples
 from ..core.learning.features import ModelConfig
 from ..core.planners.base import rollout
@@ -57,6 +57,8 @@ class HybridDataSpec:
     pairs_per_map: int = 4
     seed: int = 0
     look: int = 48               # the oracle's pursuit look-ahead, cells
+    label: str = 'reference'     # the oracle: Pursuit of the episode's w2=0 path, or Preview
+    preview_steps: int = 50      # steps of the law a Preview simulates at every query
     w1: float = 0.8
     w2: float = 0.3
     w3: float = 0.05
@@ -74,7 +76,7 @@ class RecordingPredictor:
     """A predictor that records every query with the oracle's heading as its label, and
     answers with ``inner`` (the current model) or, without one, with the oracle itself."""
 
-    def __init__(self, cfg: ModelConfig, pursuit: Pursuit, inner: Any = None) -> None:
+    def __init__(self, cfg: ModelConfig, pursuit: Pursuit | Preview, inner: Any = None) -> None:
         self.cfg = cfg
         self.pursuit = pursuit
         self.inner = inner
@@ -112,15 +114,22 @@ def map_samples(cfg: ModelConfig, spec: HybridDataSpec, index: int,
     base = spec.law(w2=0.0)
     parts: list[Samples] = []
     episodes = 0
+    law = spec.law(model_every=1, backward_cos=-1.0)
     for k, (s, g) in enumerate(map_pairs(terrain, spec.pairs_per_map, rng)):
         s, g = np.asarray(s, float), np.asarray(g, float)
-        own, ok, _ = rollout(HybridStepper(base), terrain, s, g, seed=k,
-                             max_steps=spec.max_steps)
-        if not ok:
-            continue
-        rec = RecordingPredictor(cfg, Pursuit(terrain, own, look=spec.look), model)
-        law = spec.law(model_every=1, backward_cos=-1.0)
-        rollout(HybridStepper(law, rec), terrain, s, g, seed=k, max_steps=spec.max_steps)
+        if spec.label == 'preview':
+            stepper = preview_stepper(
+                law, terrain, steps=spec.preview_steps, look=spec.look, inner=model,
+                record=lambda aim, inner: RecordingPredictor(cfg, aim, inner))
+        else:
+            own, ok, _ = rollout(HybridStepper(base), terrain, s, g, seed=k,
+                                 max_steps=spec.max_steps)
+            if not ok:
+                continue
+            stepper = HybridStepper(
+                law, RecordingPredictor(cfg, Pursuit(terrain, own, look=spec.look), model))
+        rec = stepper.predictor
+        rollout(stepper, terrain, s, g, seed=k, max_steps=spec.max_steps)
         episodes += 1
         if rec.windows:
             parts.append(encode_states(cfg, terrain.elevation, terrain.tau, rec.windows,
@@ -182,8 +191,12 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
         'weights_bytes': weights.stat().st_size, 'model_config': cfg.to_dict(),
         'parameters': model.n_parameters(),
         'data': {**spec.to_dict(), 'samples': len(samples), 'rounds': rounds,
-                 'labels': 'heading of pure pursuit along the w2=0 hybrid\'s own path of the '
-                           'episode, string-pulled (training.oracle.Pursuit)',
+                 'labels': ('heading of pure pursuit along the w2=0 hybrid\'s own path of the '
+                            'episode, string-pulled (training.oracle.Pursuit)'
+                            if spec.label == 'reference' else
+                            'heading of pure pursuit along a preview of the law alone (w2=0) '
+                            f'from the visited state, {spec.preview_steps} steps, '
+                            'string-pulled (training.oracle.Preview)'),
                  'evaluation_seeds_excluded': f'every seed below {TRAIN_SEED_BASE}'},
         'training': {**train.to_dict(), 'dagger_rounds': dagger_rounds,
                      'dagger_epochs': dagger_epochs, 'dagger_lr_scale': 0.3,
@@ -216,11 +229,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                          'and the route beyond it')
     ap.add_argument('--look', type=int, default=48,
                     help="the oracle's pursuit look-ahead along the w2=0 path, cells")
+    ap.add_argument('--label', default='reference', choices=('reference', 'preview'),
+                    help="the oracle: pursuit of the episode's w2=0 path, or of a preview "
+                         'of the law alone from the visited state (training.oracle.Preview)')
+    ap.add_argument('--preview-steps', type=int, default=50,
+                    help='steps of the law a preview simulates')
     ap.add_argument('--sampling', default='nearest', choices=('nearest', 'bilinear'),
                     help='how the terrain patches are sampled')
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
-                          sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look)
+                          sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look,
+                          label=args.label, preview_steps=args.preview_steps)
     cfg = ModelConfig(wide_stride=16.0, context=args.context, sampling=args.sampling)
     card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,

@@ -11,7 +11,9 @@ beat. The directions (aims):
 - ``route``: pure pursuit along the ``w2=0`` hybrid's own path of the episode, string-pulled
   (:class:`Pursuit`): the heading the vehicle will want ``look`` cells on, i.e. a perfect
   prediction of the law's own smoothed future; ``optimum`` the same along the exact any-angle
-  shortest path (``optimal_any_angle``).
+  shortest path (``optimal_any_angle``); ``preview`` the same along where the law alone would
+  go from the vehicle's current state (:class:`Preview`: 50 steps of ``w2=0`` simulated at
+  every query, aimed at least 80 cells on), the label the hybrid's model is trained on.
 
 Each aim is tried in the roles of ``HybridConfig.learned_role``: ``blend`` (the paper's term of
 d_final: the rows without a prefix), ``residual:`` (the law turns its blend onto the aim's
@@ -52,7 +54,7 @@ from ..core.scenarios import scaled_scenario, SCENARIOS
 from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
-__all__ = ['FieldOracle', 'Pursuit', 'AimOracle', 'FieldAim', 'turning_by_cause', 'main']
+__all__ = ['FieldOracle', 'Pursuit', 'Preview', 'AimOracle', 'FieldAim', 'turning_by_cause', 'main']
 
 
 class FieldOracle:
@@ -99,6 +101,31 @@ class Pursuit:
         return unit(q - p)
 
 
+class Preview:
+    """Pure pursuit along where the law alone (``w2=0``) would take the vehicle from its
+    current state: the host stepper's :meth:`~..core.planners.hybrid.HybridStepper.preview`
+    of ``steps`` steps, string-pulled, aimed ``look`` cells on (:class:`Pursuit`). Unlike
+    :class:`Pursuit` along one rollout's path, the heading depends only on the state, not on
+    where an earlier rollout went, so a vehicle off that path is not pulled back to it.
+    ``host`` is set once the stepper exists (it holds this aim through its predictor)."""
+
+    def __init__(self, terrain: Terrain, *, steps: int = 50, look: int = 80) -> None:
+        self.terrain = terrain
+        self.steps = int(steps)
+        self.look = int(look)
+        self.host: HybridStepper | None = None
+
+    def reset(self) -> None:
+        """Nothing to reset: the preview starts from the host's state at every query."""
+
+    def heading(self, p: np.ndarray) -> np.ndarray | None:
+        assert self.host is not None, 'Preview.host: the stepper whose law is previewed'
+        future = self.host.preview(self.steps, w2=0.0)
+        if len(future) < 2:
+            return None
+        return Pursuit(self.terrain, future, look=self.look).heading(p)
+
+
 class FieldAim:
     """The exact expert's heading (no cone) as an aim, on the mask the hybrid's guidance
     plans on: gaps of up to ``2 * gap_width`` cells closed (:func:`close_gaps`), so that it
@@ -129,7 +156,7 @@ class AimOracle:
     """The heading of an aim (:class:`Pursuit`, :class:`FieldAim`) as the learned term; where
     the aim has none, an invalid prediction (the law's fallback)."""
 
-    def __init__(self, aim: Pursuit | FieldAim) -> None:
+    def __init__(self, aim: Pursuit | FieldAim | Preview) -> None:
         self.cfg = ModelConfig()
         self.aim = aim
 
@@ -191,7 +218,19 @@ def turning_by_cause(terrain: Terrain, start: Sequence[float], goal: Sequence[fl
 ROWS = ('shipped model', 'field oracle', 'route oracle', 'residual: route oracle',
         'residual: optimum', 'residual: field (gaps closed)', 'carrot: field oracle',
         'carrot: field (gaps closed)', 'carrot: route oracle', 'carrot: optimum',
-        'model (weights option)')
+        'residual: preview', 'model (weights option)')
+
+
+def preview_stepper(config: HybridConfig, terrain: Terrain, *, steps: int = 50,
+                    look: int = 80, inner: Any = None, record: Any = None) -> HybridStepper:
+    """A hybrid stepper whose learned term is the :class:`Preview` oracle of its own law
+    (``record``: a :class:`.hybrid_model.RecordingPredictor`-like class given the aim and
+    ``inner``, to record the oracle's labels while ``inner`` drives)."""
+    aim = Preview(terrain, steps=steps, look=look)
+    pred = AimOracle(aim) if record is None else record(aim, inner)
+    stepper = HybridStepper(config, pred)
+    aim.host = stepper
+    return stepper
 
 
 def _episode_runs(t: Terrain, start: np.ndarray, goal: np.ndarray, seed: int, names: Sequence[str],
@@ -226,6 +265,7 @@ def _episode_runs(t: Terrain, start: np.ndarray, goal: np.ndarray, seed: int, na
         'carrot: field (gaps closed)': lambda: HybridStepper(cfg['carrot'], aims('closed')),
         'carrot: route oracle': lambda: HybridStepper(cfg['carrot'], aims('route')),
         'carrot: optimum': lambda: HybridStepper(cfg['carrot'], aims('optimum')),
+        'residual: preview': lambda: preview_stepper(cfg['residual'], t, look=max(look, 80)),
         'model (weights option)': lambda: HybridStepper(HybridConfig(**{**law, 'weights': model})),
     }
     return {name: rollout(makers[name](), t, start, goal, seed=seed, max_steps=20000)[0]

@@ -114,7 +114,8 @@ here and :class:`.hybrid_shield.ShieldedLaw`; :class:`HybridStepper` holds what 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from dataclasses import dataclass, replace
 import math
 from typing import Any
 import weakref
@@ -374,6 +375,30 @@ class HybridStepper(SteppingLaw):
             self._fallbacks += 1
             self._learned_last = d_goal.copy()
         return self._learned_last
+
+    def preview(self, steps: int, **config: Any) -> np.ndarray:
+        """The positions (``<= steps + 1``, the current one first) of the next ``steps``
+        steps of this law from its current state with the options ``config`` changed (e.g.
+        ``w2=0.0``: where the law alone would take the vehicle from here), without changing
+        this stepper. Shielded law only; a current is not flown (the steps are the law's own).
+        """
+        if not isinstance(self.law, ShieldedLaw):
+            raise ValueError('preview needs the shielded law (shield=True)')
+        twin = copy.copy(self)
+        twin.config = replace(self.config, **config)
+        twin._state = self._state.copy()
+        twin._trail = copy.deepcopy(self._trail)
+        twin._stag = copy.deepcopy(self._stag)
+        twin._flight = None
+        twin._forces = {}
+        twin.law = self.law.fork(twin)
+        out = [twin.position]
+        for _ in range(int(steps)):
+            if twin.status is not StepStatus.RUNNING:
+                break
+            twin.step()
+            out.append(twin.position)
+        return np.array(out)
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:

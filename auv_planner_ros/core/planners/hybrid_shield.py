@@ -7,6 +7,7 @@ runs when its config has ``shield`` on.
 """
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, TYPE_CHECKING
 import weakref
@@ -213,10 +214,24 @@ class ShieldedLaw:
         self.since_progress = 0
         self.nav_version = 0
         self.angle_step = math.radians(cfg.shield_angle)
-        self.params = np.array([cfg.w1, cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep,
-                                cfg.rep_gain_above_tau, cfg.d_th, cfg.att_gain_far, cfg.beta,
-                                cfg.eta, cfg.min_speed, self.angle_step,
-                                float(cfg.learned_role == 'residual')])
+        self.params = self._kernel_params(cfg)
+
+    def _kernel_params(self, cfg: Any) -> np.ndarray:
+        return np.array([cfg.w1, cfg.w2, cfg.w3, cfg.lambda_att, cfg.lambda_rep,
+                         cfg.rep_gain_above_tau, cfg.d_th, cfg.att_gain_far, cfg.beta,
+                         cfg.eta, cfg.min_speed, self.angle_step,
+                         float(cfg.learned_role == 'residual')])
+
+    def fork(self, host: HybridStepper) -> ShieldedLaw:
+        """A copy of this law in its current state for ``host`` (a copy of this law's host,
+        see :meth:`.hybrid.HybridStepper.preview`), reading ``host``'s config. The navigation
+        field is copied shallowly: it replaces its state rather than writing into it, so the
+        copy's steps leave this law's field as it was."""
+        twin = copy.copy(self)
+        twin.host = weakref.proxy(host)
+        twin.params = self._kernel_params(host.config)
+        twin.nav = copy.copy(self.nav)
+        return twin
 
     def begin(self, seed: int) -> StepStatus:
         """The episode's navigation field; the status it starts in."""
