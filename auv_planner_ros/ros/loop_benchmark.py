@@ -49,12 +49,13 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 import multiprocessing as mp
 import os
 import resource
 import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
@@ -223,15 +224,21 @@ def _send_goal(pub, world: np.ndarray) -> float:
     return time.monotonic()
 
 
-def _to_full_plan(ex, src: _Source, pub, here: np.ndarray, goal: np.ndarray,
-                  tol: float) -> tuple[float, float | None]:
+def _to_full_plan(ex, src: _Source, pub, here: np.ndarray, goal: np.ndarray, tol: float,
+                  replaced: Callable[[], bool] | None = None) -> tuple[float, float | None]:
     """Send a goal: (when, when the first plan from ``here`` to it arrived; None: not in
-    120 s)."""
+    120 s). ``replaced``: true once the node follows the plan made for this goal; only plans
+    heard after that count (the plan it replaces may also lead from ``here`` to the goal)."""
     t_goal = _send_goal(pub, goal)
     found: list[float] = []
+    since = [t_goal if replaced is None else math.inf]
 
     def seen() -> bool:
-        t = src.ask('full_plan', (t_goal, float(here[0]), float(here[1]), float(goal[0]),
+        if since[0] == math.inf:
+            if not replaced():
+                return False
+            since[0] = time.monotonic()
+        t = src.ask('full_plan', (since[0], float(here[0]), float(here[1]), float(goal[0]),
                                   float(goal[1]), tol))
         if t is not None:
             found.append(t)
@@ -282,10 +289,12 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     # the same goal again: a new episode of about the same length from where the vehicle is
     here = np.array([float(v) for v in d['position_m'].split()])
     gen = node.ctrl.active.generation if node.ctrl.active is not None else -1
-    t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol)
-    # the peak below covers the second plan: wait until its episode is the one followed
-    _spin_until(ex, lambda: node.ctrl.pending is None and node.ctrl.active is not None
-                and node.ctrl.active.generation > gen, 120, poll=0.02)
+
+    def replaced() -> bool:
+        return (node.ctrl.pending is None and node.ctrl.active is not None
+                and node.ctrl.active.generation > gen)
+    # the peak below covers the second plan: its episode is the one followed by then
+    t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol, replaced)
     d2 = node.diagnostics_values()
     out.update({
         'terrain': geo['repr'], 'goal_to_full_plan_s': round(t_plan - t_goal, 3),

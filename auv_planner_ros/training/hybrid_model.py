@@ -11,11 +11,19 @@ This module trains a model to give that heading from what the law has at the que
 trajectory, the navigation field's carrot (the first context point, ``ModelConfig.context =
 'carrot'``), the goal and the terrain around the vehicle. Data, per training map (seeds from
 :data:`.dataset.TRAIN_SEED_BASE`, never an evaluation seed) and start/goal pair
-(:func:`.dataset.map_pairs`): the ``w2=0`` rollout gives the reference path; round 0 records the
-states the residual hybrid visits with the oracle in the model's place, each labelled with the
-oracle's heading; every DAgger round (Ross, Gordon & Bagnell 2011) rolls the residual hybrid out
-with the current model and labels the states *it* visits with the oracle's heading there. The
-fits are :func:`..core.learning.train.fit` (seeded, single-threaded, deterministic).
+(:func:`.dataset.map_pairs`): round 0 records the states the residual hybrid visits with the
+oracle in the model's place, each labelled with the oracle's heading; every DAgger round (Ross,
+Gordon & Bagnell 2011) rolls the residual hybrid out with the current model and labels the
+states *it* visits with the oracle's heading there. The fits are
+:func:`..core.learning.train.fit` (seeded, single-threaded, deterministic).
+
+Two oracles (``HybridDataSpec.label``): ``reference``, pursuit along the episode's ``w2=0``
+rollout (:class:`.oracle.Pursuit`), whose label off that path pulls the vehicle back to it, so
+it depends on where an earlier rollout went; and ``preview``, pursuit along where the law alone
+would go *from the visited state* (:class:`.oracle.Preview`: ``preview_steps`` steps of the
+``w2=0`` law simulated from the stepper's state, string-pulled), a function of the state. The
+preview costs ~50 law steps per query, too much for the control loop: the model amortises it
+into one forward pass.
 
 ``python -m auv_planner_ros.training.hybrid_model --out DIR --seed 0`` writes
 ``hybrid_residual.pt`` and its card into ``DIR``.
@@ -234,13 +242,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                          'of the law alone from the visited state (training.oracle.Preview)')
     ap.add_argument('--preview-steps', type=int, default=50,
                     help='steps of the law a preview simulates')
+    ap.add_argument('--d-model', type=int, default=32, help="the model's width")
+    ap.add_argument('--ff-dim', type=int, default=64, help="its feed-forward width")
+    ap.add_argument('--w2', type=float, default=0.3,
+                    help='the learned term\'s weight in the law the data is gathered under')
     ap.add_argument('--sampling', default='nearest', choices=('nearest', 'bilinear'),
                     help='how the terrain patches are sampled')
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
                           sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look,
-                          label=args.label, preview_steps=args.preview_steps)
-    cfg = ModelConfig(wide_stride=16.0, context=args.context, sampling=args.sampling)
+                          label=args.label, preview_steps=args.preview_steps, w2=args.w2)
+    cfg = ModelConfig(wide_stride=16.0, context=args.context, sampling=args.sampling,
+                      d_model=args.d_model, ff_dim=args.ff_dim)
     card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,
                               dagger_epochs=args.dagger_epochs, threads=args.threads,
