@@ -411,3 +411,18 @@ def test_preview_is_the_laws_own_future_and_changes_nothing():
         s = HybridStepper(HybridConfig(shield=False))
         s.reset(terrain, start, goal, seed=0)
         s.preview(3)
+
+
+def test_learned_smoothing_low_passes_the_learned_direction():
+    """``learned_smoothing`` g: each valid learned direction is the unit of g * the last one +
+    (1 - g) * the model's, with the model's length; 0 is the model's own direction."""
+    cfg = HybridConfig(w2=0.3, learned_smoothing=0.4)
+    s = HybridStepper(cfg)
+    first = s._smoothed(np.array([2.0, 0.0]))
+    np.testing.assert_allclose(first, [2.0, 0.0])     # nothing to smooth toward yet
+    second = s._smoothed(np.array([0.0, 3.0]))
+    u = 0.4 * np.array([1.0, 0.0]) + 0.6 * np.array([0.0, 1.0])
+    np.testing.assert_allclose(second, 3.0 * u / np.linalg.norm(u))
+    plain = HybridStepper(HybridConfig(w2=0.3))
+    plain._smoothed(np.array([2.0, 0.0]))
+    np.testing.assert_array_equal(plain._smoothed(np.array([0.0, 3.0])), [0.0, 3.0])

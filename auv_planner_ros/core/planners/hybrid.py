@@ -178,6 +178,10 @@ class HybridConfig:
                              'is held in between; a held heading turns the residual role in '
                              'steps, so it queries every step)',
                              low=1, high=100)
+    learned_smoothing: float = param(0.0, 'low-pass of the learned direction: each query '
+                                     'takes this share of the last valid direction and the '
+                                     'rest of the model\'s (0 = the model\'s own)',
+                                     low=0.0, high=0.95)
     shield: bool = param(True, 'safety shield: safe headings, navigation field, carrot '
                          "(False = the paper's method as written)")
     shield_angle: float = param(10.0, 'heading increment (degrees) of the safe-heading search',
@@ -314,6 +318,7 @@ class HybridStepper(SteppingLaw):
         self.law: PaperLaw | ShieldedLaw = self._law_type(self)
         self._fallbacks = self._stagnations = self._inferences = 0
         self._learned_last: np.ndarray | None = None
+        self._learned_unit: np.ndarray | None = None  # of the last valid learned direction
         self.learned_valid = False  # the last learned direction is the model's own
 
     def prepare(self) -> None:
@@ -370,7 +375,7 @@ class HybridStepper(SteppingLaw):
         self.learned_valid = prediction_ok(p, p_hat, self._goal, min_disp=1e-3,
                                            backward_cos=self.config.backward_cos)
         if self.learned_valid:
-            self._learned_last = p_hat - p
+            self._learned_last = self._smoothed(p_hat - p)
         else:
             self._fallbacks += 1
             self._learned_last = d_goal.copy()
@@ -399,6 +404,20 @@ class HybridStepper(SteppingLaw):
             twin.step()
             out.append(twin.position)
         return np.array(out)
+
+    def _smoothed(self, d: np.ndarray) -> np.ndarray:
+        """``d`` turned toward the last valid learned direction by ``learned_smoothing``
+        (an exponential low-pass of the unit direction; the length is ``d``'s)."""
+        g = self.config.learned_smoothing
+        n = math.hypot(d[0], d[1])
+        last = self._learned_unit
+        if g > 0.0 and last is not None and n > 0.0:
+            u = g * last + (1.0 - g) * (d / n)
+            m = math.hypot(u[0], u[1])
+            if m > 1e-12:
+                d = u * (n / m)
+        self._learned_unit = d / n if n > 0.0 else last
+        return d
 
     @property
     def last_forces(self) -> dict[str, np.ndarray]:
