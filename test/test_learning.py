@@ -159,9 +159,10 @@ def test_tiny_training_lowers_the_loss():
     train, val = data.split(0.2, 0)
     torch.manual_seed(0)
     model = STTransformer(cfg)
+    spec = TrainSpec(epochs=4, batch_size=64, lr=3e-3)
     with torch.no_grad():
-        before = float(_loss(model.eval(), _tensors(val)))
-    history = fit(model, train, val, TrainSpec(epochs=4, batch_size=64, lr=3e-3))
+        before = float(_loss(model.eval(), _tensors(val, spec), spec))
+    history = fit(model, train, val, spec)
     assert history[-1]['val_loss'] < 0.7 * before
     assert history[-1]['train_loss'] < history[0]['train_loss']
 

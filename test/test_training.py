@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ast
+import math
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,68 @@ def test_expert_heading_points_around_the_obstacle_and_stays_in_the_cone():
     assert ex.heading((30.0, 30.0)) is None  # inside the wall: no label
     np.testing.assert_allclose(clip_to_cone(np.array([0.0, 1.0]), np.array([1.0, 0.0]), 90.0),
                                [0.0, 1.0], atol=1e-12)
+
+
+def test_margin_expert_keeps_its_margin_where_it_can_and_the_plain_heading_inside_it():
+    t = _wall()
+    start, goal = (5.0, 30.0), (55.0, 30.0)
+    plain = FieldExpert(t, goal, lookahead=64)
+    wide = FieldExpert(t, goal, lookahead=64, margin=3.0)
+    path = wide.path(start, 0.5)
+    assert path is not None and np.allclose(path[-1], goal) and path_is_free(t.unsafe_u8, path)
+    # The shortest path grazes the wall's lower end (row 49, columns 28-31); the margin's
+    # passes >= 3 cells below its cell centres.
+    end = np.array([29.5, 49.0])
+    gap = np.hypot(*(path - end).T).min()
+    gap0 = np.hypot(*(plain.path(start, 0.5) - end).T).min()
+    assert gap0 < 2.0 < 3.0 - 1e-6 <= gap
+    assert path_length(path) > path_length(plain.path(start, 0.5))
+    # Next to the wall (inside the margin) the plain expert's heading applies.
+    near = (26.0, 40.0)
+    np.testing.assert_allclose(wide.heading(near), plain.heading(near), atol=1e-12)
+
+
+def test_safe_interval_excludes_the_steps_into_the_wall_and_the_hinge_keeps_off_its_edges():
+    import torch
+
+    from auv_planner_ros.core.learning.dataset import encode_states
+    from auv_planner_ros.core.learning.model import STTransformer
+    from auv_planner_ros.core.learning.train import _loss, _tensors, TrainSpec
+
+    t = _wall()
+    goal = np.array([55.0, 30.0])
+    # Before the wall's face (x = 27.5), the goal beyond it: the label's own step enters the
+    # wall, so its sample is left unconstrained...
+    cfg = ModelConfig()
+    up = np.array([0.0, 1.0]) @ np.array([[0.5, -np.sqrt(0.75)], [np.sqrt(0.75), 0.5]])
+    s = encode_states(cfg, t.elevation, t.tau, [np.array([[20.0, 30.0], [26.0, 30.0]])],
+                      np.array([5.0, 30.0]), goal, [up], blocked=t.unsafe_u8)
+    lo, hi = s.bounds[0]
+    assert math.isclose(math.atan2(up[1], up[0]), math.radians(30.0), abs_tol=1e-9)
+    assert lo == -math.pi and hi == math.pi  # the label's own step enters: no constraint
+    # ...and in open water the interval is the whole cone.
+    s = encode_states(cfg, t.elevation, t.tau, [np.array([[5.0, 5.0], [8.0, 5.0]])],
+                      np.array([5.0, 5.0]), np.array([20.0, 5.0]), [np.array([1.0, 0.0])],
+                      blocked=t.unsafe_u8)
+    np.testing.assert_allclose(s.bounds[0], [-math.pi / 3, math.pi / 3], atol=1e-6)
+    # Beside the wall's face, going along it: the headings toward the wall (on the right,
+    # negative angles) are cut off, those away from it are not.
+    s = encode_states(cfg, t.elevation, t.tau, [np.array([[26.5, 17.0], [26.5, 20.0]])],
+                      np.array([26.5, 5.0]), np.array([26.5, 55.0]), [np.array([0.0, 1.0])],
+                      blocked=t.unsafe_u8)
+    lo, hi = s.bounds[0]
+    assert -math.pi / 3 < lo < -math.radians(10.0) and math.isclose(hi, math.pi / 3, rel_tol=1e-6)
+    # The hinge adds loss only with its weight, and only for headings outside the interval.
+    model = STTransformer(cfg).eval()
+    plain, safe = TrainSpec(), TrainSpec(safety_weight=5.0, safety_margin_deg=10.0)
+    with torch.no_grad():
+        a = float(_loss(model, _tensors(s, plain), plain))
+        b = float(_loss(model, _tensors(s, safe), safe))
+        pred = model(*(torch.from_numpy(x) for x in (s.traj, s.ctx, s.patch)))
+    ang = math.atan2(float(pred[0, 1]), float(pred[0, 0]))
+    m = min(math.radians(10.0), (hi - lo) / 2)
+    gap = max(0.0, lo + m - ang) + max(0.0, ang - (hi - m))
+    assert math.isclose(b, a + 5.0 * gap * gap, rel_tol=1e-4, abs_tol=1e-7)
 
 
 def test_rollout_states_are_labelled_and_skip_unsafe_ones():

@@ -41,6 +41,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='expert labels: the exact field (default), the least-collision way '
                         'within the validity cone, or combined (the field where the cone '
                         'allows its heading, else the cone way)')
+    p.add_argument('--margin', type=float, default=0.0,
+                   help='cells the field expert keeps off unsafe terrain where it can (default '
+                        '0: the shortest path, touching the corners)')
+    p.add_argument('--sampling', choices=('nearest', 'bilinear'), default='nearest',
+                   help="the model's terrain samples: the nearest cell (default) or bilinear")
+    p.add_argument('--strides', type=float, nargs=3, default=[2.0, 6.0, 16.0],
+                   metavar=('NEAR', 'FAR', 'WIDE'),
+                   help="cells between the samples of the model's near, far and wide terrain "
+                        'patches (default 2 6 16)')
+    p.add_argument('--safety-weight', type=float, default=0.0,
+                   help="weight of the loss on a predicted heading outside its step's safe "
+                        'interval (default 0: MSE only)')
+    p.add_argument('--safety-margin', type=float, default=10.0,
+                   help='degrees the safe interval is shrunk by in that loss (default 10)')
     p.add_argument('--dagger-rounds', type=int, default=2, help='DAgger rounds (default 2)')
     p.add_argument('--dagger-epochs', type=int, default=2, help='epochs per DAgger round')
     p.add_argument('--batch-size', type=int, default=512)
@@ -69,24 +83,28 @@ def run(args: argparse.Namespace) -> int:
     from ..training.dataset import DatasetSpec
     from ..training.pipeline import PipelineSpec, train_pipeline
 
-    if args.epochs < 1 or args.maps < 1 or args.dagger_rounds < 0 or args.dagger_epochs < 1:
+    if args.epochs < 1 or args.maps < 1 or args.dagger_rounds < 0 or args.dagger_epochs < 1 \
+            or args.margin < 0:
         raise ValueError('--epochs, --maps and --dagger-epochs must be at least 1, '
-                         '--dagger-rounds at least 0')
+                         '--dagger-rounds and --margin at least 0')
     progress = None if args.quiet else _tqdm_factory
     heldout = _heldout_evaluator(args, progress) if args.eval_seeds > 0 else None
     if args.eval_only:
         return _eval_only(args, heldout)
     cfg = (ModelConfig(use_terrain=False) if args.no_terrain
-           else ModelConfig(wide_stride=16.0))
+           else ModelConfig(patch_stride=args.strides[0], far_stride=args.strides[1],
+                            wide_stride=args.strides[2], sampling=args.sampling))
     pipe = PipelineSpec(workers=args.workers, scheduler=args.scheduler,
                         dagger_epochs=args.dagger_epochs)
     dagger = DaggerSpec(rounds=args.dagger_rounds)
 
     def one(seed: int, out: Path) -> dict:
         data = DatasetSpec(n_maps=args.maps, sizes=tuple(args.sizes),
-                           pairs_per_map=args.pairs, seed=seed, expert=args.expert)
+                           pairs_per_map=args.pairs, seed=seed, expert=args.expert,
+                           margin=args.margin)
         spec = TrainSpec(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                         seed=seed, threads=args.threads)
+                         seed=seed, threads=args.threads, safety_weight=args.safety_weight,
+                         safety_margin_deg=args.safety_margin)
         return train_pipeline(out, model_cfg=cfg, data=data, spec=spec, dagger=dagger,
                               pipe=pipe, progress=progress)
 

@@ -192,18 +192,20 @@ class CombinedExpert:
     :class:`.expert.FieldExpert`'s heading (the string-pulled exact cost-to-go) is the shortest
     safe way on wherever it lies within ``cone_deg`` of the goal direction; where it does not,
     limiting it to the cone leads into the obstacle, and the least-collision way the cone allows
-    (:class:`ConeExpert`, string-pulled with ``pull`` cells) takes over. ``path`` is this
+    (:class:`ConeExpert`, string-pulled with ``pull`` cells) takes over (``margin``: the field
+    expert's, :class:`.expert.FieldExpert`). ``path`` is this
     expert driving the standalone stepper itself (its validity test and fallback), so the
     expert's states are the ones a cone-limited planner following it visits.
     """
 
     def __init__(self, terrain: Terrain, goal, *, lookahead: float = 64.0,
-                 cone_deg: float = 55.0, pull: int = 32) -> None:
+                 cone_deg: float = 55.0, pull: int = 32, margin: float = 0.0) -> None:
         self.terrain = terrain
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
         self.cone_deg = float(cone_deg)
         self._cos = math.cos(math.radians(self.cone_deg))
-        self.field = FieldExpert(terrain, goal, lookahead=lookahead, cone_deg=cone_deg)
+        self.field = FieldExpert(terrain, goal, lookahead=lookahead, cone_deg=cone_deg,
+                                 margin=margin)
         self.cone = ConeExpert(terrain, goal, cone_deg=cone_deg, pull=pull)
 
     def reachable(self, p) -> bool:

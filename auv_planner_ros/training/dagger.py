@@ -77,7 +77,7 @@ def dagger_map_samples(cfg: ModelConfig, spec: DatasetSpec, dagger: DaggerSpec, 
             if windows:
                 parts.append(encode_states(cfg, terrain.elevation, terrain.tau, windows,
                                            np.asarray(s, float), np.asarray(g, float),
-                                           headings))
+                                           headings, blocked=terrain.unsafe_u8))
     out = concat_samples(parts) if parts else Samples.empty(cfg)
     out.meta = {'episodes': episodes, 'samples': len(out)}
     return out

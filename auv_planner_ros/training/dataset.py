@@ -57,6 +57,7 @@ class DatasetSpec:
     #                             (CombinedExpert)
     lookahead: float = 64.0     # cells along the expert field's descent (the string pulling)
     cone_deg: float = 55.0      # labels limited to this angle from the goal direction
+    margin: float = 0.0         # cells the field expert keeps off unsafe terrain where it can
 
     def map_seeds(self) -> list[int]:
         return [self.seed_base + i for i in range(self.n_maps)]
@@ -74,9 +75,11 @@ def make_expert(terrain: Terrain, goal, spec: DatasetSpec
     if spec.expert == 'cone':
         return ConeExpert(terrain, goal, cone_deg=spec.cone_deg)
     if spec.expert == 'combined':
-        return CombinedExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
+        return CombinedExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg,
+                              margin=spec.margin)
     if spec.expert == 'field':
-        return FieldExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg)
+        return FieldExpert(terrain, goal, lookahead=spec.lookahead, cone_deg=spec.cone_deg,
+                           margin=spec.margin)
     raise ValueError(f"unknown expert {spec.expert!r} (expected 'field', 'cone' or "
                      "'combined')")
 
@@ -147,7 +150,8 @@ def expert_map_samples(cfg: ModelConfig, spec: DatasetSpec, index: int) -> Sampl
         windows, headings = _expert_states(cfg, expert, path, rng, spec)
         if windows:
             parts.append(encode_states(cfg, terrain.elevation, terrain.tau, windows,
-                                       np.asarray(s, float), np.asarray(g, float), headings))
+                                       np.asarray(s, float), np.asarray(g, float), headings,
+                                       blocked=terrain.unsafe_u8))
     out = concat_samples(parts) if parts else Samples.empty(cfg)
     out.meta = {'paths': n_paths, 'pairs_skipped': n_skipped, 'expert_path_cells': cells,
                 'samples': len(out)}

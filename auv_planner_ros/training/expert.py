@@ -14,6 +14,15 @@ The heading is then limited to the planners' validity cone: a learned direction 
 ``acos(backward_cos)`` off the goal direction is rejected by both the standalone
 ST-Transformer and the hybrid (:func:`..core.planners.st_transformer.prediction_ok`), so a
 label outside it could never be used; it is rotated onto ``cone_deg`` (a little inside).
+
+With ``margin`` > 0 the expert keeps that many cells off unsafe terrain where it can: from a
+position at least ``margin`` cells clear (Euclidean, cell centres) of every unsafe cell it
+follows a second cost-to-go over only such cells (:func:`..core.planners.grid_search.
+distance_field` with ``clearance``), string-pulled against them too; elsewhere (inside the
+margin, or where the margin closes every way on) the plain field's heading. A string-pulled
+shortest path touches the obstacles' corners, so a learner's heading a few degrees off it
+fails the standalone planner's unsafe-step test and hands the step to the unchecked fallback;
+a heading a margin off the corners leaves the learner's error in free water.
 """
 from __future__ import annotations
 
@@ -62,13 +71,20 @@ class FieldExpert:
     """Expert headings toward one goal on one terrain (one cost-to-go, computed here)."""
 
     def __init__(self, terrain: Terrain, goal, *, lookahead: float = 64.0,
-                 cone_deg: float = 55.0) -> None:
+                 cone_deg: float = 55.0, margin: float = 0.0) -> None:
         self.terrain = terrain
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
         self.lookahead = float(lookahead)
         self.cone_deg = float(cone_deg)
+        self.margin = float(margin)
         self.blocked = terrain.unsafe_u8
         self.field = distance_field(terrain, self.goal)
+        self._wide: tuple[np.ndarray, np.ndarray] | None = None
+        if self.margin > 0.0:
+            wide = distance_field(terrain, self.goal, clearance=self.margin)
+            # Every cell the margin's graph cannot use blocks its sight lines too.
+            self._wide = (wide, np.ascontiguousarray(
+                (~np.isfinite(wide) | terrain.unsafe).astype(np.uint8)))
 
     def reachable(self, p) -> bool:
         r, c = self.terrain.nearest_cell(p)
@@ -83,12 +99,15 @@ class FieldExpert:
         r, c = self.terrain.nearest_cell(p)
         if not math.isfinite(self.field[r, c]):
             return None
-        chain = descent(self.field, self.blocked, r, c, max(1, int(self.lookahead)))
+        field, blocked = self.field, self.blocked
+        if self._wide is not None and math.isfinite(self._wide[0][r, c]):
+            field, blocked = self._wide
+        chain = descent(field, blocked, r, c, max(1, int(self.lookahead)))
         pts = chain[:, ::-1].astype(np.float64)
         gr, gc = self.terrain.nearest_cell(self.goal)
         if chain[-1, 0] == gr and chain[-1, 1] == gc:
             pts[-1] = self.goal
-        i = farthest_visible(self.blocked, float(p[0]), float(p[1]), pts)
+        i = farthest_visible(blocked, float(p[0]), float(p[1]), pts)
         if i <= 0:
             i = min(1, len(pts) - 1)  # inside or hugging a blocked cell: the next cell on
         return pts[i]

@@ -84,7 +84,8 @@ def _round_samples(work: Path, r: int, base: dict, spec: DatasetSpec, pipe: Pipe
     parts = []
     for t in tasks:
         with np.load(t['file']) as z:
-            parts.append(Samples(z['traj'], z['ctx'], z['patch'], z['target']))
+            parts.append(Samples(z['traj'], z['ctx'], z['patch'], z['target'],
+                                 z['bounds'] if 'bounds' in z else None))
     totals: dict[str, float] = {}
     for row in rows:
         for k, v in row.items():
@@ -185,10 +186,15 @@ def _card(model, model_cfg, data, spec, dagger, samples, rounds, history, sha, w
         'parameters': model.n_parameters(),
         'data': {**data.to_dict(), 'samples': len(samples), 'rounds': rounds,
                  'expert': _EXPERTS[data.expert].format(look=data.lookahead) +
+                 (f', kept {data.margin:g} cells off unsafe terrain where it can'
+                  if data.margin > 0 and data.expert != 'cone' else '') +
                  f', labels within {data.cone_deg:g} deg of the goal direction',
                  'evaluation_seeds_excluded': f'every seed below {data.seed_base}'},
         'dagger': dagger.to_dict(),
-        'training': {**spec.to_dict(), 'loss': 'MSE on tanh output (normalised next waypoint)',
+        'training': {**spec.to_dict(), 'loss': 'MSE on tanh output (normalised next waypoint)' + (
+                         f' + {spec.safety_weight:g} x squared hinge of the heading outside '
+                         f'its safe interval shrunk by {spec.safety_margin_deg:g} deg'
+                         if spec.safety_weight > 0 else ''),
                      'optimizer': 'AdamW + one-cycle cosine LR', 'deterministic': True},
         'losses': history,
         'train_seconds': round(seconds, 1),

@@ -19,7 +19,10 @@ source of predictions:
 - ``oracle:field``: the field expert the shipped model imitates (:class:`.expert.FieldExpert`,
   the string-pulled exact cost-to-go, limited to 55 degrees);
 - ``oracle:combined``: the field expert where the cone allows its heading, else the cone
-  expert's way, string-pulled (:class:`.cone_expert.CombinedExpert`).
+  expert's way, string-pulled (:class:`.cone_expert.CombinedExpert`);
+- ``oracle:field-mM``, ``oracle:combined-mM``: the same with the field expert kept ``M`` cells
+  off unsafe terrain where it can (``FieldExpert(margin=M)``, the labels of ``auv-planner train
+  --margin M``).
 
 Episodes are the held-out protocol's (``generate_seabed(992, seed)``, the five scenarios placed
 as the benchmark places them); metrics are :func:`..core.metrics.evaluate_path`'s.
@@ -52,15 +55,17 @@ __all__ = ['pilot_rows', 'main']
 
 
 def _oracle(kind: str, terrain: Terrain, goal: np.ndarray, horizon: int) -> ExpertOracle:
+    kind, _, m = kind.partition('-m')
+    margin = float(m) if m else 0.0
     if kind == 'cone':
         return ExpertOracle(ConeExpert(terrain, goal, horizon=horizon))
     if kind.startswith('cone-pull'):
         pull = int(kind.split('-')[2]) if kind.count('-') == 2 else 32
         return ExpertOracle(ConeExpert(terrain, goal, horizon=horizon, pull=pull))
     if kind == 'field':
-        return ExpertOracle(FieldExpert(terrain, goal))
+        return ExpertOracle(FieldExpert(terrain, goal, margin=margin))
     if kind == 'combined':
-        return ExpertOracle(CombinedExpert(terrain, goal))
+        return ExpertOracle(CombinedExpert(terrain, goal, margin=margin))
     raise ValueError(f"unknown oracle {kind!r} (expected 'cone' or 'field')")
 
 

@@ -7,17 +7,29 @@ along it, in the model's normalised goal-aligned coordinates (:func:`.model.enco
 training and inference see identical features. Where the states and labels come from (expert
 paths, closed-loop rollouts) is the planner-facing side, :mod:`auv_planner_ros.training`; this
 module imports nothing from the planners.
+
+With the terrain's blocked cells, each sample also gets its *safe interval* (``bounds``): the
+run of headings around the label, in the goal-aligned frame, whose step of ``step`` cells
+passes the unsafe-step test and lies within the planners' 60-degree validity cone -- the
+headings a prediction may take without handing the step to the unchecked fallback
+(:func:`safe_interval`; ``(-pi, pi)``, no constraint, where the label's own step fails).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Sequence
 
+from numba import njit
 import numpy as np
 
 from .model import encode_inputs, ModelConfig, patch_offsets
+from ..geometry import segment_is_free
 
-__all__ = ['Samples', 'encode_states', 'concat_samples']
+__all__ = ['Samples', 'encode_states', 'concat_samples', 'safe_interval', 'CONE_HALF_ANGLE']
+
+CONE_HALF_ANGLE = math.acos(0.5)  # the planners' validity cone (backward_cos 0.5)
+_FREE = (-math.pi, math.pi)
 
 
 @dataclass
@@ -27,6 +39,7 @@ class Samples:
     ctx: np.ndarray
     patch: np.ndarray
     target: np.ndarray
+    bounds: np.ndarray | None = None  # (n, 2) float32 safe interval, radians (see above)
     meta: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -46,10 +59,19 @@ class Samples:
 
     def take(self, idx: np.ndarray) -> 'Samples':
         return Samples(self.traj[idx], self.ctx[idx], self.patch[idx], self.target[idx],
-                       self.meta)
+                       None if self.bounds is None else self.bounds[idx], self.meta)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {'traj': self.traj, 'ctx': self.ctx, 'patch': self.patch, 'target': self.target}
+        out = {'traj': self.traj, 'ctx': self.ctx, 'patch': self.patch, 'target': self.target}
+        if self.bounds is not None:
+            out['bounds'] = self.bounds
+        return out
+
+    def bounds_or_free(self) -> np.ndarray:
+        """``bounds``, or no constraint for every sample when there are none."""
+        if self.bounds is not None:
+            return self.bounds
+        return np.broadcast_to(np.array(_FREE, dtype=np.float32), (len(self), 2)).copy()
 
 
 def concat_samples(parts: Sequence[Samples], meta: dict | None = None) -> Samples:
@@ -57,14 +79,48 @@ def concat_samples(parts: Sequence[Samples], meta: dict | None = None) -> Sample
     parts = [p for p in parts if len(p)]
     if not parts:
         raise ValueError('no samples to concatenate')
-    cat = {k: np.concatenate([p.arrays()[k] for p in parts]) for k in parts[0].arrays()}
+    keys = ('traj', 'ctx', 'patch', 'target')
+    cat = {k: np.concatenate([p.arrays()[k] for p in parts]) for k in keys}
+    if any(p.bounds is not None for p in parts):
+        cat['bounds'] = np.concatenate([p.bounds_or_free() for p in parts])
     return Samples(**cat, meta=dict(meta or {}))
+
+
+@njit(cache=True, nogil=True)
+def safe_interval(blocked, px, py, rot, label, step, half, res):
+    """(lo, hi): the headings (radians from the goal direction, within ``+-half``) reachable
+    from ``label`` in increments of ``res`` whose step of ``step`` cells from (px, py) is
+    free; ``(-pi, pi)`` if the label's own step is not."""
+    def free(a):
+        c = math.cos(a)
+        s = math.sin(a)
+        x = px + step * (rot[0, 0] * c + rot[0, 1] * s)
+        y = py + step * (rot[1, 0] * c + rot[1, 1] * s)
+        return segment_is_free(blocked, px, py, x, y)
+
+    if not free(label):
+        return -math.pi, math.pi
+    lo = label
+    while lo - res >= -half and free(lo - res):
+        lo -= res
+    if lo - res < -half and free(-half):
+        lo = -half
+    hi = label
+    while hi + res <= half and free(hi + res):
+        hi += res
+    if hi + res > half and free(half):
+        hi = half
+    return lo, hi
 
 
 def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
                   windows: Sequence[np.ndarray], start: np.ndarray, goal: np.ndarray,
-                  headings: Sequence[np.ndarray]) -> Samples:
+                  headings: Sequence[np.ndarray], *, blocked: np.ndarray | None = None
+                  ) -> Samples:
     """Samples of one episode's states: ``windows[i]`` labelled with unit ``headings[i]``.
+
+    With ``blocked`` (the terrain's unsafe cells, uint8) each sample's safe interval is
+    computed too (``Samples.bounds``).
 
     ``start`` and ``goal`` are one point for every state, or one per state (``(n, 2)``: a
     hybrid's own model reads the carrot of each query as its start and may read the route
@@ -83,6 +139,7 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
     ch, side = (cfg.channels, cfg.patch) if cfg.use_terrain else (1, 1)
     patch = np.zeros((n, ch, side, side), dtype=np.float32)
     target = np.empty((n, 2), dtype=np.float32)
+    bounds = None if blocked is None else np.empty((n, 2), dtype=np.float32)
     starts = np.broadcast_to(np.asarray(start, dtype=np.float64), (n, 2))
     goals = np.broadcast_to(np.asarray(goal, dtype=np.float64), (n, 2))
     for i, (w, u) in enumerate(zip(windows, headings)):
@@ -92,4 +149,10 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
         if p is not None:
             patch[i] = p
         target[i] = (cfg.step * np.asarray(u, dtype=np.float64)) @ rot / cfg.out_scale
-    return Samples(traj, ctx, patch, target)
+        if bounds is not None:
+            local = np.asarray(u, dtype=np.float64) @ rot
+            q = np.asarray(w, dtype=np.float64)[-1]
+            bounds[i] = safe_interval(blocked, float(q[0]), float(q[1]), rot,
+                                      math.atan2(local[1], local[0]), float(cfg.step),
+                                      CONE_HALF_ANGLE, math.radians(2.5))
+    return Samples(traj, ctx, patch, target, bounds)

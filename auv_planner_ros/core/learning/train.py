@@ -1,7 +1,11 @@
 """Imitation learning of the ST-Transformer on expert paths (behaviour cloning).
 
 Loss: mean squared error between the model's tanh output and the expert's next waypoint in
-the same normalised, goal-aligned coordinates (:func:`.model.encode_inputs`). AdamW with a
+the same normalised, goal-aligned coordinates (:func:`.model.encode_inputs`); with
+``safety_weight`` > 0 plus that weight times the mean squared hinge of the predicted heading
+outside its sample's safe interval shrunk by ``safety_margin_deg`` (at most to its middle;
+:func:`.dataset.safe_interval`): a heading there would hand the step to the planner's unchecked
+fallback, so the error the model keeps should lie inside the interval, not across it. AdamW with a
 cosine learning-rate schedule, a held-back validation split for the per-epoch validation loss.
 
 Determinism: ``torch.manual_seed(seed)``, a seeded shuffling generator, the dataset's own
@@ -42,20 +46,33 @@ class TrainSpec:
     seed: int = 0
     val_frac: float = 0.05
     threads: int = 1
+    safety_weight: float = 0.0      # weight of the safe-interval hinge (0: MSE only)
+    safety_margin_deg: float = 10.0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _tensors(s: Samples) -> tuple[torch.Tensor, ...]:
-    return (torch.from_numpy(s.traj), torch.from_numpy(s.ctx), torch.from_numpy(s.patch),
-            torch.from_numpy(s.target))
+def _tensors(s: Samples, spec: TrainSpec) -> tuple[torch.Tensor, ...]:
+    out = (torch.from_numpy(s.traj), torch.from_numpy(s.ctx), torch.from_numpy(s.patch),
+           torch.from_numpy(s.target))
+    if spec.safety_weight > 0:
+        out += (torch.from_numpy(s.bounds_or_free()),)
+    return out
 
 
-def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    traj, ctx, patch, target = batch
+def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...],
+          spec: TrainSpec) -> torch.Tensor:
+    traj, ctx, patch, target = batch[:4]
     pred = model(traj, ctx, patch if model.cfg.use_terrain else None)
-    return nn.functional.mse_loss(pred, target)
+    loss = nn.functional.mse_loss(pred, target)
+    if len(batch) > 4:
+        lo, hi = batch[4][:, 0], batch[4][:, 1]
+        m = torch.clamp(0.5 * (hi - lo), max=math.radians(spec.safety_margin_deg))
+        a = torch.atan2(pred[:, 1], pred[:, 0])
+        out = torch.relu(lo + m - a) + torch.relu(a - (hi - m))
+        loss = loss + spec.safety_weight * (out * out).mean()
+    return loss
 
 
 def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
@@ -67,8 +84,8 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
     """
     torch.manual_seed(spec.seed)
     gen = torch.Generator().manual_seed(spec.seed)
-    tr = _tensors(train)
-    va = _tensors(val)
+    tr = _tensors(train, spec)
+    va = _tensors(val, spec)
     n = len(train)
     steps_per_epoch = max(1, math.ceil(n / spec.batch_size))
     opt = torch.optim.AdamW(model.parameters(), lr=spec.lr, weight_decay=spec.weight_decay)
@@ -82,7 +99,7 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
         total = 0.0
         for b in range(steps_per_epoch):
             idx = perm[b * spec.batch_size:(b + 1) * spec.batch_size]
-            loss = _loss(model, tuple(t[idx] for t in tr))
+            loss = _loss(model, tuple(t[idx] for t in tr), spec)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -98,7 +115,7 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
             vl = 0.0
             for b in range(0, len(val), 4096):
                 chunk = tuple(t[b:b + 4096] for t in va)
-                vl += float(_loss(model, chunk)) * len(chunk[0])
+                vl += float(_loss(model, chunk, spec)) * len(chunk[0])
         history.append({'epoch': epoch + 1, 'train_loss': total / n,
                         'val_loss': vl / max(1, len(val))})
     model.eval()
