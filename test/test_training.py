@@ -68,7 +68,7 @@ def test_margin_expert_keeps_its_margin_where_it_can_and_the_plain_heading_insid
     np.testing.assert_allclose(wide.heading(near), plain.heading(near), atol=1e-12)
 
 
-def test_safe_interval_excludes_the_steps_into_the_wall_and_the_hinge_keeps_off_its_edges():
+def test_safe_interval_and_the_losses_on_it_and_on_the_heading():
     import torch
 
     from auv_planner_ros.core.learning.dataset import encode_states
@@ -109,6 +109,11 @@ def test_safe_interval_excludes_the_steps_into_the_wall_and_the_hinge_keeps_off_
     m = min(math.radians(10.0), (hi - lo) / 2)
     gap = max(0.0, lo + m - ang) + max(0.0, ang - (hi - m))
     assert math.isclose(b, a + 5.0 * gap * gap, rel_tol=1e-4, abs_tol=1e-7)
+    # The heading term adds the absolute angle to the label (straight along the wall here).
+    turn = TrainSpec(angle_weight=0.5)
+    with torch.no_grad():
+        c = float(_loss(model, _tensors(s, turn), turn))
+    assert math.isclose(c, a + 0.5 * abs(ang), rel_tol=1e-4, abs_tol=1e-7)
 
 
 def test_rollout_states_are_labelled_and_skip_unsafe_ones():

@@ -55,6 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         'interval (default 0: MSE only)')
     p.add_argument('--safety-margin', type=float, default=10.0,
                    help='degrees the safe interval is shrunk by in that loss (default 10)')
+    p.add_argument('--angle-weight', type=float, default=0.0,
+                   help='weight of the absolute heading error (radians) in the loss (default 0)')
     p.add_argument('--dagger-rounds', type=int, default=2, help='DAgger rounds (default 2)')
     p.add_argument('--dagger-epochs', type=int, default=2, help='epochs per DAgger round')
     p.add_argument('--batch-size', type=int, default=512)
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
                            margin=args.margin)
         spec = TrainSpec(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                          seed=seed, threads=args.threads, safety_weight=args.safety_weight,
-                         safety_margin_deg=args.safety_margin)
+                         safety_margin_deg=args.safety_margin, angle_weight=args.angle_weight)
         return train_pipeline(out, model_cfg=cfg, data=data, spec=spec, dagger=dagger,
                               pipe=pipe, progress=progress)
 

@@ -194,7 +194,9 @@ def _card(model, model_cfg, data, spec, dagger, samples, rounds, history, sha, w
         'training': {**spec.to_dict(), 'loss': 'MSE on tanh output (normalised next waypoint)' + (
                          f' + {spec.safety_weight:g} x squared hinge of the heading outside '
                          f'its safe interval shrunk by {spec.safety_margin_deg:g} deg'
-                         if spec.safety_weight > 0 else ''),
+                         if spec.safety_weight > 0 else '') + (
+                         f' + {spec.angle_weight:g} x absolute heading error (rad)'
+                         if spec.angle_weight > 0 else ''),
                      'optimizer': 'AdamW + one-cycle cosine LR', 'deterministic': True},
         'losses': history,
         'train_seconds': round(seconds, 1),

@@ -5,7 +5,11 @@ the same normalised, goal-aligned coordinates (:func:`.model.encode_inputs`); wi
 ``safety_weight`` > 0 plus that weight times the mean squared hinge of the predicted heading
 outside its sample's safe interval shrunk by ``safety_margin_deg`` (at most to its middle;
 :func:`.dataset.safe_interval`): a heading there would hand the step to the planner's unchecked
-fallback, so the error the model keeps should lie inside the interval, not across it. AdamW with a
+fallback, so the error the model keeps should lie inside the interval, not across it; with
+``angle_weight`` > 0 plus that weight times the mean absolute heading error (radians): the
+stepper follows only the heading, and a squared error's shrinkage toward the mean heading makes
+the model turn too little round an obstacle (the median error of an absolute loss does not
+shrink so). AdamW with a
 cosine learning-rate schedule, a held-back validation split for the per-epoch validation loss.
 
 Determinism: ``torch.manual_seed(seed)``, a seeded shuffling generator, the dataset's own
@@ -48,6 +52,7 @@ class TrainSpec:
     threads: int = 1
     safety_weight: float = 0.0      # weight of the safe-interval hinge (0: MSE only)
     safety_margin_deg: float = 10.0
+    angle_weight: float = 0.0       # weight of the absolute heading error (radians)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -61,11 +66,18 @@ def _tensors(s: Samples, spec: TrainSpec) -> tuple[torch.Tensor, ...]:
     return out
 
 
+def _wrap(a: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(a + math.pi, 2.0 * math.pi) - math.pi
+
+
 def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...],
           spec: TrainSpec) -> torch.Tensor:
     traj, ctx, patch, target = batch[:4]
     pred = model(traj, ctx, patch if model.cfg.use_terrain else None)
     loss = nn.functional.mse_loss(pred, target)
+    if spec.angle_weight > 0:
+        err = _wrap(torch.atan2(pred[:, 1], pred[:, 0]) - torch.atan2(target[:, 1], target[:, 0]))
+        loss = loss + spec.angle_weight * err.abs().mean()
     if len(batch) > 4:
         lo, hi = batch[4][:, 0], batch[4][:, 1]
         m = torch.clamp(0.5 * (hi - lo), max=math.radians(spec.safety_margin_deg))
