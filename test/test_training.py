@@ -358,3 +358,13 @@ def test_st_pilot_pairs_every_row_with_greedy_and_refuses_unknown_rows(capsys):
     with pytest.raises(SystemExit) as e:
         main(['--seeds', '1', '--size', '96', '--rows', 'bogus'])
     assert e.value.code == 2
+
+
+def test_st_diagnosis_counts_entries_and_fits_the_shipped_model():
+    from auv_planner_ros.training.st_diagnosis import entries, heading_fit
+
+    r = entries('', [1], size=256)
+    assert r.shape[1] == 3 and len(r) > 0
+    assert np.all(np.abs(r[:, :2]) <= 180.0) and set(np.unique(r[:, 2])) <= {0.0, 1.0}
+    f = heading_fit('', [0])  # a map the shipped model was trained on
+    assert f['corr'] > 0.8 and 0.5 < f['slope'] < 1.2 and f['err_median_deg'] < 10.0
