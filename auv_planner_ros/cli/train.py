@@ -1,8 +1,9 @@
 """`auv-planner train`: imitation-learn the ST-Transformer and write weights + model card.
 
-Example (what produced the shipped ``auv_planner_ros/data/st_transformer.pt``)::
+Example (what produced the shipped ``auv_planner_ros/data/st_transformer.pt``: twice the
+default maps for half the epochs, the same fitting work)::
 
-    auv-planner train --out auv_planner_ros/data --seed 0
+    auv-planner train --out auv_planner_ros/data --seed 0 --maps 96 --epochs 2 --dagger-epochs 1
 
 Expert data and DAgger rollouts run one task per training map on the sweep engine
 (``--workers``, ``--scheduler``; ``--workers 0`` in this process); the fits are deterministic
