@@ -295,7 +295,8 @@ def test_hybrid_weights_match_their_card_and_read_the_carrot():
     assert card['weights_sha256'] == sha256_file(HYBRID_WEIGHTS)
     assert len(card['training_seeds']) == 3 and card['heldout']['episodes'] >= 250
     cfg, _ = load_weights(HYBRID_WEIGHTS)
-    assert cfg.context == 'carrot'
+    assert cfg.context in ('carrot', 'carrot+route')  # a hybrid's own model reads the carrot
+    assert card['model_config']['context'] == cfg.context
 
 
 def test_the_stepper_runs_a_python_predictor_as_it_runs_the_compiled_model():

@@ -77,7 +77,7 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad with the paper's blend, 0.88 rad
    with the default residual role, on that seabed). With the gap closing, bounds of 0.8-1.0
    rad still leave the blend's 1.37 rad (no free heading within the bound there) and raise the
-   largest held-out turn (README, "Does the model earn its place?"; ``python -m
+   largest held-out turn (docs/learning.md; ``python -m
    auv_planner_ros.training.turn_bound --no-optimum``).
 8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
    one more direction in d_final. ``residual``: d_learned is the heading the vehicle should
@@ -89,16 +89,17 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    (``training.hybrid_model``: it reads the carrot as its first context point -- and, for
    ``ModelConfig.context = 'carrot+route'``, the field's route beyond the carrot in place of
    the goal, :meth:`ShieldedLaw.route_beyond` -- and imitates the heading of pure pursuit
-   along the ``w2=0`` hybrid's own path, string-pulled). Oracles
-   of each role: ``python -m auv_planner_ros.training.oracle`` (README, "Does the model earn
-   its place?"). With w2 = 0 every role is the same law.
+   along where the law alone would go from the visited state, string-pulled: a
+   :meth:`HybridStepper.preview` of the ``w2=0`` law). Oracles of each role: ``python -m
+   auv_planner_ros.training.oracle`` (docs/learning.md). With w2 = 0 every role is the same
+   law. ``learned_smoothing`` low-passes the learned direction (off by default).
 
 Defaults: the residual role with the hybrid's own model (``data/hybrid_residual.pt``),
 queried every step (``model_every`` 1; a held heading turns the residual in steps), no
 validity cone (``backward_cos`` -1: the heading of a path round an obstacle may point away
 from the goal), weights (0.8, 0.3, 0.05) (``training.hybrid_model.RESIDUAL_OPTIONS``): on the
 held-out seabeds it turns less than ``w2=0`` at a slightly shorter length, and on the default
-seabed it is not worse (README, "Does the model earn its place?"). The paper's blend with the
+seabed too (docs/learning.md). The paper's blend with the
 standalone model is ``learned_role=blend, w2=0.15, model_every=2, backward_cos=0.5`` (the
 previous default: with the carrot in the APF term, the blended direction only added heading
 changes, x 1.296 the turning of ``w2=0`` held-out).
