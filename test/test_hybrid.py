@@ -426,3 +426,16 @@ def test_learned_smoothing_low_passes_the_learned_direction():
     plain = HybridStepper(HybridConfig(w2=0.3))
     plain._smoothed(np.array([2.0, 0.0]))
     np.testing.assert_array_equal(plain._smoothed(np.array([0.0, 3.0])), [0.0, 3.0])
+
+
+def test_the_shield_never_steps_off_the_grid():
+    """A free step that would leave the grid is refused: the stepper clamps positions onto the
+    grid, and a clamped endpoint's segment is one the shield never checked (it clipped an
+    unsafe corner next to the grid's edge on a held-out seabed)."""
+    blocked = np.zeros((12, 12), dtype=np.uint8)
+    blocked[4, 1] = 1                          # beside the edge, just off the straight way
+    dx, dy, ok = shield_step(blocked, 0.4, 5.6, -0.8, -1.8, np.radians(10.0), 1.0)
+    assert ok
+    qx, qy = 0.4 + dx, 5.6 + dy
+    assert 0.0 <= qx <= 11.0 and 0.0 <= qy <= 11.0
+    assert segment_is_free(blocked, 0.4, 5.6, qx, qy)

@@ -35,6 +35,18 @@ def unit(v: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, nogil=True, inline='always')
+def _step_is_free(blocked, px, py, dx, dy):
+    """The step ends on the grid (within the stepper's clamp, so clamping never moves it onto
+    a segment nobody checked) and its whole segment passes the shared line-of-sight test."""
+    qx = px + dx
+    qy = py + dy
+    h, w = blocked.shape
+    if qx < 0.0 or qy < 0.0 or qx > w - 1.0 or qy > h - 1.0:
+        return False
+    return segment_is_free(blocked, px, py, qx, qy)
+
+
 @njit(cache=True, nogil=True)
 def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
     """The free displacement closest in heading to (wx, wy): (wx', wy', ok).
@@ -57,7 +69,7 @@ def shield_step(blocked, px, py, wx, wy, angle_step, min_len):
             hx, hy = candidate_heading(ux, uy, j, angle_step)
             dx = ll * hx
             dy = ll * hy
-            if segment_is_free(blocked, px, py, px + dx, py + dy):
+            if _step_is_free(blocked, px, py, dx, dy):
                 return dx, dy, True
     return 0.0, 0.0, False
 
@@ -90,7 +102,7 @@ def bounded_step(blocked, px, py, hx, hy, wx, wy, max_turn, angle_step, min_len)
                     continue
                 dx = ll * math.cos(base + a)
                 dy = ll * math.sin(base + a)
-                if segment_is_free(blocked, px, py, px + dx, py + dy):
+                if _step_is_free(blocked, px, py, dx, dy):
                     return dx, dy, True
     return 0.0, 0.0, False
 
