@@ -54,7 +54,8 @@ from ..core.scenarios import scaled_scenario, SCENARIOS
 from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
-__all__ = ['FieldOracle', 'Pursuit', 'Preview', 'AimOracle', 'FieldAim', 'turning_by_cause', 'main']
+__all__ = ['FieldOracle', 'Pursuit', 'Preview', 'AimOracle', 'FieldAim', 'turning_by_cause',
+           'main']
 
 
 class FieldOracle:

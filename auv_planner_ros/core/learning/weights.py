@@ -172,7 +172,8 @@ class Predictor:
         offsets = self._offsets if cfg.use_terrain else self._offsets[:0]
         return (int(cfg.window), elevation, float(tau), offsets, float(cfg.pos_scale),
                 float(cfg.ctx_scale), bool(cfg.use_terrain), int(cfg.patch),
-                cfg.sampling == 'bilinear', float(cfg.out_scale), int(cfg.n_heads), self.forward.weights)
+                cfg.sampling == 'bilinear', float(cfg.out_scale), int(cfg.n_heads),
+                self.forward.weights)
 
     def bind(self, terrain: Terrain) -> None:
         # the terrain's own (float32) grid, not a float64 copy of it: the kernel reads it as
