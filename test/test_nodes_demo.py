@@ -11,6 +11,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -114,6 +115,9 @@ def test_sigterm_ends_the_demo_as_ctrl_c_does(tmp_path, ros_domain):
     assert lines and 'goal sent' in lines[-1], ''.join(lines)
     children = [int(p) for p in
                 Path(f'/proc/{proc.pid}/task/{proc.pid}/children').read_text().split()]
+    # "goal sent" is printed as the goal is published: give the recorder, another process,
+    # time to hear it (a stop at that very moment may lose it, which is not what is tested)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
     out = ''.join(lines) + proc.communicate(timeout=120)[0]
     assert proc.returncode == 1, out

@@ -210,7 +210,12 @@ def _spin(executor: Any, launch: Launch, until: Callable[[], bool], timeout: flo
         if dead is not None:
             raise _ChildExited(f'{dead.name} exited with status {dead.returncode}; its log '
                                f'({dead.log}) ends:\n{dead.tail()}')
-        executor.spin_once(timeout_sec=0.05)
+        _SIGTERM.spinning = True
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        finally:
+            _SIGTERM.spinning = False
+        _SIGTERM.raise_pending()
         if report is not None and time.monotonic() - last > 10.0:
             last = time.monotonic()
             report()
@@ -367,18 +372,40 @@ def _scenario(opts: argparse.Namespace):
     return terrain, sc
 
 
+class _Sigterm:
+    """Where a SIGTERM is raised: at once, except while the executor takes a message, where
+    an exception raised from the handler surfaces inside rclpy's native code as a RuntimeError
+    ("Unable to convert call argument"); there it is held until ``spin_once`` returns."""
+
+    def __init__(self) -> None:
+        self.spinning = False
+        self.pending: str | None = None
+
+    def handler(self, signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if self.spinning:
+            self.pending = name
+            return
+        raise KeyboardInterrupt(f'signal {name}')
+
+    def raise_pending(self) -> None:
+        if self.pending is not None:
+            name, self.pending = self.pending, None
+            raise KeyboardInterrupt(f'signal {name}')
+
+
+_SIGTERM = _Sigterm()
+
+
 @contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM (``kill``, a service manager, a CI job's timeout) raises KeyboardInterrupt, so it
-    ends the demo as Ctrl-C does; left as it was outside the main thread, where Python cannot
-    set a handler."""
+    ends the demo as Ctrl-C does (:class:`_Sigterm`); left as it was outside the main thread,
+    where Python cannot set a handler."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt(f'signal {signal.Signals(signum).name}')
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = signal.signal(signal.SIGTERM, _SIGTERM.handler)
     try:
         yield
     finally:
