@@ -74,11 +74,11 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    raised the total turning from 17.6 to 19.6 rad. The near about-turns were not a heading-law
    artefact but the guidance leading into one-cell-wide dead-end gaps, which item 2 now keeps
    it out of; what is left of the large turns is the vehicle rounding a visible carrot at a
-   hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad with the paper's blend, 0.88 rad
-   with the default residual role, on that seabed). With the gap closing, bounds of 0.8-1.0
-   rad still leave the blend's 1.37 rad (no free heading within the bound there) and raise the
-   largest held-out turn (docs/learning.md; ``python -m
-   auv_planner_ros.training.turn_bound --no-optimum``).
+   hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad with the paper's blend, 0.97 rad
+   with the default residual role and its preview-trained model, on that seabed). With the
+   gap closing, bounds of 0.8-1.0 rad still leave the blend's 1.37 rad (no free heading
+   within the bound there) and raise the largest held-out turn (docs/learning.md; ``python
+   -m auv_planner_ros.training.turn_bound --no-optimum``).
 8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
    one more direction in d_final. ``residual``: d_learned is the heading the vehicle should
    take, and the learned term becomes the unit direction that turns the blend, after the
