@@ -263,7 +263,10 @@ def test_the_planner_reads_the_shipped_model_of_its_role(role):
     opts = {'learned_role': role, 'w2': 0.3, 'model_every': 1, 'backward_cos': -1.0}
     planner = make_planner('hybrid_apf_st', **opts)
     stepper = HybridStepper(HybridConfig(**opts))
-    context = 'carrot' if role == 'residual' else 'start'
+    from auv_planner_ros.core.learning.weights import HYBRID_WEIGHTS, load_weights
+    # the hybrid's own model reads the carrot (and, this file, the route beyond it)
+    context = load_weights(HYBRID_WEIGHTS)[0].context if role == 'residual' else 'start'
+    assert (context != 'start') == (role == 'residual')
     assert planner.make_stepper().predictor.cfg.context == context
     assert stepper.predictor.cfg.context == context
     path = rollout(stepper, t, s, g, seed=0, max_steps=2000)[0]
