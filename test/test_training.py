@@ -247,14 +247,16 @@ def test_learned_roles_are_one_law_without_the_learned_term():
     assert all(np.array_equal(paths[0], p) for p in paths[1:])
 
 
-def test_hybrid_model_training_is_deterministic(tmp_path):
+@pytest.mark.parametrize('label', ['reference', 'preview'])
+def test_hybrid_model_training_is_deterministic(tmp_path, label):
     """The hybrid's own model on a tiny config, twice: byte-identical weights; the card says
     what went in and the model reads the carrot as its first context point."""
     from auv_planner_ros.core.learning.weights import load_weights
     from auv_planner_ros.training.hybrid_model import (HybridDataSpec, train_hybrid_model,
                                                        WEIGHTS_NAME)
 
-    spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800)
+    spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800, label=label,
+                          preview_steps=20)
     cards = [train_hybrid_model(tmp_path / k, spec=spec, epochs=1, dagger_rounds=1,
                                 dagger_epochs=1) for k in ('a', 'b')]
     assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
