@@ -116,6 +116,44 @@ def test_safe_interval_and_the_losses_on_it_and_on_the_heading():
     assert math.isclose(c, a + 0.5 * abs(ang), rel_tol=1e-4, abs_tol=1e-7)
 
 
+def test_successors_follow_their_samples_and_the_step_term_is_the_change_of_the_error():
+    import torch
+
+    from auv_planner_ros.core.learning.dataset import concat_samples, encode_states
+    from auv_planner_ros.core.learning.model import STTransformer
+    from auv_planner_ros.core.learning.train import _loss, _tensors, fit, TrainSpec
+
+    t = _wall()
+    cfg = ModelConfig()
+    rng = np.random.default_rng(0)
+
+    def episode(n: int, sequence: bool):
+        ws = [np.cumsum(rng.uniform(0.5, 1.5, (cfg.window, 2)), axis=0) for _ in range(n)]
+        hs = [h / np.linalg.norm(h) for h in rng.normal(size=(n, 2))]
+        return encode_states(cfg, t.elevation, t.tau, ws, np.array([1.0, 1.0]),
+                             np.array([55.0, 55.0]), hs, sequence=sequence)
+
+    s = concat_samples([episode(3, True), episode(2, False), episode(4, True)])
+    assert s.succ.tolist() == [1, 2, -1, -1, -1, 6, 7, 8, -1]
+    part = s.take(np.array([8, 6, 5, 2, 1]))  # 5 -> 6 and 1 -> 2 stay pairs, 6 -> 7 is cut
+    assert part.succ.tolist() == [-1, -1, 1, -1, 3]
+    np.testing.assert_array_equal(part.target[2], s.target[5])
+    # The term: weight x mean over the pairs of |error(next) - error(this)|^2, on top of MSE.
+    model = STTransformer(cfg).eval()
+    spec = TrainSpec(delta_weight=3.0)
+    tr = _tensors(s, spec)
+    has = torch.tensor([0, 1, 5, 6, 7])
+    pairs = (torch.arange(5),) + tuple(x[has + 1] for x in tr)
+    batch = tuple(x[has] for x in tr)
+    with torch.no_grad():
+        err = model(*tr[:3]) - tr[3]
+        got = float(_loss(model, batch, spec, pairs))
+    want = float((err[has] ** 2).mean() + 3.0 * ((err[has + 1] - err[has]) ** 2).sum(1).mean())
+    assert math.isclose(got, want, rel_tol=1e-5)
+    with pytest.raises(ValueError, match='successors'):
+        fit(STTransformer(cfg), episode(3, False), episode(2, False), spec)
+
+
 def test_rollout_states_are_labelled_and_skip_unsafe_ones():
     t = _wall()
     goal = (55.0, 30.0)
@@ -247,10 +285,11 @@ def test_learned_roles_are_one_law_without_the_learned_term():
     assert all(np.array_equal(paths[0], p) for p in paths[1:])
 
 
-@pytest.mark.parametrize('label', ['reference', 'preview'])
-def test_hybrid_model_training_is_deterministic(tmp_path, label):
-    """The hybrid's own model on a tiny config, twice: byte-identical weights; the card says
-    what went in and the model reads the carrot as its first context point."""
+@pytest.mark.parametrize('label, delta', [('reference', 0.0), ('preview', 1.0)])
+def test_hybrid_model_training_is_deterministic(tmp_path, label, delta):
+    """The hybrid's own model on a tiny config, twice: byte-identical weights (with the
+    step-to-step term too); the card says what went in and the model reads the carrot as its
+    first context point."""
     from auv_planner_ros.core.learning.weights import load_weights
     from auv_planner_ros.training.hybrid_model import (HybridDataSpec, train_hybrid_model,
                                                        WEIGHTS_NAME)
@@ -258,8 +297,10 @@ def test_hybrid_model_training_is_deterministic(tmp_path, label):
     spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800, label=label,
                           preview_steps=20)
     cards = [train_hybrid_model(tmp_path / k, spec=spec, epochs=1, dagger_rounds=1,
-                                dagger_epochs=1) for k in ('a', 'b')]
+                                dagger_epochs=1, delta_weight=delta) for k in ('a', 'b')]
     assert cards[0]['weights_sha256'] == cards[1]['weights_sha256']
+    assert cards[0]['training']['delta_weight'] == delta
+    assert ('change of the error' in cards[0]['training']['loss']) == (delta > 0)
     assert cards[0]['data']['samples'] > 0 and len(cards[0]['data']['rounds']) == 2
     cfg, _ = load_weights(tmp_path / 'a' / WEIGHTS_NAME)
     assert cfg.context == 'carrot'

@@ -31,7 +31,7 @@ into one forward pass.
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 import datetime
 from pathlib import Path
 import time
@@ -141,7 +141,8 @@ def map_samples(cfg: ModelConfig, spec: HybridDataSpec, index: int,
         episodes += 1
         if rec.windows:
             parts.append(encode_states(cfg, terrain.elevation, terrain.tau, rec.windows,
-                                       np.array(rec.carrots), np.array(rec.aims), rec.labels))
+                                       np.array(rec.carrots), np.array(rec.aims), rec.labels,
+                                       sequence=True))
     out = concat_samples(parts) if parts else Samples.empty(cfg)
     return out, {'episodes': episodes, 'samples': len(out)}
 
@@ -159,7 +160,7 @@ def _round(cfg: ModelConfig, spec: HybridDataSpec, model: Any) -> tuple[Samples,
 def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = None,
                        model_cfg: ModelConfig | None = None, epochs: int = 6,
                        dagger_rounds: int = 2, dagger_epochs: int = 3, lr: float = 3e-3,
-                       threads: int = 1, seed: int = 0) -> dict:
+                       threads: int = 1, seed: int = 0, delta_weight: float = 0.0) -> dict:
     """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it."""
     from ..core.learning.model import STTransformer
     from ..core.learning.train import environment, TrainSpec, write_card
@@ -172,7 +173,8 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     weights = out / WEIGHTS_NAME
-    train = TrainSpec(epochs=epochs, lr=lr, seed=seed, threads=threads)
+    train = TrainSpec(epochs=epochs, lr=lr, seed=seed, threads=threads,
+                      delta_weight=delta_weight)
     samples, meta = _round(cfg, spec, None)
     rounds = [{'round': 0, 'kind': 'residual hybrid driven by the oracle', **meta,
                'wall_s': round(time.perf_counter() - t0, 1)}]
@@ -188,7 +190,7 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
                        **meta, 'wall_s': round(time.perf_counter() - t1, 1)})
         samples = concat_samples([samples, new])
         model = load_model(weights).train()
-        tune = TrainSpec(epochs=dagger_epochs, lr=lr * 0.3, seed=seed, threads=threads)
+        tune = replace(train, epochs=dagger_epochs, lr=lr * 0.3)
         history += fit_round(model, samples, tune, r, None)
         sha = save_weights(model, weights)
     sha = save_weights(model, weights)
@@ -208,7 +210,9 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
                  'evaluation_seeds_excluded': f'every seed below {TRAIN_SEED_BASE}'},
         'training': {**train.to_dict(), 'dagger_rounds': dagger_rounds,
                      'dagger_epochs': dagger_epochs, 'dagger_lr_scale': 0.3,
-                     'loss': 'MSE on tanh output (normalised next waypoint)',
+                     'loss': 'MSE on tanh output (normalised next waypoint)' + (
+                         f' + {delta_weight:g} x squared change of the error from one query '
+                         'to the next' if delta_weight > 0 else ''),
                      'optimizer': 'AdamW + one-cycle cosine LR', 'deterministic': True},
         'losses': history,
         'train_seconds': round(time.perf_counter() - t0, 1),
@@ -248,6 +252,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help='the learned term\'s weight in the law the data is gathered under')
     ap.add_argument('--sampling', default='nearest', choices=('nearest', 'bilinear'),
                     help='how the terrain patches are sampled')
+    ap.add_argument('--delta-weight', type=float, default=0.0,
+                    help='weight of the squared change of the error from one query of an '
+                         'episode to the next (0: plain MSE)')
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
                           sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look,
@@ -257,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
                               dagger_rounds=args.dagger_rounds,
                               dagger_epochs=args.dagger_epochs, threads=args.threads,
-                              seed=args.seed)
+                              seed=args.seed, delta_weight=args.delta_weight)
     print(f"{card['weights_file']} sha256 {card['weights_sha256'][:12]}: "
           f"{card['data']['samples']} samples, {card['train_seconds']} s")
     return 0

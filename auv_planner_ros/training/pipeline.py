@@ -85,7 +85,8 @@ def _round_samples(work: Path, r: int, base: dict, spec: DatasetSpec, pipe: Pipe
     for t in tasks:
         with np.load(t['file']) as z:
             parts.append(Samples(z['traj'], z['ctx'], z['patch'], z['target'],
-                                 z['bounds'] if 'bounds' in z else None))
+                                 z['bounds'] if 'bounds' in z else None,
+                                 succ=z['succ'] if 'succ' in z else None))
     totals: dict[str, float] = {}
     for row in rows:
         for k, v in row.items():

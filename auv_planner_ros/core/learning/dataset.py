@@ -41,6 +41,9 @@ class Samples:
     target: np.ndarray
     bounds: np.ndarray | None = None  # (n, 2) float32 safe interval, radians (see above)
     meta: dict = field(default_factory=dict)
+    # (n,) int64: the index of the episode's next query after sample i, -1 where there is
+    # none (the last query, or one left out); None for samples that are not sequences
+    succ: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.target)
@@ -58,13 +61,23 @@ class Samples:
         return self.take(idx[:k]), self.take(idx[k:])
 
     def take(self, idx: np.ndarray) -> 'Samples':
+        """The samples ``idx`` (distinct), successors renumbered; a successor not taken
+        becomes -1."""
+        idx = np.asarray(idx, dtype=np.int64)
+        succ = None
+        if self.succ is not None:
+            new = np.full(len(self) + 1, -1, dtype=np.int64)  # new[-1]: "no successor"
+            new[idx] = np.arange(len(idx))
+            succ = new[self.succ[idx]]
         return Samples(self.traj[idx], self.ctx[idx], self.patch[idx], self.target[idx],
-                       None if self.bounds is None else self.bounds[idx], self.meta)
+                       None if self.bounds is None else self.bounds[idx], self.meta, succ)
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {'traj': self.traj, 'ctx': self.ctx, 'patch': self.patch, 'target': self.target}
         if self.bounds is not None:
             out['bounds'] = self.bounds
+        if self.succ is not None:
+            out['succ'] = self.succ
         return out
 
     def bounds_or_free(self) -> np.ndarray:
@@ -83,6 +96,14 @@ def concat_samples(parts: Sequence[Samples], meta: dict | None = None) -> Sample
     cat = {k: np.concatenate([p.arrays()[k] for p in parts]) for k in keys}
     if any(p.bounds is not None for p in parts):
         cat['bounds'] = np.concatenate([p.bounds_or_free() for p in parts])
+    if any(p.succ is not None for p in parts):
+        succ, base = [], 0
+        for p in parts:
+            s = (np.full(len(p), -1, np.int64) if p.succ is None else
+                 np.where(p.succ >= 0, p.succ + base, -1))
+            succ.append(s)
+            base += len(p)
+        cat['succ'] = np.concatenate(succ)
     return Samples(**cat, meta=dict(meta or {}))
 
 
@@ -115,8 +136,8 @@ def safe_interval(blocked, px, py, rot, label, step, half, res):
 
 def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
                   windows: Sequence[np.ndarray], start: np.ndarray, goal: np.ndarray,
-                  headings: Sequence[np.ndarray], *, blocked: np.ndarray | None = None
-                  ) -> Samples:
+                  headings: Sequence[np.ndarray], *, blocked: np.ndarray | None = None,
+                  sequence: bool = False) -> Samples:
     """Samples of one episode's states: ``windows[i]`` labelled with unit ``headings[i]``.
 
     With ``blocked`` (the terrain's unsafe cells, uint8) each sample's safe interval is
@@ -125,6 +146,9 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
     ``start`` and ``goal`` are one point for every state, or one per state (``(n, 2)``: a
     hybrid's own model reads the carrot of each query as its start and may read the route
     beyond it as its goal, ``ModelConfig.context``).
+
+    With ``sequence`` the states are one episode's consecutive queries, each followed by the
+    next (``Samples.succ``: the step-to-step loss of :class:`.train.TrainSpec`).
 
     A label whose target falls outside the model's tanh range cannot occur: the target is
     ``cfg.step`` cells long and ``cfg.step < cfg.out_scale`` is required.
@@ -155,4 +179,8 @@ def encode_states(cfg: ModelConfig, elevation: np.ndarray, tau: float,
             bounds[i] = safe_interval(blocked, float(q[0]), float(q[1]), rot,
                                       math.atan2(local[1], local[0]), float(cfg.step),
                                       CONE_HALF_ANGLE, math.radians(2.5))
-    return Samples(traj, ctx, patch, target, bounds)
+    succ = None
+    if sequence:
+        succ = np.arange(1, n + 1, dtype=np.int64)
+        succ[-1:] = -1
+    return Samples(traj, ctx, patch, target, bounds, succ=succ)

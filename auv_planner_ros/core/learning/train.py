@@ -9,7 +9,11 @@ fallback, so the error the model keeps should lie inside the interval, not acros
 ``angle_weight`` > 0 plus that weight times the mean absolute heading error (radians): the
 stepper follows only the heading, and a squared error's shrinkage toward the mean heading makes
 the model turn too little round an obstacle (the median error of an absolute loss does not
-shrink so). AdamW with a
+shrink so); with ``delta_weight`` > 0 (samples with successors, :attr:`.dataset.Samples.succ`)
+plus that weight times the mean squared *change* of the error from one query of an episode to
+the next: a controller that follows the prediction every step turns with its step-to-step
+changes, so an error that jitters from query to query adds turning where a steady one of the
+same size does not. AdamW with a
 cosine learning-rate schedule, a held-back validation split for the per-epoch validation loss.
 
 Determinism: ``torch.manual_seed(seed)``, a seeded shuffling generator, the dataset's own
@@ -53,6 +57,7 @@ class TrainSpec:
     safety_weight: float = 0.0      # weight of the safe-interval hinge (0: MSE only)
     safety_margin_deg: float = 10.0
     angle_weight: float = 0.0       # weight of the absolute heading error (radians)
+    delta_weight: float = 0.0       # weight of the step-to-step change of the error
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -70,11 +75,21 @@ def _wrap(a: torch.Tensor) -> torch.Tensor:
     return torch.remainder(a + math.pi, 2.0 * math.pi) - math.pi
 
 
-def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...],
-          spec: TrainSpec) -> torch.Tensor:
+def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...], spec: TrainSpec,
+          succ: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
+    """The loss of ``batch``; ``succ``, the batch's samples that have a successor (their
+    positions in the batch, then the successors' inputs and targets), adds the step-to-step
+    term."""
     traj, ctx, patch, target = batch[:4]
-    pred = model(traj, ctx, patch if model.cfg.use_terrain else None)
+    n = len(target)
+    if succ is not None and len(succ[0]):
+        traj, ctx, patch = (torch.cat([a, b]) for a, b in zip((traj, ctx, patch), succ[1:4]))
+    out = model(traj, ctx, patch if model.cfg.use_terrain else None)
+    pred = out[:n]
     loss = nn.functional.mse_loss(pred, target)
+    if succ is not None and len(succ[0]):
+        change = (out[n:] - succ[4]) - (pred[succ[0]] - target[succ[0]])
+        loss = loss + spec.delta_weight * (change * change).sum(dim=1).mean()
     if spec.angle_weight > 0:
         err = _wrap(torch.atan2(pred[:, 1], pred[:, 0]) - torch.atan2(target[:, 1], target[:, 0]))
         loss = loss + spec.angle_weight * err.abs().mean()
@@ -104,6 +119,11 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=spec.lr, total_steps=spec.epochs * steps_per_epoch, pct_start=0.1)
     history = []
+    succ = None
+    if spec.delta_weight > 0:
+        if train.succ is None:
+            raise ValueError('delta_weight needs samples with successors (Samples.succ)')
+        succ = torch.from_numpy(train.succ)
     for epoch in range(spec.epochs):
         model.train()
         perm = torch.randperm(n, generator=gen)
@@ -111,7 +131,12 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
         total = 0.0
         for b in range(steps_per_epoch):
             idx = perm[b * spec.batch_size:(b + 1) * spec.batch_size]
-            loss = _loss(model, tuple(t[idx] for t in tr), spec)
+            pairs = None
+            if succ is not None:
+                nxt = succ[idx]
+                has = torch.nonzero(nxt >= 0).flatten()
+                pairs = (has,) + tuple(t[nxt[has]] for t in tr[:4])
+            loss = _loss(model, tuple(t[idx] for t in tr), spec, pairs)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
