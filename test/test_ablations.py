@@ -177,11 +177,23 @@ def test_readme_blocks_are_replaced_between_their_markers(tmp_path: Path):
 
 
 def test_results_of_other_sources_are_not_resumed(tmp_path: Path):
-    from auv_planner_ros.core.bench import claim_results
+    import os
+    import shutil
+
+    from auv_planner_ros.core.bench import claim_results, PACKAGE_ROOT
+    root = tmp_path / 'pkg'  # a copy of the package's sources and data to change
+    shutil.copytree(PACKAGE_ROOT, root, ignore=shutil.ignore_patterns('__pycache__', '*.so'))
     store = tmp_path / 'results.parquet'
-    claim_results(store)                      # a new folder is claimed
+    claim_results(store, root=root)           # a new folder is claimed
     (store / 'part-x.parquet').write_bytes(b'')
-    claim_results(store)                      # same sources: resumable
+    claim_results(store, root=root)           # same sources: resumable
+    src = root / 'core' / 'metrics.py'
+    os.utime(src, ns=(1, 1))                  # rewritten unchanged (a checkout): resumable
+    claim_results(store, root=root)
+    weights = root / 'data' / 'hybrid_residual.pt'
+    weights.write_bytes(weights.read_bytes() + b'\0')  # another model: refused
+    with pytest.raises(ValueError, match='other package sources or data'):
+        claim_results(store, root=root)
     (store / 'code.stamp').write_text('other sources\n')
     with pytest.raises(ValueError, match='other package sources'):
-        claim_results(store)
+        claim_results(store, root=root)

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 import datetime
+import hashlib
 import json
 import math
 import os
@@ -381,20 +382,37 @@ def _nan_of(v: Any) -> float:
 
 
 CODE_STAMP = 'code.stamp'
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 
 
-def claim_results(folder: str | os.PathLike) -> None:
-    """Make ``folder`` a results folder of this code: resuming is only sound while the
-    package's sources are the ones that wrote the stored rows (a changed planner or metric
-    would mix old rows with new), so a folder written by other sources is refused."""
-    from .._numba_cache import sources_stamp
+def results_stamp(root: Path = PACKAGE_ROOT) -> str:
+    """sha256 over the contents of what a result depends on below ``root``: every ``.py``
+    source and every shipped data file (a model's weights change results as much as code
+    does). Contents, not modification times: a checkout that rewrites a file unchanged
+    keeps the stamp."""
+    h = hashlib.sha256()
+    data = {p for p in (root / 'data').rglob('*') if p.is_file()}
+    files = sorted(set(root.rglob('*.py')) | data)
+    for p in files:
+        if '__pycache__' in p.parts:
+            continue
+        h.update(p.relative_to(root).as_posix().encode() + b'\0')
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def claim_results(folder: str | os.PathLike, *, root: Path = PACKAGE_ROOT) -> None:
+    """Make ``folder`` a results folder of this package: resuming is only sound while the
+    package's sources and data are the ones that wrote the stored rows (a changed planner,
+    metric or model would mix old rows with new), so a folder written by others is refused
+    (:func:`results_stamp`)."""
     path = Path(folder)
-    stamp = sources_stamp()
+    stamp = results_stamp(root)
     mark = path / CODE_STAMP
     if path.is_dir() and any(path.glob('part-*.parquet')):
         old = mark.read_text().strip() if mark.is_file() else '(none)'
         if old != stamp:
-            raise ValueError(f'{path} holds results of other package sources (stamp '
+            raise ValueError(f'{path} holds results of other package sources or data (stamp '
                              f'{old[:12]}, now {stamp[:12]}): delete it or choose another '
                              'results folder to measure afresh')
     path.mkdir(parents=True, exist_ok=True)
