@@ -81,12 +81,13 @@ class HybridDataSpec:
 
 
 class RecordingPredictor:
-    """A predictor that records every query with the oracle's heading as its label, and
-    answers with ``inner`` (the current model) or, without one, with the oracle itself."""
+    """A predictor that records every query with the heading of the oracle ``aim`` as its
+    label, and answers with ``inner`` (the current model) or, without one, with the oracle
+    itself."""
 
-    def __init__(self, cfg: ModelConfig, pursuit: Pursuit | Preview, inner: Any = None) -> None:
+    def __init__(self, cfg: ModelConfig, aim: Pursuit | Preview, inner: Any = None) -> None:
         self.cfg = cfg
-        self.pursuit = pursuit
+        self.aim = aim
         self.inner = inner
         self.windows: list[np.ndarray] = []
         self.carrots: list[np.ndarray] = []
@@ -94,13 +95,13 @@ class RecordingPredictor:
         self.labels: list[np.ndarray] = []
 
     def bind(self, terrain: Terrain) -> None:
-        self.pursuit.reset()
+        self.aim.reset()
         if self.inner is not None:
             self.inner.bind(terrain)
 
     def predict(self, window: np.ndarray, first: np.ndarray, goal: np.ndarray) -> np.ndarray:
         p = np.asarray(window[-1], dtype=np.float64)
-        h = self.pursuit.heading(p)
+        h = self.aim.heading(p)
         if h is not None and np.any(h) and not np.array_equal(first, p):
             self.windows.append(np.array(window, dtype=np.float64))
             self.carrots.append(np.array(first, dtype=np.float64))
