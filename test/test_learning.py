@@ -249,3 +249,41 @@ def test_load_weights_wrong_config_or_shape(tmp_path):
                 'state_dict': {k: v for k, v in list(sd.items())[1:]}}, path)
     with pytest.raises(WeightsError, match='do not fit'):
         load_weights(path)
+
+
+def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path):
+    from auv_planner_ros.core.learning.weights import (EnsemblePredictor, load_members,
+                                                       make_predictor, save_ensemble)
+    from auv_planner_ros.core.seabed import generate_seabed
+
+    files = []
+    for seed in (1, 2, 3):
+        files.append(tmp_path / f'm{seed}.pt')
+        save_weights(untrained_model(seed), files[-1])
+    path = tmp_path / 'ens.pt'
+    sha = save_ensemble(files, path)
+    assert sha == sha256_file(path)
+    blob = torch.load(path, weights_only=True)  # tensors and primitive types only
+    assert set(blob) == {'format', 'config', 'members'} and len(blob['members']) == 3
+    cfg, sds = load_members(path)
+    assert len(sds) == 3 and cfg == untrained_model(1).cfg
+    with pytest.raises(WeightsError, match='ensemble of 3'):
+        load_weights(path)  # no single model
+    ens = make_predictor(weights=str(path))
+    singles = [make_predictor(weights=str(f)) for f in files]
+    assert isinstance(ens, EnsemblePredictor) and not isinstance(singles[0], EnsemblePredictor)
+    t = generate_seabed(64, 5)
+    for p in [ens, *singles]:
+        p.bind(t)
+    window = np.cumsum(np.full((cfg.window, 2), 0.7), axis=0) + 10.0
+    start, goal = np.array([5.0, 5.0]), np.array([60.0, 40.0])
+    outs = np.array([p.predict(window, start, goal) for p in singles])
+    np.testing.assert_allclose(ens.predict(window, start, goal), outs.mean(axis=0),
+                               rtol=0, atol=1e-12)
+    assert np.ptp(outs[:, 0]) > 1e-3  # the members differ: the mean is not one of them
+    # members of different configs, and an ensemble of one, are refused
+    save_weights(untrained_model(0, ModelConfig(d_model=16, ff_dim=32)), tmp_path / 'o.pt')
+    with pytest.raises(WeightsError, match='share one model config'):
+        save_ensemble([files[0], tmp_path / 'o.pt'], tmp_path / 'bad.pt')
+    with pytest.raises(WeightsError, match='at least two'):
+        save_ensemble(files[:1], tmp_path / 'bad.pt')

@@ -306,6 +306,37 @@ def test_hybrid_model_training_is_deterministic(tmp_path, label, delta):
     assert cfg.context == 'carrot'
 
 
+def test_an_ensemble_of_the_hybrid_is_its_seeds_models_whatever_the_workers(tmp_path):
+    """``--members 2 --seed 1``: the models of seeds 2 and 3, trained two processes at a
+    time, byte-identical to seed 3 trained alone; the ensemble drives the hybrid."""
+    from auv_planner_ros.core.learning.weights import load_members, sha256_file
+    from auv_planner_ros.core.planners.base import rollout
+    from auv_planner_ros.core.planners.hybrid import HybridConfig, HybridStepper
+    from auv_planner_ros.core.scenarios import scaled_scenario, SCENARIOS
+    from auv_planner_ros.core.seabed import generate_seabed
+    from auv_planner_ros.training.hybrid_model import (HybridDataSpec, RESIDUAL_OPTIONS,
+                                                       train_hybrid_ensemble,
+                                                       train_hybrid_model, WEIGHTS_NAME)
+
+    spec = HybridDataSpec(n_maps=1, sizes=(96,), pairs_per_map=0, max_steps=800,
+                          label='preview', preview_steps=20)
+    kw = dict(epochs=1, dagger_rounds=1, dagger_epochs=1)
+    card = train_hybrid_ensemble(tmp_path / 'ens', members=2, seed=1, workers=2, spec=spec,
+                                 **kw)
+    alone = train_hybrid_model(tmp_path / 'alone', spec=HybridDataSpec(
+        **{**spec.to_dict(), 'sizes': spec.sizes, 'seed': 3}), seed=3, **kw)
+    assert card['ensemble']['member_seeds'] == [2, 3]
+    assert card['ensemble']['members'][1]['weights_sha256'] == alone['weights_sha256']
+    ens = tmp_path / 'ens' / WEIGHTS_NAME
+    assert card['weights_sha256'] == sha256_file(ens) and len(load_members(ens)[1]) == 2
+    t = generate_seabed(96, 4)
+    s = scaled_scenario(SCENARIOS['diagonal'], t.shape)
+    path, ok, _ = rollout(HybridStepper(HybridConfig(**{**RESIDUAL_OPTIONS,
+                                                        'weights': str(ens)})),
+                          t, s.start, s.goal, seed=0, max_steps=800)
+    assert ok and path_is_free(t.unsafe_u8, path)
+
+
 def test_evaluate_runs_each_weights_file_in_the_rows_of_its_model():
     """The hybrid's own model goes to the hybrid's row, in the options it was trained under;
     the standalone model to the standalone's row and, while the hybrid blends it, the hybrid's."""

@@ -35,7 +35,7 @@ from ..core.ablations import comparisons, spread, variant_summary
 from ..core.bench import (bench_task, bench_tasks, BenchRow, claim_results, collect_rows,
                           failed_task_row, resolve_scenarios)
 from ..core.jsonsafe import json_safe
-from ..core.learning.weights import load_weights, sha256_file
+from ..core.learning.weights import load_members, sha256_file
 from ..core.machine import cpu_model, load_average, version
 from ..core.sweep import default_workers, read_results, run_sweep
 from ..core.variants import ABLATIONS, params_json, parse_variant, variant_label
@@ -57,7 +57,7 @@ def learned_rows(path: Path) -> tuple[str, ...]:
     carrot, ``ModelConfig.context``) in the hybrid's; a standalone model in the standalone's,
     and in the hybrid's too where the hybrid's default role blends that model."""
     from ..core.planners.hybrid import HybridConfig
-    cfg, _ = load_weights(path)
+    cfg, _ = load_members(path)
     if cfg.context != 'start':
         return ('hybrid_apf_st',)
     return LEARNED if HybridConfig().learned_role == 'blend' else ('st_transformer',)

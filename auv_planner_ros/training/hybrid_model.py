@@ -26,7 +26,11 @@ preview costs ~50 law steps per query, too much for the control loop: the model 
 into one forward pass.
 
 ``python -m auv_planner_ros.training.hybrid_model --out DIR --seed 0`` writes
-``hybrid_residual.pt`` and its card into ``DIR``.
+``hybrid_residual.pt`` and its card into ``DIR``. With ``--members K`` it trains K models of
+training seeds ``K * seed`` ... ``K * seed + K - 1`` (each as above, into
+``DIR/members/seed-N``, ``--workers`` at a time) and writes their ensemble
+(:func:`..core.learning.weights.save_ensemble`: the mean of the members' predictions) as
+``hybrid_residual.pt``, its card listing the members' cards.
 """
 from __future__ import annotations
 
@@ -49,7 +53,7 @@ from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
 __all__ = ['HybridDataSpec', 'RecordingPredictor', 'map_samples', 'train_hybrid_model',
-           'WEIGHTS_NAME', 'RESIDUAL_OPTIONS', 'main']
+           'train_hybrid_ensemble', 'WEIGHTS_NAME', 'RESIDUAL_OPTIONS', 'main']
 
 WEIGHTS_NAME = 'hybrid_residual.pt'
 # The hybrid options the model is trained and evaluated under (besides its weights file).
@@ -224,6 +228,60 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
     return card
 
 
+def _member(job: tuple) -> dict:
+    out, seed, spec, cfg, kw = job
+    return train_hybrid_model(out, spec=replace(spec, seed=seed), model_cfg=cfg, seed=seed,
+                              **kw)
+
+
+def train_hybrid_ensemble(out_dir: str | Path, *, members: int = 3, seed: int = 0,
+                          workers: int = 1, spec: HybridDataSpec | None = None,
+                          model_cfg: ModelConfig | None = None, **kw: Any) -> dict:
+    """``members`` models of seeds ``members * seed + m`` (:func:`train_hybrid_model` with
+    ``kw``; ``workers`` processes at a time, each single-threaded as alone, so a member's
+    weights do not depend on ``workers``) and their ensemble file with its card."""
+    import concurrent.futures
+    import multiprocessing
+
+    from ..core.learning.train import environment, write_card
+    from ..core.learning.weights import save_ensemble
+
+    if members < 2:
+        raise ValueError('an ensemble needs at least two members')
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    spec = spec or HybridDataSpec()
+    seeds = [members * seed + m for m in range(members)]
+    jobs = [(out / 'members' / f'seed-{k}', k, spec, model_cfg, kw) for k in seeds]
+    if workers > 1:
+        ctx = multiprocessing.get_context('spawn')
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            cards = list(pool.map(_member, jobs))
+    else:
+        cards = [_member(j) for j in jobs]
+    weights = out / WEIGHTS_NAME
+    sha = save_ensemble([j[0] / WEIGHTS_NAME for j in jobs], weights)
+    card = {
+        'model': 'ensemble of ST-Transformers of the hybrid (the mean of the members\' '
+                 'predicted displacements; learned_role residual; '
+                 'auv_planner_ros.training.hybrid_model --members)',
+        'weights_file': weights.name, 'weights_sha256': sha,
+        'weights_bytes': weights.stat().st_size, 'model_config': cards[0]['model_config'],
+        'parameters': sum(c['parameters'] for c in cards),
+        'ensemble': {'seed': seed, 'member_seeds': seeds,
+                     'members': [{'seed': k, 'folder': str(j[0].relative_to(out)), **c}
+                                 for k, j, c in zip(seeds, jobs, cards)]},
+        'data': {**cards[0]['data'], 'samples': sum(c['data']['samples'] for c in cards),
+                 'seed': seeds},
+        'training': {**cards[0]['training'], 'seed': seeds, 'workers': workers},
+        'train_seconds': round(time.perf_counter() - t0, 1),
+        'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+        'environment': environment(cards[0]['training']['threads']),
+    }
+    write_card(weights.with_suffix('.card.json'), card)
+    return card
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', required=True, type=Path, help='output directory')
@@ -256,16 +314,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--delta-weight', type=float, default=0.0,
                     help='weight of the squared change of the error from one query of an '
                          'episode to the next (0: plain MSE)')
+    ap.add_argument('--members', type=int, default=1,
+                    help='models in an ensemble (1: one model; K: seeds K*seed ... K*seed+K-1)')
+    ap.add_argument('--workers', type=int, default=1,
+                    help="an ensemble's members trained at a time (processes)")
     args = ap.parse_args(argv)
     spec = HybridDataSpec(n_maps=args.maps, pairs_per_map=args.pairs, seed=args.seed,
                           sizes=tuple(int(v) for v in args.sizes.split(',')), look=args.look,
                           label=args.label, preview_steps=args.preview_steps, w2=args.w2)
     cfg = ModelConfig(wide_stride=16.0, context=args.context, sampling=args.sampling,
                       d_model=args.d_model, ff_dim=args.ff_dim)
-    card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, epochs=args.epochs,
-                              dagger_rounds=args.dagger_rounds,
-                              dagger_epochs=args.dagger_epochs, threads=args.threads,
-                              seed=args.seed, delta_weight=args.delta_weight)
+    kw = dict(epochs=args.epochs, dagger_rounds=args.dagger_rounds,
+              dagger_epochs=args.dagger_epochs, threads=args.threads,
+              delta_weight=args.delta_weight)
+    if args.members > 1:
+        card = train_hybrid_ensemble(args.out, members=args.members, seed=args.seed,
+                                     workers=args.workers, spec=spec, model_cfg=cfg, **kw)
+    else:
+        card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, seed=args.seed, **kw)
     print(f"{card['weights_file']} sha256 {card['weights_sha256'][:12]}: "
           f"{card['data']['samples']} samples, {card['train_seconds']} s")
     return 0

@@ -2,7 +2,10 @@
 
 File format (``.pt``, a ``torch.save`` archive, never unpickling code): a plain dict
 ``{'format': FORMAT, 'config': {ModelConfig fields}, 'state_dict': {name: tensor}}``
-of primitive types and tensors only. The shipped file is ``auv_planner_ros/data/
+of primitive types and tensors only. An *ensemble* file (``ENSEMBLE_FORMAT``, written by
+:func:`save_ensemble`) holds ``'members': [state_dict, ...]`` of one config in place of
+``'state_dict'``; its predictor (:class:`EnsemblePredictor`) answers with the mean of its
+members' predicted displacements. The shipped file is ``auv_planner_ros/data/
 st_transformer.pt`` with its model card ``st_transformer.card.json`` beside it (whose
 ``weights_sha256`` is the sha256 of the ``.pt`` file). It is read without torch
 (:mod:`.ptfile`, tensors as numpy arrays), so a node planning with it never imports torch;
@@ -30,11 +33,13 @@ from ..terrain import Terrain
 if TYPE_CHECKING:
     from .model import STTransformer
 
-__all__ = ['FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD', 'save_weights', 'predict',
-           'load_weights', 'load_model', 'untrained_model', 'sha256_file', 'Predictor',
+__all__ = ['FORMAT', 'ENSEMBLE_FORMAT', 'DATA_DIR', 'SHIPPED_WEIGHTS', 'SHIPPED_CARD',
+           'save_weights', 'save_ensemble', 'predict', 'load_weights', 'load_members',
+           'load_model', 'untrained_model', 'sha256_file', 'Predictor', 'EnsemblePredictor',
            'make_predictor', 'predictor_for', 'HYBRID_WEIGHTS', 'HYBRID_CARD']
 
 FORMAT = 'auv_planner_ros.st_transformer/1'
+ENSEMBLE_FORMAT = 'auv_planner_ros.st_transformer_ensemble/1'
 DATA_DIR = Path(__file__).resolve().parents[2] / 'data'
 SHIPPED_WEIGHTS = DATA_DIR / 'st_transformer.pt'
 SHIPPED_CARD = DATA_DIR / 'st_transformer.card.json'
@@ -62,8 +67,27 @@ def save_weights(model: 'STTransformer', path: str | Path) -> str:
     return sha256_file(path)
 
 
-def load_weights(path: str | Path) -> tuple[ModelConfig, dict[str, np.ndarray]]:
-    """(config, state_dict of float32 numpy arrays) of a weights file, read without torch.
+def save_ensemble(members: list[str | Path], path: str | Path) -> str:
+    """Write the weights files ``members`` (one config) as one ensemble file; returns its
+    sha256."""
+    import torch
+    loaded = [load_weights(m) for m in members]
+    cfg = loaded[0][0]
+    if len(loaded) < 2:
+        raise WeightsError('an ensemble needs at least two members')
+    if any(c != cfg for c, _ in loaded[1:]):
+        raise WeightsError('the members of an ensemble must share one model config')
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({'format': ENSEMBLE_FORMAT, 'config': cfg.to_dict(),
+                'members': [{k: torch.from_numpy(np.array(v, dtype=np.float32))
+                             for k, v in sd.items()} for _, sd in loaded]}, path)
+    return sha256_file(path)
+
+
+def load_members(path: str | Path) -> tuple[ModelConfig, list[dict[str, np.ndarray]]]:
+    """(config, one state_dict of float32 numpy arrays per member) of a weights file or an
+    ensemble file, read without torch.
 
     Raises :class:`..errors.WeightsError` (one line) for a file that is not a torch archive --
     empty, text, truncated -- or whose pickle names anything but tensors and primitive types
@@ -83,22 +107,35 @@ def load_weights(path: str | Path) -> tuple[ModelConfig, dict[str, np.ndarray]]:
                if isinstance(e, RefusedGlobal) else str(e))
         raise WeightsError(f'{path} is not a loadable ST-Transformer weights file: '
                            f'{why}') from None
-    if not isinstance(blob, Mapping) or blob.get('format') != FORMAT:
+    if not isinstance(blob, Mapping) or blob.get('format') not in (FORMAT, ENSEMBLE_FORMAT):
         raise WeightsError(f'{path} is not an ST-Transformer weights file (format {FORMAT!r})')
     try:
         cfg = ModelConfig.from_dict(blob['config'])
         want = state_shapes(cfg)
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise WeightsError(f'{path}: its model config is not usable: {e}') from None
-    sd = blob.get('state_dict')
-    if not isinstance(sd, Mapping) or not all(isinstance(v, np.ndarray) for v in sd.values()):
-        raise WeightsError(f'{path}: its state_dict is not a mapping of tensors')
-    got = {k: tuple(v.shape) for k, v in sd.items()}
-    if got != want:
-        bad = sorted(set(want) ^ set(got)) or sorted(k for k in want if want[k] != got[k])
-        raise WeightsError(f'{path}: its tensors do not fit its config ({len(bad)} differ, '
-                           f'e.g. {bad[0]!r})')
-    return cfg, dict(sd)
+    sds = [blob.get('state_dict')] if blob['format'] == FORMAT else blob.get('members')
+    if not isinstance(sds, list) or not sds:
+        raise WeightsError(f'{path}: an ensemble file without members')
+    for sd in sds:
+        if not isinstance(sd, Mapping) or \
+                not all(isinstance(v, np.ndarray) for v in sd.values()):
+            raise WeightsError(f'{path}: its state_dict is not a mapping of tensors')
+        got = {k: tuple(v.shape) for k, v in sd.items()}
+        if got != want:
+            bad = sorted(set(want) ^ set(got)) or sorted(k for k in want if want[k] != got[k])
+            raise WeightsError(f'{path}: its tensors do not fit its config ({len(bad)} differ, '
+                               f'e.g. {bad[0]!r})')
+    return cfg, [dict(sd) for sd in sds]
+
+
+def load_weights(path: str | Path) -> tuple[ModelConfig, dict[str, np.ndarray]]:
+    """(config, state_dict of float32 numpy arrays) of a one-model weights file, read without
+    torch (:func:`load_members`; an ensemble file is refused: it is no single model)."""
+    cfg, sds = load_members(path)
+    if len(sds) != 1:
+        raise WeightsError(f'{path} is an ensemble of {len(sds)} models, not one model')
+    return cfg, sds[0]
 
 
 def untrained_model(seed: int = 0, cfg: ModelConfig | None = None) -> 'STTransformer':
@@ -195,10 +232,32 @@ class Predictor:
                        self.kernel_args)
 
 
-_CACHE: dict[Any, tuple[ModelConfig, dict]] = {}
+class EnsemblePredictor:
+    """The mean of several models' predictions (:func:`save_ensemble`): ``predict`` returns
+    the current position plus the mean of the members' predicted displacements. Runs through
+    Python (one compiled :func:`predict` per member), not inside a planner's kernel."""
+
+    def __init__(self, cfg: ModelConfig, state_dicts: list[Mapping[str, Any]]) -> None:
+        self.cfg = cfg
+        self.members = [Predictor(cfg, sd) for sd in state_dicts]
+
+    def bind(self, terrain: Terrain) -> None:
+        for m in self.members:
+            m.bind(terrain)
+
+    def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        p = np.asarray(window[-1], dtype=np.float64)
+        d = np.zeros(2)
+        for m in self.members:
+            d += m.predict(window, start, goal) - p
+        return p + d / len(self.members)
 
 
-def predictor_for(config: Any, *, default: Path = SHIPPED_WEIGHTS) -> 'Predictor':
+_CACHE: dict[Any, tuple[ModelConfig, list[dict]]] = {}
+
+
+def predictor_for(config: Any, *, default: Path = SHIPPED_WEIGHTS
+                  ) -> 'Predictor | EnsemblePredictor':
     """The predictor a planner config names (``weights``, ``untrained``, ``untrained_seed``);
     ``default`` is the planner's shipped file, read for ``weights=''``."""
     return make_predictor(weights=config.weights, untrained=config.untrained,
@@ -206,9 +265,9 @@ def predictor_for(config: Any, *, default: Path = SHIPPED_WEIGHTS) -> 'Predictor
 
 
 def make_predictor(*, weights: str = '', untrained: bool = False, untrained_seed: int = 0,
-                   default: Path = SHIPPED_WEIGHTS) -> Predictor:
-    """A predictor from a weights file ('' = ``default``, the shipped one) or the untrained
-    model (cached per key)."""
+                   default: Path = SHIPPED_WEIGHTS) -> 'Predictor | EnsemblePredictor':
+    """A predictor from a weights file ('' = ``default``, the shipped one; an ensemble file
+    gives an :class:`EnsemblePredictor`) or the untrained model (cached per key)."""
     if untrained:
         key: Any = ('untrained', int(untrained_seed))
     else:
@@ -219,8 +278,10 @@ def make_predictor(*, weights: str = '', untrained: bool = False, untrained_seed
     if key not in _CACHE:
         if untrained:
             m = untrained_model(untrained_seed)
-            _CACHE[key] = (m.cfg, {k: v.detach().clone() for k, v in m.state_dict().items()})
+            _CACHE[key] = (m.cfg, [{k: v.detach().clone() for k, v in m.state_dict().items()}])
         else:
-            _CACHE[key] = load_weights(path)
-    cfg, sd = _CACHE[key]
-    return Predictor(cfg, sd)
+            _CACHE[key] = load_members(path)
+    cfg, sds = _CACHE[key]
+    if len(sds) == 1:
+        return Predictor(cfg, sds[0])
+    return EnsemblePredictor(cfg, sds)
