@@ -329,6 +329,13 @@ def test_an_ensemble_of_the_hybrid_is_its_seeds_models_whatever_the_workers(tmp_
     assert card['ensemble']['members'][1]['weights_sha256'] == alone['weights_sha256']
     ens = tmp_path / 'ens' / WEIGHTS_NAME
     assert card['weights_sha256'] == sha256_file(ens) and len(load_members(ens)[1]) == 2
+    # run again: the members trained with these options are kept, not trained anew
+    files = sorted((tmp_path / 'ens' / 'members').glob(f'*/{WEIGHTS_NAME}'))
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = train_hybrid_ensemble(tmp_path / 'ens', members=2, seed=1, workers=1, spec=spec,
+                                  **kw)
+    assert again['weights_sha256'] == card['weights_sha256']
+    assert [f.stat().st_mtime_ns for f in files] == stamps and len(files) == 2
     t = generate_seabed(96, 4)
     s = scaled_scenario(SCENARIOS['diagonal'], t.shape)
     path, ok, _ = rollout(HybridStepper(HybridConfig(**{**RESIDUAL_OPTIONS,

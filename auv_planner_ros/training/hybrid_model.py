@@ -59,6 +59,7 @@ WEIGHTS_NAME = 'hybrid_residual.pt'
 # The hybrid options the model is trained and evaluated under (besides its weights file).
 RESIDUAL_OPTIONS = {'learned_role': 'residual', 'w2': 0.3, 'model_every': 1,
                     'backward_cos': -1.0}
+HYBRID_MODEL = ModelConfig(wide_stride=16.0, context='carrot')  # the model without options
 
 
 @dataclass(frozen=True)
@@ -165,8 +166,11 @@ def _round(cfg: ModelConfig, spec: HybridDataSpec, model: Any) -> tuple[Samples,
 def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = None,
                        model_cfg: ModelConfig | None = None, epochs: int = 6,
                        dagger_rounds: int = 2, dagger_epochs: int = 3, lr: float = 3e-3,
-                       threads: int = 1, seed: int = 0, delta_weight: float = 0.0) -> dict:
-    """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it."""
+                       threads: int = 1, seed: int = 0, delta_weight: float = 0.0,
+                       resume: bool = False) -> dict:
+    """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it.
+    With ``resume``, weights already in ``out_dir`` whose card records these very options
+    (and whose sha256 is the card's) are kept and their card returned."""
     from ..core.learning.model import STTransformer
     from ..core.learning.train import environment, TrainSpec, write_card
     from ..core.learning.weights import load_model, make_predictor, save_weights
@@ -174,12 +178,16 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
 
     t0 = time.perf_counter()
     spec = spec or HybridDataSpec(seed=seed)
-    cfg = model_cfg or ModelConfig(wide_stride=16.0, context='carrot')
+    cfg = model_cfg or HYBRID_MODEL
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     weights = out / WEIGHTS_NAME
     train = TrainSpec(epochs=epochs, lr=lr, seed=seed, threads=threads,
                       delta_weight=delta_weight)
+    done = _trained(weights, spec, cfg, {**train.to_dict(), 'dagger_rounds': dagger_rounds,
+                                         'dagger_epochs': dagger_epochs}) if resume else None
+    if done is not None:
+        return done
     samples, meta = _round(cfg, spec, None)
     rounds = [{'round': 0, 'kind': 'residual hybrid driven by the oracle', **meta,
                'wall_s': round(time.perf_counter() - t0, 1)}]
@@ -228,10 +236,27 @@ def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = Non
     return card
 
 
+def _trained(weights: Path, spec: HybridDataSpec, cfg: ModelConfig,
+             training: dict) -> dict | None:
+    """The card of ``weights`` if it was trained with exactly these options, else None."""
+    import json
+
+    from ..core.learning.weights import sha256_file
+    card_path = weights.with_suffix('.card.json')
+    if not (weights.is_file() and card_path.is_file()):
+        return None
+    card = json.loads(card_path.read_text())
+    same = (card.get('weights_sha256') == sha256_file(weights)
+            and card.get('model_config') == cfg.to_dict()
+            and all(card.get('data', {}).get(k) == v for k, v in spec.to_dict().items())
+            and all(card.get('training', {}).get(k) == v for k, v in training.items()))
+    return card if same else None
+
+
 def _member(job: tuple) -> dict:
     out, seed, spec, cfg, kw = job
     return train_hybrid_model(out, spec=replace(spec, seed=seed), model_cfg=cfg, seed=seed,
-                              **kw)
+                              resume=True, **kw)
 
 
 def train_hybrid_ensemble(out_dir: str | Path, *, members: int = 3, seed: int = 0,
@@ -239,7 +264,9 @@ def train_hybrid_ensemble(out_dir: str | Path, *, members: int = 3, seed: int = 
                           model_cfg: ModelConfig | None = None, **kw: Any) -> dict:
     """``members`` models of seeds ``members * seed + m`` (:func:`train_hybrid_model` with
     ``kw``; ``workers`` processes at a time, each single-threaded as alone, so a member's
-    weights do not depend on ``workers``) and their ensemble file with its card."""
+    weights do not depend on ``workers``) and their ensemble file with its card. A member
+    already trained in its folder with the same options is kept (an interrupted run
+    resumes)."""
     import concurrent.futures
     import multiprocessing
 
