@@ -318,7 +318,7 @@ def test_turn_bound_keeps_the_heading_change_of_a_step_within_it():
         out = st.step(position=(60.0, 40.0), velocity=(2.0, 0.0))  # heading +x, goal at -x
         turn = abs(math.atan2(out.velocity[1], out.velocity[0]))
         if bound:
-            assert turn <= bound + 1e-9 and st.stats()['turn_limited'] == 1
+            assert turn <= bound and st.stats()['turn_limited'] == 1
         else:
             assert turn > 2.5
 

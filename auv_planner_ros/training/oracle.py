@@ -22,7 +22,8 @@ rows run with ``model_every=1`` and no validity cone (``backward_cos=-1``), so n
 oracle is thrown away; ``--weights`` sets w1/w2/w3 of the oracle rows (the ``w2=0`` row is the
 same law whatever w2). :func:`turning_by_cause` splits the total turning of one rollout by what
 each step did (a plain blended step, a carrot switch, a shield deflection, a field change,
-escape, arrival), which is where a learned term would have to act.
+escape, arrival), which is where a learned term would have to act; it is printed for ``w2=0``
+and for the ``--model`` row.
 
 ``python -m auv_planner_ros.training.oracle --seeds 1-10 --rows all --weights 0.8/0.7/0.05``
 prints every row for the held-out seabeds given (992^2, the five scenarios) with paired 95 %
@@ -275,9 +276,11 @@ def _episode_runs(t: Terrain, start: np.ndarray, goal: np.ndarray, seed: int, na
 
 def _rows(seeds: Sequence[int], look: int, weights: tuple[float, float, float],
           law: dict[str, Any], names: Sequence[str],
-          model: str = '') -> tuple[dict[str, list], Counter]:
+          model: str = '') -> tuple[dict[str, list], dict[str, Counter]]:
     rows: dict[str, list] = {}
-    causes: Counter = Counter()
+    causes: dict[str, Counter] = {'w2=0': Counter()}
+    if model and 'model (weights option)' in names:
+        causes['model (weights option)'] = Counter()
     base = HybridConfig(**{**law, 'w2': 0.0})
     for seed in seeds:
         t = generate_seabed(992, seed)
@@ -285,7 +288,10 @@ def _rows(seeds: Sequence[int], look: int, weights: tuple[float, float, float],
             s = scaled_scenario(sc, t.shape)
             start, goal = np.array(s.start, float), np.array(s.goal, float)
             own = rollout(HybridStepper(base), t, start, goal, seed=seed, max_steps=20000)[0]
-            causes.update(turning_by_cause(t, start, goal, config=base))
+            causes['w2=0'].update(turning_by_cause(t, start, goal, config=base))
+            if 'model (weights option)' in causes:
+                causes['model (weights option)'].update(turning_by_cause(
+                    t, start, goal, config=HybridConfig(**{**law, 'weights': model})))
             runs = {'w2=0': own, **_episode_runs(t, start, goal, seed, names, look, weights,
                                                  law, own, model)}
             for name, path in runs.items():
@@ -335,8 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'{_ratio(a[:, 1], base[:, 1])} | {a[:, 2].max():.2f} | '
               f'{a[:, 3].max():.3f} | {a[:, 4].mean():.0%} |')
     n = len(base)
-    print('w2=0 turning by cause (rad per episode): ' + ', '.join(
-        f'{k} {v / n:.2f}' for k, v in causes.most_common()))
+    for name, c in causes.items():
+        print(f'{name} turning by cause (rad per episode): ' + ', '.join(
+            f'{k} {v / n:.2f}' for k, v in c.most_common()))
     return 0
 
 

@@ -81,11 +81,13 @@ def bounded_step(blocked, px, py, hx, hy, wx, wy, max_turn, angle_step, min_len)
 
     Headings are tried from the wanted one clamped into the bound outwards, every
     ``angle_step / 2``, at the wanted length (at least ``min_len``) and then at ``min_len``;
-    ``ok`` False: none within the bound is free.
+    ``ok`` False: none within the bound is free. The headings stay 1e-9 rad inside the bound,
+    so the turn measured between the positions (rounded as they are added up) is within it.
     """
     n = math.sqrt(wx * wx + wy * wy)
     if n < 1e-12:
         return 0.0, 0.0, False
+    max_turn = max_turn - 1e-9
     want = math.atan2(wy, wx) - math.atan2(hy, hx)
     want = (want + math.pi) % (2.0 * math.pi) - math.pi
     a0 = min(max(want, -max_turn), max_turn)
