@@ -48,6 +48,9 @@ def test_paired_ratio_interval_brackets_the_ratio():
     assert same['ratio'] == 1.0 and same['ci95'] == [1.0, 1.0]
     with pytest.raises(ValueError):
         paired_ratio([1.0], [1.0, 2.0])
+    # a straight line's turning is rounding noise, not something to divide by
+    noise = paired_ratio(b, np.full(40, 1e-12))
+    assert math.isnan(noise['ratio']) and all(math.isnan(v) for v in noise['ci95'])
 
 
 @pytest.fixture(scope='module')

@@ -23,27 +23,31 @@ if TYPE_CHECKING:  # the benchmark's row (for typing only)
     from .bench import BenchRow
 
 __all__ = ['paired_ratio', 'episode_values', 'compare', 'comparisons', 'variant_summary',
-           'spread', 'PAIRED_METRICS', 'excludes_one']
+           'spread', 'PAIRED_METRICS', 'excludes_one', 'ZERO']
 
 # The metrics every learned-against-ablation pair is compared on.
 PAIRED_METRICS = ('length', 'turning', 'collision_rate')
 
 
+ZERO = 1e-9  # a mean at most this is nothing to divide by
+
+
 def paired_ratio(a: Sequence[float], b: Sequence[float], *, n_boot: int = 4000,
                  seed: int = 0) -> dict[str, Any]:
     """mean(a) / mean(b) over paired episodes with a 95 % percentile bootstrap interval (the
-    same resampled episodes for both). An interval excluding 1 is a difference."""
+    same resampled episodes for both). An interval excluding 1 is a difference. A mean of b
+    at most :data:`ZERO` (a straight line's turning in rounding noise) has no ratio (nan)."""
     x = np.asarray(a, dtype=np.float64)
     y = np.asarray(b, dtype=np.float64)
     if len(x) != len(y) or len(x) == 0:
         raise ValueError('paired_ratio needs two equally long, non-empty samples')
     idx = np.random.default_rng(seed).integers(0, len(x), size=(n_boot, len(x)))
     den = y[idx].mean(axis=1)
-    ratios = np.divide(x[idx].mean(axis=1), den, out=np.full(n_boot, np.nan), where=den > 0)
+    ratios = np.divide(x[idx].mean(axis=1), den, out=np.full(n_boot, np.nan), where=den > ZERO)
     ok = np.isfinite(ratios)
     lo, hi = np.percentile(ratios[ok], [2.5, 97.5]) if ok.any() else (math.nan, math.nan)
     ym = float(y.mean())
-    return {'ratio': float(x.mean()) / ym if ym > 0 else math.nan,
+    return {'ratio': float(x.mean()) / ym if ym > ZERO else math.nan,
             'ci95': [float(lo), float(hi)], 'a_mean': float(x.mean()), 'b_mean': ym,
             'episodes': int(len(x))}
 

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, TYPE_CHECKING
 
-from .ablations import comparisons, excludes_one, variant_summary
+from .ablations import comparisons, excludes_one, variant_summary, ZERO
 from .bounds import bound_check, EXACT_TOLERANCE
 from .report_format import f_len, f_num, f_rate, f_time, md_table, name
 from .variants import ABLATION_NOTES, ABLATIONS
@@ -28,8 +28,8 @@ def ratio_cell(pair: Mapping[str, Any] | None, digits: int = 4) -> str:
     """``ratio (lo–hi)``, bold when the interval excludes 1."""
     if not pair:
         return '—'
-    if not pair['b_mean'] > 1e-9:  # nothing to divide by: say what both sides are
-        return 'both 0' if not pair['a_mean'] > 1e-9 else f'{pair["a_mean"]:.3g} vs 0'
+    if not pair['b_mean'] > ZERO:  # nothing to divide by: say what both sides are
+        return 'both 0' if not pair['a_mean'] > ZERO else f'{pair["a_mean"]:.3g} vs 0'
     lo, hi = pair['ci95']
     text = f'{f_num(pair["ratio"], digits)} ({f_num(lo, digits)}–{f_num(hi, digits)})'
     return f'**{text}**' if excludes_one(pair) else text
