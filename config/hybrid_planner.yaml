@@ -25,11 +25,11 @@ hybrid_planner:
     max_yaw_accel: 4.0
     look_ahead: 2.0
     compensate_current: true
-    planner: {w1: 0.8, w2: 0.3, w3: 0.05, lambda_att: 1.0, lambda_rep: 50.0, rep_gain_above_tau: 4.0,
+    planner: {w1: 0.8, w2: 0.5, w3: 0.05, lambda_att: 1.0, lambda_rep: 50.0, rep_gain_above_tau: 4.0,
       beta: 0.5, eta: 2.0, d_th: 300.0, att_gain_far: 2.0, stagnation_window: 20,
       stagnation_var: 1.0, perturbation: 2.0, max_perturbations: 10, goal_reach: 1.0,
       weights: '', untrained: false, untrained_seed: 0, backward_cos: -1.0, model_every: 1,
       learned_smoothing: 0.0, shield: true, shield_angle: 10.0, lookahead: 128.0,
       nav_cells: 256, nav_block_fraction: 0.5, nav_gap_close: 2, min_speed: 0.5, arrive_radius: 6.0,
-      stall_steps: 40, escape_steps: 30, max_turn_step: 0.0, learned_role: residual,
+      stall_steps: 40, escape_steps: 30, max_turn_step: 1.0, learned_role: residual,
       max_steps: 20000}

@@ -263,9 +263,9 @@ def test_the_planner_reads_the_shipped_model_of_its_role(role):
     opts = {'learned_role': role, 'w2': 0.3, 'model_every': 1, 'backward_cos': -1.0}
     planner = make_planner('hybrid_apf_st', **opts)
     stepper = HybridStepper(HybridConfig(**opts))
-    from auv_planner_ros.core.learning.weights import HYBRID_WEIGHTS, load_weights
+    from auv_planner_ros.core.learning.weights import HYBRID_WEIGHTS, load_members
     # the hybrid's own model reads the carrot (and, this file, the route beyond it)
-    context = load_weights(HYBRID_WEIGHTS)[0].context if role == 'residual' else 'start'
+    context = load_members(HYBRID_WEIGHTS)[0].context if role == 'residual' else 'start'
     assert (context != 'start') == (role == 'residual')
     assert planner.make_stepper().predictor.cfg.context == context
     assert stepper.predictor.cfg.context == context

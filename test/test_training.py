@@ -289,7 +289,7 @@ def test_learned_roles_are_one_law_without_the_learned_term():
 def test_hybrid_model_training_is_deterministic(tmp_path, label, delta):
     """The hybrid's own model on a tiny config, twice: byte-identical weights (with the
     step-to-step term too); the card says what went in and the model reads the carrot as its
-    first context point."""
+    first context point, the route beyond it as its second."""
     from auv_planner_ros.core.learning.weights import load_weights
     from auv_planner_ros.training.hybrid_model import (HybridDataSpec, train_hybrid_model,
                                                        WEIGHTS_NAME)
@@ -303,7 +303,7 @@ def test_hybrid_model_training_is_deterministic(tmp_path, label, delta):
     assert ('change of the error' in cards[0]['training']['loss']) == (delta > 0)
     assert cards[0]['data']['samples'] > 0 and len(cards[0]['data']['rounds']) == 2
     cfg, _ = load_weights(tmp_path / 'a' / WEIGHTS_NAME)
-    assert cfg.context == 'carrot'
+    assert cfg.context == 'carrot+route'  # the carrot, and the route beyond it
 
 
 def test_an_ensemble_of_the_hybrid_is_its_seeds_models_whatever_the_workers(tmp_path):
@@ -370,14 +370,17 @@ def test_hybrid_weights_match_their_card_and_read_the_carrot():
     import json
 
     from auv_planner_ros.core.learning.weights import (HYBRID_CARD, HYBRID_WEIGHTS,
-                                                       load_weights, sha256_file)
+                                                       load_members, sha256_file)
 
     card = json.loads(HYBRID_CARD.read_text())
     assert card['weights_sha256'] == sha256_file(HYBRID_WEIGHTS)
     assert len(card['training_seeds']) == 3 and card['heldout']['episodes'] >= 250
-    cfg, _ = load_weights(HYBRID_WEIGHTS)
+    cfg, members = load_members(HYBRID_WEIGHTS)
     assert cfg.context in ('carrot', 'carrot+route')  # a hybrid's own model reads the carrot
     assert card['model_config']['context'] == cfg.context
+    # an ensemble: one member per seed its card names, each as its own card says
+    assert len(members) == len(card['ensemble']['member_seeds']) >= 2
+    assert [m['seed'] for m in card['ensemble']['members']] == card['ensemble']['member_seeds']
 
 
 def test_the_stepper_runs_a_python_predictor_as_it_runs_the_compiled_model():

@@ -8,8 +8,9 @@ the learned direction is the heading the vehicle should take, and the law turns 
 without its wiggles), that oracle roughly halves the turning at a slightly shorter length.
 
 This module trains a model to give that heading from what the law has at the query: the recent
-trajectory, the navigation field's carrot (the first context point, ``ModelConfig.context =
-'carrot'``), the goal and the terrain around the vehicle. Data, per training map (seeds from
+trajectory, the navigation field's carrot (the first context point) and where the field leads
+beyond it (``ModelConfig.context = 'carrot+route'``; ``'carrot'`` reads the goal instead), and
+the terrain around the vehicle. Data, per training map (seeds from
 :data:`.dataset.TRAIN_SEED_BASE`, never an evaluation seed) and start/goal pair
 (:func:`.dataset.map_pairs`): round 0 records the states the residual hybrid visits with the
 oracle in the model's place, each labelled with the oracle's heading; every DAgger round (Ross,
@@ -17,20 +18,22 @@ Gordon & Bagnell 2011) rolls the residual hybrid out with the current model and 
 states *it* visits with the oracle's heading there. The fits are
 :func:`..core.learning.train.fit` (seeded, single-threaded, deterministic).
 
-Two oracles (``HybridDataSpec.label``): ``reference``, pursuit along the episode's ``w2=0``
-rollout (:class:`.oracle.Pursuit`), whose label off that path pulls the vehicle back to it, so
-it depends on where an earlier rollout went; and ``preview``, pursuit along where the law alone
-would go *from the visited state* (:class:`.oracle.Preview`: ``preview_steps`` steps of the
-``w2=0`` law simulated from the stepper's state, string-pulled), a function of the state. The
-preview costs ~50 law steps per query, too much for the control loop: the model amortises it
-into one forward pass.
+Two oracles (``HybridDataSpec.label``): ``preview`` (the default), pursuit along where the law
+alone would go *from the visited state* (:class:`.oracle.Preview`: ``preview_steps`` steps of
+the ``w2=0`` law simulated from the stepper's state, string-pulled), a function of the state;
+and ``reference``, pursuit along the episode's ``w2=0`` rollout (:class:`.oracle.Pursuit`),
+whose label off that path pulls the vehicle back to it, so it depends on where an earlier
+rollout went. The preview costs ~50 law steps per query, too much for the control loop: the
+model amortises it into one forward pass.
 
-``python -m auv_planner_ros.training.hybrid_model --out DIR --seed 0`` writes
-``hybrid_residual.pt`` and its card into ``DIR``. With ``--members K`` it trains K models of
-training seeds ``K * seed`` ... ``K * seed + K - 1`` (each as above, into
-``DIR/members/seed-N``, ``--workers`` at a time) and writes their ensemble
-(:func:`..core.learning.weights.save_ensemble`: the mean of the members' predictions) as
-``hybrid_residual.pt``, its card listing the members' cards.
+``python -m auv_planner_ros.training.hybrid_model --out DIR --seed S --workers 2`` trains what
+ships: an *ensemble* of three models, training seeds ``3 S``, ``3 S + 1``, ``3 S + 2`` (each
+:func:`train_hybrid_model`, into ``DIR/members/seed-N``, ``--workers`` at a time; a member
+already trained there with the same options is kept), written as one weights file
+(:func:`..core.learning.weights.save_ensemble`: the mean of the members' predicted
+displacements) ``DIR/hybrid_residual.pt``, its card listing the members' cards. The mean of
+several models' headings errs less from query to query than one model does, and every such
+error is a turn. ``--members 1`` trains one model of seed ``S`` into ``DIR``.
 """
 from __future__ import annotations
 
@@ -57,9 +60,9 @@ __all__ = ['HybridDataSpec', 'RecordingPredictor', 'map_samples', 'train_hybrid_
 
 WEIGHTS_NAME = 'hybrid_residual.pt'
 # The hybrid options the model is trained and evaluated under (besides its weights file).
-RESIDUAL_OPTIONS = {'learned_role': 'residual', 'w2': 0.3, 'model_every': 1,
+RESIDUAL_OPTIONS = {'learned_role': 'residual', 'w2': 0.5, 'model_every': 1,
                     'backward_cos': -1.0}
-HYBRID_MODEL = ModelConfig(wide_stride=16.0, context='carrot')  # the model without options
+HYBRID_MODEL = ModelConfig(wide_stride=16.0, context='carrot+route')  # the model's defaults
 
 
 @dataclass(frozen=True)
@@ -69,11 +72,11 @@ class HybridDataSpec:
     sizes: tuple[int, ...] = (256, 384, 512)
     pairs_per_map: int = 4
     seed: int = 0
-    look: int = 48               # the oracle's pursuit look-ahead, cells
-    label: str = 'reference'     # the oracle: Pursuit of the episode's w2=0 path, or Preview
+    look: int = 80               # the oracle's pursuit look-ahead, cells
+    label: str = 'preview'       # the oracle: Preview, or Pursuit of the episode's w2=0 path
     preview_steps: int = 50      # steps of the law a Preview simulates at every query
     w1: float = 0.8
-    w2: float = 0.3
+    w2: float = 0.5
     w3: float = 0.05
     max_steps: int = 6000
 
@@ -165,7 +168,7 @@ def _round(cfg: ModelConfig, spec: HybridDataSpec, model: Any) -> tuple[Samples,
 
 def train_hybrid_model(out_dir: str | Path, *, spec: HybridDataSpec | None = None,
                        model_cfg: ModelConfig | None = None, epochs: int = 6,
-                       dagger_rounds: int = 2, dagger_epochs: int = 3, lr: float = 3e-3,
+                       dagger_rounds: int = 3, dagger_epochs: int = 3, lr: float = 3e-3,
                        threads: int = 1, seed: int = 0, delta_weight: float = 0.0,
                        resume: bool = False) -> dict:
     """Round 0, the fit, the DAgger rounds; writes the weights and the card, returns it.
@@ -296,12 +299,13 @@ def train_hybrid_ensemble(out_dir: str | Path, *, members: int = 3, seed: int = 
         'weights_bytes': weights.stat().st_size, 'model_config': cards[0]['model_config'],
         'parameters': sum(c['parameters'] for c in cards),
         'ensemble': {'seed': seed, 'member_seeds': seeds,
+                     'members_train_seconds': [c['train_seconds'] for c in cards],
                      'members': [{'seed': k, 'folder': str(j[0].relative_to(out)), **c}
                                  for k, j, c in zip(seeds, jobs, cards)]},
         'data': {**cards[0]['data'], 'samples': sum(c['data']['samples'] for c in cards),
                  'seed': seeds},
         'training': {**cards[0]['training'], 'seed': seeds, 'workers': workers},
-        'train_seconds': round(time.perf_counter() - t0, 1),
+        'train_seconds': round(time.perf_counter() - t0, 1),  # this run (members kept: 0)
         'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
         'environment': environment(cards[0]['training']['threads']),
     }
@@ -319,30 +323,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--sizes', default='256,384,512',
                     help='sides of the training seabeds, cycled over the maps')
     ap.add_argument('--epochs', type=int, default=6, help='epochs of the first fit')
-    ap.add_argument('--dagger-rounds', type=int, default=2)
+    ap.add_argument('--dagger-rounds', type=int, default=3)
     ap.add_argument('--dagger-epochs', type=int, default=3)
     ap.add_argument('--threads', type=int, default=1, help='torch threads (1: byte-identical)')
-    ap.add_argument('--context', default='carrot', choices=('carrot', 'carrot+route'),
+    ap.add_argument('--context', default='carrot+route', choices=('carrot', 'carrot+route'),
                     help="the model's context points: the carrot and the goal, or the carrot "
                          'and the route beyond it')
-    ap.add_argument('--look', type=int, default=48,
+    ap.add_argument('--look', type=int, default=80,
                     help="the oracle's pursuit look-ahead along the w2=0 path, cells")
-    ap.add_argument('--label', default='reference', choices=('reference', 'preview'),
+    ap.add_argument('--label', default='preview', choices=('reference', 'preview'),
                     help="the oracle: pursuit of the episode's w2=0 path, or of a preview "
                          'of the law alone from the visited state (training.oracle.Preview)')
     ap.add_argument('--preview-steps', type=int, default=50,
                     help='steps of the law a preview simulates')
     ap.add_argument('--d-model', type=int, default=32, help="the model's width")
     ap.add_argument('--ff-dim', type=int, default=64, help="its feed-forward width")
-    ap.add_argument('--w2', type=float, default=0.3,
+    ap.add_argument('--w2', type=float, default=0.5,
                     help='the learned term\'s weight in the law the data is gathered under')
     ap.add_argument('--sampling', default='nearest', choices=('nearest', 'bilinear'),
                     help='how the terrain patches are sampled')
     ap.add_argument('--delta-weight', type=float, default=0.0,
                     help='weight of the squared change of the error from one query of an '
                          'episode to the next (0: plain MSE)')
-    ap.add_argument('--members', type=int, default=1,
-                    help='models in an ensemble (1: one model; K: seeds K*seed ... K*seed+K-1)')
+    ap.add_argument('--members', type=int, default=3,
+                    help='models in an ensemble (default 3: seeds 3*seed ... 3*seed+2; 1: one '
+                         'model of seed --seed)')
     ap.add_argument('--workers', type=int, default=1,
                     help="an ensemble's members trained at a time (processes)")
     args = ap.parse_args(argv)

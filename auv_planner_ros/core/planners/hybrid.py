@@ -66,19 +66,14 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    the full-resolution field.
 6. *Arrival.* Within ``arrive_radius`` of a visible goal the vehicle heads straight for it
    and lands exactly on it.
-7. *Turn bound* (``max_turn_step``, off by default). Each step's heading may be kept within
+7. *Turn bound* (``max_turn_step``, 1.0 rad by default). Each step's heading is kept within
    ``max_turn_step`` of the last one: the free heading nearest the wanted one inside the bound
    is taken (:func:`.hybrid_shield.bounded_step`), and where none is free the step is left as
-   it is (``info['sharp_turns']``). Measured on the default seabed's five scenarios (w2 = 0,
-   before the gap closing of item 2): a bound of 0.9 rad left the largest turn at 3.14 rad and
-   raised the total turning from 17.6 to 19.6 rad. The near about-turns were not a heading-law
-   artefact but the guidance leading into one-cell-wide dead-end gaps, which item 2 now keeps
-   it out of; what is left of the large turns is the vehicle rounding a visible carrot at a
-   hairpin corner (largest 1.06 rad with w2 = 0, 1.37 rad with the paper's blend, 0.97 rad
-   with the default residual role and its preview-trained model, on that seabed). With the
-   gap closing, bounds of 0.8-1.0 rad still leave the blend's 1.37 rad (no free heading
-   within the bound there) and raise the largest held-out turn (docs/learning.md; ``python
-   -m auv_planner_ros.training.turn_bound --no-optimum``).
+   it is (``info['sharp_turns']``). No vehicle makes a near about-turn between two control
+   steps. On the default seabed's five scenarios the largest turn is then 0.97 rad without the
+   model and 1.00 (the bound) with it, 1.48 rad unbounded with the shipped model at w2 0.5; on
+   held-out seabeds a bound cannot cap every turn (where no free heading within it exists the
+   step turns more; docs/learning.md). ``0`` turns unbounded.
 8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
    one more direction in d_final. ``residual``: d_learned is the heading the vehicle should
    take, and the learned term becomes the unit direction that turns the blend, after the
@@ -94,12 +89,13 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    auv_planner_ros.training.oracle`` (docs/learning.md). With w2 = 0 every role is the same
    law. ``learned_smoothing`` low-passes the learned direction (off by default).
 
-Defaults: the residual role with the hybrid's own model (``data/hybrid_residual.pt``),
-queried every step (``model_every`` 1; a held heading turns the residual in steps), no
-validity cone (``backward_cos`` -1: the heading of a path round an obstacle may point away
-from the goal), weights (0.8, 0.3, 0.05) (``training.hybrid_model.RESIDUAL_OPTIONS``): on the
-held-out seabeds it turns less than ``w2=0`` at a slightly shorter length, and on the default
-seabed too (docs/learning.md). The paper's blend with the
+Defaults: the residual role with the hybrid's own model (``data/hybrid_residual.pt``, an
+ensemble of three models whose headings are averaged), queried every step (``model_every`` 1;
+a held heading turns the residual in steps), no validity cone (``backward_cos`` -1: the heading
+of a path round an obstacle may point away from the goal), weights (0.8, 0.5, 0.05)
+(``training.hybrid_model.RESIDUAL_OPTIONS``) and the 1 rad turn bound: on the held-out seabeds
+it turns less than ``w2=0`` (the same law without the model, bound included) at a slightly
+shorter length, and on the default seabed too (docs/learning.md). The paper's blend with the
 standalone model is ``learned_role=blend, w2=0.15, model_every=2, backward_cos=0.5`` (the
 previous default: with the carrot in the APF term, the blended direction only added heading
 changes, x 1.296 the turning of ``w2=0`` held-out).
@@ -107,8 +103,9 @@ changes, x 1.296 the turning of ``w2=0`` held-out).
 The stepper takes an externally supplied position / velocity each step (the node closes the
 loop on odometry); a supplied position inside unsafe terrain is led out to the nearest
 reachable safe cell (``info['recoveries']``). A successful episode ends exactly at the goal.
-Per step: at most one model inference over a bounded window, one APF evaluation, a carrot
-search and the heading test -- independent of the trajectory length.
+Per step: at most one model inference (one per member of an ensemble) over a bounded window,
+one APF evaluation, a carrot search and the heading test -- independent of the trajectory
+length.
 
 In code the two laws are two objects, one chosen per episode by ``shield``: :class:`PaperLaw`
 here and :class:`.hybrid_shield.ShieldedLaw`; :class:`HybridStepper` holds what they share.
@@ -145,7 +142,7 @@ class HybridConfig:
 
     w1: float = param(0.8, 'w1: weight of the APF force (safety dominates: w1 > w2 > w3)',
                       low=0.0)
-    w2: float = param(0.3, 'w2: weight of the learned direction d_learned (0 = the '
+    w2: float = param(0.5, 'w2: weight of the learned direction d_learned (0 = the '
                       'ablation without the model)', low=0.0)
     w3: float = param(0.05, 'w3: weight of the goal direction d_goal', low=0.0)
     lambda_att: float = param(1.0, 'lambda_att of the APF term', low=0.0)
@@ -205,9 +202,9 @@ class HybridConfig:
     stall_steps: int = param(40, 'shielded: steps without a lower cost-to-go that count as a '
                              'stall (then the full-resolution field guides)', low=1)
     escape_steps: int = param(30, 'steps of pure field following after a stagnation', low=1)
-    max_turn_step: float = param(0.0, 'shielded: largest heading change (rad) between two '
-                                 'steps where a free heading within it exists (0 = unbounded, '
-                                 'the default: see the module docstring, item 7)',
+    max_turn_step: float = param(1.0, 'shielded: largest heading change (rad) between two '
+                                 'steps where a free heading within it exists (0 = unbounded; '
+                                 'see the module docstring, item 7)',
                                  low=0.0, high=3.1416)
     learned_role: str = param('residual', 'shielded: what the learned direction does -- blend: '
                               'the paper\'s term of d_final; residual: it is the heading the '
