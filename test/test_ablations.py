@@ -193,6 +193,9 @@ def test_results_of_other_sources_are_not_resumed(tmp_path: Path):
     src = root / 'core' / 'metrics.py'
     os.utime(src, ns=(1, 1))                  # rewritten unchanged (a checkout): resumable
     claim_results(store, root=root)
+    card = root / 'data' / 'hybrid_residual.card.json'
+    card.write_text(card.read_text() + ' ')   # a card the evaluation rewrote: resumable
+    claim_results(store, root=root)
     weights = root / 'data' / 'hybrid_residual.pt'
     weights.write_bytes(weights.read_bytes() + b'\0')  # another model: refused
     with pytest.raises(ValueError, match='other package sources or data'):

@@ -388,10 +388,11 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 def results_stamp(root: Path = PACKAGE_ROOT) -> str:
     """sha256 over the contents of what a result depends on below ``root``: every ``.py``
     source and every shipped data file (a model's weights change results as much as code
-    does). Contents, not modification times: a checkout that rewrites a file unchanged
-    keeps the stamp."""
+    does), but not the model cards, which the evaluation itself writes. Contents, not
+    modification times: a checkout that rewrites a file unchanged keeps the stamp."""
     h = hashlib.sha256()
-    data = {p for p in (root / 'data').rglob('*') if p.is_file()}
+    data = {p for p in (root / 'data').rglob('*')
+            if p.is_file() and not p.name.endswith('.card.json')}
     files = sorted(set(root.rglob('*.py')) | data)
     for p in files:
         if '__pycache__' in p.parts:
