@@ -78,6 +78,7 @@ class Episode:
     law_steps: int = 0
     law_step_p99_ms: float = 0.0
     law_status: StepStatus | None = None
+    adopted_at: float = math.nan        # time.monotonic() when it became the followed one
 
 
 @dataclass
@@ -463,6 +464,7 @@ class EpisodeController:
         if not ep.keep_track:
             self.track.clear()
             self.track.add(ep.start, force=True)
+        ep.adopted_at = time.monotonic()
         self.active = ep
         self.state = State.RUNNING
         self.errors.clear()

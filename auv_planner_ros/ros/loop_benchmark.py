@@ -11,7 +11,8 @@ prints, as JSON:
 
 - ``goal_to_full_plan_s`` / ``second_goal_to_full_plan_s``: goal sent -> the first ``plan``
   message from where the vehicle was to within ``goal_tolerance`` of the goal (the whole way
-  planned);
+  planned); for the second goal, only plans heard from the moment the node began to follow
+  the episode made for it (``Episode.adopted_at``) count;
 - ``node_start_to_first_plan_s``: node constructed -> that first full plan;
 - the node's own loop figures while driving: ticks, ticks late / skipped, % on time, tick
   compute p50/p99/max (everything one control tick does), ``tick_cpu_p99_ms`` (thread CPU
@@ -225,19 +226,24 @@ def _send_goal(pub, world: np.ndarray) -> float:
 
 
 def _to_full_plan(ex, src: _Source, pub, here: np.ndarray, goal: np.ndarray, tol: float,
-                  replaced: Callable[[], bool] | None = None) -> tuple[float, float | None]:
+                  adopted: Callable[[], float | None] | None = None
+                  ) -> tuple[float, float | None]:
     """Send a goal: (when, when the first plan from ``here`` to it arrived; None: not in
-    120 s). ``replaced``: true once the node follows the plan made for this goal; only plans
-    heard after that count (the plan it replaces may also lead from ``here`` to the goal)."""
+    120 s). ``adopted``: once the node follows the episode made for this goal, the
+    ``time.monotonic()`` it began to (else None); only plans heard from then on count (the
+    plan it replaces may also lead from ``here`` to the goal). The node publishes the new
+    plan in the tick that adopts it, so that plan counts even when it arrives before this
+    process notices the switch (``time.monotonic`` is one clock for every process here)."""
     t_goal = _send_goal(pub, goal)
     found: list[float] = []
-    since = [t_goal if replaced is None else math.inf]
+    since = [t_goal if adopted is None else math.inf]
 
     def seen() -> bool:
         if since[0] == math.inf:
-            if not replaced():
+            t = adopted()
+            if t is None:
                 return False
-            since[0] = time.monotonic()
+            since[0] = t
         t = src.ask('full_plan', (since[0], float(here[0]), float(here[1]), float(goal[0]),
                                   float(goal[1]), tol))
         if t is not None:
@@ -290,11 +296,13 @@ def _measure(a: argparse.Namespace, src: _Source) -> dict[str, Any]:
     here = np.array([float(v) for v in d['position_m'].split()])
     gen = node.ctrl.active.generation if node.ctrl.active is not None else -1
 
-    def replaced() -> bool:
-        return (node.ctrl.pending is None and node.ctrl.active is not None
-                and node.ctrl.active.generation > gen)
+    def adopted() -> float | None:
+        ep = node.ctrl.active
+        if node.ctrl.pending is None and ep is not None and ep.generation > gen:
+            return ep.adopted_at
+        return None
     # the peak below covers the second plan: its episode is the one followed by then
-    t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol, replaced)
+    t_goal2, t_plan2 = _to_full_plan(ex, src, pub, here, goal_w, tol, adopted)
     d2 = node.diagnostics_values()
     out.update({
         'terrain': geo['repr'], 'goal_to_full_plan_s': round(t_plan - t_goal, 3),
