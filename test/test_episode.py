@@ -102,6 +102,24 @@ def test_goal_is_reached_with_one_zero_twist_at_the_end(rig):
     assert np.hypot(*(track[-1] - (35, 35))) <= 2.0
 
 
+def test_an_episode_knows_when_it_was_adopted_the_tick_that_publishes_its_plan(rig):
+    t_goal = time.monotonic()
+    rig.goal(35.0, 35.0)
+    plans = []
+    end = time.monotonic() + 60.0
+    while not plans and time.monotonic() < end:
+        out = rig.ctrl.tick(time.monotonic(), None)
+        if out.plan:
+            plans.append(time.monotonic())
+    assert plans, rig.ctrl.errors.last
+    ep = rig.ctrl.active
+    assert t_goal <= ep.adopted_at <= plans[0]
+    first = ep.adopted_at
+    rig.goal(5.0, 35.0)   # a new goal: a new episode, adopted later
+    assert rig.run_until(lambda: rig.ctrl.active.generation > ep.generation)
+    assert rig.ctrl.active.adopted_at > first
+
+
 @pytest.mark.parametrize('goal, words', [((5.0, 20.0), 'unsafe terrain'),
                                          ((80.0, 5.0), 'outside the map')])
 def test_a_refused_goal_leaves_the_running_episode_running(rig, goal, words):

@@ -3,8 +3,8 @@
 Run ``python -m auv_planner_ros.training.latency`` (``--help`` for options). It prints,
 on the default seabed (``generate_seabed(992, 0)``) and its five scenarios:
 
-- the model's inference latency (features + compiled forward) p50 / p99 / max, measured on the
-  windows of a real episode;
+- the inference latency of the hybrid's model (features + compiled forward; all members of an
+  ensemble) p50 / p99 / max, measured on the windows of a real episode;
 - the hybrid's per-step latency p50 / p99 / max (everything one ``step()`` does, model
   included), from stepping each scenario by hand;
 - per scenario: hybrid success, collision rate, length, length / Theta*'s, and the median
@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from ..core.learning.weights import make_predictor
 from ..core.metrics import evaluate_path
 from ..core.planners import make_planner
+from ..core.planners.hybrid import hybrid_predictor
 from ..core.scenarios import SCENARIOS
 from ..core.seabed import generate_seabed
 
@@ -45,7 +45,7 @@ def measure(*, size: int = 992, seed: int = 0, repeats: int = 3,
     terrain = generate_seabed(size, seed)
     hybrid = make_planner('hybrid_apf_st', **params)
     theta = make_planner('theta_star')
-    pred = make_predictor(weights=params.get('weights', ''))
+    pred = hybrid_predictor(hybrid.config)  # the model the hybrid's steps query
     pred.bind(terrain)
     out: dict[str, Any] = {'size': size, 'seed': seed, 'load_avg_1min': os.getloadavg()[0],
                            'scenarios': {}}
