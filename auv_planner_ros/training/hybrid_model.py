@@ -68,8 +68,8 @@ HYBRID_MODEL = ModelConfig(wide_stride=16.0, context='carrot+route')  # the mode
 @dataclass(frozen=True)
 class HybridDataSpec:
     """Where the data comes from and the law it is gathered under."""
-    n_maps: int = 24
-    sizes: tuple[int, ...] = (256, 384, 512)
+    n_maps: int = 32
+    sizes: tuple[int, ...] = (256,)
     pairs_per_map: int = 4
     seed: int = 0
     look: int = 80               # the oracle's pursuit look-ahead, cells
@@ -317,11 +317,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', required=True, type=Path, help='output directory')
     ap.add_argument('--seed', type=int, default=0, help='seed of data, init and shuffling')
-    ap.add_argument('--maps', type=int, default=24, help='training seabeds (default 24)')
+    ap.add_argument('--maps', type=int, default=32, help='training seabeds (default 32)')
     ap.add_argument('--pairs', type=int, default=4,
                     help='random start/goal pairs per map besides the five scenarios')
-    ap.add_argument('--sizes', default='256,384,512',
-                    help='sides of the training seabeds, cycled over the maps')
+    ap.add_argument('--sizes', default='256',
+                    help='sides of the training seabeds, cycled over the maps (default 256: '
+                         'on larger ones the model turns more, docs/learning.md)')
     ap.add_argument('--epochs', type=int, default=6, help='epochs of the first fit')
     ap.add_argument('--dagger-rounds', type=int, default=3)
     ap.add_argument('--dagger-epochs', type=int, default=3)
