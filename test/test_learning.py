@@ -281,6 +281,11 @@ def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path):
     np.testing.assert_allclose(ens.predict(window, start, goal), outs.mean(axis=0),
                                rtol=0, atol=1e-12)
     assert np.ptp(outs[:, 0]) > 1e-3  # the members differ: the mean is not one of them
+    # the one compiled call gives, bit for bit, each member's own prediction averaged
+    rng = np.random.default_rng(4)
+    for n in (1, 5, cfg.window, cfg.window + 7):
+        w = np.cumsum(rng.uniform(-1.5, 2.0, size=(n, 2)), axis=0) + 20.0
+        assert np.array_equal(ens.predict(w, start, goal), ens.predict_each(w, start, goal))
     # members of different configs, and an ensemble of one, are refused
     save_weights(untrained_model(0, ModelConfig(d_model=16, ff_dim=32)), tmp_path / 'o.pt')
     with pytest.raises(WeightsError, match='share one model config'):

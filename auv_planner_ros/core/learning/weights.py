@@ -185,6 +185,43 @@ def predict(window, start, goal, args):
     return out
 
 
+@njit(cache=True, nogil=True)
+def predict_mean(window, start, goal, args, stacked):
+    """:meth:`EnsemblePredictor.predict` compiled: the features once, then every member's
+    forward; the current position plus the mean of the members' predicted displacements, in
+    the same operations and order as one :func:`predict` per member would give (bit for bit).
+
+    ``args`` is the first member's :attr:`Predictor.kernel_args` (its weights unused);
+    ``stacked`` holds each of the 33 weight arrays of :func:`_forward` with the members along
+    a new first axis.
+    """
+    (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
+     bilinear, out_scale, n_heads, _) = args
+    k = window.shape[0]
+    win = window[max(0, k - n_window):]
+    traj, ctx, patch, rot = _encode(win, n_window, start, goal, elevation, tau, offsets,
+                                    pos_scale, ctx_scale, use_terrain, patch_side, bilinear)
+    w = stacked
+    px = window[k - 1, 0]
+    py = window[k - 1, 1]
+    dx = 0.0
+    dy = 0.0
+    n = w[0].shape[0]
+    for m in range(n):
+        y = _forward(traj, ctx, patch, use_terrain, n_heads, w[0][m], w[1][m], w[2][m],
+                     w[3][m], w[4][m], w[5][m], w[6][m], w[7][m], w[8][m], w[9][m], w[10][m],
+                     w[11][m], w[12][m], w[13][m], w[14][m], w[15][m], w[16][m], w[17][m],
+                     w[18][m], w[19][m], w[20][m], w[21][m], w[22][m], w[23][m], w[24][m],
+                     w[25][m], w[26][m], w[27][m], w[28][m], w[29][m], w[30][m], w[31][m],
+                     w[32][m])
+        dx += (px + out_scale * (rot[0, 0] * y[0] + rot[0, 1] * y[1])) - px
+        dy += (py + out_scale * (rot[1, 0] * y[0] + rot[1, 1] * y[1])) - py
+    out = np.empty(2)
+    out[0] = px + dx / n
+    out[1] = py + dy / n
+    return out
+
+
 _NO_ELEVATION = np.zeros((1, 1))
 
 
@@ -234,18 +271,30 @@ class Predictor:
 
 class EnsemblePredictor:
     """The mean of several models' predictions (:func:`save_ensemble`): ``predict`` returns
-    the current position plus the mean of the members' predicted displacements. Runs through
-    Python (one compiled :func:`predict` per member), not inside a planner's kernel."""
+    the current position plus the mean of the members' predicted displacements, in one
+    compiled call (:func:`predict_mean`: the features once, then each member's forward); the
+    same numbers as each member's :meth:`Predictor.predict` averaged (``predict_each``)."""
 
     def __init__(self, cfg: ModelConfig, state_dicts: list[Mapping[str, Any]]) -> None:
         self.cfg = cfg
         self.members = [Predictor(cfg, sd) for sd in state_dicts]
+        self._stacked = tuple(np.ascontiguousarray(np.stack(ws)) for ws in zip(
+            *(m.forward.weights for m in self.members)))
 
     def bind(self, terrain: Terrain) -> None:
         for m in self.members:
             m.bind(terrain)
 
     def predict(self, window: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        return predict_mean(np.ascontiguousarray(window, dtype=np.float64).reshape(-1, 2),
+                            np.asarray(start, dtype=np.float64),
+                            np.asarray(goal, dtype=np.float64), self.members[0].kernel_args,
+                            self._stacked)
+
+    def predict_each(self, window: np.ndarray, start: np.ndarray,
+                     goal: np.ndarray) -> np.ndarray:
+        """:meth:`predict` through each member's own :meth:`Predictor.predict` (the
+        reference the compiled mean is tested against)."""
         p = np.asarray(window[-1], dtype=np.float64)
         d = np.zeros(2)
         for m in self.members:
