@@ -163,18 +163,26 @@ def load_model(path: str | Path | None = None) -> 'STTransformer':
 
 
 @njit(cache=True, nogil=True)
+def _features(window, start, goal, args):
+    """The model's inputs (trajectory, context, terrain patch, frame rotation) for a query;
+    ``args`` as in :func:`predict`, only the last ``n_window`` rows of ``window`` read."""
+    (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
+     bilinear, _, _, _) = args
+    k = window.shape[0]
+    return _encode(window[max(0, k - n_window):], n_window, start, goal, elevation, tau,
+                   offsets, pos_scale, ctx_scale, use_terrain, patch_side, bilinear)
+
+
+@njit(cache=True, nogil=True)
 def predict(window, start, goal, args):
     """:meth:`Predictor.predict` compiled end to end: features, forward and decoding.
 
     ``args`` is :attr:`Predictor.kernel_args`; only the last ``n_window`` rows of ``window`` are
     read. Compiled callers (the ST-Transformer's step kernel) call this directly.
     """
-    (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
-     bilinear, out_scale, n_heads, w) = args
+    use_terrain, out_scale, n_heads, w = args[6], args[9], args[10], args[11]
     k = window.shape[0]
-    win = window[max(0, k - n_window):]
-    traj, ctx, patch, rot = _encode(win, n_window, start, goal, elevation, tau, offsets,
-                                    pos_scale, ctx_scale, use_terrain, patch_side, bilinear)
+    traj, ctx, patch, rot = _features(window, start, goal, args)
     y = _forward(traj, ctx, patch, use_terrain, n_heads, w[0], w[1], w[2], w[3], w[4], w[5],
                  w[6], w[7], w[8], w[9], w[10], w[11], w[12], w[13], w[14], w[15], w[16], w[17],
                  w[18], w[19], w[20], w[21], w[22], w[23], w[24], w[25], w[26], w[27], w[28],
@@ -195,12 +203,9 @@ def predict_mean(window, start, goal, args, stacked):
     ``stacked`` holds each of the 33 weight arrays of :func:`_forward` with the members along
     a new first axis.
     """
-    (n_window, elevation, tau, offsets, pos_scale, ctx_scale, use_terrain, patch_side,
-     bilinear, out_scale, n_heads, _) = args
+    use_terrain, out_scale, n_heads = args[6], args[9], args[10]
     k = window.shape[0]
-    win = window[max(0, k - n_window):]
-    traj, ctx, patch, rot = _encode(win, n_window, start, goal, elevation, tau, offsets,
-                                    pos_scale, ctx_scale, use_terrain, patch_side, bilinear)
+    traj, ctx, patch, rot = _features(window, start, goal, args)
     w = stacked
     px = window[k - 1, 0]
     py = window[k - 1, 1]
