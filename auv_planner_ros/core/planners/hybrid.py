@@ -71,7 +71,7 @@ and on stagnation (variance of recent positions below a threshold) a seeded rand
    is taken (:func:`.hybrid_shield.bounded_step`), and where none is free the step is left as
    it is (``info['sharp_turns']``). No vehicle makes a near about-turn between two control
    steps. On the default seabed's five scenarios the largest turn is then 0.97 rad without the
-   model and 1.00 (the bound) with it, 1.48 rad unbounded with the shipped model at w2 0.5; on
+   model and 0.99 with it, 1.03 rad unbounded with the shipped model at w2 0.5; on
    held-out seabeds a bound cannot cap every turn (where no free heading within it exists the
    step turns more; docs/learning.md). ``0`` turns unbounded.
 8. *Learned role* (``learned_role``; ours). ``blend`` is the paper's term above: d_learned is
