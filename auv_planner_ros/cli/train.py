@@ -73,6 +73,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--eval-only', action='store_true',
                    help='do not train: evaluate the weights already in --out (with '
                         '--eval-seeds) and store the results in its card')
+    p.add_argument('--d-model', type=int, default=32,
+                   help="the model's width (default 32; a multiple of its 4 heads)")
+    p.add_argument('--ff-dim', type=int, default=64,
+                   help="the model's feed-forward width (default 64)")
+    p.add_argument('--layers', type=int, default=2, help="the model's encoder layers (default 2)")
     p.add_argument('--no-terrain', action='store_true',
                    help='train the model without the local terrain patch input')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -87,16 +92,20 @@ def run(args: argparse.Namespace) -> int:
     from ..training.pipeline import PipelineSpec, train_pipeline
 
     if args.epochs < 1 or args.maps < 1 or args.dagger_rounds < 0 or args.dagger_epochs < 1 \
-            or args.margin < 0:
-        raise ValueError('--epochs, --maps and --dagger-epochs must be at least 1, '
-                         '--dagger-rounds and --margin at least 0')
+            or args.margin < 0 or args.layers < 1 or args.ff_dim < 1:
+        raise ValueError('--epochs, --maps, --dagger-epochs, --layers and --ff-dim must be at '
+                         'least 1, --dagger-rounds and --margin at least 0')
+    if args.d_model < 4 or args.d_model % 4:
+        raise ValueError(f'--d-model must be a positive multiple of 4 (the heads), got '
+                         f'{args.d_model}')
     progress = None if args.quiet else _tqdm_factory
     heldout = _heldout_evaluator(args, progress) if args.eval_seeds > 0 else None
     if args.eval_only:
         return _eval_only(args, heldout)
-    cfg = (ModelConfig(use_terrain=False) if args.no_terrain
+    size = dict(d_model=args.d_model, ff_dim=args.ff_dim, n_layers=args.layers)
+    cfg = (ModelConfig(use_terrain=False, **size) if args.no_terrain
            else ModelConfig(patch_stride=args.strides[0], far_stride=args.strides[1],
-                            wide_stride=args.strides[2], sampling=args.sampling))
+                            wide_stride=args.strides[2], sampling=args.sampling, **size))
     pipe = PipelineSpec(workers=args.workers, scheduler=args.scheduler,
                         dagger_epochs=args.dagger_epochs)
     dagger = DaggerSpec(rounds=args.dagger_rounds)

@@ -69,13 +69,24 @@ def _oracle(kind: str, terrain: Terrain, goal: np.ndarray, horizon: int) -> Expe
     raise ValueError(f"unknown oracle {kind!r} (expected 'cone' or 'field')")
 
 
+def _options(row: str) -> tuple[str, dict[str, float]]:
+    """``ROW@key=value;key=value``: the row and its standalone-stepper options."""
+    row, _, opts = row.partition('@')
+    out = {}
+    for kv in filter(None, opts.split(';')):
+        k, _, v = kv.partition('=')
+        out[k.strip()] = float(v)
+    return row, out
+
+
 def _planner(row: str) -> Any:
+    row, opts = _options(row)
     if row == 'greedy':
         return make_planner('greedy_heading')
     if row == 'untrained':
-        return make_planner('st_transformer', untrained=True)
+        return make_planner('st_transformer', untrained=True, **opts)
     if row.startswith('model:'):
-        return make_planner('st_transformer', weights=row[len('model:'):])
+        return make_planner('st_transformer', weights=row[len('model:'):], **opts)
     if row.startswith('oracle:'):
         return None
     raise ValueError(f'unknown row {row!r} (greedy, untrained, model:FILE, oracle:cone, '
@@ -95,9 +106,10 @@ def pilot_rows(seeds: Sequence[int], rows: Sequence[str], *, size: int = 992,
             goal = np.array(sc.goal, dtype=np.float64)
             for row, planner in planners.items():
                 if planner is None:
+                    name, opts = _options(row)
                     stepper = STTransformerStepper(
-                        STTransformerConfig(), _oracle(row.split(':', 1)[1], terrain, goal,
-                                                       horizon))
+                        STTransformerConfig(**opts), _oracle(name.split(':', 1)[1], terrain,
+                                                             goal, horizon))
                     path = rollout(stepper, terrain, start, goal, seed=0,
                                    max_steps=STTransformerConfig().max_steps)[0]
                 else:
