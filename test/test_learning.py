@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -292,3 +293,47 @@ def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path):
         save_ensemble([files[0], tmp_path / 'o.pt'], tmp_path / 'bad.pt')
     with pytest.raises(WeightsError, match='at least two'):
         save_ensemble(files[:1], tmp_path / 'bad.pt')
+
+
+def test_train_command_sizes_the_model_and_its_card_records_the_command(tmp_path):
+    """``auv-planner train`` with a small width: the card says the model it wrote and the
+    command line that wrote it."""
+    from auv_planner_ros.cli import main as cli_main
+
+    argv = ['train', '--out', str(tmp_path), '--maps', '1', '--sizes', '64', '--pairs', '2',
+            '--epochs', '1', '--dagger-rounds', '0', '--d-model', '16', '--ff-dim', '24',
+            '--layers', '1', '--quiet']
+    assert cli_main(argv) == 0
+    card = json.loads((tmp_path / 'st_transformer.card.json').read_text())
+    assert card['command'] == 'auv-planner ' + ' '.join(argv)
+    cfg, _ = load_weights(tmp_path / 'st_transformer.pt')
+    assert (cfg.d_model, cfg.ff_dim, cfg.n_layers) == (16, 24, 1)
+    assert card['model_config']['d_model'] == 16
+    assert cli_main(['train', '--out', str(tmp_path), '--d-model', '18']) == 1
+
+
+def test_a_card_lists_each_evaluated_weights_file_with_its_training_and_figures(tmp_path):
+    """The held-out block's files, each with the card its training wrote beside it: seed,
+    members, samples and the figures that judge it, as the block has them."""
+    from auv_planner_ros.core.learning.weights import HYBRID_CARD, HYBRID_WEIGHTS
+    from auv_planner_ros.training.evaluate import training_seeds, update_card
+
+    shutil.copy(HYBRID_WEIGHTS, tmp_path / 'm.pt')
+    shutil.copy(HYBRID_CARD, tmp_path / 'm.card.json')
+    card = json.loads(HYBRID_CARD.read_text())
+    block = json.loads(json.dumps(card['heldout']))
+    block['per_weights'][0]['weights'] = str(tmp_path / 'm.pt')
+    block['per_weights'][1]['weights'] = str(tmp_path / 'gone.pt')
+    rows = training_seeds(block)
+    assert [r['weights_sha256'] for r in rows] == [p['weights_sha256']
+                                                  for p in block['per_weights']]
+    first = rows[0]
+    assert first['seed'] == card['ensemble']['seed']
+    assert first['member_seeds'] == card['ensemble']['member_seeds']
+    assert first['samples'] == card['data']['samples']
+    paired = block['per_weights'][0]['paired']['hybrid_apf_st / hybrid_apf_st[w2=0]']
+    assert first['heldout_vs_w2_0']['turning'] == round(paired['turning']['ratio'], 4)
+    assert 'seed' not in rows[1] and 'heldout_vs_w2_0' in rows[1]  # no card, its figures
+    update_card(tmp_path / 'm.card.json', block)
+    assert json.loads((tmp_path / 'm.card.json').read_text())['training_seeds'] == \
+        json.loads(json.dumps(rows))

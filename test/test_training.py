@@ -453,3 +453,44 @@ def test_st_diagnosis_counts_entries_and_fits_the_shipped_model():
     assert np.all(np.abs(r[:, :2]) <= 180.0) and set(np.unique(r[:, 2])) <= {0.0, 1.0}
     f = heading_fit('', [0])  # a map the shipped model was trained on
     assert f['corr'] > 0.8 and 0.5 < f['slope'] < 1.2 and f['err_median_deg'] < 10.0
+
+
+def test_the_standalone_search_fed_the_goal_direction_is_the_greedy_rule():
+    """``search_deg``: a refused prediction first tries the headings around it within the
+    validity cone, as ``greedy_heading`` does around the goal direction. Fed the goal direction
+    itself, the standalone stepper with the greedy rule's increment *is* the greedy rule, point
+    for point (to rounding), unchecked fallbacks included; without the search it runs into the wall."""
+    from auv_planner_ros.core.metrics import evaluate_path
+    from auv_planner_ros.core.planners import make_planner
+    from auv_planner_ros.core.planners.base import rollout
+    from auv_planner_ros.core.planners.st_transformer import (
+        STTransformerConfig, STTransformerStepper)
+
+    class Straight:
+        cfg = ModelConfig()
+
+        def bind(self, terrain):
+            pass
+
+        def predict(self, window, start, goal):
+            p = np.asarray(window[-1], dtype=np.float64)
+            return p + 2.0 * (goal - p) / np.hypot(*(goal - p))
+
+    blocked = np.zeros((80, 80), dtype=bool)
+    blocked[20:60, 38:42] = True  # beyond the cone's reach from the start's side
+    blocked[10:14, 60:63] = True
+    t = Terrain.from_occupancy(blocked)
+    found = []
+    for start, goal in (((5.0, 45.0), (75.0, 45.0)), ((5.0, 5.0), (75.0, 15.0))):
+        start, goal = np.array(start), np.array(goal)
+        greedy = make_planner('greedy_heading').plan(t, start, goal, seed=0)
+        stepper = STTransformerStepper(STTransformerConfig(search_deg=10.0), Straight())
+        path = rollout(stepper, t, start, goal, seed=0, max_steps=2000)[0]
+        np.testing.assert_allclose(path, greedy.path, rtol=0, atol=1e-9)  # the unit vector
+        assert stepper.stats()['fallbacks'] == greedy.info['fallbacks']  # is rounded twice
+        found.append(stepper.stats()['searches'])
+    assert found[0] == 0 and found[1] > 0  # the wall leaves the cone no way; the block does
+    plain = rollout(STTransformerStepper(STTransformerConfig(), Straight()), t,
+                    np.array((5.0, 5.0)), np.array((75.0, 15.0)), seed=0, max_steps=2000)[0]
+    assert evaluate_path(t, plain, (75.0, 15.0)).collision_rate > \
+        evaluate_path(t, greedy.path, (75.0, 15.0)).collision_rate

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+import shlex
 
 __all__ = ['register', 'run']
 
@@ -127,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
     if heldout is not None:
         card['heldout'] = heldout([args.out / card['weights_file']] + [
             args.out / 'seeds' / str(s) / c['weights_file'] for s, c in others])
+    if getattr(args, 'argv', None):
+        card['command'] = shlex.join(['auv-planner', *args.argv])
     write_card(args.out / 'st_transformer.card.json', card)
     last = card['losses'][-1]
     print(f"wrote {args.out / card['weights_file']} ({card['weights_bytes']} bytes, sha256 "

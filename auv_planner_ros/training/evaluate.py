@@ -41,8 +41,8 @@ from ..core.sweep import default_workers, read_results, run_sweep
 from ..core.variants import ABLATIONS, params_json, parse_variant, variant_label
 
 __all__ = ['HELDOUT_FIRST_SEED', 'HELDOUT_SEABEDS', 'SHIPPED_WEIGHTS', 'evaluate_heldout',
-           'heldout_rows', 'summarize_heldout', 'update_card', 'main', 'LEARNED', 'learned_rows',
-           'SHIPPED_CARD']
+           'heldout_rows', 'summarize_heldout', 'update_card', 'training_seeds', 'main',
+           'LEARNED', 'learned_rows', 'SHIPPED_CARD']
 
 HELDOUT_FIRST_SEED = 1
 HELDOUT_SEABEDS = 50
@@ -226,9 +226,74 @@ def evaluate_heldout(weights: Sequence[str | os.PathLike] | str | os.PathLike = 
     return block
 
 
+def _training_card(weights: Path, sha: str) -> dict[str, Any]:
+    """The card its training wrote beside a weights file (``NAME.card.json``), if it
+    describes that file; else {}."""
+    try:
+        card = json.loads(weights.with_suffix('.card.json').read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return card if card.get('weights_sha256') == sha else {}
+
+
+def _r4(v: float) -> float:
+    return round(float(v), 4)
+
+
+def _headline(entry: Mapping[str, Any], rows: Sequence[str]) -> dict[str, Any]:
+    """The paired figures that judge a weights file: a hybrid's own model against ``w2=0``,
+    a standalone one against ``greedy_heading``."""
+    out: dict[str, Any] = {}
+    if 'hybrid_apf_st' in rows:
+        p = entry['paired']['hybrid_apf_st / hybrid_apf_st[w2=0]']
+        out['heldout_vs_w2_0'] = {
+            'turning': _r4(p['turning']['ratio']),
+            'turning_ci95': [_r4(v) for v in p['turning']['ci95']],
+            'length': _r4(p['length']['ratio']),
+            'length_ci95': [_r4(v) for v in p['length']['ci95']],
+            'turning_mean': round(p['turning']['a_mean'], 3),
+            'length_mean': round(p['length']['a_mean'], 2),
+            'max_turn_max': round(entry['results']['hybrid_apf_st']['max_turn_max'], 3)}
+    if 'st_transformer' in rows:
+        p = entry['paired']['st_transformer / greedy_heading']
+        c = p['collision_rate']
+        out['heldout_vs_greedy_heading'] = {
+            'collision_rate': _r4(c['ratio']), 'collision_rate_ci95': [_r4(v) for v in c['ci95']],
+            'collision_rate_mean': _r4(c['a_mean']),
+            'greedy_collision_rate_mean': _r4(c['b_mean']),
+            'collision_free_episodes': list(p['collision_free_episodes']),
+            'length': _r4(p['length']['ratio']), 'turning': _r4(p['turning']['ratio'])}
+    return out
+
+
+def training_seeds(block: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """One entry per evaluated weights file (one per training seed): its training as the card
+    beside it records it (seed, samples, seconds, command) and its headline held-out figures."""
+    out = []
+    for entry in block['per_weights']:
+        w = Path(entry['weights'])
+        card = _training_card(w, entry['weights_sha256']) if w.is_file() else {}
+        ens = card.get('ensemble')
+        row: dict[str, Any] = {'weights': entry['weights'],
+                               'weights_sha256': entry['weights_sha256']}
+        if card:
+            row.update({'seed': ens['seed'] if ens else card['training']['seed'],
+                        **({'member_seeds': ens['member_seeds'],
+                            'members_train_seconds': ens['members_train_seconds']} if ens else
+                           {'train_seconds': card['train_seconds']}),
+                        'samples': card['data']['samples'], 'created': card.get('created'),
+                        **({'command': card['command']} if 'command' in card else {})})
+        # the rows this file ran in are those whose options name it (see _one_weights)
+        row.update(_headline(entry, [a for a in LEARNED
+                                     if 'weights' in entry['results'][a].get('params', {})]))
+        out.append(row)
+    return out
+
+
 def update_card(card_path: str | os.PathLike, block: Mapping[str, Any]) -> None:
-    """Store ``block`` as the card's ``heldout`` section; the card must describe the first
-    weights file evaluated (its sha256), so figures never land on another model's card."""
+    """Store ``block`` as the card's ``heldout`` section and its ``training_seeds`` (see
+    :func:`training_seeds`); the card must describe the first weights file evaluated (its
+    sha256), so figures never land on another model's card."""
     path = Path(card_path)
     try:
         card = json.loads(path.read_text())
@@ -239,6 +304,7 @@ def update_card(card_path: str | os.PathLike, block: Mapping[str, Any]) -> None:
         raise ValueError(f'{path} describes weights {str(card.get("weights_sha256"))[:12]}..., '
                          f'not {first["weights"]} ({first["weights_sha256"][:12]}...)')
     card['heldout'] = dict(block)
+    card['training_seeds'] = training_seeds(block)
     path.write_text(json.dumps(json_safe(card), indent=2) + '\n')
 
 

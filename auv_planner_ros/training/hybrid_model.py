@@ -41,6 +41,7 @@ import argparse
 from dataclasses import asdict, dataclass, replace
 import datetime
 from pathlib import Path
+import sys
 import time
 from typing import Any, Sequence
 
@@ -365,6 +366,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      workers=args.workers, spec=spec, model_cfg=cfg, **kw)
     else:
         card = train_hybrid_model(args.out, spec=spec, model_cfg=cfg, seed=args.seed, **kw)
+    from ..core.learning.train import record_command
+    words = sys.argv[1:] if argv is None else argv
+    record_command(args.out / Path(card['weights_file']).with_suffix('.card.json'),
+                   ['python', '-m', 'auv_planner_ros.training.hybrid_model', *words])
     print(f"{card['weights_file']} sha256 {card['weights_sha256'][:12]}: "
           f"{card['data']['samples']} samples, {card['train_seconds']} s")
     return 0

@@ -31,7 +31,8 @@ import math
 import os
 from pathlib import Path
 import platform
-from typing import Any, Callable
+import shlex
+from typing import Any, Callable, Sequence
 
 import numba
 import numpy as np
@@ -42,7 +43,7 @@ from .dataset import Samples
 from .model import STTransformer
 from ..machine import cpu_model
 
-__all__ = ['TrainSpec', 'fit', 'write_card', 'environment']
+__all__ = ['TrainSpec', 'fit', 'write_card', 'record_command', 'environment']
 
 
 @dataclass(frozen=True)
@@ -169,3 +170,10 @@ def environment(threads: int) -> dict[str, Any]:
 
 def write_card(path: Path, card: dict) -> None:
     path.write_text(json.dumps(card, indent=2, sort_keys=False) + '\n')
+
+
+def record_command(path: Path, words: Sequence[str]) -> None:
+    """Store the command line that trained a card's weights as its ``command``."""
+    card = json.loads(Path(path).read_text())
+    card['command'] = shlex.join(str(w) for w in words)
+    write_card(Path(path), card)

@@ -21,8 +21,7 @@ from numba import njit
 import numpy as np
 
 from .base import StepperPlanner, StepStatus
-from .stepping import candidate_heading, SteppingLaw
-from ..geometry import point_is_free, segment_is_free
+from .stepping import first_safe_heading, SteppingLaw
 from ..params import param
 from ..terrain import Terrain
 
@@ -53,17 +52,12 @@ def greedy_step(blocked, px, py, gx, gy, eta, angle_step, backward_cos):
         return gx, gy, False
     ux = dx / dist
     uy = dy / dist
-    inside = not point_is_free(blocked, px, py)
     k_max = int(math.floor(math.acos(max(-1.0, min(1.0, backward_cos))) / angle_step + 1e-9))
-    for j in range(2 * k_max + 1):
-        hx, hy = candidate_heading(ux, uy, j, angle_step)
-        nx = px + eta * hx
-        ny = py + eta * hy
-        # As the ST-Transformer's test: entering unsafe terrain is refused; once inside, a
-        # step that ends on a safe cell is the way out.
-        if segment_is_free(blocked, px, py, nx, ny) or (
-                inside and point_is_free(blocked, nx, ny)):
-            return nx, ny, False
+    # Every heading up to k_max steps off lies within the cone: no cosine test (-2).
+    found, nx, ny, _, _ = first_safe_heading(blocked, px, py, ux, uy, eta, angle_step, 0,
+                                             2 * k_max + 1, ux, uy, -2.0)
+    if found:
+        return nx, ny, False
     return px + eta * ux, py + eta * uy, True
 
 

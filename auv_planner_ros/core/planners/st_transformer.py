@@ -32,7 +32,7 @@ from numba import njit
 import numpy as np
 
 from .base import finish_rollout, StepperPlanner, StepStatus
-from .stepping import candidate_heading, SteppingLaw, TrajectoryWindow, window_push
+from .stepping import first_safe_heading, SteppingLaw, TrajectoryWindow, window_push
 from ..geometry import point_is_free, segment_is_free
 from ..learning.weights import predict, Predictor, predictor_for
 from ..params import param
@@ -59,8 +59,11 @@ class STTransformerConfig:
                                     low=0.0)
     fallback_on_unsafe: bool = param(True, 'fallback when the predicted step would end in or '
                                      'cross an unsafe cell')
-    search_deg: float = param(0.0, 'SEARCHTRIAL', low=0.0, high=90.0)
-    search_mode: int = param(1, 'SEARCHTRIAL', low=1, high=2)
+    search_deg: float = param(0.0, 'when a prediction is refused, first try headings this '
+                              'many degrees apart around it (around the goal direction if '
+                              'the prediction is unusable) within the validity cone, as '
+                              "greedy_heading does; 0 = the paper's immediate fallback",
+                              low=0.0, high=90.0)
     model_every: int = param(1, 'run the model every this many steps; in between, the last '
                              'accepted prediction (as a displacement) is held, and still '
                              'checked like a fresh one', low=1, high=100)
@@ -92,7 +95,7 @@ _STEPS, _FALLBACKS, _INFERENCES, _REACHED, _SEARCHES = range(5)
 
 @njit(cache=True, nogil=True)
 def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal_reach,
-             backward_cos, min_disp, fallback_on_unsafe, model_every, search_step, search_mode):
+             backward_cos, min_disp, fallback_on_unsafe, model_every, search_step):
     """One step of :class:`STTransformerStepper`, in place on its state (see above)."""
     p = fst[0:2].copy()
     p_hat = p.copy()
@@ -103,7 +106,7 @@ def _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal
             ist[_INFERENCES] += 1
             p_hat = predict(buf[buf.shape[0] - fill[0]:], start, goal, pargs)
     _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach, backward_cos,
-             min_disp, fallback_on_unsafe, search_step, search_mode)
+             min_disp, fallback_on_unsafe, search_step)
 
 
 @njit(cache=True, nogil=True)
@@ -114,7 +117,7 @@ def _holds(ist, fst, model_every):
 
 @njit(cache=True, nogil=True)
 def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach, backward_cos,
-             min_disp, fallback_on_unsafe, search_step, search_mode):
+             min_disp, fallback_on_unsafe, search_step):
     """The step from the prediction ``p_hat``: the validity test, the unsafe-step test and
     the paper's unchecked fallback to the goal direction (whatever predicted ``p_hat``)."""
     p = fst[0:2].copy()
@@ -146,25 +149,16 @@ def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach,
                 # predicted step that ends on a safe cell is the way out, so it is kept.
                 ok = point_is_free(blocked, nx, ny) and not point_is_free(blocked, p[0], p[1])
         if not ok and search_step > 0.0:
+            # greedy_heading's search, around the refused prediction's heading (or around the
+            # goal direction when the prediction is unusable), within the validity cone
             valid = prediction_ok(p, p_hat, goal, min_disp, backward_cos)
-            bx, by = dgx, dgy
-            if valid and search_mode == 1:
-                nl = math.hypot(lx, ly)
-                bx, by = lx / nl, ly / nl
-            inside = not point_is_free(blocked, p[0], p[1])
-            k_max = int(math.floor(math.pi / search_step + 1e-9))
-            for j in range(1 if search_mode == 1 and valid else 0, 2 * k_max + 1):
-                hx, hy = candidate_heading(bx, by, j, search_step)
-                if hx * dgx + hy * dgy < backward_cos - 1e-12:
-                    continue
-                cx = p[0] + eta * hx
-                cy = p[1] + eta * hy
-                if segment_is_free(blocked, p[0], p[1], cx, cy) or (
-                        inside and point_is_free(blocked, cx, cy)):
-                    ok = True
-                    ux, uy, nx, ny = hx, hy, cx, cy
-                    ist[_SEARCHES] += 1
-                    break
+            nl = math.hypot(lx, ly) if valid else 1.0
+            bx, by = (lx / nl, ly / nl) if valid else (dgx, dgy)
+            ok, nx, ny, ux, uy = first_safe_heading(
+                blocked, p[0], p[1], bx, by, eta, search_step, 1 if valid else 0,
+                2 * int(math.floor(math.pi / search_step + 1e-9)) + 1, dgx, dgy,
+                backward_cos - 1e-12)
+            ist[_SEARCHES] += int(ok)
         if not ok:
             fst[6] = 0.0
             ist[_FALLBACKS] += 1
@@ -193,13 +187,12 @@ def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach,
 @njit(cache=True, nogil=True)
 def _st_rollout(points, buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta,
                 goal_reach, backward_cos, min_disp, fallback_on_unsafe, model_every, search_step,
-                search_mode, max_steps):
+                max_steps):
     """:func:`_st_step` until the goal is reached or ``max_steps``; the number of points."""
     n = 1
     for _ in range(max_steps):
         _st_step(buf, fill, ist, fst, forces, start, goal, blocked, pargs, eta, goal_reach,
-                 backward_cos, min_disp, fallback_on_unsafe, model_every, search_step,
-                 search_mode)
+                 backward_cos, min_disp, fallback_on_unsafe, model_every, search_step)
         points[n, 0] = fst[0]
         points[n, 1] = fst[1]
         n += 1
@@ -253,7 +246,7 @@ class STTransformerStepper(SteppingLaw):
                 self._blocked, self._pargs, float(cfg.eta), float(cfg.goal_reach),
                 float(cfg.backward_cos), float(cfg.min_displacement),
                 bool(cfg.fallback_on_unsafe), int(cfg.model_every),
-                math.radians(cfg.search_deg), int(cfg.search_mode))
+                math.radians(cfg.search_deg))
 
     def _sync(self) -> None:
         """The kernel's flags and force buffer as the protocol's status and forces."""
@@ -287,7 +280,7 @@ class STTransformerStepper(SteppingLaw):
         _st_move(p_hat, w.buf, w.fill, self._ist, self._state, self._f, self._goal,
                  self._blocked, float(cfg.eta), float(cfg.goal_reach), float(cfg.backward_cos),
                  float(cfg.min_displacement), bool(cfg.fallback_on_unsafe),
-                 math.radians(cfg.search_deg), int(cfg.search_mode))
+                 math.radians(cfg.search_deg))
 
     def run(self, max_steps: int) -> tuple[np.ndarray, int]:
         """Step until the goal is reached or ``max_steps``, in one compiled loop (after
@@ -319,8 +312,11 @@ class STTransformerStepper(SteppingLaw):
 
     def stats(self) -> dict[str, Any]:
         steps, fallbacks, inferences = (int(v) for v in self._ist[:3])
-        return {'fallbacks': fallbacks, 'model_steps': steps, 'inferences': inferences,
-                'fallback_rate': fallbacks / steps if steps else 0.0}
+        out = {'fallbacks': fallbacks, 'model_steps': steps, 'inferences': inferences,
+               'fallback_rate': fallbacks / steps if steps else 0.0}
+        if self.config.search_deg > 0:  # steps the search found after a refused prediction
+            out['searches'] = int(self._ist[_SEARCHES])
+        return out
 
 
 class ModelStepperPlanner(StepperPlanner):

@@ -37,9 +37,11 @@ import numpy as np
 from .base import StepOutcome, StepStatus
 from ..currents import CurrentField, track_velocity
 from ..errors import CurrentsError
+from ..geometry import point_is_free, segment_is_free
 from ..terrain import Terrain
 
-__all__ = ['SteppingLaw', 'TrajectoryWindow', 'window_push', 'candidate_heading']
+__all__ = ['SteppingLaw', 'TrajectoryWindow', 'window_push', 'candidate_heading',
+           'first_safe_heading']
 
 
 @njit(cache=True, nogil=True)
@@ -111,6 +113,26 @@ def candidate_heading(ux, uy, j, angle_step):
     ca = math.cos(a)
     sa = math.sin(a)
     return ux * ca - uy * sa, ux * sa + uy * ca
+
+
+@njit(cache=True, nogil=True)
+def first_safe_heading(blocked, px, py, bx, by, eta, angle_step, j0, j1, cx, cy, cone_cos):
+    """(found, nx, ny, hx, hy): the first of the candidate headings ``j0 .. j1 - 1`` around
+    the unit direction (bx, by) (:func:`candidate_heading`) whose cosine with (cx, cy) is at
+    least ``cone_cos`` and whose ``eta`` step from (px, py) is safe: it passes the shared
+    line-of-sight test, or -- from inside unsafe terrain -- it ends on a safe cell (the way
+    out). ``found`` False when none is."""
+    inside = not point_is_free(blocked, px, py)
+    for j in range(j0, j1):
+        hx, hy = candidate_heading(bx, by, j, angle_step)
+        if hx * cx + hy * cy < cone_cos:
+            continue
+        nx = px + eta * hx
+        ny = py + eta * hy
+        if segment_is_free(blocked, px, py, nx, ny) or (
+                inside and point_is_free(blocked, nx, ny)):
+            return True, nx, ny, hx, hy
+    return False, px, py, bx, by
 
 
 @dataclass(frozen=True)
