@@ -26,5 +26,5 @@ st_transformer_planner:
     look_ahead: 2.0
     compensate_current: true
     planner: {weights: '', untrained: false, untrained_seed: 0, eta: 2.0, goal_reach: 1.0,
-      backward_cos: 0.5, min_displacement: 0.001, fallback_on_unsafe: true, model_every: 1,
-      max_steps: 20000}
+      backward_cos: 0.5, min_displacement: 0.001, fallback_on_unsafe: true, search_deg: 0.0,
+      model_every: 1, max_steps: 20000}
