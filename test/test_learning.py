@@ -325,8 +325,8 @@ def test_a_card_lists_each_evaluated_weights_file_with_its_training_and_figures(
     block['per_weights'][0]['weights'] = str(tmp_path / 'm.pt')
     block['per_weights'][1]['weights'] = str(tmp_path / 'gone.pt')
     rows = training_seeds(block)
-    assert [r['weights_sha256'] for r in rows] == [p['weights_sha256']
-                                                  for p in block['per_weights']]
+    shas = [p['weights_sha256'] for p in block['per_weights']]
+    assert [r['weights_sha256'] for r in rows] == shas
     first = rows[0]
     assert first['seed'] == card['ensemble']['seed']
     assert first['member_seeds'] == card['ensemble']['member_seeds']

@@ -443,6 +443,14 @@ def test_st_pilot_pairs_every_row_with_greedy_and_refuses_unknown_rows(capsys):
     with pytest.raises(SystemExit) as e:
         main(['--seeds', '1', '--size', '96', '--rows', 'bogus'])
     assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        main(['--seeds', '1', '--size', '96', '--rows', 'untrained@nonsense=1'])
+    assert e.value.code == 2
+    # with the search, the untrained model is the greedy rule (its predictions are refused)
+    assert main(['--seeds', '1', '--size', '96', '--rows', 'untrained@search_deg=10']) == 0
+    out = capsys.readouterr().out
+    assert '| untrained@search_deg=10 | ' in out and '1.000 (1.000-1.000)' in out.split(
+        '| untrained@search_deg=10 | ')[1].splitlines()[0]
 
 
 def test_st_diagnosis_counts_entries_and_fits_the_shipped_model():
@@ -459,7 +467,8 @@ def test_the_standalone_search_fed_the_goal_direction_is_the_greedy_rule():
     """``search_deg``: a refused prediction first tries the headings around it within the
     validity cone, as ``greedy_heading`` does around the goal direction. Fed the goal direction
     itself, the standalone stepper with the greedy rule's increment *is* the greedy rule, point
-    for point (to rounding), unchecked fallbacks included; without the search it runs into the wall."""
+    for point (to rounding), unchecked fallbacks included; without the search it runs into the
+    wall."""
     from auv_planner_ros.core.metrics import evaluate_path
     from auv_planner_ros.core.planners import make_planner
     from auv_planner_ros.core.planners.base import rollout

@@ -24,6 +24,12 @@ source of predictions:
   off unsafe terrain where it can (``FieldExpert(margin=M)``, the labels of ``auv-planner train
   --margin M``).
 
+Any row but ``greedy`` takes standalone-stepper options after ``@``, separated by ``;``:
+``model:FILE@search_deg=10`` runs the model with the safe-heading search before the fallback
+(:class:`..core.planners.st_transformer.STTransformerConfig`), ``untrained@search_deg=10`` is
+the greedy rule itself (the untrained model's predictions are refused, and the search then
+starts at the goal direction).
+
 Episodes are the held-out protocol's (``generate_seabed(992, seed)``, the five scenarios placed
 as the benchmark places them); metrics are :func:`..core.metrics.evaluate_path`'s.
 ``python -m auv_planner_ros.training.st_pilot --seeds 1-10 --rows greedy,oracle:cone,model:W``
@@ -33,6 +39,7 @@ bootstrap interval over episodes).
 from __future__ import annotations
 
 import argparse
+from dataclasses import fields
 import json
 from typing import Any, Sequence
 
@@ -72,10 +79,14 @@ def _oracle(kind: str, terrain: Terrain, goal: np.ndarray, horizon: int) -> Expe
 def _options(row: str) -> tuple[str, dict[str, float]]:
     """``ROW@key=value;key=value``: the row and its standalone-stepper options."""
     row, _, opts = row.partition('@')
-    out = {}
+    names = {f.name for f in fields(STTransformerConfig)}
+    out: dict[str, float] = {}
     for kv in filter(None, opts.split(';')):
-        k, _, v = kv.partition('=')
-        out[k.strip()] = float(v)
+        k, _, v = (x.strip() for x in kv.partition('='))
+        if k not in names or not v:
+            raise ValueError(f'{row}: {kv!r} is no standalone-stepper option=value '
+                             f'(options: {", ".join(sorted(names))})')
+        out[k] = int(v) if v.lstrip('-').isdigit() else float(v)
     return row, out
 
 
@@ -124,7 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--seeds', default='1-10', help='held-out seabeds: 1-10 or 1,2,3')
     ap.add_argument('--size', type=int, default=992, help='seabed size (default 992)')
     ap.add_argument('--rows', default='greedy,oracle:cone,oracle:field',
-                    help='comma list: greedy, untrained, model:FILE, oracle:cone, oracle:field')
+                    help='comma list: greedy, untrained, model:FILE, oracle:cone, oracle:field; '
+                         'stepper options after @, e.g. model:FILE@search_deg=10')
     ap.add_argument('--horizon', type=int, default=8,
                     help="cone oracle's aim, in moves ahead (default 8)")
     ap.add_argument('--json', default='', help='also write the per-episode values here')
