@@ -503,3 +503,22 @@ def test_the_standalone_search_fed_the_goal_direction_is_the_greedy_rule():
                     np.array((5.0, 5.0)), np.array((75.0, 15.0)), seed=0, max_steps=2000)[0]
     assert evaluate_path(t, plain, (75.0, 15.0)).collision_rate > \
         evaluate_path(t, greedy.path, (75.0, 15.0)).collision_rate
+
+
+def test_heading_bins_learn_the_labels_bin_and_drive_the_stepper(capsys, tmp_path):
+    """The bin head's targets peak at the label's bin and sum to one; the experiment's command
+    fits both heads on one tiny map and prints every row paired with greedy."""
+    import torch
+
+    from auv_planner_ros.training.heading_bins import BinSpec, main, soft_bins
+
+    spec = BinSpec()
+    a = np.radians([-40.0, 0.0, 25.0])
+    t = soft_bins(torch.tensor(np.stack([np.cos(a), np.sin(a)], 1), dtype=torch.float32), spec)
+    assert torch.allclose(t.sum(1), torch.ones(3))
+    assert [spec.centres[int(k)] for k in t.argmax(1)] == pytest.approx(list(a), abs=1e-6)
+    assert main(['--out', str(tmp_path), '--maps', '1', '--epochs', '1', '--seeds', '1',
+                 '--size', '96']) == 0
+    assert (tmp_path / 'regression.pt').is_file()
+    out = capsys.readouterr().out
+    assert '| bins | ' in out and '| bins@search_deg=10 | ' in out and '5 episodes' in out

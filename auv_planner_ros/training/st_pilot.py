@@ -41,7 +41,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import fields
 import json
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -58,7 +58,7 @@ from ..core.scenarios import SCENARIOS
 from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
-__all__ = ['pilot_rows', 'main']
+__all__ = ['pilot_rows', 'print_rows', 'main']
 
 
 def _oracle(kind: str, terrain: Terrain, goal: np.ndarray, horizon: int) -> ExpertOracle:
@@ -105,10 +105,14 @@ def _planner(row: str) -> Any:
 
 
 def pilot_rows(seeds: Sequence[int], rows: Sequence[str], *, size: int = 992,
-               horizon: int = 8) -> dict[str, list[tuple[float, float, float]]]:
+               horizon: int = 8, predictors: Mapping[str, Any] | None = None
+               ) -> dict[str, list[tuple[float, float, float]]]:
     """Per row, per episode (seabed-major, scenario order): (collision rate, success,
-    length)."""
-    planners = {row: _planner(row) for row in rows}
+    length). ``predictors`` maps further row names (``NAME[@options]``) to objects with the
+    predictor's interface, each driving the standalone stepper as an oracle does."""
+    predictors = dict(predictors or {})
+    planners = {row: (None if _options(row)[0] in predictors else _planner(row))
+                for row in rows}
     out: dict[str, list[tuple[float, float, float]]] = {row: [] for row in rows}
     for seed in seeds:
         terrain = generate_seabed(size, seed)
@@ -118,9 +122,9 @@ def pilot_rows(seeds: Sequence[int], rows: Sequence[str], *, size: int = 992,
             for row, planner in planners.items():
                 if planner is None:
                     name, opts = _options(row)
-                    stepper = STTransformerStepper(
-                        STTransformerConfig(**opts), _oracle(name.split(':', 1)[1], terrain,
-                                                             goal, horizon))
+                    source = predictors[name] if name in predictors else _oracle(
+                        name.split(':', 1)[1], terrain, goal, horizon)
+                    stepper = STTransformerStepper(STTransformerConfig(**opts), source)
                     path = rollout(stepper, terrain, start, goal, seed=0,
                                    max_steps=STTransformerConfig().max_steps)[0]
                 else:
@@ -128,6 +132,22 @@ def pilot_rows(seeds: Sequence[int], rows: Sequence[str], *, size: int = 992,
                 m = evaluate_path(terrain, path, goal, start=start)
                 out[row].append((m.collision_rate, float(m.success), m.length))
     return out
+
+
+def print_rows(res: Mapping[str, list[tuple[float, float, float]]], where: str) -> None:
+    """The Markdown table of :func:`pilot_rows`' results, every row paired with greedy's."""
+    base = np.array(res['greedy'])
+    print(f'{len(base)} episodes ({where} x 5 scenarios); '
+          'ratios paired against greedy (mean over episodes, 95 % bootstrap interval)')
+    print('| row | mean collision rate | collision rate x greedy | collision-free | '
+          'success | mean length |')
+    print('|---|---:|---:|---:|---:|---:|')
+    for row, v in res.items():
+        a = np.array(v)
+        r = paired_ratio(a[:, 0], base[:, 0])
+        print(f"| {row} | {a[:, 0].mean():.3f} | {r['ratio']:.3f} ({r['ci95'][0]:.3f}-"
+              f"{r['ci95'][1]:.3f}) | {int((a[:, 0] == 0).sum())}/{len(a)} | "
+              f'{a[:, 1].mean():.0%} | {a[:, 2].mean():.1f} |')
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -150,18 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         res = pilot_rows(parse_seeds(args.seeds), rows, size=args.size, horizon=args.horizon)
     except ValueError as e:
         ap.error(str(e))
-    base = np.array(res['greedy'])
-    print(f'{len(base)} episodes (seabeds {args.seeds} at {args.size}^2 x 5 scenarios); '
-          'ratios paired against greedy (mean over episodes, 95 % bootstrap interval)')
-    print('| row | mean collision rate | collision rate x greedy | collision-free | '
-          'success | mean length |')
-    print('|---|---:|---:|---:|---:|---:|')
-    for row, v in res.items():
-        a = np.array(v)
-        r = paired_ratio(a[:, 0], base[:, 0])
-        print(f"| {row} | {a[:, 0].mean():.3f} | {r['ratio']:.3f} ({r['ci95'][0]:.3f}-"
-              f"{r['ci95'][1]:.3f}) | {int((a[:, 0] == 0).sum())}/{len(a)} | "
-              f'{a[:, 1].mean():.0%} | {a[:, 2].mean():.1f} |')
+    print_rows(res, f'seabeds {args.seeds} at {args.size}^2')
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(res, f)

@@ -75,6 +75,12 @@ class STTransformer(nn.Module):
 
     def forward(self, traj: torch.Tensor, ctx: torch.Tensor,
                 patch: torch.Tensor | None = None) -> torch.Tensor:
+        return torch.tanh(self.head(self.encode(traj, ctx, patch)))
+
+    def encode(self, traj: torch.Tensor, ctx: torch.Tensor,
+               patch: torch.Tensor | None = None) -> torch.Tensor:
+        """The current-position token after the encoder and the final norm, (B, d_model):
+        what the output head reads."""
         tokens = self.point_embed(traj)
         if self.cfg.use_terrain:
             if patch is None:
@@ -85,7 +91,7 @@ class STTransformer(nn.Module):
             tokens = torch.cat([t, tokens], dim=1)
         tokens = tokens + self.pos_embed + self.ctx_embed(ctx).unsqueeze(1)
         h = self.encoder(tokens)
-        return torch.tanh(self.head(self.norm(h[:, -1])))
+        return self.norm(h[:, -1])
 
     def n_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -104,12 +104,15 @@ def _loss(model: STTransformer, batch: tuple[torch.Tensor, ...], spec: TrainSpec
 
 
 def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
-        progress: Callable[[str, int], Any] | None = None) -> list[dict[str, float]]:
+        progress: Callable[[str, int], Any] | None = None,
+        loss: Callable[..., torch.Tensor] | None = None) -> list[dict[str, float]]:
     """Train in place; returns per-epoch ``{'epoch', 'train_loss', 'val_loss'}``.
 
     ``progress(desc, total)`` returns an object with ``update(n)`` and ``close()`` (a tqdm
-    factory), or None for silence.
+    factory), or None for silence. ``loss(model, batch, spec, pairs=None)`` replaces the
+    regression loss (a model with another output head brings its own).
     """
+    loss_of = _loss if loss is None else loss
     torch.manual_seed(spec.seed)
     gen = torch.Generator().manual_seed(spec.seed)
     tr = _tensors(train, spec)
@@ -137,13 +140,13 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
                 nxt = succ[idx]
                 has = torch.nonzero(nxt >= 0).flatten()
                 pairs = (has,) + tuple(t[nxt[has]] for t in tr[:4])
-            loss = _loss(model, tuple(t[idx] for t in tr), spec, pairs)
+            value = loss_of(model, tuple(t[idx] for t in tr), spec, pairs)
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            value.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             opt.step()
             sched.step()
-            total += float(loss.detach()) * len(idx)
+            total += float(value.detach()) * len(idx)
             if bar is not None:
                 bar.update(1)
         if bar is not None:
@@ -153,7 +156,7 @@ def fit(model: STTransformer, train: Samples, val: Samples, spec: TrainSpec,
             vl = 0.0
             for b in range(0, len(val), 4096):
                 chunk = tuple(t[b:b + 4096] for t in va)
-                vl += float(_loss(model, chunk, spec)) * len(chunk[0])
+                vl += float(loss_of(model, chunk, spec)) * len(chunk[0])
         history.append({'epoch': epoch + 1, 'train_loss': total / n,
                         'val_loss': vl / max(1, len(val))})
     model.eval()
