@@ -11,9 +11,11 @@ Gaussian-smoothed bins (``sigma`` bins), and the most probable bin's heading is 
 samples (same body, seed, schedule; the regression one through the package's own training
 loop), and drives the standalone stepper with each on validation seabeds, paired against
 ``greedy_heading`` (:func:`.st_pilot.pilot_rows`), each also with the safe-heading search
-(``--search-deg``). Measured (docs/learning.md): the bins head is no better, so the package
-keeps regression; this module is the record of that. The bin model runs in torch from Python
-(a few hundred microseconds a step), not in the compiled step kernel.
+(``--search-deg``). Measured (docs/learning.md): the bin head is a little better, inside the
+regression head's interval and far from the standalone target, so the package keeps regression;
+this module is the record of that, and the start should a bin head be taken further. The bin
+model runs in torch from Python (a few hundred microseconds a step), not in the compiled step
+kernel.
 """
 from __future__ import annotations
 
