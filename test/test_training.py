@@ -335,6 +335,7 @@ def test_an_ensemble_of_the_hybrid_is_its_seeds_models_whatever_the_workers(tmp_
     again = train_hybrid_ensemble(tmp_path / 'ens', members=2, seed=1, workers=1, spec=spec,
                                   **kw)
     assert again['weights_sha256'] == card['weights_sha256']
+    assert again['members_train_seconds_total'] == card['members_train_seconds_total'] > 0
     assert [f.stat().st_mtime_ns for f in files] == stamps and len(files) == 2
     t = generate_seabed(96, 4)
     s = scaled_scenario(SCENARIOS['diagonal'], t.shape)

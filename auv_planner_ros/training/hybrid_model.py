@@ -307,6 +307,8 @@ def train_hybrid_ensemble(out_dir: str | Path, *, members: int = 3, seed: int = 
                  'seed': seeds},
         'training': {**cards[0]['training'], 'seed': seeds, 'workers': workers},
         'train_seconds': round(time.perf_counter() - t0, 1),  # this run (members kept: 0)
+        # what the members took when each was trained (in this run or an earlier one)
+        'members_train_seconds_total': round(sum(c['train_seconds'] for c in cards), 1),
         'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
         'environment': environment(cards[0]['training']['threads']),
     }
