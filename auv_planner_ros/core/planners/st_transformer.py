@@ -16,7 +16,10 @@ With the default threshold nearly all of the untrained model's predictions are r
 which is what the paper's row shows (its smoothness ~1e-14 is a straight line); the trained
 model's predictions mostly pass, and it steers around the terrain it sees. The fallback itself
 is *not* checked (that is the paper's method: no safety shield), so this planner can collide;
-``info['fallbacks']`` counts them.
+``info['fallbacks']`` counts them. With ``search_deg`` > 0 (off by default) a refused prediction
+first gets ``greedy_heading``'s search (:func:`.stepping.first_safe_heading`): the headings
+``search_deg`` apart around it (around the goal direction if it is unusable) within the cone,
+the first safe one taken (``info['searches']``); only if none is safe, the fallback.
 
 ``untrained=True`` uses the module's initialisation under ``torch.manual_seed(untrained_seed)``,
 the paper's configuration; by default the shipped trained weights are loaded (``weights``
@@ -87,7 +90,7 @@ def prediction_ok(p, p_hat, goal, min_disp, backward_cos):
 
 
 # The step kernel's state, in arrays so that compiled and Python callers share it:
-# ``ist`` (int64): [steps, fallbacks, inferences, reached];
+# ``ist`` (int64): [steps, fallbacks, inferences, reached, steps the search found];
 # ``fst`` (float64): [x, y, vx, vy, held dx, held dy, held?];
 # ``forces`` (3, 2): d_learned, d_goal, direction.
 _STEPS, _FALLBACKS, _INFERENCES, _REACHED, _SEARCHES = range(5)
@@ -118,8 +121,9 @@ def _holds(ist, fst, model_every):
 @njit(cache=True, nogil=True)
 def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach, backward_cos,
              min_disp, fallback_on_unsafe, search_step):
-    """The step from the prediction ``p_hat``: the validity test, the unsafe-step test and
-    the paper's unchecked fallback to the goal direction (whatever predicted ``p_hat``)."""
+    """The step from the prediction ``p_hat``: the validity test, the unsafe-step test,
+    with ``search_step`` > 0 the safe-heading search, and the paper's unchecked fallback to the
+    goal direction (whatever predicted ``p_hat``)."""
     p = fst[0:2].copy()
     gx = goal[0] - p[0]
     gy = goal[1] - p[1]
@@ -159,6 +163,7 @@ def _st_move(p_hat, buf, fill, ist, fst, forces, goal, blocked, eta, goal_reach,
                 2 * int(math.floor(math.pi / search_step + 1e-9)) + 1, dgx, dgy,
                 backward_cos - 1e-12)
             ist[_SEARCHES] += int(ok)
+            fst[6] = 0.0  # the refused prediction is not held
         if not ok:
             fst[6] = 0.0
             ist[_FALLBACKS] += 1
