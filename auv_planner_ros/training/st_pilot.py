@@ -93,6 +93,8 @@ def _options(row: str) -> tuple[str, dict[str, float]]:
 def _planner(row: str) -> Any:
     row, opts = _options(row)
     if row == 'greedy':
+        if opts:
+            raise ValueError('greedy takes no stepper options (it is the baseline)')
         return make_planner('greedy_heading')
     if row == 'untrained':
         return make_planner('st_transformer', untrained=True, **opts)
