@@ -523,3 +523,18 @@ def test_heading_bins_learn_the_labels_bin_and_drive_the_stepper(capsys, tmp_pat
     assert (tmp_path / 'regression.pt').is_file()
     out = capsys.readouterr().out
     assert '| bins | ' in out and '| bins@search_deg=10 | ' in out and '5 episodes' in out
+
+
+def test_the_local_field_expert_knows_only_what_it_sees():
+    """Seeing the whole map it is the field expert; seeing 5 cells round the start it heads
+    straight at the goal through a wall 25 cells on, and turns once the wall is in view."""
+    from auv_planner_ros.training.expert import LocalFieldExpert
+
+    t = _wall()  # a wall across columns 28-31, open above row 10 and below row 50
+    start, goal = np.array((5.0, 30.0)), np.array((55.0, 30.0))
+    full = FieldExpert(t, goal).heading(start)
+    np.testing.assert_allclose(LocalFieldExpert(t, goal, radius=60).heading(start), full)
+    near = LocalFieldExpert(t, goal, radius=5, refresh=1.0)
+    np.testing.assert_allclose(near.heading(start), (1.0, 0.0), atol=1e-12)
+    turned = near.heading(np.array((24.0, 30.0)))
+    assert abs(turned[1]) > 0.5  # the wall is 4 cells ahead: round it

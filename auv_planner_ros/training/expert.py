@@ -35,7 +35,7 @@ from ..core.planners.grid_search import distance_field
 from ..core.planners.navigation_field import descent, farthest_visible
 from ..core.terrain import Terrain
 
-__all__ = ['FieldExpert', 'clip_to_cone', 'heading_toward']
+__all__ = ['FieldExpert', 'LocalFieldExpert', 'clip_to_cone', 'heading_toward']
 
 
 def clip_to_cone(d: np.ndarray, to_goal: np.ndarray, cone_deg: float) -> np.ndarray:
@@ -135,3 +135,36 @@ class FieldExpert:
             p = q
             pts.append(p)
         return resample(np.array(pts), step)
+
+
+class LocalFieldExpert:
+    """The field expert that knows only the unsafe cells within ``radius`` cells (a square in
+    grid axes) of where it last looked, and takes open water beyond: what an expert with the
+    standalone model's view could do. It looks again (one cost-to-go over the whole grid with
+    only those cells unsafe) whenever the vehicle is more than ``refresh`` cells from where it
+    last looked. A diagnostic of :mod:`.st_pilot` (``oracle:field-local-R``), not a label."""
+
+    def __init__(self, terrain: Terrain, goal, *, radius: int = 112, refresh: float = 16.0,
+                 lookahead: float = 64.0, cone_deg: float = 55.0) -> None:
+        self.terrain = terrain
+        self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        self.radius, self.refresh = int(radius), float(refresh)
+        self.lookahead, self.cone_deg = float(lookahead), float(cone_deg)
+        self._expert: FieldExpert | None = None
+        self._centre = np.zeros(2)
+
+    def _look(self, p: np.ndarray) -> FieldExpert:
+        r, c = self.terrain.nearest_cell(p)
+        k = self.radius
+        seen = np.zeros(self.terrain.shape, dtype=bool)
+        window = (slice(max(0, r - k), r + k + 1), slice(max(0, c - k), c + k + 1))
+        seen[window] = self.terrain.unsafe[window]
+        self._centre = p.copy()
+        return FieldExpert(Terrain.from_occupancy(seen), self.goal, lookahead=self.lookahead,
+                           cone_deg=self.cone_deg)
+
+    def heading(self, p, *, cone: bool = True) -> np.ndarray | None:
+        p = np.asarray(p, dtype=np.float64)
+        if self._expert is None or math.hypot(*(p - self._centre)) > self.refresh:
+            self._expert = self._look(p)
+        return self._expert.heading(p, cone=cone)

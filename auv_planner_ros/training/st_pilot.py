@@ -18,6 +18,9 @@ source of predictions:
   cells): the farthest of its next N cells the vehicle sees within the cone;
 - ``oracle:field``: the field expert the shipped model imitates (:class:`.expert.FieldExpert`,
   the string-pulled exact cost-to-go, limited to 55 degrees);
+- ``oracle:field-local[-R]``: the field expert knowing only the unsafe cells within ``R``
+  cells (default 112, the reach of the model's widest patch) of where it last looked, open
+  water beyond (:class:`.expert.LocalFieldExpert`): what an expert with the model's view gets;
 - ``oracle:combined``: the field expert where the cone allows its heading, else the cone
   expert's way, string-pulled (:class:`.cone_expert.CombinedExpert`);
 - ``oracle:field-mM``, ``oracle:combined-mM``: the same with the field expert kept ``M`` cells
@@ -46,7 +49,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .cone_expert import CombinedExpert, ConeExpert, ExpertOracle
-from .expert import FieldExpert
+from .expert import FieldExpert, LocalFieldExpert
 from .turn_bound import parse_seeds
 from ..core.ablations import paired_ratio
 from ..core.bench import place_scenarios
@@ -71,6 +74,9 @@ def _oracle(kind: str, terrain: Terrain, goal: np.ndarray, horizon: int) -> Expe
         return ExpertOracle(ConeExpert(terrain, goal, horizon=horizon, pull=pull))
     if kind == 'field':
         return ExpertOracle(FieldExpert(terrain, goal, margin=margin))
+    if kind.startswith('field-local'):
+        radius = int(kind.split('-')[2]) if kind.count('-') == 2 else 112
+        return ExpertOracle(LocalFieldExpert(terrain, goal, radius=radius))
     if kind == 'combined':
         return ExpertOracle(CombinedExpert(terrain, goal, margin=margin))
     raise ValueError(f"unknown oracle {kind!r} (expected 'cone' or 'field')")
