@@ -79,6 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--ff-dim', type=int, default=64,
                    help="the model's feed-forward width (default 64)")
     p.add_argument('--layers', type=int, default=2, help="the model's encoder layers (default 2)")
+    p.add_argument('--patch', type=int, default=15,
+                   help='samples across each terrain patch (odd; default 15)')
     p.add_argument('--no-terrain', action='store_true',
                    help='train the model without the local terrain patch input')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -96,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
             or args.margin < 0 or args.layers < 1 or args.ff_dim < 1:
         raise ValueError('--epochs, --maps, --dagger-epochs, --layers and --ff-dim must be at '
                          'least 1, --dagger-rounds and --margin at least 0')
+    if args.patch < 3 or args.patch % 2 == 0:
+        raise ValueError(f'--patch must be odd and at least 3, got {args.patch}')
     if args.d_model < 4 or args.d_model % 4:
         raise ValueError(f'--d-model must be a positive multiple of 4 (the heads), got '
                          f'{args.d_model}')
@@ -103,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     heldout = _heldout_evaluator(args, progress) if args.eval_seeds > 0 else None
     if args.eval_only:
         return _eval_only(args, heldout)
-    size = dict(d_model=args.d_model, ff_dim=args.ff_dim, n_layers=args.layers)
+    size = dict(d_model=args.d_model, ff_dim=args.ff_dim, n_layers=args.layers, patch=args.patch)
     cfg = (ModelConfig(use_terrain=False, **size) if args.no_terrain
            else ModelConfig(patch_stride=args.strides[0], far_stride=args.strides[1],
                             wide_stride=args.strides[2], sampling=args.sampling, **size))
