@@ -302,14 +302,15 @@ def test_train_command_sizes_the_model_and_its_card_records_the_command(tmp_path
 
     argv = ['train', '--out', str(tmp_path), '--maps', '1', '--sizes', '64', '--pairs', '2',
             '--epochs', '1', '--dagger-rounds', '0', '--d-model', '16', '--ff-dim', '24',
-            '--layers', '1', '--quiet']
+            '--layers', '1', '--patch', '7', '--quiet']
     assert cli_main(argv) == 0
     card = json.loads((tmp_path / 'st_transformer.card.json').read_text())
     assert card['command'] == 'auv-planner ' + ' '.join(argv)
     cfg, _ = load_weights(tmp_path / 'st_transformer.pt')
-    assert (cfg.d_model, cfg.ff_dim, cfg.n_layers) == (16, 24, 1)
+    assert (cfg.d_model, cfg.ff_dim, cfg.n_layers, cfg.patch) == (16, 24, 1, 7)
     assert card['model_config']['d_model'] == 16
     assert cli_main(['train', '--out', str(tmp_path), '--d-model', '18']) == 1
+    assert cli_main(['train', '--out', str(tmp_path), '--patch', '8']) == 1
 
 
 def test_a_card_lists_each_evaluated_weights_file_with_its_training_and_figures(tmp_path):
