@@ -9,7 +9,6 @@ import pytest
 import torch
 
 from auv_planner_ros.core.errors import WeightsError
-from auv_planner_ros.core.learning.dataset import concat_samples
 from auv_planner_ros.core.learning.fast import CompiledSTTransformer
 from auv_planner_ros.core.learning.model import encode_inputs, ModelConfig, STTransformer
 from auv_planner_ros.core.learning.train import _loss, _tensors, fit, TrainSpec
@@ -17,14 +16,14 @@ from auv_planner_ros.core.learning.weights import (
     FORMAT, load_model, load_weights, Predictor, save_weights, sha256_file, SHIPPED_CARD,
     SHIPPED_WEIGHTS, untrained_model)
 from auv_planner_ros.training.dagger import DaggerSpec
-from auv_planner_ros.training.dataset import DatasetSpec, expert_map_samples
+from auv_planner_ros.training.dataset import DatasetSpec, expert_samples
 from auv_planner_ros.training.pipeline import PipelineSpec, train_pipeline
 
 TINY_DATA = DatasetSpec(n_maps=1, sizes=(64,), pairs_per_map=3, seed=0)
 
 
 def build_dataset(cfg, spec):
-    return concat_samples([expert_map_samples(cfg, spec, i) for i in range(spec.n_maps)])
+    return expert_samples(cfg, spec)
 
 
 def _random_batch(cfg: ModelConfig, b: int, seed: int = 0):

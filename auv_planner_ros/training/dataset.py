@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from ..core.seabed import generate_seabed
 from ..core.terrain import Terrain
 
 __all__ = ['TRAIN_SEED_BASE', 'DatasetSpec', 'map_pairs', 'expert_map_samples',
-           'check_training_seed', 'make_expert']
+           'check_training_seed', 'make_expert', 'expert_samples']
 
 TRAIN_SEED_BASE = 10_000
 
@@ -156,3 +157,11 @@ def expert_map_samples(cfg: ModelConfig, spec: DatasetSpec, index: int) -> Sampl
     out.meta = {'paths': n_paths, 'pairs_skipped': n_skipped, 'expert_path_cells': cells,
                 'samples': len(out)}
     return out
+
+
+def expert_samples(cfg: ModelConfig, spec: DatasetSpec,
+                   indices: Sequence[int] | None = None) -> Samples:
+    """The samples of training maps ``indices`` (default all ``spec.n_maps``), in this
+    process and in that order: :func:`expert_map_samples` of each, concatenated."""
+    maps = range(spec.n_maps) if indices is None else indices
+    return concat_samples([expert_map_samples(cfg, spec, i) for i in maps])

@@ -30,10 +30,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .dataset import DatasetSpec, expert_map_samples
+from .dataset import DatasetSpec, expert_samples
 from .st_pilot import pilot_rows, print_rows
 from .turn_bound import parse_seeds
-from ..core.learning.dataset import concat_samples, Samples
+from ..core.learning.dataset import Samples
 from ..core.learning.model import encode_inputs, ModelConfig, STTransformer
 from ..core.learning.train import fit, TrainSpec
 from ..core.learning.weights import save_weights
@@ -112,11 +112,6 @@ class BinPredictor:
         return p + self.step * (rot @ np.array([math.cos(a), math.sin(a)]))
 
 
-def _samples(cfg: ModelConfig, maps: int, seed: int) -> Samples:
-    data = DatasetSpec(n_maps=maps, seed=seed)
-    return concat_samples([expert_map_samples(cfg, data, i) for i in range(maps)])
-
-
 def train_both(cfg: ModelConfig, samples: Samples, spec: TrainSpec, bins: BinSpec
                ) -> tuple[STTransformer, HeadingBinModel]:
     """The regression model and the bin model, fitted on the same samples and split."""
@@ -147,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error('--maps and --epochs must be at least 1')
     t0 = time.perf_counter()
     cfg = ModelConfig(wide_stride=16.0)
-    samples = _samples(cfg, args.maps, args.seed)
+    samples = expert_samples(cfg, DatasetSpec(n_maps=args.maps, seed=args.seed))
     reg, binned = train_both(cfg, samples, TrainSpec(epochs=args.epochs, seed=args.seed),
                              BinSpec())
     args.out.mkdir(parents=True, exist_ok=True)

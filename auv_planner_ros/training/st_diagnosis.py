@@ -25,11 +25,10 @@ from typing import Sequence
 import numpy as np
 
 from .cone_expert import CombinedExpert
-from .dataset import DatasetSpec, expert_map_samples
+from .dataset import DatasetSpec, expert_samples
 from .turn_bound import parse_seeds
 from ..core.bench import place_scenarios
 from ..core.geometry import point_is_free, segment_is_free
-from ..core.learning.dataset import concat_samples
 from ..core.learning.weights import predictor_for
 from ..core.planners.base import rollout
 from ..core.planners.st_transformer import STTransformerConfig, STTransformerStepper
@@ -99,7 +98,7 @@ def heading_fit(weights: str, maps: Sequence[int]) -> dict[str, float]:
 
     model = load_model(weights or None).eval()
     spec = DatasetSpec(n_maps=max(maps) + 1)
-    s = concat_samples([expert_map_samples(model.cfg, spec, i) for i in maps])
+    s = expert_samples(model.cfg, spec, maps)
     with torch.no_grad():
         pred = model(*(torch.from_numpy(x) for x in (s.traj, s.ctx, s.patch))).numpy()
     a = np.degrees(np.arctan2(s.target[:, 1], s.target[:, 0]))
